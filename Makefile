@@ -1,0 +1,51 @@
+# The whole set-up is two commands: `make demo` and `make test`.
+# Each creates .venv when missing, installs the project (editable, dev extras) and the Mesa packages
+# for offscreen rendering, then runs. A second call reuses the environment and starts in seconds.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+MESA_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
+export WANDB_MODE ?= offline
+export HF_HUB_OFFLINE ?= 1
+export TOKENIZERS_PARALLELISM ?= false
+
+.PHONY: demo test test-all lint format bench clean help
+
+help:  ## list targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@echo ">> installing vla into $(VENV) (first run only: a few minutes)"
+	@set -o pipefail; $(BIN)/pip install -q --disable-pip-version-check -e '.[dev]' 2>&1 \
+		| { grep -v "is ignored: it is neither a file nor a directory" || true; }
+	@touch $(STAMP)
+
+mesa:
+	@bash scripts/ensure_mesa.sh $(MESA_PKGS)
+
+install: $(STAMP) mesa  ## create .venv and install (done by demo and test)
+
+demo: install  ## collect Lift demos, train the policy, run rollouts, print success rates
+	$(BIN)/python scripts/demo.py
+
+test: install  ## run the test suite (slow tests excluded)
+	$(BIN)/python -m pytest -q
+
+test-all: install  ## run every test, the slow ones included
+	$(BIN)/python -m pytest -q -m ""
+
+lint: install  ## ruff
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: install  ## apply ruff fixes and formatting
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
+
+clean:  ## remove outputs (keeps .venv)
+	rm -rf outputs multirun .pytest_cache .ruff_cache

@@ -1,0 +1,141 @@
+"""One robosuite 1.5 env behind a small, seeded interface shared by experts, data and rollouts."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vla.envs.rendering import check_offscreen_gl, configure_gl
+from vla.envs.tasks import get_task
+
+logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
+
+
+@dataclass
+class EnvConfig:
+    """What the policy sees and how the simulator renders. Camera images are [H, W, 3] uint8, top row up."""
+
+    task: str = "Lift"
+    robot: str = "Panda"
+    controller: str = "BASIC"
+    horizon: int | None = None  # rollout cap in control steps; None = the task's default
+    control_freq: int = 20
+    cameras: list[str] = field(default_factory=list)
+    image_size: int = 84
+    use_object_obs: bool = True
+    gl_backend: str | None = None
+    shadows: bool = False  # off: ~1.5x faster software rendering
+    reflections: bool = False
+    multisamples: int = 0
+
+    def __post_init__(self) -> None:
+        get_task(self.task)  # validates the name
+        self.cameras = list(self.cameras)
+        if self.horizon is not None and self.horizon < 1:
+            raise ValueError(f"EnvConfig.horizon must be >= 1 or null, got {self.horizon}")
+        if self.image_size < 8:
+            raise ValueError(f"EnvConfig.image_size must be >= 8, got {self.image_size}")
+        if self.control_freq < 1:
+            raise ValueError(f"EnvConfig.control_freq must be >= 1, got {self.control_freq}")
+
+    @property
+    def max_steps(self) -> int:
+        return self.horizon or get_task(self.task).horizon
+
+
+class RobosuiteEnv:
+    """Deterministic resets from a seed; success from `_check_success()`; images in opencv order."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        self.cfg = cfg
+        self.spec = get_task(cfg.task)
+        if cfg.cameras:
+            configure_gl(cfg.gl_backend)
+            check_offscreen_gl()
+        import robosuite
+        from robosuite.controllers import load_composite_controller_config
+
+        logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
+        robosuite.macros.IMAGE_CONVENTION = "opencv"  # one convention end to end: row 0 is the top
+        self.env_kwargs = {
+            "robots": cfg.robot,
+            "has_renderer": False,
+            "has_offscreen_renderer": bool(cfg.cameras),
+            "use_camera_obs": bool(cfg.cameras),
+            "use_object_obs": cfg.use_object_obs,
+            "camera_names": cfg.cameras or "agentview",
+            "camera_heights": cfg.image_size,
+            "camera_widths": cfg.image_size,
+            "control_freq": cfg.control_freq,
+            "horizon": cfg.max_steps + 1,
+            "ignore_done": True,  # we cap episodes ourselves
+            "hard_reset": False,  # reset in ~2 ms instead of ~190 ms
+            "reward_shaping": False,
+        }
+        controller = load_composite_controller_config(controller=cfg.controller, robot=cfg.robot)
+        self.env = robosuite.make(cfg.task, controller_configs=controller, seed=0, **self.env_kwargs)
+        self._controller = controller
+        self._apply_render_settings()
+        self.steps = 0
+
+    def _apply_render_settings(self) -> None:
+        model = self.env.sim.model
+        if not self.cfg.shadows:
+            for i in range(model.nlight):
+                model.light_castshadow[i] = 0
+        if not self.cfg.reflections:
+            model.mat_reflectance[:] = 0.0
+        model.vis.quality.offsamples = self.cfg.multisamples
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.env.action_spec[0].shape[0])
+
+    @property
+    def instruction(self) -> str:
+        return self.spec.instruction
+
+    def env_args(self) -> dict:
+        """robomimic's `env_args` record, so the demo file says how to rebuild this env."""
+        kwargs = dict(self.env_kwargs, controller_configs=self._controller)
+        return {"env_name": self.cfg.task, "type": 1, "env_version": _robosuite_version(), "env_kwargs": kwargs}
+
+    def reset(self, seed: int) -> dict[str, np.ndarray]:
+        # The placement sampler shares env.rng: reseeding it in place makes the reset a function of seed.
+        self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+        self.steps = 0
+        return self._obs(self.env.reset())
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
+        """Returns (obs, reward, done, info); done when the task succeeds or the horizon is reached."""
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (self.action_dim,):
+            raise ValueError(f"action has shape {action.shape}, expected ({self.action_dim},)")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action is not finite: {action}")
+        obs, reward, _, _ = self.env.step(np.clip(action, -1.0, 1.0))
+        self.steps += 1
+        success = self.is_success()
+        truncated = self.steps >= self.cfg.max_steps
+        return self._obs(obs), float(reward), success or truncated, {"success": success, "truncated": truncated}
+
+    def is_success(self) -> bool:
+        return bool(self.env._check_success())
+
+    def get_state(self) -> np.ndarray:
+        return np.asarray(self.env.sim.get_state().flatten())
+
+    def _obs(self, obs: dict) -> dict[str, np.ndarray]:
+        out = {k: np.asarray(v) for k, v in obs.items()}
+        return out
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _robosuite_version() -> str:
+    import robosuite
+
+    return robosuite.__version__

@@ -1,0 +1,32 @@
+"""Per-task facts that the env, the experts and the evaluation share."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    instruction: str
+    horizon: int  # rollout cap in control steps (20 Hz)
+    object_key: str | None  # pose key of the task object, when there is a free one
+
+
+TASKS: dict[str, TaskSpec] = {
+    spec.name: spec
+    for spec in (
+        TaskSpec("Lift", "lift the red cube", 200, "cube_pos"),
+        TaskSpec("Stack", "stack the red cube on the green cube", 400, "cubeA_pos"),
+        TaskSpec("PickPlaceCan", "pick up the can and place it in its bin", 500, "Can_pos"),
+        TaskSpec("Door", "open the door", 400, None),
+        TaskSpec("NutAssemblyRound", "put the round nut on the round peg", 500, "RoundNut_pos"),
+        TaskSpec("PickPlaceBread", "pick up the bread and place it in its bin", 500, "Bread_pos"),
+    )
+}
+
+
+def get_task(name: str) -> TaskSpec:
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; expected one of {sorted(TASKS)}")
+    return TASKS[name]

@@ -1,0 +1,1 @@
+"""Inference-time chunking: pure tensor kernels (aac, bid, ensemble) and rollout strategies."""

@@ -1,0 +1,1 @@
+"""Policy building blocks: flow matching, normalization, velocity networks."""

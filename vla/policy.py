@@ -1,0 +1,168 @@
+"""FlowPolicy: observation -> conditioning -> flow-matching head -> action chunks.
+
+The policy owns its normalizers (fitted on the training data, saved in the checkpoint) so that an
+evaluation can never pair a checkpoint with the wrong statistics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from vla.models.flow_matching import euler_integrate, interpolate, sample_flow_time
+from vla.models.mlp_head import MLPHeadConfig, MLPVelocityNet
+from vla.models.normalizer import Normalizer
+
+
+@dataclass
+class PolicyConfig:
+    """What the policy observes and predicts. Dimensions of the inputs come from the data."""
+
+    state_keys: list[str] = field(
+        default_factory=lambda: ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+    )
+    horizon: int = 16
+    num_inference_steps: int = 4
+    norm_mode: str = "min_max"
+    head: MLPHeadConfig = field(default_factory=MLPHeadConfig)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.head, Mapping):
+            self.head = MLPHeadConfig(**self.head)
+        self.state_keys = list(self.state_keys)
+        if not self.state_keys:
+            raise ValueError("PolicyConfig.state_keys must name at least one observation key")
+        if self.horizon < 1:
+            raise ValueError(f"PolicyConfig.horizon must be >= 1, got {self.horizon}")
+        if self.num_inference_steps < 1:
+            raise ValueError(f"PolicyConfig.num_inference_steps must be >= 1, got {self.num_inference_steps}")
+        if self.norm_mode not in ("min_max", "mean_std"):
+            raise ValueError(f"PolicyConfig.norm_mode must be 'min_max' or 'mean_std', got {self.norm_mode!r}")
+
+
+@dataclass
+class DataSpec:
+    """Shapes the data fixes: per-key state dims and the env's action dim."""
+
+    state_dims: dict[str, int]
+    action_dim: int
+
+    @property
+    def state_dim(self) -> int:
+        return sum(self.state_dims.values())
+
+
+class ChunkSamples(NamedTuple):
+    normalized: Tensor  # [B, N, H, D] in the head's output space
+    raw: Tensor  # [B, N, H, D] in the env's action space
+
+
+def noise_from_seeds(seeds: Sequence[int], num_samples: int, horizon: int, action_dim: int) -> Tensor:
+    """Per-row Gaussian noise [B, N, H, D]: a row's draw depends only on its seed, not on the batch."""
+    rows = [
+        torch.randn(num_samples, horizon, action_dim, generator=torch.Generator().manual_seed(int(s)))
+        for s in seeds
+    ]
+    return torch.stack(rows)
+
+
+class FlowPolicy(nn.Module):
+    def __init__(self, cfg: PolicyConfig, spec: DataSpec) -> None:
+        super().__init__()
+        missing = [k for k in cfg.state_keys if k not in spec.state_dims]
+        if missing:
+            raise ValueError(f"state keys {missing} are not in the data (it has {sorted(spec.state_dims)})")
+        self.cfg, self.spec = cfg, spec
+        self.state_dims = {k: spec.state_dims[k] for k in cfg.state_keys}
+        state_dim = sum(self.state_dims.values())
+        self.state_normalizer = Normalizer(state_dim, cfg.norm_mode)
+        self.action_normalizer = Normalizer(spec.action_dim, cfg.norm_mode)
+        self.head = MLPVelocityNet(cfg.head, state_dim, cfg.horizon, spec.action_dim)
+
+    @property
+    def horizon(self) -> int:
+        return self.cfg.horizon
+
+    @property
+    def action_dim(self) -> int:
+        return self.spec.action_dim
+
+    def fit_normalizers(self, states: Tensor, actions: Tensor) -> None:
+        self.state_normalizer.fit(states)
+        self.action_normalizer.fit(actions)
+
+    def state_vector(self, obs: Mapping[str, Tensor | np.ndarray]) -> Tensor:
+        """Concatenate the configured keys of a batched obs dict into [B, state_dim], checking shapes."""
+        parts = []
+        for key, dim in self.state_dims.items():
+            if key not in obs:
+                raise ValueError(f"observation lacks key {key!r} (has {sorted(obs)})")
+            value = torch.as_tensor(obs[key], dtype=torch.float32, device=self.state_normalizer.offset.device)
+            if value.dim() != 2 or value.shape[-1] != dim:
+                raise ValueError(f"observation {key!r} has shape {tuple(value.shape)}, expected [B, {dim}]")
+            parts.append(value)
+        return torch.cat(parts, dim=-1)
+
+    def condition(self, obs: Mapping[str, Tensor | np.ndarray]) -> Tensor:
+        return self.state_normalizer.normalize(self.state_vector(obs))
+
+    def compute_loss(self, batch: Mapping[str, Tensor], generator: torch.Generator | None = None) -> Tensor:
+        """Flow-matching MSE on normalized actions; padded steps past the episode end are masked out."""
+        cond = self.condition(batch["obs"])
+        actions = self.action_normalizer.normalize(batch["actions"])
+        noise = torch.randn(actions.shape, generator=generator, device=actions.device)
+        t = sample_flow_time(actions.shape[0], device=actions.device, generator=generator)
+        x_t, target = interpolate(actions, noise, t)
+        err = (self.head(x_t, t, cond) - target) ** 2
+        mask = batch.get("action_mask")
+        if mask is None:
+            return err.mean()
+        mask = mask.to(err.dtype)[..., None].expand_as(err)
+        return (err * mask).sum() / mask.sum().clamp_min(1.0)
+
+    @torch.no_grad()
+    def sample_chunks(
+        self,
+        obs: Mapping[str, Tensor | np.ndarray],
+        num_samples: int = 1,
+        *,
+        noise: Tensor | None = None,
+        seeds: Sequence[int] | None = None,
+    ) -> ChunkSamples:
+        """N candidate chunks per observation; the conditioning is computed once and shared.
+
+        Reproducibility: pass `seeds` (one per batch row) or explicit `noise` [B, N, H, D].
+        """
+        if num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        cond = self.condition(obs)
+        batch = cond.shape[0]
+        shape = (batch, num_samples, self.horizon, self.action_dim)
+        if noise is None:
+            if seeds is not None:
+                if len(seeds) != batch:
+                    raise ValueError(f"seeds has {len(seeds)} entries for a batch of {batch}")
+                noise = noise_from_seeds(seeds, num_samples, self.horizon, self.action_dim)
+            else:
+                noise = torch.randn(shape)
+        if tuple(noise.shape) != shape:
+            raise ValueError(f"noise has shape {tuple(noise.shape)}, expected {shape}")
+        noise = noise.to(cond.device, cond.dtype)
+        cond_rep = cond.repeat_interleave(num_samples, dim=0)
+        flat = euler_integrate(
+            lambda x, t: self.head(x, t, cond_rep), noise.flatten(0, 1), self.cfg.num_inference_steps
+        )
+        normalized = flat.view(shape)
+        return ChunkSamples(normalized, self.action_normalizer.unnormalize(normalized))
+
+    def export_config(self) -> dict:
+        return {"policy": asdict(self.cfg), "spec": asdict(self.spec)}
+
+    @classmethod
+    def from_config(cls, payload: Mapping) -> FlowPolicy:
+        return cls(PolicyConfig(**payload["policy"]), DataSpec(**payload["spec"]))
