@@ -13,7 +13,7 @@ export WANDB_MODE ?= offline
 export HF_HUB_OFFLINE ?= 1
 export TOKENIZERS_PARALLELISM ?= false
 
-.PHONY: demo test test-all lint format bench clean help
+.PHONY: demo test test-all lint format install mesa clean help
 
 help:  ## list targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -31,7 +31,7 @@ mesa:
 install: $(STAMP) mesa  ## create .venv and install (done by demo and test)
 
 demo: install  ## collect Lift demos, train the policy, run rollouts, print success rates
-	$(BIN)/python scripts/demo.py
+	$(BIN)/python scripts/train.py $(ARGS)
 
 test: install  ## run the test suite (slow tests excluded)
 	$(BIN)/python -m pytest -q

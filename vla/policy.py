@@ -17,6 +17,7 @@ from torch import Tensor, nn
 from vla.models.flow_matching import euler_integrate, interpolate, sample_flow_time
 from vla.models.mlp_head import MLPHeadConfig, MLPVelocityNet
 from vla.models.normalizer import Normalizer
+from vla.utils.config import build_dataclass
 
 
 @dataclass
@@ -32,8 +33,7 @@ class PolicyConfig:
     head: MLPHeadConfig = field(default_factory=MLPHeadConfig)
 
     def __post_init__(self) -> None:
-        if isinstance(self.head, Mapping):
-            self.head = MLPHeadConfig(**self.head)
+        self.head = build_dataclass(MLPHeadConfig, self.head, "model.policy.head")
         self.state_keys = list(self.state_keys)
         if not self.state_keys:
             raise ValueError("PolicyConfig.state_keys must name at least one observation key")
@@ -42,7 +42,9 @@ class PolicyConfig:
         if self.num_inference_steps < 1:
             raise ValueError(f"PolicyConfig.num_inference_steps must be >= 1, got {self.num_inference_steps}")
         if self.norm_mode not in ("min_max", "mean_std"):
-            raise ValueError(f"PolicyConfig.norm_mode must be 'min_max' or 'mean_std', got {self.norm_mode!r}")
+            raise ValueError(
+                f"PolicyConfig.norm_mode must be 'min_max' or 'mean_std', got {self.norm_mode!r}"
+            )
 
 
 @dataclass

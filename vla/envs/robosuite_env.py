@@ -55,28 +55,11 @@ class RobosuiteEnv:
             configure_gl(cfg.gl_backend)
             check_offscreen_gl()
         import robosuite
-        from robosuite.controllers import load_composite_controller_config
 
         logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
         robosuite.macros.IMAGE_CONVENTION = "opencv"  # one convention end to end: row 0 is the top
-        self.env_kwargs = {
-            "robots": cfg.robot,
-            "has_renderer": False,
-            "has_offscreen_renderer": bool(cfg.cameras),
-            "use_camera_obs": bool(cfg.cameras),
-            "use_object_obs": cfg.use_object_obs,
-            "camera_names": cfg.cameras or "agentview",
-            "camera_heights": cfg.image_size,
-            "camera_widths": cfg.image_size,
-            "control_freq": cfg.control_freq,
-            "horizon": cfg.max_steps + 1,
-            "ignore_done": True,  # we cap episodes ourselves
-            "hard_reset": False,  # reset in ~2 ms instead of ~190 ms
-            "reward_shaping": False,
-        }
-        controller = load_composite_controller_config(controller=cfg.controller, robot=cfg.robot)
-        self.env = robosuite.make(cfg.task, controller_configs=controller, seed=0, **self.env_kwargs)
-        self._controller = controller
+        self.env_kwargs = robosuite_kwargs(cfg)
+        self.env = robosuite.make(cfg.task, seed=0, **self.env_kwargs)
         self._apply_render_settings()
         self.steps = 0
 
@@ -97,11 +80,6 @@ class RobosuiteEnv:
     def instruction(self) -> str:
         return self.spec.instruction
 
-    def env_args(self) -> dict:
-        """robomimic's `env_args` record, so the demo file says how to rebuild this env."""
-        kwargs = dict(self.env_kwargs, controller_configs=self._controller)
-        return {"env_name": self.cfg.task, "type": 1, "env_version": _robosuite_version(), "env_kwargs": kwargs}
-
     def reset(self, seed: int) -> dict[str, np.ndarray]:
         # The placement sampler shares env.rng: reseeding it in place makes the reset a function of seed.
         self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
@@ -119,7 +97,12 @@ class RobosuiteEnv:
         self.steps += 1
         success = self.is_success()
         truncated = self.steps >= self.cfg.max_steps
-        return self._obs(obs), float(reward), success or truncated, {"success": success, "truncated": truncated}
+        return (
+            self._obs(obs),
+            float(reward),
+            success or truncated,
+            {"success": success, "truncated": truncated},
+        )
 
     def is_success(self) -> bool:
         return bool(self.env._check_success())
@@ -135,7 +118,35 @@ class RobosuiteEnv:
         self.env.close()
 
 
-def _robosuite_version() -> str:
+def robosuite_kwargs(cfg: EnvConfig) -> dict:
+    """The keyword arguments of `robosuite.make` for this config (controller config included)."""
+    from robosuite.controllers import load_composite_controller_config
+
+    return {
+        "robots": cfg.robot,
+        "controller_configs": load_composite_controller_config(controller=cfg.controller, robot=cfg.robot),
+        "has_renderer": False,
+        "has_offscreen_renderer": bool(cfg.cameras),
+        "use_camera_obs": bool(cfg.cameras),
+        "use_object_obs": cfg.use_object_obs,
+        "camera_names": cfg.cameras or "agentview",
+        "camera_heights": cfg.image_size,
+        "camera_widths": cfg.image_size,
+        "control_freq": cfg.control_freq,
+        "horizon": cfg.max_steps + 1,
+        "ignore_done": True,  # episodes are capped by the wrapper
+        "hard_reset": False,  # reset in ~2 ms instead of ~190 ms
+        "reward_shaping": False,
+    }
+
+
+def env_args(cfg: EnvConfig) -> dict:
+    """robomimic's `env_args` record, so a demo file says how to rebuild its env."""
     import robosuite
 
-    return robosuite.__version__
+    return {
+        "env_name": cfg.task,
+        "type": 1,
+        "env_version": robosuite.__version__,
+        "env_kwargs": robosuite_kwargs(cfg),
+    }

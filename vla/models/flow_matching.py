@@ -24,9 +24,7 @@ def sample_flow_time(
     generator: torch.Generator | None = None,
 ) -> Tensor:
     """GR00T's training-time distribution of t, shape [batch_size]."""
-    # Beta(a, b) = X / (X + Y), X ~ Gamma(a), Y ~ Gamma(b): torch's Beta takes no generator, so
-    # sample it via uniform -> gamma is not available either; use inverse-CDF-free composition
-    # with torch's standard gamma on generator-driven inputs.
+    # torch's Beta takes no generator; Beta(a, b) = X / (X + Y) with X ~ Gamma(a), Y ~ Gamma(b) does.
     if generator is None:
         s = torch.distributions.Beta(alpha, beta).sample((batch_size,)).to(device)
     else:

@@ -27,7 +27,9 @@ class Normalizer(nn.Module):
         """Fit on samples [M, dim] (any leading shape is flattened)."""
         data = data.reshape(-1, data.shape[-1]).double()
         if data.shape[-1] != self.offset.numel():
-            raise ValueError(f"normalizer expects dim {self.offset.numel()}, got data of shape {tuple(data.shape)}")
+            raise ValueError(
+                f"normalizer expects dim {self.offset.numel()}, got data of shape {tuple(data.shape)}"
+            )
         if self.mode == "min_max":
             lo, hi = data.min(0).values, data.max(0).values
             offset, scale = (hi + lo) / 2, (hi - lo) / 2

@@ -1,0 +1,5 @@
+defaults:
+  - rollout_eval
+  - model_checkpoint
+  - progress
+  - _self_

@@ -1,0 +1,9 @@
+# robosuite Lift, low-dimensional observations (no cameras: no rendering cost).
+_target_: vla.envs.EnvConfig
+task: Lift
+robot: Panda
+controller: BASIC
+horizon: null            # the task's cap (Lift: 200 steps at 20 Hz)
+cameras: []
+image_size: 84
+use_object_obs: true

@@ -1,0 +1,17 @@
+# A small flow-matching action-chunk policy on low-dimensional state (CPU-sized).
+_target_: vla.lit_module.VLALitModule
+policy:
+  state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos, object-state]
+  horizon: 16
+  num_inference_steps: 4
+  norm_mode: min_max
+  head:
+    hidden_dim: 512
+    num_layers: 3
+    time_dim: 64
+    dropout: 0.0
+optim:
+  lr: 1.0e-3
+  weight_decay: 1.0e-5
+  betas: [0.95, 0.999]
+  warmup_ratio: 0.05

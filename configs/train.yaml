@@ -1,0 +1,20 @@
+# The main job: collect Lift demos (if missing), train the policy, compare strategies in rollouts.
+defaults:
+  - _self_
+  - paths: default
+  - env: lift_lowdim
+  - data: demos
+  - model: flow_mlp
+  - strategy: [fixed, fixed_short]
+  - callbacks: default
+  - logger: csv
+  - trainer: default
+  - hydra: default
+  - experiment: null
+  - debug: null
+
+task_name: train
+seed: 0
+ckpt_path: null          # a checkpoint to resume from (optimizer, schedule and epoch restored)
+optimized_metric: val/loss
+strategies: {}           # filled by the strategy group: name -> RolloutStrategy

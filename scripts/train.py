@@ -1,0 +1,16 @@
+"""Train a policy and compare chunking strategies in rollouts: `python scripts/train.py [overrides]`."""
+
+import hydra
+from omegaconf import DictConfig
+
+from vla.train import train
+
+
+@hydra.main(version_base="1.3", config_path="../configs", config_name="train")
+def main(cfg: DictConfig) -> float | None:
+    metrics = train(cfg)
+    return metrics.get(cfg.get("optimized_metric", ""), None)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,43 @@
+"""Shared fixtures: a tiny demo dataset collected once per session, composed configs."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("WANDB_MODE", "offline")
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+CONFIG_DIR = str(Path(__file__).resolve().parents[1] / "configs")
+
+
+@pytest.fixture(scope="session")
+def lift_demos(tmp_path_factory) -> Path:
+    """Four Lift expert demos (robomimic layout), shared by the tests that need real data."""
+    from vla.data.collect import CollectConfig, collect_demos
+    from vla.envs import EnvConfig
+
+    out = tmp_path_factory.mktemp("demos") / "Lift.hdf5"
+    collect_demos(CollectConfig(env=EnvConfig(task="Lift"), num_demos=4, out_path=str(out)), progress=False)
+    return out
+
+
+def compose_train(overrides: list[str], root: Path):
+    """Compose configs/train.yaml as scripts/train.py would, with outputs under `root`."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=overrides, return_hydra_config=True)
+        HydraConfig().set_config(cfg)
+        with open_dict(cfg):
+            cfg.paths.root_dir = str(root)
+            cfg.paths.output_dir = str(root / "run")
+            del cfg["hydra"]
+    return cfg

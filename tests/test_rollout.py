@@ -1,0 +1,68 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vla.envs import EnvConfig
+from vla.eval.report import format_success_table, summarize
+from vla.eval.rollout import RolloutRunner, episode_seeds
+from vla.eval.stats import wilson_interval
+from vla.inference.strategies import FixedChunk
+from vla.policy import ChunkSamples
+
+
+class StepCounterPolicy:
+    """Chunks whose entries count steps within the chunk: shows what the queue executes."""
+
+    horizon, action_dim, training = 8, 7, False
+
+    def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None):
+        batch = next(iter(obs.values())).shape[0]
+        raw = torch.arange(self.horizon, dtype=torch.float64).view(1, 1, -1, 1).expand(batch, num_samples, -1, 7)
+        return ChunkSamples(raw.clone(), raw.clone() * 0.01)
+
+    def eval(self):
+        return self
+
+    def train(self, mode=True):
+        return self
+
+
+def test_fixed_chunk_replans_every_h_steps() -> None:
+    strategy = FixedChunk(h=3)
+    strategy.start(2)
+    strategy.reset_env(0, 0, 11)
+    strategy.reset_env(1, 0, 12)
+    policy = StepCounterPolicy()
+    obs = {"x": np.zeros((2, 1))}
+    executed = [strategy.act(policy, obs, [0, 1], [t, t])[:, 0] for t in range(7)]
+    assert [round(a[0] * 100) for a in executed] == [0, 1, 2, 0, 1, 2, 0]
+    assert [r.step for r in strategy.records if r.env == 0] == [0, 3, 6]
+    assert all(r.chunk_size == 3 and r.num_samples == 1 for r in strategy.records)
+    with pytest.raises(ValueError):
+        FixedChunk(h=0)
+
+
+def test_rollouts_are_paired_and_reproducible() -> None:
+    runner = RolloutRunner(EnvConfig(task="Lift", horizon=12), num_envs=2)
+    seeds = episode_seeds("Lift", 3)
+    assert seeds == episode_seeds("Lift", 3) and len(set(seeds)) == 3
+    res_a, records = runner.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
+    res_b, _ = runner.run(StepCounterPolicy(), FixedChunk(h=4, name="b"), seeds)
+    assert [r.seed for r in res_a] == seeds == [r.seed for r in res_b]
+    assert [r.length for r in res_a] == [12, 12, 12] == [r.length for r in res_b]
+    assert {r.episode for r in records} == {0, 1, 2}
+    summary = summarize(res_a + res_b)
+    assert list(summary) == ["a", "b"] and summary["a"]["episodes"] == 3
+    assert summary["a"]["samples_per_episode"] == 3.0  # ceil(12 / 4) replans, 1 sample each
+    assert "| a | 0/3 |" in format_success_table(summary)
+    runner.close()
+
+
+def test_wilson_interval_known_values() -> None:
+    low, high = wilson_interval(8, 10)
+    assert low == pytest.approx(0.4902, abs=1e-3) and high == pytest.approx(0.9433, abs=1e-3)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+    with pytest.raises(ValueError):
+        wilson_interval(11, 10)

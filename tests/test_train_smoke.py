@@ -1,0 +1,42 @@
+"""The whole job on tiny settings: collect, train one batch, roll out every strategy once."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from tests.conftest import compose_train
+from vla.train import train
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_fast_dev_run_end_to_end(tmp_path: Path, lift_demos: Path) -> None:
+    cfg = compose_train(
+        ["debug=fast_dev_run", f"data.dataset_path={lift_demos}", "data.num_demos=4"], tmp_path
+    )
+    metrics = train(cfg)
+    assert metrics["train/loss"] > 0
+    for name in ("fixed", "fixed_h4"):
+        assert 0.0 <= metrics[f"val/Lift/{name}/success_rate"] <= 1.0
+        assert metrics[f"val/Lift/{name}/mean_length"] <= 20
+    assert list((tmp_path / "run" / "rollouts").glob("epoch_*.md"))
+
+
+def test_train_script_cli(tmp_path: Path, lift_demos: Path) -> None:
+    """scripts/train.py as a user runs it: Hydra CLI overrides, composed config printed."""
+    env = dict(os.environ, VLA_ROOT=str(tmp_path))
+    out = subprocess.run(
+        [sys.executable, "scripts/train.py", "--cfg", "job", "trainer.max_epochs=1", "data.num_demos=5"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "max_epochs: 1" in out.stdout and "num_demos: 5" in out.stdout
+    bad = subprocess.run(
+        [sys.executable, "scripts/train.py", "trainer.max_epoch=1"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert bad.returncode != 0
+    assert "max_epoch" in bad.stderr

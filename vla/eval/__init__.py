@@ -1,0 +1,1 @@
+"""Rollout evaluation: episodes, statistics, tables."""

@@ -1,0 +1,100 @@
+"""The LightningModule: flow-matching loss, AdamW + cosine schedule with warmup, checkpoint payload."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import lightning as L
+import torch
+
+from vla.policy import FlowPolicy, PolicyConfig
+from vla.utils.config import build_dataclass
+
+CHECKPOINT_KEY = "vla"
+
+
+@dataclass
+class OptimConfig:
+    lr: float = 1e-4
+    weight_decay: float = 1e-5
+    betas: tuple[float, float] = (0.95, 0.999)  # GR00T's fine-tuning recipe
+    warmup_ratio: float = 0.05
+    min_lr_ratio: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.betas = tuple(self.betas)
+        if self.lr <= 0:
+            raise ValueError(f"optim.lr must be > 0, got {self.lr}")
+        if not 0 <= self.warmup_ratio < 1:
+            raise ValueError(f"optim.warmup_ratio must be in [0, 1), got {self.warmup_ratio}")
+        if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
+            raise ValueError(f"optim.betas must be two numbers in [0, 1), got {self.betas}")
+
+
+def cosine_with_warmup(step: int, total: int, warmup: int, min_ratio: float = 0.0) -> float:
+    if step < warmup:
+        return (step + 1) / max(1, warmup)
+    progress = min(1.0, (step - warmup) / max(1, total - warmup))
+    return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
+
+
+class VLALitModule(L.LightningModule):
+    """The policy is built in `setup` because its input dims and normalizer come from the data."""
+
+    def __init__(self, policy: PolicyConfig | dict, optim: OptimConfig | dict | None = None) -> None:
+        super().__init__()
+        self.policy_cfg = build_dataclass(PolicyConfig, policy, "model.policy")
+        self.optim_cfg = build_dataclass(OptimConfig, optim, "model.optim")
+        self.policy: FlowPolicy | None = None
+
+    def setup(self, stage: str) -> None:
+        if self.policy is not None:
+            return
+        dm = self.trainer.datamodule
+        dm.setup(stage)
+        self.policy = FlowPolicy(self.policy_cfg, dm.spec)
+        states, actions = dm.normalization_data()
+        self.policy.fit_normalizers(states, actions)
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        loss = self.policy.compute_loss(batch)
+        self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True, batch_size=len(batch["actions"]))
+        return loss
+
+    def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        gen = torch.Generator(device=batch["actions"].device).manual_seed(batch_idx)
+        loss = self.policy.compute_loss(batch, generator=gen)  # fixed noise: comparable across epochs
+        self.log("val/loss", loss, prog_bar=True, on_epoch=True, batch_size=len(batch["actions"]))
+        return loss
+
+    def configure_optimizers(self):
+        cfg = self.optim_cfg
+        opt = torch.optim.AdamW(self.policy.parameters(), lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
+        total = max(1, int(self.trainer.estimated_stepping_batches))
+        warmup = int(cfg.warmup_ratio * total)
+        sched = torch.optim.lr_scheduler.LambdaLR(
+            opt, lambda step: cosine_with_warmup(step, total, warmup, cfg.min_lr_ratio)
+        )
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint[CHECKPOINT_KEY] = {**self.policy.export_config(), "optim": asdict(self.optim_cfg)}
+
+
+def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
+    """Rebuild a ready (eval-mode) policy, normalizers included, from a Lightning checkpoint."""
+    path = Path(ckpt_path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    if CHECKPOINT_KEY not in ckpt:
+        raise ValueError(f"{path} is not a vla checkpoint (no '{CHECKPOINT_KEY}' entry)")
+    policy = FlowPolicy.from_config(ckpt[CHECKPOINT_KEY])
+    prefix = "policy."
+    state = {k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
+    policy.load_state_dict(state)
+    return policy.eval()
+
+

@@ -1,0 +1,64 @@
+"""The training job behind scripts/train.py: build everything from the composed config, fit, report."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import lightning as L
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+REQUIRED_KEYS = ("data", "model", "trainer", "env", "paths", "seed")
+
+
+def build(node: DictConfig, where: str, **kwargs):
+    """`hydra.utils.instantiate` with an error that names the config key that failed."""
+    try:
+        return instantiate(node, _convert_="all", **kwargs)
+    except InstantiationException as err:
+        cause = err.__cause__ or err
+        raise ValueError(f"config '{where}' could not be built: {cause}") from err
+
+
+def validate(cfg: DictConfig) -> None:
+    missing = [k for k in REQUIRED_KEYS if k not in cfg]
+    if missing:
+        raise ValueError(f"config lacks required key(s) {missing}")
+    if cfg.data.get("horizon") != cfg.model.policy.get("horizon"):
+        raise ValueError(
+            f"data.horizon={cfg.data.get('horizon')} differs from model.policy.horizon={cfg.model.policy.get('horizon')}"
+        )
+
+
+def train(cfg: DictConfig) -> dict[str, float]:
+    validate(cfg)
+    start = time.time()
+    L.seed_everything(cfg.seed, workers=True)
+    datamodule = build(cfg.data, "data")
+    model = build(cfg.model, "model")
+    callbacks = [build(node, f"callbacks.{name}") for name, node in (cfg.get("callbacks") or {}).items()
+                 if node is not None]
+    loggers = [build(node, f"logger.{name}") for name, node in (cfg.get("logger") or {}).items() if node is not None]
+    trainer: L.Trainer = build(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False)
+    for logger in loggers:
+        logger.log_hyperparams(OmegaConf.to_container(cfg, resolve=True))
+    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    _print_summary(cfg, trainer, callbacks, time.time() - start)
+    return metrics
+
+
+def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds: float) -> None:
+    from callbacks.rollout_eval import RolloutEvalCallback
+    from vla.eval.report import format_success_table
+
+    print(f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}")
+    ckpt = getattr(trainer.checkpoint_callback, "last_model_path", "") or ""
+    if ckpt and Path(ckpt).exists():
+        print(f"checkpoint: {ckpt}")
+    for cb in callbacks:
+        if isinstance(cb, RolloutEvalCallback) and cb.history:
+            last = cb.history[-1]
+            print(format_success_table(last["summary"], title=f"{cb.env_cfg.task} rollouts after epoch {last['epoch']}"))
