@@ -43,7 +43,9 @@ class RolloutEvalCallback(L.Callback):
             raise ValueError("callbacks.rollout_eval.strategies is empty: select at least one strategy=...")
         for name, strategy in strategies.items():
             if not isinstance(strategy, RolloutStrategy):
-                raise ValueError(f"strategies.{name} is {type(strategy).__name__}, expected a RolloutStrategy")
+                raise ValueError(
+                    f"strategies.{name} is {type(strategy).__name__}, expected a RolloutStrategy"
+                )
             strategy.name = name
         if num_episodes < 1 or every_n_epochs < 1 or num_envs < 1:
             raise ValueError("rollout_eval needs num_episodes, every_n_epochs and num_envs >= 1")
@@ -73,7 +75,13 @@ class RolloutEvalCallback(L.Callback):
         summary = summarize(results)
         task = self.env_cfg.task
         for name, row in summary.items():
-            for metric in ("success_rate", "success_low", "success_high", "mean_length", "samples_per_episode"):
+            for metric in (
+                "success_rate",
+                "success_low",
+                "success_high",
+                "mean_length",
+                "samples_per_episode",
+            ):
                 pl_module.log(f"val/{task}/{name}/{metric}", float(row[metric]), sync_dist=False)
         self.last_results = results
         self.history.append({"epoch": trainer.current_epoch, "summary": summary})
@@ -89,5 +97,3 @@ class RolloutEvalCallback(L.Callback):
         if self._runner is not None:
             self._runner.close()
             self._runner = None
-
-

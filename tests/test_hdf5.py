@@ -12,7 +12,10 @@ from vla.data.hdf5 import Episode, read_dataset, read_env_args, write_dataset
 def make_episode(length: int, seed: int) -> Episode:
     rng = np.random.default_rng(seed)
     return Episode(
-        obs={"robot0_eef_pos": rng.normal(size=(length, 3)), "agentview_image": rng.integers(0, 255, (length, 8, 8, 3), dtype=np.uint8)},
+        obs={
+            "robot0_eef_pos": rng.normal(size=(length, 3)),
+            "agentview_image": rng.integers(0, 255, (length, 8, 8, 3), dtype=np.uint8),
+        },
         actions=rng.uniform(-1, 1, (length, 7)),
         rewards=np.zeros(length),
         dones=np.r_[np.zeros(length - 1), 1],
@@ -23,7 +26,9 @@ def make_episode(length: int, seed: int) -> Episode:
 def test_robomimic_layout_round_trip(tmp_path: Path) -> None:
     path = tmp_path / "d.hdf5"
     eps = [make_episode(n, i) for i, n in enumerate([5, 7, 3])]
-    assert write_dataset(path, eps, {"env_name": "Lift", "type": 1, "env_kwargs": {}}, valid_fraction=0.34) == 3
+    assert (
+        write_dataset(path, eps, {"env_name": "Lift", "type": 1, "env_kwargs": {}}, valid_fraction=0.34) == 3
+    )
     with h5py.File(path) as f:
         assert set(f["data/demo_0"].keys()) == {"obs", "actions", "rewards", "dones", "states"}
         assert f["data"].attrs["total"] == 15
@@ -50,7 +55,7 @@ def test_missing_key_and_file_are_named(tmp_path: Path) -> None:
     write_dataset(path, [make_episode(3, 0)], {})
     with pytest.raises(ValueError, match="object-state"):
         read_dataset(path, ["object-state"])
-    with pytest.raises(FileNotFoundError, match="nope.hdf5"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.hdf5"):
         read_dataset(tmp_path / "nope.hdf5")
 
 
@@ -69,4 +74,6 @@ def test_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
 
 def test_episode_length_mismatch_is_rejected() -> None:
     with pytest.raises(ValueError, match="rewards"):
-        Episode(obs={}, actions=np.zeros((3, 7)), rewards=np.zeros(2), dones=np.zeros(3), states=np.zeros((3, 1)))
+        Episode(
+            obs={}, actions=np.zeros((3, 7)), rewards=np.zeros(2), dones=np.zeros(3), states=np.zeros((3, 1))
+        )

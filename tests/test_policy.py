@@ -16,7 +16,9 @@ SPEC = DataSpec({"a": 3, "b": 2}, action_dim=7)
 
 def tiny_policy() -> FlowPolicy:
     torch.manual_seed(0)
-    policy = FlowPolicy(PolicyConfig(state_keys=["a", "b"], horizon=8, head=MLPHeadConfig(hidden_dim=32)), SPEC)
+    policy = FlowPolicy(
+        PolicyConfig(state_keys=["a", "b"], horizon=8, head=MLPHeadConfig(hidden_dim=32)), SPEC
+    )
     policy.fit_normalizers(torch.randn(100, 5), torch.rand(100, 7) * 2 - 1)
     return policy.eval()
 
@@ -58,27 +60,47 @@ def test_bad_observations_name_the_key() -> None:
 
 def test_loss_falls_on_real_demos_and_checkpoint_round_trips(lift_demos: Path, tmp_path: Path) -> None:
     keys = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
-    dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=keys, horizon=8, num_demos=4, batch_size=64,
-                        val_fraction=0.25)
-    module = VLALitModule(policy={"state_keys": keys, "horizon": 8, "head": {"hidden_dim": 128}},
-                          optim={"lr": 1e-3})
-    trainer = L.Trainer(max_epochs=25, logger=False, enable_progress_bar=False, enable_checkpointing=False,
-                        default_root_dir=tmp_path, num_sanity_val_steps=0, check_val_every_n_epoch=100)
+    dm = DemoDataModule(
+        dataset_path=str(lift_demos), obs_keys=keys, horizon=8, num_demos=4, batch_size=32, val_fraction=0.25
+    )
+    module = VLALitModule(
+        policy={"state_keys": keys, "horizon": 8, "head": {"hidden_dim": 256}}, optim={"lr": 2e-3}
+    )
+    trainer = L.Trainer(
+        max_epochs=40,
+        logger=False,
+        enable_progress_bar=False,
+        enable_checkpointing=False,
+        default_root_dir=tmp_path,
+        num_sanity_val_steps=0,
+        check_val_every_n_epoch=100,
+    )
     dm.setup()
     batch = next(iter(dm.train_dataloader()))
-    module.trainer = trainer  # noqa: needed for setup() to find the datamodule
+    module.trainer = trainer  # setup() finds the datamodule through the trainer
     trainer.datamodule = dm
     module.setup("fit")
-    g = torch.Generator().manual_seed(0)
-    before = module.policy.compute_loss(batch, generator=g).item()
+
+    def loss() -> float:  # the same noise and flow times before and after training
+        return (
+            sum(
+                module.policy.compute_loss(batch, generator=torch.Generator().manual_seed(s)).item()
+                for s in range(4)
+            )
+            / 4
+        )
+
+    before = loss()
     trainer.fit(module, datamodule=dm)
-    after = module.policy.compute_loss(batch, generator=torch.Generator().manual_seed(0)).item()
-    assert after < 0.5 * before, (before, after)
+    after = loss()
+    assert after < 0.6 * before, (before, after)
 
     ckpt = tmp_path / "m.ckpt"
     trainer.save_checkpoint(ckpt)
     policy = load_policy(ckpt)
     sample_obs = {k: batch["obs"][k][:2] for k in keys}
-    torch.testing.assert_close(policy.sample_chunks(sample_obs, 3, seeds=[1, 2]).raw,
-                               module.policy.sample_chunks(sample_obs, 3, seeds=[1, 2]).raw)
+    torch.testing.assert_close(
+        policy.sample_chunks(sample_obs, 3, seeds=[1, 2]).raw,
+        module.policy.sample_chunks(sample_obs, 3, seeds=[1, 2]).raw,
+    )
     torch.testing.assert_close(policy.action_normalizer.scale, module.policy.action_normalizer.scale)

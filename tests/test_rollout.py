@@ -19,7 +19,11 @@ class StepCounterPolicy:
 
     def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None):
         batch = next(iter(obs.values())).shape[0]
-        raw = torch.arange(self.horizon, dtype=torch.float64).view(1, 1, -1, 1).expand(batch, num_samples, -1, 7)
+        raw = (
+            torch.arange(self.horizon, dtype=torch.float64)
+            .view(1, 1, -1, 1)
+            .expand(batch, num_samples, -1, 7)
+        )
         return ChunkSamples(raw.clone(), raw.clone() * 0.01)
 
     def eval(self):

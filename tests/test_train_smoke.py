@@ -30,13 +30,21 @@ def test_train_script_cli(tmp_path: Path, lift_demos: Path) -> None:
     env = dict(os.environ, VLA_ROOT=str(tmp_path))
     out = subprocess.run(
         [sys.executable, "scripts/train.py", "--cfg", "job", "trainer.max_epochs=1", "data.num_demos=5"],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert out.returncode == 0, out.stderr
     assert "max_epochs: 1" in out.stdout and "num_demos: 5" in out.stdout
     bad = subprocess.run(
         [sys.executable, "scripts/train.py", "trainer.max_epoch=1"],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert bad.returncode != 0
     assert "max_epoch" in bad.stderr

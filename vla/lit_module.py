@@ -60,7 +60,9 @@ class VLALitModule(L.LightningModule):
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         loss = self.policy.compute_loss(batch)
-        self.log("train/loss", loss, prog_bar=True, on_step=True, on_epoch=True, batch_size=len(batch["actions"]))
+        self.log(
+            "train/loss", loss, prog_bar=True, on_step=True, on_epoch=True, batch_size=len(batch["actions"])
+        )
         return loss
 
     def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
@@ -71,7 +73,9 @@ class VLALitModule(L.LightningModule):
 
     def configure_optimizers(self):
         cfg = self.optim_cfg
-        opt = torch.optim.AdamW(self.policy.parameters(), lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
+        opt = torch.optim.AdamW(
+            self.policy.parameters(), lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay
+        )
         total = max(1, int(self.trainer.estimated_stepping_batches))
         warmup = int(cfg.warmup_ratio * total)
         sched = torch.optim.lr_scheduler.LambdaLR(
@@ -93,8 +97,6 @@ def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu")
         raise ValueError(f"{path} is not a vla checkpoint (no '{CHECKPOINT_KEY}' entry)")
     policy = FlowPolicy.from_config(ckpt[CHECKPOINT_KEY])
     prefix = "policy."
-    state = {k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
+    state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
     policy.load_state_dict(state)
     return policy.eval()
-
-

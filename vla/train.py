@@ -38,9 +38,14 @@ def train(cfg: DictConfig) -> dict[str, float]:
     L.seed_everything(cfg.seed, workers=True)
     datamodule = build(cfg.data, "data")
     model = build(cfg.model, "model")
-    callbacks = [build(node, f"callbacks.{name}") for name, node in (cfg.get("callbacks") or {}).items()
-                 if node is not None]
-    loggers = [build(node, f"logger.{name}") for name, node in (cfg.get("logger") or {}).items() if node is not None]
+    callbacks = [
+        build(node, f"callbacks.{name}")
+        for name, node in (cfg.get("callbacks") or {}).items()
+        if node is not None
+    ]
+    loggers = [
+        build(node, f"logger.{name}") for name, node in (cfg.get("logger") or {}).items() if node is not None
+    ]
     trainer: L.Trainer = build(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False)
     for logger in loggers:
         logger.log_hyperparams(OmegaConf.to_container(cfg, resolve=True))
@@ -54,11 +59,17 @@ def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds
     from callbacks.rollout_eval import RolloutEvalCallback
     from vla.eval.report import format_success_table
 
-    print(f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}")
+    print(
+        f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}"
+    )
     ckpt = getattr(trainer.checkpoint_callback, "last_model_path", "") or ""
     if ckpt and Path(ckpt).exists():
         print(f"checkpoint: {ckpt}")
     for cb in callbacks:
         if isinstance(cb, RolloutEvalCallback) and cb.history:
             last = cb.history[-1]
-            print(format_success_table(last["summary"], title=f"{cb.env_cfg.task} rollouts after epoch {last['epoch']}"))
+            print(
+                format_success_table(
+                    last["summary"], title=f"{cb.env_cfg.task} rollouts after epoch {last['epoch']}"
+                )
+            )

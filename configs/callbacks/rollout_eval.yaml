@@ -3,7 +3,7 @@ rollout_eval:
   env: ${env}
   strategies: ${strategies}
   num_episodes: 20
-  every_n_epochs: 10
+  every_n_epochs: 30
   num_envs: 4             # envs stepped as one batch in this process
   horizon: null          # rollout cap; null = the task's
   seed: ${seed}

@@ -42,8 +42,9 @@ class RolloutRunner:
         self.env_cfg = env_cfg
         self.envs = [RobosuiteEnv(env_cfg) for _ in range(num_envs)]
 
-    def run(self, policy: FlowPolicy, strategy: RolloutStrategy, seeds: Sequence[int], progress: bool = False
-            ) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
+    def run(
+        self, policy: FlowPolicy, strategy: RolloutStrategy, seeds: Sequence[int], progress: bool = False
+    ) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
         was_training = policy.training
         policy.eval()
         strategy.start(len(self.envs))
@@ -51,8 +52,12 @@ class RolloutRunner:
         obs: list[dict | None] = [None] * len(self.envs)
         current: list[tuple[int, int] | None] = [None] * len(self.envs)
         results: list[EpisodeResult] = []
-        bar = tqdm(total=len(seeds), desc=f"rollouts {self.env_cfg.task}/{strategy.name}", disable=not progress,
-                   leave=False)
+        bar = tqdm(
+            total=len(seeds),
+            desc=f"rollouts {self.env_cfg.task}/{strategy.name}",
+            disable=not progress,
+            leave=False,
+        )
 
         def launch(env_idx: int) -> None:
             episode, seed = pending.pop(0)
@@ -73,10 +78,21 @@ class RolloutRunner:
                         obs[env_idx], _, done, info = env.step(actions[j])
                         if done:
                             episode, seed = current[env_idx]
-                            replans = [r for r in strategy.records if r.env == env_idx and r.episode == episode]
-                            results.append(EpisodeResult(
-                                self.env_cfg.task, strategy.name, episode, seed, bool(info["success"]), env.steps,
-                                len(replans), sum(r.num_samples for r in replans)))
+                            replans = [
+                                r for r in strategy.records if r.env == env_idx and r.episode == episode
+                            ]
+                            results.append(
+                                EpisodeResult(
+                                    self.env_cfg.task,
+                                    strategy.name,
+                                    episode,
+                                    seed,
+                                    bool(info["success"]),
+                                    env.steps,
+                                    len(replans),
+                                    sum(r.num_samples for r in replans),
+                                )
+                            )
                             bar.update(1)
                             current[env_idx] = None
                             if pending:
@@ -90,5 +106,3 @@ class RolloutRunner:
     def close(self) -> None:
         for env in self.envs:
             env.close()
-
-

@@ -55,7 +55,9 @@ class RolloutStrategy(ABC):
         self.queues[env].clear()
         self.episode[env], self.episode_seed[env], self.inference[env] = episode, episode_seed, 0
 
-    def act(self, policy: FlowPolicy, obs: dict[str, np.ndarray], active: list[int], steps: list[int]) -> np.ndarray:
+    def act(
+        self, policy: FlowPolicy, obs: dict[str, np.ndarray], active: list[int], steps: list[int]
+    ) -> np.ndarray:
         """Actions [len(active), D] for the active envs; `obs` holds their stacked observations."""
         empty = [j for j, env in enumerate(active) if not self.queues[env]]
         if empty:
@@ -69,8 +71,16 @@ class RolloutStrategy(ABC):
             for row, env in enumerate(envs):
                 self.queues[env].extend(chunks[row, : sizes[row]])
                 self.records.append(
-                    ReplanRecord(env, self.episode[env], self.inference[env], steps[empty[row]], int(sizes[row]),
-                                 self.num_samples, ms, extras[row])
+                    ReplanRecord(
+                        env,
+                        self.episode[env],
+                        self.inference[env],
+                        steps[empty[row]],
+                        int(sizes[row]),
+                        self.num_samples,
+                        ms,
+                        extras[row],
+                    )
                 )
                 self.inference[env] += 1
         return np.stack([self.queues[env].popleft() for env in active])

@@ -28,9 +28,13 @@ def build_dataclass(cls: type[T], value: Any, where: str) -> T:
     if value is None:
         return cls()
     if not isinstance(value, Mapping):
-        raise ValueError(f"config '{where}' must be a mapping of {cls.__name__} fields, got {type(value).__name__}")
+        raise ValueError(
+            f"config '{where}' must be a mapping of {cls.__name__} fields, got {type(value).__name__}"
+        )
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(value) - names - {"_target_"})
     if unknown:
-        raise ValueError(f"config '{where}' has unknown key(s) {unknown}; {cls.__name__} accepts {sorted(names)}")
+        raise ValueError(
+            f"config '{where}' has unknown key(s) {unknown}; {cls.__name__} accepts {sorted(names)}"
+        )
     return cls(**{k: v for k, v in value.items() if k != "_target_"})

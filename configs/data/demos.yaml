@@ -1,0 +1,19 @@
+# Scripted-expert demonstrations in robomimic's HDF5 layout; collected on first use.
+_target_: vla.data.datamodule.DemoDataModule
+dataset_path: ${paths.data_dir}/demos/${env.task}.hdf5
+obs_keys: ${model.policy.state_keys}
+horizon: ${model.policy.horizon}
+num_demos: 100
+val_fraction: 0.1
+batch_size: 256
+num_workers: 0
+seed: ${seed}
+collect:
+  env: ${env}
+  workers: 2
+  seed: 0
+  noise:
+    action_std: 0.05
+    speed_range: [0.5, 1.0]
+    pause_range: [0, 6]
+    waypoint_jitter: 0.01

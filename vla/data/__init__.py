@@ -1,0 +1,1 @@
+"""Demonstrations: scripted experts, robomimic-format HDF5, the chunk data module."""

@@ -1,0 +1,181 @@
+"""Collect scripted demonstrations: parallel, resumable, atomic, successes only.
+
+Each attempted episode i becomes a shard (`<out>.parts/ep_00042.hdf5`, or `ep_00042.failed`), so an
+interrupted collection resumes where it stopped and a larger `num_demos` extends an existing one.
+The final robomimic-format file is merged from the shards and renamed into place.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from vla.data.experts import ExpertNoise, make_expert
+from vla.data.hdf5 import Episode, read_episode_file, write_dataset, write_episode_file
+from vla.envs import EnvConfig, RobosuiteEnv
+from vla.envs.robosuite_env import env_args
+from vla.utils.config import build_dataclass
+from vla.utils.io import atomic_path
+from vla.utils.seeding import derive_seed
+
+
+@dataclass
+class CollectConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    num_demos: int = 50
+    out_path: str = "data/demos/Lift.hdf5"
+    workers: int = 1
+    seed: int = 0
+    noise: ExpertNoise = field(default_factory=ExpertNoise)
+    max_attempts_factor: float = 2.0  # give up after this many attempts per wanted demo
+
+    def __post_init__(self) -> None:
+        self.env = build_dataclass(EnvConfig, self.env, "collect.env")
+        self.noise = build_dataclass(ExpertNoise, self.noise, "collect.noise")
+        if self.num_demos < 1:
+            raise ValueError(f"CollectConfig.num_demos must be >= 1, got {self.num_demos}")
+        if self.workers < 1:
+            raise ValueError(f"CollectConfig.workers must be >= 1, got {self.workers}")
+
+    def manifest(self) -> dict:
+        """What must match for existing shards to be reused."""
+        return {"env": asdict(self.env), "seed": self.seed, "noise": asdict(self.noise)}
+
+
+@dataclass
+class CollectResult:
+    path: Path
+    num_demos: int
+    num_failed: int
+    mean_length: float
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(cfg: CollectConfig) -> None:
+    _WORKER["cfg"] = cfg
+    _WORKER["env"] = RobosuiteEnv(cfg.env)
+
+
+def run_expert_episode(env: RobosuiteEnv, task: str, seed: int, noise: ExpertNoise) -> tuple[bool, Episode]:
+    """One expert episode from a seed; obs_t is recorded before action_t, as robomimic does."""
+    obs = env.reset(seed)
+    expert = make_expert(task, np.random.default_rng(seed), noise)
+    expert.reset(env.env, obs)
+    frames: dict[str, list] = {k: [] for k in obs}
+    actions, rewards, dones, states = [], [], [], []
+    done, info = False, {"success": False}
+    while not done:
+        states.append(env.get_state())
+        for k, v in obs.items():
+            frames[k].append(v)
+        action = expert.act(env.env, obs)
+        obs, reward, done, info = env.step(action)
+        actions.append(action)
+        rewards.append(reward)
+        dones.append(done)
+    episode = Episode(
+        obs={k: np.stack(v) for k, v in frames.items()},
+        actions=np.stack(actions),
+        rewards=np.asarray(rewards),
+        dones=np.asarray(dones),
+        states=np.stack(states),
+        attrs={"seed": seed},
+    )
+    return bool(info["success"]), episode
+
+
+def _attempt(index: int) -> tuple[int, bool, int]:
+    cfg: CollectConfig = _WORKER["cfg"]
+    parts = _parts_dir(cfg)
+    seed = derive_seed("demo", cfg.env.task, cfg.seed, index)
+    success, episode = run_expert_episode(_WORKER["env"], cfg.env.task, seed, cfg.noise)
+    if success:
+        write_episode_file(parts / f"ep_{index:05d}.hdf5", episode)
+    else:
+        (parts / f"ep_{index:05d}.failed").write_text(str(len(episode)))
+    return index, success, len(episode)
+
+
+def _parts_dir(cfg: CollectConfig) -> Path:
+    return Path(f"{cfg.out_path}.parts")
+
+
+def _check_manifest(cfg: CollectConfig) -> None:
+    parts = _parts_dir(cfg)
+    parts.mkdir(parents=True, exist_ok=True)
+    manifest_path = parts / "manifest.json"
+    wanted = json.loads(json.dumps(cfg.manifest()))
+    if manifest_path.exists():
+        found = json.loads(manifest_path.read_text())
+        if found != wanted:
+            diff = sorted(k for k in set(found) | set(wanted) if found.get(k) != wanted.get(k))
+            raise ValueError(
+                f"{parts} holds demos collected with other settings (differs in {diff}); "
+                f"delete it or choose another out_path"
+            )
+    else:
+        with atomic_path(manifest_path) as tmp:
+            tmp.write_text(json.dumps(wanted, indent=1))
+
+
+def collect_demos(cfg: CollectConfig, progress: bool = True) -> CollectResult:
+    _check_manifest(cfg)
+    parts = _parts_dir(cfg)
+    done = {
+        int(p.stem.split("_")[1]): p.suffix == ".hdf5"
+        for p in parts.glob("ep_*.*")
+        if p.suffix in (".hdf5", ".failed")
+    }
+    max_attempts = int(np.ceil(cfg.num_demos * cfg.max_attempts_factor))
+    successes = sum(done.values())
+    bar = tqdm(
+        total=cfg.num_demos,
+        initial=min(successes, cfg.num_demos),
+        desc=f"demos {cfg.env.task}",
+        disable=not progress,
+        unit="demo",
+    )
+    pending = (i for i in range(max_attempts) if i not in done)
+    ctx = mp.get_context("spawn")  # never fork after GL init
+    pool = None
+    if cfg.workers > 1:
+        pool = ProcessPoolExecutor(cfg.workers, mp_context=ctx, initializer=_init_worker, initargs=(cfg,))
+    else:
+        _init_worker(cfg)
+    try:
+        while successes < cfg.num_demos:
+            wave_size = min(max(cfg.num_demos - successes, cfg.workers), 4 * cfg.workers)
+            wave = list(itertools.islice(pending, wave_size))
+            if not wave:
+                break
+            for index, success, _ in pool.map(_attempt, wave) if pool else map(_attempt, wave):
+                done[index] = success
+                if success and successes < cfg.num_demos:
+                    bar.update(1)
+                successes += success
+    finally:
+        bar.close()
+        if pool:
+            pool.shutdown()
+        _WORKER.clear()
+    kept = sorted(i for i, ok in done.items() if ok)[: cfg.num_demos]
+    failed = sum(1 for i, ok in done.items() if not ok and i <= (kept[-1] if kept else -1))
+    if len(kept) < cfg.num_demos:
+        raise RuntimeError(
+            f"only {len(kept)} of {cfg.num_demos} {cfg.env.task} demos succeeded in {max_attempts} attempts; "
+            f"the expert is unreliable under these settings"
+        )
+    episodes = [read_episode_file(parts / f"ep_{i:05d}.hdf5") for i in kept]
+    args = json.loads(json.dumps(env_args(cfg.env), default=str))
+    args["vla"] = {"collect": cfg.manifest()}
+    write_dataset(cfg.out_path, episodes, args)
+    return CollectResult(Path(cfg.out_path), len(kept), failed, float(np.mean([len(e) for e in episodes])))

@@ -1,0 +1,128 @@
+"""LightningDataModule over robomimic-format demonstrations; collects them first when asked."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from vla.data.chunks import ChunkDataset
+from vla.data.collect import CollectConfig, collect_demos
+from vla.data.hdf5 import Episode, read_dataset
+from vla.policy import DataSpec
+from vla.utils.config import build_dataclass
+
+
+@dataclass
+class DataConfig:
+    dataset_path: str = "data/demos/Lift.hdf5"
+    obs_keys: list[str] = field(default_factory=list)  # low-dim keys the policy reads
+    horizon: int = 16
+    num_demos: int = 50  # demos used; collected first when the file has fewer and `collect` is set
+    val_fraction: float = 0.1  # split by episode
+    batch_size: int = 256
+    num_workers: int = 0
+    seed: int = 0
+    collect: CollectConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.collect is not None:
+            self.collect = build_dataclass(CollectConfig, self.collect, "data.collect")
+        self.obs_keys = list(self.obs_keys)
+        if self.num_demos < 1:
+            raise ValueError(f"data.num_demos must be >= 1, got {self.num_demos}")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"data.val_fraction must be in [0, 1), got {self.val_fraction}")
+        if self.batch_size < 1:
+            raise ValueError(f"data.batch_size must be >= 1, got {self.batch_size}")
+
+
+class DemoDataModule(L.LightningDataModule):
+    def __init__(self, cfg: DataConfig | None = None, **kwargs) -> None:
+        super().__init__()
+        self.cfg = cfg if cfg is not None else build_dataclass(DataConfig, kwargs, "data")
+        self.train_set: ChunkDataset | None = None
+        self.val_set: ChunkDataset | None = None
+        self.spec: DataSpec | None = None
+
+    def prepare_data(self) -> None:
+        cfg = self.cfg
+        if self._available_demos() >= cfg.num_demos:
+            return
+        if cfg.collect is None:
+            raise FileNotFoundError(
+                f"{cfg.dataset_path} has fewer than data.num_demos={cfg.num_demos} demos and data.collect is "
+                f"not set; collect them with scripts/collect_demos.py"
+            )
+        collect = dataclasses.replace(cfg.collect, num_demos=cfg.num_demos, out_path=cfg.dataset_path)
+        result = collect_demos(collect)
+        print(
+            f"collected {result.num_demos} demos ({result.num_failed} failed attempts, "
+            f"mean length {result.mean_length:.0f} steps) -> {result.path}"
+        )
+
+    def _available_demos(self) -> int:
+        path = Path(self.cfg.dataset_path)
+        if not path.exists():
+            return 0
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            return len(f["data"].keys()) if "data" in f else 0
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.train_set is not None:
+            return
+        cfg = self.cfg
+        episodes = read_dataset(cfg.dataset_path, cfg.obs_keys or None, limit=cfg.num_demos)
+        if len(episodes) < cfg.num_demos:
+            raise ValueError(
+                f"{cfg.dataset_path} holds {len(episodes)} demos, data.num_demos={cfg.num_demos}"
+            )
+        train, val = split_episodes(episodes, cfg.val_fraction, cfg.seed)
+        keys = cfg.obs_keys or [k for k, v in episodes[0].obs.items() if v.ndim == 2]
+        self.spec = DataSpec(
+            {k: int(episodes[0].obs[k].shape[-1]) for k in keys}, int(episodes[0].actions.shape[-1])
+        )
+        self.train_set = ChunkDataset(train, keys, cfg.horizon)
+        self.val_set = ChunkDataset(val, keys, cfg.horizon) if val else None
+
+    def normalization_data(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Training states (the keys concatenated in order) and actions, for the policy's normalizers."""
+        assert self.train_set is not None, "call setup() first"
+        states = torch.cat([self.train_set.obs[k] for k in self.train_set.obs_keys], dim=-1)
+        actions = self.train_set.actions[self.train_set.masks]
+        return states, actions
+
+    def train_dataloader(self) -> DataLoader:
+        gen = torch.Generator().manual_seed(self.cfg.seed)
+        return DataLoader(
+            self.train_set,
+            batch_size=self.cfg.batch_size,
+            shuffle=True,
+            drop_last=False,
+            num_workers=self.cfg.num_workers,
+            generator=gen,
+        )
+
+    def val_dataloader(self) -> DataLoader:
+        if self.val_set is None:
+            return []
+        return DataLoader(self.val_set, batch_size=self.cfg.batch_size, num_workers=self.cfg.num_workers)
+
+
+def split_episodes(episodes: Sequence[Episode], val_fraction: float, seed: int) -> tuple[list, list]:
+    """Split by episode (never by frame: neighbouring frames of one demo are near-duplicates)."""
+    order = np.random.default_rng(seed).permutation(len(episodes))
+    n_val = int(round(len(episodes) * val_fraction))
+    if val_fraction > 0 and len(episodes) > 1:
+        n_val = min(max(n_val, 1), len(episodes) - 1)  # keep validation (and its rollouts) alive
+    val = [episodes[i] for i in sorted(order[:n_val])]
+    train = [episodes[i] for i in sorted(order[n_val:])]
+    return train, val
