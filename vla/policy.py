@@ -15,9 +15,9 @@ import torch
 from torch import Tensor, nn
 
 from vla.models.flow_matching import euler_integrate, interpolate, sample_flow_time
-from vla.models.mlp_head import MLPHeadConfig, MLPVelocityNet
+from vla.models.heads import HeadConfig, build_head, head_config
+from vla.models.mlp_head import MLPHeadConfig
 from vla.models.normalizer import Normalizer
-from vla.utils.config import build_dataclass
 
 
 @dataclass
@@ -30,10 +30,11 @@ class PolicyConfig:
     horizon: int = 16
     num_inference_steps: int = 4
     norm_mode: str = "min_max"
-    head: MLPHeadConfig = field(default_factory=MLPHeadConfig)
+    head: HeadConfig = field(default_factory=MLPHeadConfig)
+    embodiment_id: int = 0  # which per-embodiment bank of the head this data uses
 
     def __post_init__(self) -> None:
-        self.head = build_dataclass(MLPHeadConfig, self.head, "model.policy.head")
+        self.head = head_config(self.head)
         self.state_keys = list(self.state_keys)
         if not self.state_keys:
             raise ValueError("PolicyConfig.state_keys must name at least one observation key")
@@ -57,6 +58,34 @@ class DataSpec:
     @property
     def state_dim(self) -> int:
         return sum(self.state_dims.values())
+
+
+@dataclass
+class Inpainting:
+    """A known prefix for real-time chunking: x_0[:, :, :P] = prefix, and each Euler step's velocity
+    is scaled per step by `weights` (0 = frozen, 1 = free), as the strategy contract defines."""
+
+    prefix: Tensor  # [B, P, D], normalized
+    weights: Tensor  # [P] or [B, P], in [0, 1]
+
+    def apply(self, noise: Tensor) -> tuple[Tensor, Tensor]:
+        batch, _, horizon, dim = noise.shape
+        p = self.prefix.shape[1]
+        if (
+            self.prefix.dim() != 3
+            or self.prefix.shape[0] != batch
+            or self.prefix.shape[2] != dim
+            or p > horizon
+        ):
+            raise ValueError(
+                f"inpaint prefix has shape {tuple(self.prefix.shape)}, expected [{batch}, P<={horizon}, {dim}]"
+            )
+        w = self.weights.to(noise).expand(batch, p)
+        x0 = noise.clone()
+        x0[:, :, :p] = self.prefix.to(noise)[:, None]
+        weights = torch.ones(batch, 1, horizon, 1, dtype=noise.dtype, device=noise.device)
+        weights[:, 0, :p, 0] = w
+        return x0, weights
 
 
 class ChunkSamples(NamedTuple):
@@ -84,7 +113,7 @@ class FlowPolicy(nn.Module):
         state_dim = sum(self.state_dims.values())
         self.state_normalizer = Normalizer(state_dim, cfg.norm_mode)
         self.action_normalizer = Normalizer(spec.action_dim, cfg.norm_mode)
-        self.head = MLPVelocityNet(cfg.head, state_dim, cfg.horizon, spec.action_dim)
+        self.head = build_head(cfg.head, state_dim, None, cfg.horizon, spec.action_dim)
 
     @property
     def horizon(self) -> int:
@@ -110,17 +139,22 @@ class FlowPolicy(nn.Module):
             parts.append(value)
         return torch.cat(parts, dim=-1)
 
-    def condition(self, obs: Mapping[str, Tensor | np.ndarray]) -> Tensor:
-        return self.state_normalizer.normalize(self.state_vector(obs))
+    def context(self, obs: Mapping[str, Tensor | np.ndarray]):
+        """Everything the head needs from one observation, computed once for all N samples."""
+        state = self.state_normalizer.normalize(self.state_vector(obs))
+        embodiment = torch.full(
+            (state.shape[0],), self.cfg.embodiment_id, dtype=torch.long, device=state.device
+        )
+        return self.head.prepare(state, embodiment=embodiment)
 
     def compute_loss(self, batch: Mapping[str, Tensor], generator: torch.Generator | None = None) -> Tensor:
         """Flow-matching MSE on normalized actions; padded steps past the episode end are masked out."""
-        cond = self.condition(batch["obs"])
-        actions = self.action_normalizer.normalize(batch["actions"])
+        ctx = self.context(batch["obs"])
+        actions = self.action_normalizer.normalize(batch["actions"])[:, None]  # [B, 1, H, D]
         noise = torch.randn(actions.shape, generator=generator, device=actions.device)
         t = sample_flow_time(actions.shape[0], device=actions.device, generator=generator)
         x_t, target = interpolate(actions, noise, t)
-        err = (self.head(x_t, t, cond) - target) ** 2
+        err = (self.head.velocity(x_t, t, ctx) - target)[:, 0] ** 2
         mask = batch.get("action_mask")
         if mask is None:
             return err.mean()
@@ -135,15 +169,17 @@ class FlowPolicy(nn.Module):
         *,
         noise: Tensor | None = None,
         seeds: Sequence[int] | None = None,
+        inpaint: Inpainting | None = None,
     ) -> ChunkSamples:
-        """N candidate chunks per observation; the conditioning is computed once and shared.
+        """N candidate chunks per observation; encoder, adapter and cross-attention keys run once.
 
         Reproducibility: pass `seeds` (one per batch row) or explicit `noise` [B, N, H, D].
+        `inpaint` fixes a prefix of known (normalized) actions, for real-time chunking.
         """
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
-        cond = self.condition(obs)
-        batch = cond.shape[0]
+        ctx = self.context(obs)
+        batch = len(next(iter(obs.values())))
         shape = (batch, num_samples, self.horizon, self.action_dim)
         if noise is None:
             if seeds is not None:
@@ -154,12 +190,16 @@ class FlowPolicy(nn.Module):
                 noise = torch.randn(shape)
         if tuple(noise.shape) != shape:
             raise ValueError(f"noise has shape {tuple(noise.shape)}, expected {shape}")
-        noise = noise.to(cond.device, cond.dtype)
-        cond_rep = cond.repeat_interleave(num_samples, dim=0)
-        flat = euler_integrate(
-            lambda x, t: self.head(x, t, cond_rep), noise.flatten(0, 1), self.cfg.num_inference_steps
-        )
-        normalized = flat.view(shape)
+        device = self.state_normalizer.offset.device
+        x0, weights = noise.to(device), None
+        if inpaint is not None:
+            x0, weights = inpaint.apply(x0)
+
+        def velocity(x: Tensor, t: Tensor) -> Tensor:
+            v = self.head.velocity(x, t, ctx)
+            return v if weights is None else v * weights
+
+        normalized = euler_integrate(velocity, x0, self.cfg.num_inference_steps)
         return ChunkSamples(normalized, self.action_normalizer.unnormalize(normalized))
 
     def export_config(self) -> dict:

@@ -47,12 +47,14 @@ def timestep_buckets(t: Tensor) -> Tensor:
 
 
 def euler_integrate(velocity: Callable[[Tensor, Tensor], Tensor], noise: Tensor, num_steps: int) -> Tensor:
-    """K Euler steps at t = 0, 1/K, ..., (K-1)/K from `noise` [M, H, D] to an action chunk."""
+    """K Euler steps at t = 0, 1/K, ..., (K-1)/K from `noise` [..., H, D] to action chunks.
+
+    `velocity(x, t)` gets t flattened over the leading dims (shape [prod(noise.shape[:-2])])."""
     if num_steps < 1:
         raise ValueError(f"num_steps must be >= 1, got {num_steps}")
     x = noise
     dt = 1.0 / num_steps
     for k in range(num_steps):
-        t = torch.full((x.shape[0],), k * dt, device=x.device, dtype=x.dtype)
+        t = torch.full((x.shape[:-2].numel(),), k * dt, device=x.device, dtype=x.dtype)
         x = x + dt * velocity(x, t)
     return x

@@ -1,0 +1,26 @@
+# GR00T N1.5's released head dimensions (for GPUs): width 1536 = 32 heads x 48, 16 layers, horizon 16.
+defaults:
+  - flow_mlp
+  - _self_
+policy:
+  horizon: 16
+  num_inference_steps: 4
+  head:
+    kind: groot
+    hidden_dim: 1536
+    num_layers: 16
+    num_heads: 32
+    dropout: 0.2
+    output_dim: 1024
+    encoder_hidden_dim: 1024
+    vl_adapter_layers: 4
+    vl_adapter_heads: 32
+    num_future_tokens: 32
+    max_state_dim: 64
+    max_action_dim: 32
+    num_embodiments: 32
+optim:
+  lr: 1.0e-4
+  weight_decay: 1.0e-5
+  betas: [0.95, 0.999]
+  warmup_ratio: 0.05

@@ -1,0 +1,21 @@
+# The GR00T N1.5 action head at CPU size: DiT with adaLN, alternating cross/self attention.
+defaults:
+  - flow_mlp
+  - _self_
+policy:
+  head:
+    kind: groot
+    hidden_dim: 128
+    num_layers: 4
+    num_heads: 4
+    dropout: 0.0
+    output_dim: 128
+    encoder_hidden_dim: 128
+    vl_adapter_layers: 1
+    vl_adapter_heads: 4
+    num_future_tokens: 8
+    max_state_dim: 64
+    max_action_dim: 32
+    num_embodiments: 1
+optim:
+  lr: 3.0e-4

@@ -1,0 +1,179 @@
+"""The action head of GR00T N1.5, with every dimension from config.
+
+VL tokens -> trainable projection, LayerNorm and a small self-attention adapter; the noisy action
+chunk -> action encoder (with the flow timestep); the state -> state encoder. The DiT runs over
+[state token, learned future tokens, action tokens (+ position embedding)], with adaLN from the
+flow timestep, even blocks cross-attending to the VL tokens and odd blocks self-attending; the
+action decoder reads the velocity off the action tokens. State and action are padded to
+max_state_dim / max_action_dim; the policy masks the padded dims out of the loss.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from vla.models.attention import DiTBlock, TransformerBlock, expand_samples
+from vla.models.embeddings import TimestepEncoder, sinusoidal_embedding
+from vla.models.embodiment import EmbodimentLinear, EmbodimentMLP
+from vla.models.flow_matching import timestep_buckets
+
+
+@dataclass
+class GrootHeadConfig:
+    """Defaults sized for a CPU; `configs/model/groot_n15.yaml` has the released dimensions."""
+
+    kind: Literal["groot"] = "groot"
+    hidden_dim: int = 256  # DiT width (GR00T N1.5: 1536 = 32 heads x 48)
+    num_layers: int = 4  # GR00T: 16
+    num_heads: int = 4  # GR00T: 32
+    dropout: float = 0.0  # GR00T: 0.2
+    output_dim: int = 256  # DiT output projection (GR00T: 1024)
+    encoder_hidden_dim: int = 256  # state/action encoder and decoder hidden width (GR00T: 1024)
+    vl_adapter_layers: int = 1  # self-attention layers over the VL tokens (GR00T: 4)
+    vl_adapter_heads: int = 4
+    num_future_tokens: int = 8  # GR00T: 32
+    max_state_dim: int = 64
+    max_action_dim: int = 32
+    num_embodiments: int = 1  # GR00T: 32
+    max_seq_len: int = 1024
+    interleave_self_attention: bool = True
+
+    def __post_init__(self) -> None:
+        for name in (
+            "hidden_dim",
+            "num_layers",
+            "num_heads",
+            "output_dim",
+            "encoder_hidden_dim",
+            "vl_adapter_heads",
+            "max_state_dim",
+            "max_action_dim",
+            "num_embodiments",
+            "max_seq_len",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"GrootHeadConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.hidden_dim % self.num_heads or self.hidden_dim % self.vl_adapter_heads:
+            raise ValueError(
+                f"GrootHeadConfig.hidden_dim={self.hidden_dim} must be divisible by num_heads={self.num_heads} "
+                f"and vl_adapter_heads={self.vl_adapter_heads}"
+            )
+        if self.vl_adapter_layers < 0 or self.num_future_tokens < 0:
+            raise ValueError("GrootHeadConfig.vl_adapter_layers and num_future_tokens must be >= 0")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"GrootHeadConfig.dropout must be in [0, 1), got {self.dropout}")
+
+
+class HeadContext(NamedTuple):
+    """What one observation contributes, computed once and shared by all N samples."""
+
+    state: Tensor  # [B, 1, hidden] state token
+    kv: list  # per DiT block: (k, v) of the VL tokens for cross blocks, None for self blocks
+    vl_mask: Tensor | None  # [B, T]
+    embodiment: Tensor  # [B]
+
+
+class ActionEncoder(nn.Module):
+    """W1 on actions, concatenated with the sinusoidal flow-timestep encoding, then W2 (swish) and W3."""
+
+    def __init__(self, num_embodiments: int, action_dim: int, dim: int) -> None:
+        super().__init__()
+        self.dim = dim
+        self.w1 = EmbodimentLinear(num_embodiments, action_dim, dim)
+        self.w2 = EmbodimentLinear(num_embodiments, 2 * dim, dim)
+        self.w3 = EmbodimentLinear(num_embodiments, dim, dim)
+
+    def forward(self, actions: Tensor, buckets: Tensor, embodiment: Tensor) -> Tensor:
+        tau = sinusoidal_embedding(buckets, self.dim)[:, None].expand(-1, actions.shape[1], -1)
+        x = torch.cat([self.w1(actions, embodiment), tau.to(actions.dtype)], dim=-1)
+        return self.w3(F.silu(self.w2(x, embodiment)), embodiment)
+
+
+class GrootActionHead(nn.Module):
+    def __init__(
+        self, cfg: GrootHeadConfig, state_dim: int, vl_dim: int | None, horizon: int, action_dim: int
+    ) -> None:
+        super().__init__()
+        if state_dim > cfg.max_state_dim or action_dim > cfg.max_action_dim:
+            raise ValueError(
+                f"state dim {state_dim} / action dim {action_dim} exceed the head's max_state_dim="
+                f"{cfg.max_state_dim} / max_action_dim={cfg.max_action_dim}"
+            )
+        if horizon + cfg.num_future_tokens + 1 > cfg.max_seq_len:
+            raise ValueError(f"horizon {horizon} + future tokens exceed max_seq_len={cfg.max_seq_len}")
+        d, e = cfg.hidden_dim, cfg.num_embodiments
+        self.cfg, self.horizon, self.action_dim, self.state_dim = cfg, horizon, action_dim, state_dim
+        self.vl_proj = nn.Linear(vl_dim, d) if vl_dim else None
+        self.null_token = nn.Parameter(torch.zeros(1, 1, d)) if not vl_dim else None  # no encoder: one token
+        self.vl_norm = nn.LayerNorm(d)
+        self.vl_adapter = nn.ModuleList(
+            TransformerBlock(d, cfg.vl_adapter_heads, cfg.dropout) for _ in range(cfg.vl_adapter_layers)
+        )
+        self.state_encoder = EmbodimentMLP(e, cfg.max_state_dim, cfg.encoder_hidden_dim, d)
+        self.action_encoder = ActionEncoder(e, cfg.max_action_dim, d)
+        self.future_tokens = nn.Parameter(torch.randn(1, cfg.num_future_tokens, d) * 0.02)
+        self.position_embedding = nn.Embedding(cfg.max_seq_len, d)
+        self.timestep_encoder = TimestepEncoder(d)
+        self.blocks = nn.ModuleList(
+            DiTBlock(
+                d,
+                cfg.num_heads,
+                cross=not (cfg.interleave_self_attention and i % 2 == 1),
+                dropout=cfg.dropout,
+            )
+            for i in range(cfg.num_layers)
+        )
+        self.norm_out = nn.LayerNorm(d, elementwise_affine=False)
+        self.proj_out_1 = nn.Linear(d, 2 * d)
+        self.proj_out_2 = nn.Linear(d, cfg.output_dim)
+        self.action_decoder = EmbodimentMLP(e, cfg.output_dim, cfg.encoder_hidden_dim, cfg.max_action_dim)
+
+    def prepare(
+        self,
+        state: Tensor,
+        vl_tokens: Tensor | None = None,
+        vl_mask: Tensor | None = None,
+        embodiment: Tensor | None = None,
+    ) -> HeadContext:
+        """Encode state and VL tokens once per observation; project cross-attention keys/values."""
+        batch = state.shape[0]
+        embodiment = (
+            torch.zeros(batch, dtype=torch.long, device=state.device) if embodiment is None else embodiment
+        )
+        if self.vl_proj is not None:
+            if vl_tokens is None:
+                raise ValueError("this head was built with a VL encoder: vl_tokens [B, T, C] are required")
+            vl = self.vl_proj(vl_tokens.to(self.vl_proj.weight.dtype))
+        else:
+            vl, vl_mask = self.null_token.expand(batch, -1, -1), None
+        vl = self.vl_norm(vl)
+        for block in self.vl_adapter:
+            vl = block(vl, vl_mask)
+        kv = [block.attn.project_kv(vl) if block.cross else None for block in self.blocks]
+        state_tok = self.state_encoder(
+            F.pad(state, (0, self.cfg.max_state_dim - state.shape[-1]))[:, None], embodiment
+        )
+        return HeadContext(state_tok, kv, vl_mask, embodiment)
+
+    def velocity(self, x_t: Tensor, t: Tensor, ctx: HeadContext) -> Tensor:
+        """x_t [B, N, H, action_dim], t [B*N] -> predicted velocity [B, N, H, action_dim]."""
+        batch, num_samples = x_t.shape[:2]
+        buckets = timestep_buckets(t)
+        emb = expand_samples(ctx.embodiment, num_samples)
+        actions = F.pad(x_t.flatten(0, 1), (0, self.cfg.max_action_dim - self.action_dim))
+        action_tok = self.action_encoder(actions, buckets, emb)
+        action_tok = action_tok + self.position_embedding.weight[: self.horizon]
+        future = self.future_tokens.expand(batch * num_samples, -1, -1)
+        x = torch.cat([expand_samples(ctx.state, num_samples), future, action_tok], dim=1)
+        temb = self.timestep_encoder(buckets)
+        for block, kv in zip(self.blocks, ctx.kv):
+            x = block(x, temb, kv, ctx.vl_mask, num_samples)
+        shift, scale = self.proj_out_1(F.silu(temb)).chunk(2, dim=-1)
+        x = self.norm_out(x) * (1 + scale[:, None]) + shift[:, None]
+        out = self.action_decoder(self.proj_out_2(x[:, -self.horizon :]), emb)
+        return out[..., : self.action_dim].view(batch, num_samples, self.horizon, self.action_dim)
