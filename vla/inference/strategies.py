@@ -1,8 +1,13 @@
 """Stateful rollout strategies: per-env action queues on top of `policy.sample_chunks`.
 
-Each env in a vector keeps its own queue and replans when it runs out, so envs may replan at
-different steps and a finished env resets alone. Noise is seeded per (episode, replan), so results
-do not depend on which envs happen to replan together.
+Each env in a vector keeps its own queue and replans when it runs out, so AAC can choose a
+different h* per env and a finished env resets alone. Noise is seeded per (episode, replan), so a
+result does not depend on which envs happen to replan together.
+
+Simulated inference delay d (the contract's semantics): the chunk sampled from the observation at
+step t is available at step t + d, so its first d actions are dropped; meanwhile the previous queue
+keeps executing (its last action is held if it runs dry). A strategy therefore replans when d
+actions are left. The first chunk of an episode is waited for (the robot starts once it is ready).
 """
 
 from __future__ import annotations
@@ -14,8 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from torch import Tensor
 
-from vla.policy import ChunkSamples, FlowPolicy
+from vla.inference.aac import aac_diagnostics
+from vla.inference.bid import bid_select
+from vla.inference.ensemble import TemporalEnsembler, ema_blend
+from vla.policy import ChunkSamples, FlowPolicy, Inpainting
 from vla.utils.seeding import derive_seed
 
 
@@ -33,76 +42,359 @@ class ReplanRecord:
     extra: dict = field(default_factory=dict)
 
 
+@dataclass
+class Choice:
+    """What a strategy decided for one env: the chosen chunk (raw and normalized [H, D]) and its length."""
+
+    raw: np.ndarray
+    normalized: np.ndarray
+    size: int
+    extra: dict = field(default_factory=dict)
+
+
 class RolloutStrategy(ABC):
-    """Owns per-env queues; subclasses choose what to enqueue from the sampled chunks."""
+    """Owns per-env queues and the previous chunk; subclasses choose what to execute from the samples."""
 
     name: str = "strategy"
-    num_samples: int = 1
 
-    def __init__(self) -> None:
-        self.queues: list[deque] = []
-        self.episode: list[int] = []
-        self.episode_seed: list[int] = []
-        self.inference: list[int] = []
+    def __init__(self, num_samples: int = 1, delay: int = 0) -> None:
+        if num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        if delay < 0:
+            raise ValueError(f"delay must be >= 0 control steps, got {delay}")
+        self.num_samples, self.delay = num_samples, delay
         self.records: list[ReplanRecord] = []
 
+    # episode bookkeeping -------------------------------------------------------------------------
     def start(self, num_envs: int) -> None:
         self.queues = [deque() for _ in range(num_envs)]
         self.episode, self.episode_seed, self.inference = [-1] * num_envs, [0] * num_envs, [0] * num_envs
+        self.last: list[Choice | None] = [None] * num_envs
+        self.last_step = [0] * num_envs
+        self.held = [None] * num_envs
         self.records = []
 
     def reset_env(self, env: int, episode: int, episode_seed: int) -> None:
         self.queues[env].clear()
         self.episode[env], self.episode_seed[env], self.inference[env] = episode, episode_seed, 0
+        self.last[env], self.held[env] = None, None
 
+    def prior(self, env: int, step: int, normalized: bool = False) -> np.ndarray | None:
+        """The previous chunk's not-yet-reached steps, aligned so that index 0 is `step`."""
+        last = self.last[env]
+        if last is None:
+            return None
+        tail = (last.normalized if normalized else last.raw)[step - self.last_step[env] :]
+        return tail if len(tail) else None
+
+    # the step ----------------------------------------------------------------------------------
     def act(
         self, policy: FlowPolicy, obs: dict[str, np.ndarray], active: list[int], steps: list[int]
     ) -> np.ndarray:
         """Actions [len(active), D] for the active envs; `obs` holds their stacked observations."""
-        empty = [j for j, env in enumerate(active) if not self.queues[env]]
-        if empty:
-            sub_obs = {k: v[empty] for k, v in obs.items()}
-            envs = [active[j] for j in empty]
-            seeds = [derive_seed(self.episode_seed[e], "replan", self.inference[e]) for e in envs]
-            start = time.perf_counter()
-            samples = policy.sample_chunks(sub_obs, self.num_samples, seeds=seeds)
-            chunks, sizes, extras = self.choose(samples, envs)
-            ms = (time.perf_counter() - start) * 1000 / len(envs)
-            for row, env in enumerate(envs):
-                self.queues[env].extend(chunks[row, : sizes[row]])
-                self.records.append(
-                    ReplanRecord(
-                        env,
-                        self.episode[env],
-                        self.inference[env],
-                        steps[empty[row]],
-                        int(sizes[row]),
-                        self.num_samples,
-                        ms,
-                        extras[row],
-                    )
+        due = [j for j, env in enumerate(active) if self._due(env)]
+        if due:
+            self._replan(
+                policy, {k: v[due] for k, v in obs.items()}, [active[j] for j in due], [steps[j] for j in due]
+            )
+        return np.stack([self._pop(env) for env in active])
+
+    def _due(self, env: int) -> bool:
+        return self.last[env] is None or len(self.queues[env]) <= self.delay
+
+    def _pop(self, env: int) -> np.ndarray:
+        if self.queues[env]:
+            self.held[env] = self.queues[env].popleft()
+        return self.held[env]
+
+    def _replan(self, policy: FlowPolicy, obs: dict, envs: list[int], steps: list[int]) -> None:
+        seeds = [derive_seed(self.episode_seed[e], "replan", self.inference[e]) for e in envs]
+        start = time.perf_counter()
+        choices = self.choose(policy, obs, envs, steps, seeds)
+        ms = (time.perf_counter() - start) * 1000 / len(envs)
+        for env, step, choice in zip(envs, steps, choices, strict=True):
+            first = self.last[env] is None
+            skip = 0 if first else self.delay  # those steps pass while the chunk is computed
+            queue = self.queues[env]
+            while len(queue) < skip:  # the old queue ran dry: hold its last action
+                queue.append(queue[-1] if queue else self.held[env])
+            size = max(choice.size, skip + 1)
+            queue.extend(choice.raw[skip:size])
+            self.last[env], self.last_step[env] = choice, step
+            self.records.append(
+                ReplanRecord(
+                    env,
+                    self.episode[env],
+                    self.inference[env],
+                    step,
+                    size,
+                    self.samples_per_replan,
+                    ms,
+                    choice.extra,
                 )
-                self.inference[env] += 1
-        return np.stack([self.queues[env].popleft() for env in active])
+            )
+            self.inference[env] += 1
+
+    @property
+    def samples_per_replan(self) -> int:
+        return self.num_samples
 
     @abstractmethod
-    def choose(self, samples: ChunkSamples, envs: list[int]) -> tuple[np.ndarray, list[int], list[dict]]:
-        """From samples [B, N, H, D], the raw chunk to queue per row, its length, and extra record fields."""
+    def choose(
+        self, policy: FlowPolicy, obs: dict, envs: list[int], steps: list[int], seeds: list[int]
+    ) -> list[Choice]:
+        """One Choice per env in `envs`."""
+
+
+def _numpy(x: Tensor) -> np.ndarray:
+    return x.detach().to(torch.float64).cpu().numpy()
+
+
+def _choices(samples: ChunkSamples, index: Tensor | list[int], sizes, extras=None) -> list[Choice]:
+    rows = range(samples.raw.shape[0])
+    idx = [int(i) for i in index]
+    raw, norm = _numpy(samples.raw), _numpy(samples.normalized)
+    return [
+        Choice(raw[b, idx[b]], norm[b, idx[b]], int(sizes[b]), (extras or [{}] * len(idx))[b]) for b in rows
+    ]
+
+
+def _check_h(name: str, h: int, horizon: int) -> None:
+    if not 1 <= h <= horizon:
+        raise ValueError(f"{name}: h={h} must lie in [1, policy horizon {horizon}]")
 
 
 class FixedChunk(RolloutStrategy):
     """Execute the first h actions of one sampled chunk, then replan (h = H is GR00T's default)."""
 
-    def __init__(self, h: int = 16, name: str | None = None) -> None:
-        super().__init__()
+    def __init__(self, h: int = 16, delay: int = 0, name: str | None = None) -> None:
+        super().__init__(1, delay)
         if h < 1:
             raise ValueError(f"fixed strategy needs h >= 1, got {h}")
         self.h = h
         self.name = name or f"fixed_h{h}"
 
-    def choose(self, samples: ChunkSamples, envs: list[int]) -> tuple[np.ndarray, list[int], list[dict]]:
-        horizon = samples.raw.shape[2]
-        if self.h > horizon:
-            raise ValueError(f"{self.name}: h={self.h} exceeds the policy horizon {horizon}")
-        raw = samples.raw[:, 0].to(torch.float64).cpu().numpy()
-        return raw, [self.h] * len(envs), [{} for _ in envs]
+    def choose(self, policy, obs, envs, steps, seeds):
+        samples = policy.sample_chunks(obs, 1, seeds=seeds)
+        _check_h(self.name, self.h, samples.raw.shape[2])
+        return _choices(samples, [0] * len(envs), [self.h] * len(envs))
+
+
+class EMABlend(RolloutStrategy):
+    """BID's EMA baseline: blend the new chunk with the previous chunk's remaining steps, execute h."""
+
+    def __init__(self, h: int = 8, beta: float = 0.5, delay: int = 0, name: str = "ema") -> None:
+        super().__init__(1, delay)
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"ema: beta must be in [0, 1], got {beta}")
+        self.h, self.beta, self.name = h, beta, name
+
+    def choose(self, policy, obs, envs, steps, seeds):
+        samples = policy.sample_chunks(obs, 1, seeds=seeds)
+        _check_h(self.name, self.h, samples.raw.shape[2])
+        raw = samples.raw[:, 0]
+        blended = raw.clone()
+        for rows in _group_by_prior(self, envs, steps):  # envs with the same prior length in one call
+            prior = [self.prior(envs[r], steps[r]) for r in rows]
+            prior_t = None if prior[0] is None else torch.as_tensor(np.stack(prior), dtype=raw.dtype)
+            blended[rows] = ema_blend(raw[rows], prior_t, beta=self.beta)
+        out = ChunkSamples(samples.normalized, blended[:, None])
+        return _choices(out, [0] * len(envs), [self.h] * len(envs))
+
+
+def _group_by_prior(strategy: RolloutStrategy, envs: list[int], steps: list[int]) -> list[list[int]]:
+    """Row groups sharing a prior length (0 = no prior): kernels take one prior shape per call."""
+    groups: dict[int, list[int]] = {}
+    for row, (env, step) in enumerate(zip(envs, steps, strict=True)):
+        prior = strategy.prior(env, step)
+        groups.setdefault(0 if prior is None else len(prior), []).append(row)
+    return list(groups.values())
+
+
+class BidirectionalDecoding(RolloutStrategy):
+    """BID: N strong (and N weak) samples; backward coherence with the previous chunk, forward contrast."""
+
+    def __init__(
+        self,
+        h: int = 8,
+        num_samples: int = 15,
+        num_mode: int = 3,
+        beta: float = 0.5,
+        weak_policy: FlowPolicy | None = None,
+        delay: int = 0,
+        name: str = "bid",
+    ) -> None:
+        super().__init__(num_samples, delay)
+        self.h, self.num_mode, self.beta, self.weak_policy, self.name = h, num_mode, beta, weak_policy, name
+
+    @property
+    def samples_per_replan(self) -> int:
+        return self.num_samples * (2 if self.weak_policy is not None else 1)
+
+    def choose(self, policy, obs, envs, steps, seeds):
+        strong = policy.sample_chunks(obs, self.num_samples, seeds=seeds)
+        _check_h(self.name, self.h, strong.raw.shape[2])
+        weak = None
+        if self.weak_policy is not None:
+            weak = self.weak_policy.sample_chunks(obs, self.num_samples, seeds=[s + 1 for s in seeds]).raw
+        index = torch.zeros(len(envs), dtype=torch.long)
+        for rows in _group_by_prior(self, envs, steps):
+            prior = [self.prior(envs[r], steps[r]) for r in rows]
+            prior_t = None if prior[0] is None else torch.as_tensor(np.stack(prior), dtype=strong.raw.dtype)
+            index[rows] = bid_select(
+                strong.raw[rows],
+                None if weak is None else weak[rows],
+                prior_t,
+                beta=self.beta,
+                num_mode=self.num_mode,
+            )
+        extra = {"forward_contrast": weak is not None}
+        return _choices(strong, index, [self.h] * len(envs), [dict(extra) for _ in envs])
+
+
+class AdaptiveChunking(RolloutStrategy):
+    """AAC: N samples; h* from the action entropy and the motion bound; execute the chosen sample's first h*."""
+
+    EXECUTE = ("first", "mean", "bid")
+
+    def __init__(
+        self,
+        num_samples: int = 20,
+        alpha: float = 3.0,
+        gripper_weight: float = 0.2,
+        min_chunk: int = 2,
+        execute: str = "first",
+        delay: int = 0,
+        name: str = "aac",
+    ) -> None:
+        super().__init__(num_samples, delay)
+        if execute not in self.EXECUTE:
+            raise ValueError(f"aac: execute must be one of {self.EXECUTE}, got {execute!r}")
+        self.alpha, self.gripper_weight, self.min_chunk = alpha, gripper_weight, min_chunk
+        self.execute, self.name = execute, name
+
+    def choose(self, policy, obs, envs, steps, seeds):
+        samples = policy.sample_chunks(obs, self.num_samples, seeds=seeds)
+        diag = aac_diagnostics(
+            samples.normalized,
+            samples.raw,
+            alpha=self.alpha,
+            gripper_weight=self.gripper_weight,
+            min_chunk=self.min_chunk,
+        )
+        if self.execute == "first":
+            index = torch.zeros(len(envs), dtype=torch.long)
+        elif self.execute == "mean":
+            dist = (samples.raw - samples.raw.mean(1, keepdim=True)).norm(dim=-1).mean(-1)  # [B, N]
+            index = dist.argmin(1)
+        else:
+            index = bid_select(samples.raw, None, None)
+        extras = [
+            {
+                "h_entropy": int(diag.h_entropy[b]),
+                "xi": int(diag.xi[b]),
+                "bound": "xi" if diag.xi[b] >= diag.h_entropy[b] else "entropy",
+                "entropy": [round(float(e), 4) for e in diag.entropy[b]],
+            }
+            for b in range(len(envs))
+        ]
+        return _choices(samples, index, diag.chunk_size.tolist(), extras)
+
+
+class InpaintingRTC(RolloutStrategy):
+    """Real-time chunking by inpainting: the new chunk starts from the previous chunk's tail (frozen for
+    the delay, then ramped to the policy over the overlap), so consecutive chunks join smoothly."""
+
+    def __init__(
+        self, h: int = 8, overlap: int = 4, rho: float = 6.0, delay: int = 0, name: str = "rtc"
+    ) -> None:
+        super().__init__(1, delay)
+        if overlap < delay:
+            raise ValueError(f"rtc: overlap={overlap} must be >= delay={delay} (frozen steps lie inside it)")
+        self.h, self.overlap, self.rho, self.name = h, overlap, rho, name
+
+    def ramp(self, overlap: int) -> Tensor:
+        """m[i]: 0 for the frozen (delayed) steps, r(u) over the rest of the overlap."""
+        frozen = min(self.delay, overlap)
+        free = overlap - frozen
+        u = torch.arange(1, free + 1, dtype=torch.float64) / (
+            free + 1
+        )  # evenly spaced strictly inside (0, 1)
+        r = (1 - torch.exp(-self.rho * u)) / (1 - np.exp(-self.rho))
+        return torch.cat([torch.zeros(frozen, dtype=torch.float64), r])
+
+    def choose(self, policy, obs, envs, steps, seeds):
+        groups: dict[int, list[int]] = {}
+        for row, (env, step) in enumerate(zip(envs, steps, strict=True)):
+            prev = self.prior(env, step, normalized=True)
+            groups.setdefault(0 if prev is None else min(self.overlap, len(prev)), []).append(row)
+        choices: list[Choice | None] = [None] * len(envs)
+        for overlap, rows in groups.items():
+            sub_obs = {k: v[rows] for k, v in obs.items()}
+            inpaint = None
+            if overlap:
+                prefix = np.stack([self.prior(envs[r], steps[r], normalized=True)[:overlap] for r in rows])
+                inpaint = Inpainting(torch.as_tensor(prefix, dtype=torch.float32), self.ramp(overlap))
+            samples = policy.sample_chunks(sub_obs, 1, seeds=[seeds[r] for r in rows], inpaint=inpaint)
+            _check_h(self.name, self.h, samples.raw.shape[2])
+            for r, choice in zip(rows, _choices(samples, [0] * len(rows), [self.h] * len(rows)), strict=True):
+                choice.extra = {"overlap": overlap}
+                choices[r] = choice
+        return choices
+
+
+class TemporalEnsembling(RolloutStrategy):
+    """ACT's temporal ensembling: query every step, execute the weighted mean of all chunks covering it.
+
+    With a delay d, the chunk sampled at step t joins the ensemble at step t + d, its first d actions
+    dropped; until the first delayed chunk arrives the episode's first chunk is executed as is.
+    """
+
+    def __init__(self, coeff: float = 0.01, delay: int = 0, name: str = "ensemble") -> None:
+        super().__init__(1, delay)
+        self.coeff, self.name = coeff, name
+
+    def start(self, num_envs: int) -> None:
+        super().start(num_envs)
+        self.ensembler: TemporalEnsembler | None = None
+        self.pending: list[deque] = [deque() for _ in range(num_envs)]
+        self.first: list[Tensor | None] = [None] * num_envs
+
+    def reset_env(self, env: int, episode: int, episode_seed: int) -> None:
+        super().reset_env(env, episode, episode_seed)
+        self.pending[env].clear()
+        self.first[env] = None
+        if self.ensembler is not None:
+            self.ensembler.reset(torch.arange(len(self.queues)) == env)
+
+    def act(self, policy, obs, active, steps):
+        seeds = [derive_seed(self.episode_seed[e], "replan", self.inference[e]) for e in active]
+        start = time.perf_counter()
+        samples = policy.sample_chunks(obs, 1, seeds=seeds).raw[:, 0].to(torch.float64)  # [A, H, D]
+        horizon, dim = samples.shape[1:]
+        if self.delay >= horizon:
+            raise ValueError(f"{self.name}: delay={self.delay} must be < the policy horizon {horizon}")
+        if self.ensembler is None:
+            self.ensembler = TemporalEnsembler(horizon - self.delay, self.coeff)
+        ms = (time.perf_counter() - start) * 1000 / len(active)
+        chunk = torch.zeros(len(self.queues), horizon - self.delay, dim, dtype=torch.float64)
+        ready = torch.zeros(len(self.queues), dtype=torch.bool)
+        for j, env in enumerate(active):
+            if self.first[env] is None:
+                self.first[env] = samples[j]
+            self.pending[env].append(samples[j, self.delay :])
+            if len(self.pending[env]) > self.delay:
+                chunk[env], ready[env] = self.pending[env].popleft(), True
+            self.records.append(ReplanRecord(env, self.episode[env], self.inference[env], steps[j], 1, 1, ms))
+            self.inference[env] += 1
+        ensembled = self.ensembler.update(chunk)
+        self.ensembler.reset(~ready)  # rows without a ready chunk (idle envs, first d steps) keep no history
+        return np.stack(
+            [
+                (ensembled[env] if ready[env] else self.first[env][steps[j]]).numpy()
+                for j, env in enumerate(active)
+            ]
+        )
+
+    def choose(self, policy, obs, envs, steps, seeds):  # pragma: no cover - act() is overridden
+        raise NotImplementedError("temporal ensembling samples every step in act()")
