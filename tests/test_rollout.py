@@ -70,3 +70,25 @@ def test_wilson_interval_known_values() -> None:
     assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
     with pytest.raises(ValueError):
         wilson_interval(11, 10)
+
+
+def test_subprocess_workers_match_in_process_and_survive_a_crash() -> None:
+    from vla.envs.vector import SubprocEnvs
+
+    seeds = episode_seeds("Lift", 3)
+    local = RolloutRunner(EnvConfig(task="Lift", horizon=10), num_envs=1)
+    expected, _ = local.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
+    local.close()
+    workers = RolloutRunner(EnvConfig(task="Lift", horizon=10), num_envs=2, subprocess=True)
+    try:
+        got, _ = workers.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
+        assert [(r.seed, r.length, r.success) for r in got] == [(r.seed, r.length, r.success) for r in expected]
+        envs: SubprocEnvs = workers.envs
+        obs_a = envs.reset(0, 123)
+        envs.procs[1].kill()  # a crashed worker: its episode becomes an error, then it is replaced
+        results = envs.step([0, 1], np.zeros((2, 7)))
+        assert "error" in results[1][3] and results[1][2] is True and "error" not in results[0][3]
+        assert envs.restarts == 1
+        np.testing.assert_allclose(envs.reset(1, 123)["cube_pos"], obs_a["cube_pos"])
+    finally:
+        workers.close()

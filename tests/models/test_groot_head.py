@@ -7,8 +7,17 @@ import torch
 
 from vla.models.groot_head import GrootActionHead, GrootHeadConfig
 
-CFG = GrootHeadConfig(hidden_dim=32, num_layers=4, num_heads=4, output_dim=24, encoder_hidden_dim=16,
-                      vl_adapter_layers=1, vl_adapter_heads=2, num_future_tokens=3, num_embodiments=2)
+CFG = GrootHeadConfig(
+    hidden_dim=32,
+    num_layers=4,
+    num_heads=4,
+    output_dim=24,
+    encoder_hidden_dim=16,
+    vl_adapter_layers=1,
+    vl_adapter_heads=2,
+    num_future_tokens=3,
+    num_embodiments=2,
+)
 
 
 def make_head(vl_dim: int | None = 12) -> GrootActionHead:
@@ -77,9 +86,17 @@ def test_config_validation_and_released_size() -> None:
         GrootHeadConfig(hidden_dim=30, num_heads=4)
     with pytest.raises(ValueError, match="max_action_dim"):
         GrootActionHead(GrootHeadConfig(max_action_dim=4), state_dim=9, vl_dim=None, horizon=16, action_dim=7)
-    released = GrootHeadConfig(hidden_dim=1536, num_layers=16, num_heads=32, output_dim=1024,
-                               encoder_hidden_dim=1024, vl_adapter_layers=4, vl_adapter_heads=32,
-                               num_future_tokens=32, num_embodiments=32)
+    released = GrootHeadConfig(
+        hidden_dim=1536,
+        num_layers=16,
+        num_heads=32,
+        output_dim=1024,
+        encoder_hidden_dim=1024,
+        vl_adapter_layers=4,
+        vl_adapter_heads=32,
+        num_future_tokens=32,
+        num_embodiments=32,
+    )
     with torch.device("meta"):
         head = GrootActionHead(released, state_dim=9, vl_dim=2048, horizon=16, action_dim=7)
     assert head.blocks[0].attn.head_dim == 48 and len(head.blocks) == 16

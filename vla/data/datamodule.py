@@ -120,7 +120,7 @@ class DemoDataModule(L.LightningDataModule):
 def split_episodes(episodes: Sequence[Episode], val_fraction: float, seed: int) -> tuple[list, list]:
     """Split by episode (never by frame: neighbouring frames of one demo are near-duplicates)."""
     order = np.random.default_rng(seed).permutation(len(episodes))
-    n_val = int(round(len(episodes) * val_fraction))
+    n_val = round(len(episodes) * val_fraction)
     if val_fraction > 0 and len(episodes) > 1:
         n_val = min(max(n_val, 1), len(episodes) - 1)  # keep validation (and its rollouts) alive
     val = [episodes[i] for i in sorted(order[:n_val])]

@@ -10,7 +10,8 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from vla.envs import EnvConfig, RobosuiteEnv
+from vla.envs import EnvConfig
+from vla.envs.vector import make_envs
 from vla.inference.strategies import ReplanRecord, RolloutStrategy
 from vla.policy import FlowPolicy
 from vla.utils.seeding import derive_seed
@@ -26,6 +27,7 @@ class EpisodeResult:
     length: int
     num_replans: int
     num_samples: int
+    error: str | None = None  # a crashed or hung env worker: the episode counts as a failure
 
 
 def episode_seeds(task: str, num_episodes: int, seed: int = 0) -> list[int]:
@@ -34,23 +36,26 @@ def episode_seeds(task: str, num_episodes: int, seed: int = 0) -> list[int]:
 
 
 class RolloutRunner:
-    """Holds a few envs in this process (made once, reused by every strategy) and steps them as a batch."""
+    """A batch of envs (made once, reused by every strategy), stepped together; episodes are dealt to envs
+    as they free up, so the result of an episode depends only on its seed."""
 
-    def __init__(self, env_cfg: EnvConfig, num_envs: int = 1) -> None:
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    def __init__(
+        self, env_cfg: EnvConfig, num_envs: int = 1, subprocess: bool = False, timeout_s: float = 120.0
+    ) -> None:
         self.env_cfg = env_cfg
-        self.envs = [RobosuiteEnv(env_cfg) for _ in range(num_envs)]
+        self.envs = make_envs(env_cfg, num_envs, subprocess=subprocess, timeout_s=timeout_s)
 
     def run(
         self, policy: FlowPolicy, strategy: RolloutStrategy, seeds: Sequence[int], progress: bool = False
     ) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
+        num_envs = self.envs.num_envs
         was_training = policy.training
         policy.eval()
-        strategy.start(len(self.envs))
+        strategy.start(num_envs)
         pending = list(enumerate(seeds))
-        obs: list[dict | None] = [None] * len(self.envs)
-        current: list[tuple[int, int] | None] = [None] * len(self.envs)
+        obs: list[dict | None] = [None] * num_envs
+        current: list[tuple[int, int] | None] = [None] * num_envs
+        steps = [0] * num_envs
         results: list[EpisodeResult] = []
         bar = tqdm(
             total=len(seeds),
@@ -61,42 +66,49 @@ class RolloutRunner:
 
         def launch(env_idx: int) -> None:
             episode, seed = pending.pop(0)
-            obs[env_idx] = self.envs[env_idx].reset(seed)
-            current[env_idx] = (episode, seed)
+            obs[env_idx], current[env_idx], steps[env_idx] = (
+                self.envs.reset(env_idx, seed),
+                (episode, seed),
+                0,
+            )
             strategy.reset_env(env_idx, episode, seed)
 
-        for i in range(min(len(self.envs), len(pending))):
+        def finish(env_idx: int, info: dict) -> None:
+            episode, seed = current[env_idx]
+            replans = [r for r in strategy.records if r.env == env_idx and r.episode == episode]
+            results.append(
+                EpisodeResult(
+                    self.env_cfg.task,
+                    strategy.name,
+                    episode,
+                    seed,
+                    bool(info.get("success")),
+                    steps[env_idx],
+                    len(replans),
+                    sum(r.num_samples for r in replans),
+                    info.get("error"),
+                )
+            )
+            bar.update(1)
+            current[env_idx] = None
+            if pending:
+                launch(env_idx)
+
+        for i in range(min(num_envs, len(pending))):
             launch(i)
         try:
             with torch.inference_mode():
                 while any(c is not None for c in current):
                     active = [i for i, c in enumerate(current) if c is not None]
                     batch = {k: np.stack([obs[i][k] for i in active]) for k in obs[active[0]]}
-                    actions = strategy.act(policy, batch, active, [self.envs[i].steps for i in active])
-                    for j, env_idx in enumerate(active):
-                        env = self.envs[env_idx]
-                        obs[env_idx], _, done, info = env.step(actions[j])
+                    actions = strategy.act(policy, batch, active, [steps[i] for i in active])
+                    for env_idx, (ob, _, done, info) in zip(
+                        active, self.envs.step(active, actions), strict=True
+                    ):
+                        steps[env_idx] += 1
+                        obs[env_idx] = ob
                         if done:
-                            episode, seed = current[env_idx]
-                            replans = [
-                                r for r in strategy.records if r.env == env_idx and r.episode == episode
-                            ]
-                            results.append(
-                                EpisodeResult(
-                                    self.env_cfg.task,
-                                    strategy.name,
-                                    episode,
-                                    seed,
-                                    bool(info["success"]),
-                                    env.steps,
-                                    len(replans),
-                                    sum(r.num_samples for r in replans),
-                                )
-                            )
-                            bar.update(1)
-                            current[env_idx] = None
-                            if pending:
-                                launch(env_idx)
+                            finish(env_idx, info)
         finally:
             bar.close()
             policy.train(was_training)
@@ -104,5 +116,4 @@ class RolloutRunner:
         return results, list(strategy.records)
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        self.envs.close()
