@@ -55,6 +55,8 @@ class VLALitModule(L.LightningModule):
         dm = self.trainer.datamodule
         dm.setup(stage)
         self.policy = FlowPolicy(self.policy_cfg, dm.spec)
+        if self.policy.encoder is not None:
+            dm.attach_encoder(self.policy.encoder)
         states, actions = dm.normalization_data()
         self.policy.fit_normalizers(states, actions)
 

@@ -18,6 +18,7 @@ from vla.models.flow_matching import euler_integrate, interpolate, sample_flow_t
 from vla.models.heads import HeadConfig, build_head, head_config
 from vla.models.mlp_head import MLPHeadConfig
 from vla.models.normalizer import Normalizer
+from vla.utils.config import build_dataclass
 
 
 @dataclass
@@ -31,10 +32,17 @@ class PolicyConfig:
     num_inference_steps: int = 4
     norm_mode: str = "min_max"
     head: HeadConfig = field(default_factory=MLPHeadConfig)
+    encoder: dict | None = None  # a frozen VL encoder (vla.models.encoders.EncoderConfig fields), or none
     embodiment_id: int = 0  # which per-embodiment bank of the head this data uses
 
     def __post_init__(self) -> None:
         self.head = head_config(self.head)
+        if self.encoder is not None:
+            from dataclasses import asdict
+
+            from vla.models.encoders import EncoderConfig
+
+            self.encoder = asdict(build_dataclass(EncoderConfig, self.encoder, "model.policy.encoder"))
         self.state_keys = list(self.state_keys)
         if not self.state_keys:
             raise ValueError("PolicyConfig.state_keys must name at least one observation key")
@@ -113,7 +121,16 @@ class FlowPolicy(nn.Module):
         state_dim = sum(self.state_dims.values())
         self.state_normalizer = Normalizer(state_dim, cfg.norm_mode)
         self.action_normalizer = Normalizer(spec.action_dim, cfg.norm_mode)
-        self.head = build_head(cfg.head, state_dim, None, cfg.horizon, spec.action_dim)
+        self.encoder = None
+        if cfg.encoder is not None:
+            from vla.models.encoders import build_encoder
+
+            self.encoder = build_encoder(cfg.encoder)
+            # frozen and rebuilt from its config: its weights stay out of checkpoints
+            self.encoder._register_state_dict_hook(_drop_own_keys)
+            self.encoder._register_load_state_dict_pre_hook(_keep_own_weights, with_module=True)
+        vl_dim = self.encoder.out_dim if self.encoder is not None else None
+        self.head = build_head(cfg.head, state_dim, vl_dim, cfg.horizon, spec.action_dim)
 
     @property
     def horizon(self) -> int:
@@ -145,7 +162,27 @@ class FlowPolicy(nn.Module):
         embodiment = torch.full(
             (state.shape[0],), self.cfg.embodiment_id, dtype=torch.long, device=state.device
         )
-        return self.head.prepare(state, embodiment=embodiment)
+        tokens, mask = self.vl_tokens(obs)
+        return self.head.prepare(state, tokens, mask, embodiment=embodiment)
+
+    def vl_tokens(self, obs: Mapping) -> tuple[Tensor | None, Tensor | None]:
+        """Frozen VL tokens: precomputed (`vl_tokens`, `vl_mask` from the feature cache) or encoded now."""
+        if self.encoder is None:
+            return None, None
+        device = self.state_normalizer.offset.device
+        if "vl_tokens" in obs:
+            tokens = torch.as_tensor(obs["vl_tokens"], device=device)
+            mask = obs.get("vl_mask")
+            return tokens, None if mask is None else torch.as_tensor(mask, device=device, dtype=torch.bool)
+        if "instruction" not in obs:
+            raise ValueError(f"observation lacks key 'instruction' (the encoder needs it; has {sorted(obs)})")
+        missing = [k for k in self.encoder.camera_keys if k not in obs]
+        if missing:
+            raise ValueError(f"observation lacks camera key(s) {missing} (has {sorted(obs)})")
+        out = self.encoder(
+            {k: obs[k] for k in self.encoder.camera_keys}, [str(s) for s in obs["instruction"]]
+        )
+        return out.tokens, out.mask
 
     def compute_loss(self, batch: Mapping[str, Tensor], generator: torch.Generator | None = None) -> Tensor:
         """Flow-matching MSE on normalized actions; padded steps past the episode end are masked out."""
@@ -202,9 +239,28 @@ class FlowPolicy(nn.Module):
         normalized = euler_integrate(velocity, x0, self.cfg.num_inference_steps)
         return ChunkSamples(normalized, self.action_normalizer.unnormalize(normalized))
 
+    def trainable_parameters(self) -> list[nn.Parameter]:
+        return [p for p in self.parameters() if p.requires_grad]
+
     def export_config(self) -> dict:
         return {"policy": asdict(self.cfg), "spec": asdict(self.spec)}
 
     @classmethod
     def from_config(cls, payload: Mapping) -> FlowPolicy:
         return cls(PolicyConfig(**payload["policy"]), DataSpec(**payload["spec"]))
+
+
+def _drop_own_keys(module: nn.Module, state_dict: dict, prefix: str, local_metadata) -> None:
+    for key in [k for k in state_dict if k.startswith(prefix)]:
+        del state_dict[key]
+
+
+def _keep_own_weights(module: nn.Module, state_dict: dict, prefix: str, *args) -> None:
+    """Checkpoints carry no encoder weights: keep the ones rebuilt from the config."""
+    for mod_name, mod in module.named_modules():
+        base = f"{prefix}{mod_name}." if mod_name else prefix
+        tensors = dict(mod._parameters)
+        tensors.update({k: v for k, v in mod._buffers.items() if k not in mod._non_persistent_buffers_set})
+        for name, value in tensors.items():
+            if value is not None:
+                state_dict.setdefault(base + name, value)

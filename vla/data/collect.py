@@ -88,7 +88,7 @@ def run_expert_episode(env: RobosuiteEnv, task: str, seed: int, noise: ExpertNoi
         rewards=np.asarray(rewards),
         dones=np.asarray(dones),
         states=np.stack(states),
-        attrs={"seed": seed},
+        attrs={"seed": seed, "instruction": env.instruction},
     )
     return bool(info["success"]), episode
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +29,7 @@ class DataConfig:
     num_workers: int = 0
     seed: int = 0
     collect: CollectConfig | None = None
+    feature_cache_dir: str | None = "data/feature_cache"  # frozen-encoder features; null = encode on the fly
 
     def __post_init__(self) -> None:
         if self.collect is not None:
@@ -50,6 +50,8 @@ class DemoDataModule(L.LightningDataModule):
         self.train_set: ChunkDataset | None = None
         self.val_set: ChunkDataset | None = None
         self.spec: DataSpec | None = None
+        self.encoder = None
+        self.cache_hit: bool | None = None
 
     def prepare_data(self) -> None:
         cfg = self.cfg
@@ -85,13 +87,51 @@ class DemoDataModule(L.LightningDataModule):
             raise ValueError(
                 f"{cfg.dataset_path} holds {len(episodes)} demos, data.num_demos={cfg.num_demos}"
             )
-        train, val = split_episodes(episodes, cfg.val_fraction, cfg.seed)
         keys = cfg.obs_keys or [k for k, v in episodes[0].obs.items() if v.ndim == 2]
         self.spec = DataSpec(
             {k: int(episodes[0].obs[k].shape[-1]) for k in keys}, int(episodes[0].actions.shape[-1])
         )
-        self.train_set = ChunkDataset(train, keys, cfg.horizon)
-        self.val_set = ChunkDataset(val, keys, cfg.horizon) if val else None
+        self._episodes, self._keys = episodes, keys
+        self._build_sets()
+
+    def attach_encoder(self, encoder) -> None:
+        """Feed the policy's frozen encoder: cached features when a cache dir is set, else raw frames."""
+        self.encoder = encoder
+        self._build_sets()
+
+    def _build_sets(self) -> None:
+        cfg, episodes = self.cfg, self._episodes
+        instructions = [episode_instruction(cfg.dataset_path, ep) for ep in episodes]
+        image_keys, features = [], None
+        if self.encoder is not None:
+            if cfg.feature_cache_dir:
+                from vla.data.feature_cache import FeatureCache
+
+                cache = FeatureCache(cfg.feature_cache_dir)
+                all_instructions = dataset_instructions(cfg.dataset_path)
+                features = list(cache.get_or_build(self.encoder, cfg.dataset_path, all_instructions))[
+                    : len(episodes)
+                ]
+                self.cache_hit = cache.last_hit
+            else:
+                image_keys = list(self.encoder.camera_keys)
+                images = read_dataset(cfg.dataset_path, image_keys, limit=cfg.num_demos)
+                for ep, img in zip(episodes, images, strict=True):
+                    ep.obs.update(img.obs)
+        train_idx, val_idx = split_indices(len(episodes), cfg.val_fraction, cfg.seed)
+
+        def subset(idx: list[int]) -> ChunkDataset:
+            return ChunkDataset(
+                [episodes[i] for i in idx],
+                self._keys,
+                cfg.horizon,
+                [instructions[i] for i in idx],
+                image_keys,
+                None if features is None else [features[i] for i in idx],
+            )
+
+        self.train_set = subset(train_idx)
+        self.val_set = subset(val_idx) if val_idx else None
 
     def normalization_data(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Training states (the keys concatenated in order) and actions, for the policy's normalizers."""
@@ -117,12 +157,41 @@ class DemoDataModule(L.LightningDataModule):
         return DataLoader(self.val_set, batch_size=self.cfg.batch_size, num_workers=self.cfg.num_workers)
 
 
-def split_episodes(episodes: Sequence[Episode], val_fraction: float, seed: int) -> tuple[list, list]:
+def split_indices(num_episodes: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
     """Split by episode (never by frame: neighbouring frames of one demo are near-duplicates)."""
-    order = np.random.default_rng(seed).permutation(len(episodes))
-    n_val = round(len(episodes) * val_fraction)
-    if val_fraction > 0 and len(episodes) > 1:
-        n_val = min(max(n_val, 1), len(episodes) - 1)  # keep validation (and its rollouts) alive
-    val = [episodes[i] for i in sorted(order[:n_val])]
-    train = [episodes[i] for i in sorted(order[n_val:])]
-    return train, val
+    order = np.random.default_rng(seed).permutation(num_episodes)
+    n_val = round(num_episodes * val_fraction)
+    if val_fraction > 0 and num_episodes > 1:
+        n_val = min(max(n_val, 1), num_episodes - 1)  # keep validation (and its rollouts) alive
+    return sorted(order[n_val:].tolist()), sorted(order[:n_val].tolist())
+
+
+def episode_instruction(dataset_path: str, episode: Episode) -> str:
+    """The demo's own instruction (multi-task files), else the task's, from the file's env name."""
+    if "instruction" in episode.attrs:
+        value = episode.attrs["instruction"]
+        return value.decode() if isinstance(value, bytes) else str(value)
+    return _task_instruction(dataset_path)
+
+
+def _task_instruction(dataset_path: str) -> str:
+    from vla.data.hdf5 import read_env_args
+    from vla.envs.tasks import TASKS
+
+    name = read_env_args(dataset_path).get("env_name", "")
+    return TASKS[name].instruction if name in TASKS else ""
+
+
+def dataset_instructions(dataset_path: str) -> list[str]:
+    """One instruction per demo of the whole file, in index order (the feature cache encodes them all)."""
+    import h5py
+
+    from vla.data.hdf5 import demo_names
+
+    default = _task_instruction(dataset_path)
+    with h5py.File(dataset_path, "r") as f:
+        out = []
+        for name in demo_names(f):
+            value = f["data"][name].attrs.get("instruction", default)
+            out.append(value.decode() if isinstance(value, bytes) else str(value))
+    return out

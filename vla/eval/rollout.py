@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from vla.envs import EnvConfig
+from vla.envs import EnvConfig, get_task
 from vla.envs.vector import make_envs
 from vla.inference.strategies import ReplanRecord, RolloutStrategy
 from vla.policy import FlowPolicy
@@ -43,6 +43,7 @@ class RolloutRunner:
         self, env_cfg: EnvConfig, num_envs: int = 1, subprocess: bool = False, timeout_s: float = 120.0
     ) -> None:
         self.env_cfg = env_cfg
+        self.instruction = get_task(env_cfg.task).instruction
         self.envs = make_envs(env_cfg, num_envs, subprocess=subprocess, timeout_s=timeout_s)
 
     def run(
@@ -101,6 +102,7 @@ class RolloutRunner:
                 while any(c is not None for c in current):
                     active = [i for i, c in enumerate(current) if c is not None]
                     batch = {k: np.stack([obs[i][k] for i in active]) for k in obs[active[0]]}
+                    batch["instruction"] = [self.instruction] * len(active)
                     actions = strategy.act(policy, batch, active, [steps[i] for i in active])
                     for env_idx, (ob, _, done, info) in zip(
                         active, self.envs.step(active, actions), strict=True

@@ -94,9 +94,7 @@ class RolloutStrategy(ABC):
         """Actions [len(active), D] for the active envs; `obs` holds their stacked observations."""
         due = [j for j, env in enumerate(active) if self._due(env)]
         if due:
-            self._replan(
-                policy, {k: v[due] for k, v in obs.items()}, [active[j] for j in due], [steps[j] for j in due]
-            )
+            self._replan(policy, take_rows(obs, due), [active[j] for j in due], [steps[j] for j in due])
         return np.stack([self._pop(env) for env in active])
 
     def _due(self, env: int) -> bool:
@@ -144,6 +142,13 @@ class RolloutStrategy(ABC):
         self, policy: FlowPolicy, obs: dict, envs: list[int], steps: list[int], seeds: list[int]
     ) -> list[Choice]:
         """One Choice per env in `envs`."""
+
+
+def take_rows(obs: dict, rows: list[int]) -> dict:
+    """The given rows of a batched obs dict (arrays and lists, such as instructions)."""
+    return {
+        k: v[rows] if isinstance(v, np.ndarray | Tensor) else [v[r] for r in rows] for k, v in obs.items()
+    }
 
 
 def _numpy(x: Tensor) -> np.ndarray:
@@ -330,7 +335,7 @@ class InpaintingRTC(RolloutStrategy):
             groups.setdefault(0 if prev is None else min(self.overlap, len(prev)), []).append(row)
         choices: list[Choice | None] = [None] * len(envs)
         for overlap, rows in groups.items():
-            sub_obs = {k: v[rows] for k, v in obs.items()}
+            sub_obs = take_rows(obs, rows)
             inpaint = None
             if overlap:
                 prefix = np.stack([self.prior(envs[r], steps[r], normalized=True)[:overlap] for r in rows])

@@ -1,0 +1,98 @@
+"""Camera demos -> frozen encoder (cached or on the fly) -> GR00T head -> training steps -> rollout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import pytest
+import torch
+
+from vla.data.collect import CollectConfig, collect_demos
+from vla.data.datamodule import DemoDataModule
+from vla.envs import EnvConfig
+from vla.eval.rollout import RolloutRunner, episode_seeds
+from vla.inference.strategies import FixedChunk
+from vla.lit_module import VLALitModule, load_policy
+from vla.models.encoders import build_encoder
+
+KEYS = ["robot0_eef_pos", "robot0_gripper_qpos"]
+HEAD = {
+    "kind": "groot",
+    "hidden_dim": 32,
+    "num_layers": 2,
+    "num_heads": 4,
+    "output_dim": 32,
+    "encoder_hidden_dim": 32,
+    "vl_adapter_heads": 4,
+    "num_future_tokens": 2,
+}
+ENCODER = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32}
+
+
+@pytest.fixture(scope="module")
+def camera_demos(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("vision") / "Lift_cam.hdf5"
+    env = EnvConfig(task="Lift", cameras=["agentview"], image_size=32)
+    collect_demos(CollectConfig(env=env, num_demos=2, out_path=str(out)), progress=False)
+    return out
+
+
+def fit(
+    dataset: Path, tmp_path: Path, cache_dir: str | None, steps: int = 3
+) -> tuple[VLALitModule, DemoDataModule]:
+    dm = DemoDataModule(
+        dataset_path=str(dataset),
+        obs_keys=KEYS,
+        horizon=8,
+        num_demos=2,
+        batch_size=16,
+        val_fraction=0.0,
+        feature_cache_dir=cache_dir,
+    )
+    module = VLALitModule(policy={"state_keys": KEYS, "horizon": 8, "head": HEAD, "encoder": ENCODER})
+    trainer = L.Trainer(
+        max_steps=steps,
+        logger=False,
+        enable_progress_bar=False,
+        enable_checkpointing=False,
+        default_root_dir=tmp_path,
+        limit_val_batches=0,
+    )
+    trainer.fit(module, datamodule=dm)
+    return module, dm
+
+
+def test_cached_and_on_the_fly_training(camera_demos: Path, tmp_path: Path) -> None:
+    cache = str(tmp_path / "cache")
+    _, dm = fit(camera_demos, tmp_path, cache)
+    assert dm.cache_hit is False
+    batch = next(iter(dm.train_dataloader()))
+    assert batch["obs"]["vl_tokens"].dim() == 3 and "agentview_image" not in batch["obs"]
+    _, dm2 = fit(camera_demos, tmp_path, cache)
+    assert dm2.cache_hit is True
+    # on the fly: frames and instructions reach the encoder inside the training step
+    module3, dm3 = fit(camera_demos, tmp_path, None)
+    batch3 = next(iter(dm3.train_dataloader()))
+    assert (
+        batch3["obs"]["agentview_image"].dtype == torch.uint8
+        and batch3["obs"]["instruction"][0] == "lift the red cube"
+    )
+    fresh = dict(build_encoder(ENCODER).named_parameters())  # seeded: the weights before any training
+    for name, param in module3.policy.encoder.named_parameters():
+        assert not param.requires_grad and param.grad is None, name
+        torch.testing.assert_close(param, fresh[name], rtol=0, atol=0)
+
+
+def test_vision_checkpoint_rolls_out(camera_demos: Path, tmp_path: Path) -> None:
+    module, _ = fit(camera_demos, tmp_path, str(tmp_path / "cache"), steps=2)
+    ckpt = tmp_path / "v.ckpt"
+    module.trainer.save_checkpoint(ckpt)
+    assert not any(
+        k.startswith("policy.encoder.") for k in torch.load(ckpt, weights_only=False)["state_dict"]
+    )
+    policy = load_policy(ckpt)
+    runner = RolloutRunner(EnvConfig(task="Lift", cameras=["agentview"], image_size=32, horizon=6))
+    results, records = runner.run(policy, FixedChunk(h=4), episode_seeds("Lift", 1))
+    runner.close()
+    assert results[0].length == 6 and [r.step for r in records] == [0, 4]
