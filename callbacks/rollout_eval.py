@@ -29,6 +29,8 @@ class RolloutEvalCallback(L.Callback):
         num_episodes: int = 10,
         every_n_epochs: int = 1,
         num_envs: int = 1,
+        subprocess: bool = False,
+        torch_threads: int | None = 1,
         horizon: int | None = None,
         seed: int = 0,
         on_last_epoch: bool = True,
@@ -53,6 +55,7 @@ class RolloutEvalCallback(L.Callback):
         self.num_episodes, self.every_n_epochs, self.num_envs = num_episodes, every_n_epochs, num_envs
         self.seed, self.on_last_epoch, self.progress = seed, on_last_epoch, progress
         self.output_dir = output_dir
+        self.subprocess, self.torch_threads = subprocess, torch_threads
         self._runner: RolloutRunner | None = None
         self.history: list[dict] = []  # one entry per evaluation: epoch, per-strategy summaries
         self.last_results: list[EpisodeResult] = []
@@ -66,7 +69,9 @@ class RolloutEvalCallback(L.Callback):
         if trainer.sanity_checking or not self._due(trainer):
             return
         if self._runner is None:
-            self._runner = RolloutRunner(self.env_cfg, self.num_envs)
+            self._runner = RolloutRunner(
+                self.env_cfg, self.num_envs, subprocess=self.subprocess, torch_threads=self.torch_threads
+            )
         seeds = episode_seeds(self.env_cfg.task, self.num_episodes, self.seed)
         results: list[EpisodeResult] = []
         for strategy in self.strategies.values():

@@ -24,6 +24,12 @@ def test_every_option_composes(group: str, tmp_path: Path) -> None:
         value = f"[{option}]" if group == "strategy" else option
         cfg = compose_train([f"{group}={value}"], tmp_path)
         validate(cfg)
+        if group == "model":  # the typed configs accept every key the yaml sets
+            module = build(cfg.model, "model")
+            assert module.policy_cfg.head.kind == cfg.model.policy.head.get("kind", "mlp")
+        if group == "strategy":
+            for name, node in cfg.strategies.items():
+                build(node, f"strategies.{name}")
 
 
 def test_default_objects_build(tmp_path: Path) -> None:

@@ -4,7 +4,9 @@ rollout_eval:
   strategies: ${strategies}
   num_episodes: 20
   every_n_epochs: 30
-  num_envs: 4             # envs stepped as one batch in this process
+  num_envs: 4             # envs stepped as one batch
+  subprocess: false       # true: one spawned worker process per env
+  torch_threads: 1        # inference threads during rollouts (more only wait on a busy CPU)
   horizon: null          # rollout cap; null = the task's
   seed: ${seed}
   on_last_epoch: true

@@ -6,6 +6,7 @@ policy:
   num_inference_steps: 4
   norm_mode: min_max
   head:
+    kind: mlp
     hidden_dim: 512
     num_layers: 3
     time_dim: 64

@@ -1,8 +1,7 @@
 # GR00T N1.5's released head dimensions (for GPUs): width 1536 = 32 heads x 48, 16 layers, horizon 16.
-defaults:
-  - flow_mlp
-  - _self_
+_target_: vla.lit_module.VLALitModule
 policy:
+  state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos, object-state]
   horizon: 16
   num_inference_steps: 4
   head:

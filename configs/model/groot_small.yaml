@@ -1,8 +1,10 @@
 # The GR00T N1.5 action head at CPU size: DiT with adaLN, alternating cross/self attention.
-defaults:
-  - flow_mlp
-  - _self_
+_target_: vla.lit_module.VLALitModule
 policy:
+  state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos, object-state]
+  horizon: 16
+  num_inference_steps: 4
+  norm_mode: min_max
   head:
     kind: groot
     hidden_dim: 128
@@ -19,3 +21,6 @@ policy:
     num_embodiments: 1
 optim:
   lr: 3.0e-4
+  weight_decay: 1.0e-5
+  betas: [0.95, 0.999]
+  warmup_ratio: 0.05

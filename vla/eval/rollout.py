@@ -40,9 +40,14 @@ class RolloutRunner:
     as they free up, so the result of an episode depends only on its seed."""
 
     def __init__(
-        self, env_cfg: EnvConfig, num_envs: int = 1, subprocess: bool = False, timeout_s: float = 120.0
+        self,
+        env_cfg: EnvConfig,
+        num_envs: int = 1,
+        subprocess: bool = False,
+        timeout_s: float = 120.0,
+        torch_threads: int | None = 1,
     ) -> None:
-        self.env_cfg = env_cfg
+        self.env_cfg, self.torch_threads = env_cfg, torch_threads
         self.instruction = get_task(env_cfg.task).instruction
         self.envs = make_envs(env_cfg, num_envs, subprocess=subprocess, timeout_s=timeout_s)
 
@@ -50,7 +55,9 @@ class RolloutRunner:
         self, policy: FlowPolicy, strategy: RolloutStrategy, seeds: Sequence[int], progress: bool = False
     ) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
         num_envs = self.envs.num_envs
-        was_training = policy.training
+        was_training, threads = policy.training, torch.get_num_threads()
+        if self.torch_threads:  # small-batch inference next to busy env processes: extra threads only wait
+            torch.set_num_threads(self.torch_threads)
         policy.eval()
         strategy.start(num_envs)
         pending = list(enumerate(seeds))
@@ -114,6 +121,7 @@ class RolloutRunner:
         finally:
             bar.close()
             policy.train(was_training)
+            torch.set_num_threads(threads)
         results.sort(key=lambda r: r.episode)
         return results, list(strategy.records)
 

@@ -1,0 +1,72 @@
+"""ms per replan of the demo's policy against the number of sampled chunks N.
+
+    python scripts/bench_inference.py [--ckpt PATH] [--model flow_mlp] [--samples 1,5,10,20,40]
+
+Without --ckpt the policy is built from the model config with random weights (timing depends on
+the architecture, not the weights). The last line is JSON: {"device", "samples", "ms_per_replan"}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+
+from vla.eval.bench import replan_ms
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def build_policy(args: argparse.Namespace):
+    from hydra import compose, initialize_config_dir
+
+    from vla.envs import EnvConfig, RobosuiteEnv
+    from vla.lit_module import load_policy
+    from vla.policy import DataSpec, FlowPolicy, PolicyConfig
+    from vla.utils.config import build_dataclass, to_plain
+
+    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
+        cfg = compose("train", overrides=[f"model={args.model}", *args.overrides])
+    env_cfg = build_dataclass(EnvConfig, to_plain(cfg.env), "env")
+    env = RobosuiteEnv(env_cfg)
+    obs = {k: v[None] for k, v in env.reset(0).items()}
+    obs["instruction"] = [env.instruction]
+    env.close()
+    if args.ckpt:
+        return load_policy(args.ckpt), obs, f"checkpoint {args.ckpt}"
+    policy_cfg = build_dataclass(PolicyConfig, to_plain(cfg.model.policy), "model.policy")
+    spec = DataSpec({k: int(obs[k].shape[-1]) for k in policy_cfg.state_keys}, 7)
+    policy = FlowPolicy(policy_cfg, spec)
+    states = torch.cat([torch.as_tensor(obs[k], dtype=torch.float32) for k in policy_cfg.state_keys], -1)
+    policy.fit_normalizers(states.repeat(2, 1) + torch.tensor([[0.0], [1.0]]), torch.rand(8, 7) * 2 - 1)
+    return policy.eval(), obs, f"model={args.model} (random weights)"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--ckpt", default=None, help="a vla checkpoint; default: build from --model")
+    parser.add_argument("--model", default="flow_mlp", help="configs/model/<name>.yaml when no --ckpt")
+    parser.add_argument("--samples", default="1,5,10,20,40")
+    parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a busy 2-core CPU)")
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides for the model config")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    samples = [int(n) for n in args.samples.split(",")]
+    policy, obs, what = build_policy(args)
+    policy.to(args.device)
+    params = sum(p.numel() for p in policy.trainable_parameters())
+    ms = replan_ms(policy, obs, samples, args.repeats)
+    device = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({args.threads} threads)"
+    print(f"{what}: {params / 1e6:.2f} M trainable parameters, {policy.cfg.num_inference_steps} Euler steps, {device}")
+    print(f"{'N':>4} {'ms/replan':>10} {'x N=1':>7}")
+    for n, t in zip(samples, ms, strict=True):
+        print(f"{n:>4} {t:>10.2f} {t / ms[0]:>7.2f}")
+    print(json.dumps({"device": device, "samples": samples, "ms_per_replan": [round(t, 3) for t in ms]}))
+
+
+if __name__ == "__main__":
+    main()
