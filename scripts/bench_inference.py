@@ -45,12 +45,16 @@ def build_policy(args: argparse.Namespace):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--ckpt", default=None, help="a vla checkpoint; default: build from --model")
     parser.add_argument("--model", default="flow_mlp", help="configs/model/<name>.yaml when no --ckpt")
     parser.add_argument("--samples", default="1,5,10,20,40")
     parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a busy 2-core CPU)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads (1 is fastest on a busy 2-core CPU)"
+    )
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides for the model config")
     args = parser.parse_args()
@@ -60,8 +64,12 @@ def main() -> None:
     policy.to(args.device)
     params = sum(p.numel() for p in policy.trainable_parameters())
     ms = replan_ms(policy, obs, samples, args.repeats)
-    device = torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({args.threads} threads)"
-    print(f"{what}: {params / 1e6:.2f} M trainable parameters, {policy.cfg.num_inference_steps} Euler steps, {device}")
+    device = (
+        torch.cuda.get_device_name() if args.device.startswith("cuda") else f"cpu ({args.threads} threads)"
+    )
+    print(
+        f"{what}: {params / 1e6:.2f} M trainable parameters, {policy.cfg.num_inference_steps} Euler steps, {device}"
+    )
     print(f"{'N':>4} {'ms/replan':>10} {'x N=1':>7}")
     for n, t in zip(samples, ms, strict=True):
         print(f"{n:>4} {t:>10.2f} {t / ms[0]:>7.2f}")

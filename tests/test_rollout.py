@@ -82,7 +82,9 @@ def test_subprocess_workers_match_in_process_and_survive_a_crash() -> None:
     workers = RolloutRunner(EnvConfig(task="Lift", horizon=10), num_envs=2, subprocess=True)
     try:
         got, _ = workers.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
-        assert [(r.seed, r.length, r.success) for r in got] == [(r.seed, r.length, r.success) for r in expected]
+        assert [(r.seed, r.length, r.success) for r in got] == [
+            (r.seed, r.length, r.success) for r in expected
+        ]
         envs: SubprocEnvs = workers.envs
         obs_a = envs.reset(0, 123)
         envs.procs[1].kill()  # a crashed worker: its episode becomes an error, then it is replaced

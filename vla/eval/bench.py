@@ -29,4 +29,6 @@ def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3, sync: boo
 def replan_ms(policy: FlowPolicy, obs: Mapping, samples: Sequence[int], repeats: int = 20) -> list[float]:
     """Milliseconds of one `sample_chunks` call (one replan of one env) for each number of samples."""
     sync = policy.state_normalizer.offset.is_cuda
-    return [median_ms(lambda n=n: policy.sample_chunks(obs, n, seeds=[0]), repeats, sync=sync) for n in samples]
+    return [
+        median_ms(lambda n=n: policy.sample_chunks(obs, n, seeds=[0]), repeats, sync=sync) for n in samples
+    ]
