@@ -75,7 +75,7 @@ class RolloutEvalCallback(L.Callback):
         seeds = episode_seeds(self.env_cfg.task, self.num_episodes, self.seed)
         results: list[EpisodeResult] = []
         for strategy in self.strategies.values():
-            episodes, _ = self._runner.run(pl_module.policy, strategy, seeds, progress=self.progress)
+            episodes, _ = self._runner.run(pl_module.eval_policy, strategy, seeds, progress=self.progress)
             results += episodes
         summary = summarize(results)
         task = self.env_cfg.task

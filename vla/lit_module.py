@@ -43,11 +43,22 @@ def cosine_with_warmup(step: int, total: int, warmup: int, min_ratio: float = 0.
 class VLALitModule(L.LightningModule):
     """The policy is built in `setup` because its input dims and normalizer come from the data."""
 
-    def __init__(self, policy: PolicyConfig | dict, optim: OptimConfig | dict | None = None) -> None:
+    def __init__(
+        self,
+        policy: PolicyConfig | dict,
+        optim: OptimConfig | dict | None = None,
+        ema_decay: float | None = None,
+        seed: int = 0,
+    ) -> None:
         super().__init__()
         self.policy_cfg = build_dataclass(PolicyConfig, policy, "model.policy")
         self.optim_cfg = build_dataclass(OptimConfig, optim, "model.optim")
+        if ema_decay is not None and not 0.0 < ema_decay < 1.0:
+            raise ValueError(f"model.ema_decay must be in (0, 1) or null, got {ema_decay}")
+        self.ema_decay = ema_decay
+        self.seed = seed
         self.policy: FlowPolicy | None = None
+        self.ema: torch.optim.swa_utils.AveragedModel | None = None
 
     def setup(self, stage: str) -> None:
         if self.policy is not None:
@@ -59,9 +70,28 @@ class VLALitModule(L.LightningModule):
             dm.attach_encoder(self.policy.encoder)
         states, actions = dm.normalization_data()
         self.policy.fit_normalizers(states, actions)
+        if self.ema_decay is not None:
+            from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+            self.ema = AveragedModel(
+                self.policy, multi_avg_fn=get_ema_multi_avg_fn(self.ema_decay), use_buffers=True
+            )
+
+    @property
+    def eval_policy(self) -> FlowPolicy:
+        """The policy that rollouts and checkpoints' users get: the EMA weights when enabled."""
+        return self.ema.module if self.ema is not None else self.policy
+
+    def on_train_batch_end(self, outputs, batch, batch_idx: int) -> None:
+        if self.ema is not None:
+            self.ema.update_parameters(self.policy)
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
-        loss = self.policy.compute_loss(batch)
+        # noise and flow times are a function of the step: a resumed run continues exactly
+        gen = torch.Generator(device=batch["actions"].device).manual_seed(
+            1_000_003 * self.seed + self.global_step
+        )
+        loss = self.policy.compute_loss(batch, generator=gen)
         self.log(
             "train/loss", loss, prog_bar=True, on_step=True, on_epoch=True, batch_size=len(batch["actions"])
         )
@@ -69,7 +99,7 @@ class VLALitModule(L.LightningModule):
 
     def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         gen = torch.Generator(device=batch["actions"].device).manual_seed(batch_idx)
-        loss = self.policy.compute_loss(batch, generator=gen)  # fixed noise: comparable across epochs
+        loss = self.eval_policy.compute_loss(batch, generator=gen)  # fixed noise: comparable across epochs
         self.log("val/loss", loss, prog_bar=True, on_epoch=True, batch_size=len(batch["actions"]))
         return loss
 
@@ -98,7 +128,7 @@ def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu")
     if CHECKPOINT_KEY not in ckpt:
         raise ValueError(f"{path} is not a vla checkpoint (no '{CHECKPOINT_KEY}' entry)")
     policy = FlowPolicy.from_config(ckpt[CHECKPOINT_KEY])
-    prefix = "policy."
+    prefix = "ema.module." if any(k.startswith("ema.module.") for k in ckpt["state_dict"]) else "policy."
     state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
     policy.load_state_dict(state)
     return policy.eval()

@@ -32,6 +32,20 @@ def validate(cfg: DictConfig) -> None:
         )
 
 
+def resolve_ckpt_path(ckpt_path: str | None, cfg: DictConfig) -> str | None:
+    """`last`: the newest `last.ckpt` of this task's earlier runs, so `ckpt_path=last` resumes."""
+    if ckpt_path != "last":
+        if ckpt_path and not Path(ckpt_path).exists():
+            raise FileNotFoundError(f"ckpt_path={ckpt_path} does not exist")
+        return ckpt_path
+    runs = Path(cfg.paths.log_dir) / cfg.get("task_name", "train")
+    found = sorted(runs.glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
+    if not found:
+        raise FileNotFoundError(f"ckpt_path=last: no last.ckpt under {runs}")
+    print(f"resuming from {found[-1]}")
+    return str(found[-1])
+
+
 def train(cfg: DictConfig) -> dict[str, float]:
     validate(cfg)
     start = time.time()
@@ -49,7 +63,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     trainer: L.Trainer = build(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False)
     for logger in loggers:
         logger.log_hyperparams(OmegaConf.to_container(cfg, resolve=True))
-    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    trainer.fit(model, datamodule=datamodule, ckpt_path=resolve_ckpt_path(cfg.get("ckpt_path"), cfg))
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     _print_summary(cfg, trainer, callbacks, time.time() - start)
     return metrics

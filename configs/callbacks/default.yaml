@@ -1,5 +1,6 @@
 defaults:
   - rollout_eval
   - model_checkpoint
+  - weak_checkpoint
   - progress
   - _self_

@@ -11,6 +11,8 @@ policy:
     num_layers: 3
     time_dim: 64
     dropout: 0.0
+seed: ${seed}
+ema_decay: null          # e.g. 0.999: EMA of the weights for validation, rollouts and load_policy
 optim:
   lr: 1.0e-3
   weight_decay: 1.0e-5

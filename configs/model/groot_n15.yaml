@@ -18,6 +18,8 @@ policy:
     max_state_dim: 64
     max_action_dim: 32
     num_embodiments: 32
+seed: ${seed}
+ema_decay: null          # e.g. 0.999: EMA of the weights for validation, rollouts and load_policy
 optim:
   lr: 1.0e-4
   weight_decay: 1.0e-5

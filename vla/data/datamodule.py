@@ -141,20 +141,33 @@ class DemoDataModule(L.LightningDataModule):
         return states, actions
 
     def train_dataloader(self) -> DataLoader:
-        gen = torch.Generator().manual_seed(self.cfg.seed)
+        sampler = EpochSeededSampler(len(self.train_set), self.cfg.seed)
         return DataLoader(
-            self.train_set,
-            batch_size=self.cfg.batch_size,
-            shuffle=True,
-            drop_last=False,
-            num_workers=self.cfg.num_workers,
-            generator=gen,
+            self.train_set, batch_size=self.cfg.batch_size, sampler=sampler, num_workers=self.cfg.num_workers
         )
 
     def val_dataloader(self) -> DataLoader:
         if self.val_set is None:
             return []
         return DataLoader(self.val_set, batch_size=self.cfg.batch_size, num_workers=self.cfg.num_workers)
+
+
+class EpochSeededSampler(torch.utils.data.Sampler):
+    """A shuffle that is a function of (seed, epoch) alone, so a run resumed at epoch k sees the same
+    batches as one that never stopped (Lightning calls `set_epoch` before each epoch)."""
+
+    def __init__(self, size: int, seed: int) -> None:
+        self.size, self.seed, self.epoch = size, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self):
+        gen = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.randperm(self.size, generator=gen).tolist())
+
+    def __len__(self) -> int:
+        return self.size
 
 
 def split_indices(num_episodes: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:

@@ -3,6 +3,15 @@
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Sequence
+from statistics import NormalDist
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from vla.eval.rollout import EpisodeResult
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -17,3 +26,157 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
     low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends, not 1 - 1e-16
     high = 1.0 if successes == trials else min(1.0, centre + half)
     return (low, high)
+
+
+# Paired comparisons -------------------------------------------------------------------------------------
+# Every strategy is rolled out from the same initial-state seeds, so two strategies are compared on pairs
+# of episodes: only the discordant pairs (one succeeds, the other fails) carry evidence of a difference.
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Exact two-sided McNemar p-value from the discordant counts b and c.
+
+    Under H0 each discordant pair is a fair coin, so min(b, c) ~ Binomial(b + c, 1/2); the p-value is twice
+    the smaller tail, capped at 1. Exact rather than chi-squared because evaluations have few discordant
+    pairs (the chi-squared approximation is poor below ~25). Integer arithmetic: exact for any b + c."""
+    for name, value in (("b", b), ("c", c)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+            raise ValueError(f"{name} must be a non-negative int, got {value!r}")
+    b, c = int(b), int(c)
+    n = b + c
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(b, c) + 1))
+    return min(1.0, tail / 2 ** (n - 1))
+
+
+def paired_comparison(results_a: Sequence[EpisodeResult], results_b: Sequence[EpisodeResult]) -> dict:
+    """Compare two strategies on the episodes they share, paired by (task, seed).
+
+    a_only: a succeeded where b failed; b_only the converse; difference = rate_a - rate_b (equal to
+    (a_only - b_only) / n_pairs); p_value: exact McNemar on (a_only, b_only). Unpaired input raises
+    ValueError: dropping the unmatched episodes silently would bias the comparison."""
+    a, b = _by_pair(results_a, "results_a"), _by_pair(results_b, "results_b")
+    if a.keys() != b.keys():
+        only_a = sorted(a.keys() - b.keys())
+        only_b = sorted(b.keys() - a.keys())
+        raise ValueError(
+            f"results are not paired by (task, seed): only in results_a {_fmt_keys(only_a)}, "
+            f"only in results_b {_fmt_keys(only_b)}"
+        )
+    if not a:
+        raise ValueError("paired_comparison needs at least one pair of episodes, got none")
+    counts = {"both": 0, "a_only": 0, "b_only": 0, "neither": 0}
+    for key, ra in a.items():
+        sa, sb = bool(ra.success), bool(b[key].success)
+        counts["both" if sa and sb else "a_only" if sa else "b_only" if sb else "neither"] += 1
+    n = len(a)
+    rate_a = (counts["both"] + counts["a_only"]) / n
+    rate_b = (counts["both"] + counts["b_only"]) / n
+    return {
+        "n_pairs": n,
+        **counts,
+        "rate_a": rate_a,
+        "rate_b": rate_b,
+        "difference": rate_a - rate_b,
+        "p_value": mcnemar_exact(counts["a_only"], counts["b_only"]),
+    }
+
+
+def _by_pair(results: Sequence[EpisodeResult], name: str) -> dict[tuple[str, int], EpisodeResult]:
+    out: dict[tuple[str, int], EpisodeResult] = {}
+    for r in results:
+        key = (r.task, int(r.seed))
+        if key in out:
+            raise ValueError(f"{name} has two episodes with (task, seed) = {key}: pairing is ambiguous")
+        out[key] = r
+    return out
+
+
+def _fmt_keys(keys: list[tuple[str, int]], limit: int = 10) -> str:
+    if not keys:
+        return "none"
+    shown = ", ".join(f"{task}/seed={seed}" for task, seed in keys[:limit])
+    return f"[{shown}{', ...' if len(keys) > limit else ''}] ({len(keys)})"
+
+
+def holm_bonferroni(pvalues: Sequence[float]) -> list[float]:
+    """Holm step-down adjusted p-values, in the input order.
+
+    Comparing several strategies against one reference is a family of tests; Holm controls the
+    family-wise error rate like Bonferroni but is uniformly more powerful. adj_(i) = max_{j<=i}
+    min(1, (m - j + 1) p_(j)) over the ascending p-values p_(1) <= ... <= p_(m)."""
+    p = [float(v) for v in pvalues]
+    for v in p:
+        if not 0.0 <= v <= 1.0:  # also rejects NaN
+            raise ValueError(f"p-values must lie in [0, 1], got {v}")
+    m = len(p)
+    adjusted = [0.0] * m
+    running = 0.0
+    for rank, i in enumerate(sorted(range(m), key=lambda i: p[i])):
+        running = max(running, min(1.0, (m - rank) * p[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+def bootstrap_ci(
+    successes: Sequence[bool] | Sequence[Sequence[bool]],
+    num_resamples: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of a success rate.
+
+    A flat sequence: resample episodes, statistic = the mean. Per-group lists (e.g. one list per task):
+    a stratified bootstrap that resamples episodes within each group and takes the mean of the group
+    means, i.e. the interval of the task-averaged success rate with the set of tasks held fixed (tasks
+    are chosen, not sampled). Seeded, so an evaluation's tables are reproducible; vectorized over
+    resamples."""
+    if num_resamples < 1:
+        raise ValueError(f"num_resamples must be >= 1, got {num_resamples}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    if len(successes) == 0:
+        raise ValueError("bootstrap_ci needs at least one outcome, got none")
+    grouped = isinstance(successes[0], (Sequence, np.ndarray)) and not isinstance(successes[0], str)
+    groups = [np.asarray(g, dtype=np.float64) for g in (successes if grouped else [successes])]
+    rng = np.random.default_rng(seed)
+    means = np.zeros(num_resamples)
+    for i, g in enumerate(groups):
+        if g.ndim != 1 or g.size == 0:
+            raise ValueError(f"group {i} must be a non-empty flat sequence of outcomes, got shape {g.shape}")
+        if not np.all(np.isfinite(g)):
+            raise ValueError(f"group {i} has non-finite outcomes")
+        means += g[rng.integers(0, g.size, size=(num_resamples, g.size))].mean(axis=1)
+    means /= len(groups)
+    tail = (1.0 - level) / 2
+    low, high = np.quantile(means, [tail, 1.0 - tail])
+    return (float(low), float(high))
+
+
+def minimum_detectable_difference(
+    n_pairs: int, discordant_rate: float = 0.3, alpha: float = 0.05, power: float = 0.8
+) -> float:
+    """Smallest success-rate difference a paired (McNemar) design of n_pairs detects with the given power.
+
+    For sizing an evaluation before running it. Normal approximation (Connor 1987): with psi the fraction
+    of discordant pairs and delta = p_a_only - p_b_only the true difference,
+        sqrt(n) * delta = z_{1-alpha/2} * sqrt(psi) + z_{power} * sqrt(psi - delta^2),
+    solved for delta (the larger root of a quadratic):
+        delta = sqrt(psi) * (z_a * sqrt(n) + z_b * sqrt(n + z_b^2 - z_a^2)) / (n + z_b^2),
+    which is ~ (z_a + z_b) * sqrt(psi / n) for large n. psi is a planning guess (0.3 suits two policies
+    near 50-70% success that share most failures; a pilot run's (a_only + b_only) / n gives a better one).
+    Rough: the exact test is conservative at small n, so the true detectable difference is a bit larger.
+    A result above psi means no difference is detectable at that size (|delta| <= psi always)."""
+    if n_pairs < 1:
+        raise ValueError(f"n_pairs must be >= 1, got {n_pairs}")
+    if not 0.0 < discordant_rate <= 1.0:
+        raise ValueError(f"discordant_rate must lie in (0, 1], got {discordant_rate}")
+    for name, value in (("alpha", alpha), ("power", power)):
+        if not 0.0 < value < 1.0:
+            raise ValueError(f"{name} must lie in (0, 1), got {value}")
+    z_a = NormalDist().inv_cdf(1.0 - alpha / 2)
+    z_b = NormalDist().inv_cdf(power)
+    n = float(n_pairs)
+    root = math.sqrt(max(0.0, n + z_b * z_b - z_a * z_a))
+    return math.sqrt(discordant_rate) * (z_a * math.sqrt(n) + z_b * root) / (n + z_b * z_b)

@@ -16,6 +16,7 @@ import time
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -226,11 +227,20 @@ class BidirectionalDecoding(RolloutStrategy):
         num_mode: int = 3,
         beta: float = 0.5,
         weak_policy: FlowPolicy | None = None,
+        weak_checkpoint: str | None = None,
         delay: int = 0,
         name: str = "bid",
     ) -> None:
         super().__init__(num_samples, delay)
         self.h, self.num_mode, self.beta, self.weak_policy, self.name = h, num_mode, beta, weak_policy, name
+        self.weak_checkpoint = weak_checkpoint
+
+    def start(self, num_envs: int) -> None:
+        super().start(num_envs)
+        if self.weak_policy is None and self.weak_checkpoint and Path(self.weak_checkpoint).exists():
+            from vla.lit_module import load_policy  # the early checkpoint appears during training
+
+            self.weak_policy = load_policy(self.weak_checkpoint)
 
     @property
     def samples_per_replan(self) -> int:

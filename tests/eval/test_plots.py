@@ -1,0 +1,118 @@
+"""Figures of vla.eval.plots from hand-made records: valid PNGs, written atomically."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vla.eval import plots
+from vla.inference.strategies import ReplanRecord
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+H = 8
+
+
+def aac_records(num_episodes: int = 3, seed: int = 0) -> list[ReplanRecord]:
+    """AAC-like replans: chunk sizes that vary over the episode, with h_E, xi, bound and E(t)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for episode in range(num_episodes):
+        step, inference = 0, 0
+        while step < 120:
+            h_e, xi = int(rng.integers(2, H + 1)), int(rng.integers(2, H + 1))
+            entropy = np.cumsum(rng.random(H)).round(4).tolist()
+            extra = {
+                "h_entropy": h_e,
+                "xi": xi,
+                "bound": "xi" if xi >= h_e else "entropy",
+                "entropy": entropy,
+            }
+            size = max(h_e, xi)
+            out.append(ReplanRecord(episode % 2, episode, inference, step, size, 20, 12.5 + step, extra))
+            step, inference = step + size, inference + 1
+    return out
+
+
+def fixed_records(h: int = 4) -> list[ReplanRecord]:
+    return [ReplanRecord(0, 0, i, i * h, h, 1, 3.0) for i in range(20)]
+
+
+def summary(**rates: tuple[int, int]) -> dict[str, dict]:
+    from vla.eval.stats import wilson_interval
+
+    out = {}
+    for name, (k, n) in rates.items():
+        low, high = wilson_interval(k, n)
+        out[name] = {
+            "successes": k,
+            "episodes": n,
+            "success_rate": k / n,
+            "success_low": low,
+            "success_high": high,
+            "mean_length": 100.0,
+            "samples_per_episode": 10.0,
+        }
+    return out
+
+
+def assert_png(path, tmp_path):
+    assert path.exists() and path.stat().st_size > 1000
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    assert not [p for p in tmp_path.rglob("*") if ".tmp-" in p.name], "temp file left behind"
+
+
+def test_chunk_size_heatmap(tmp_path):
+    out = plots.chunk_size_heatmap(aac_records(), tmp_path / "sub" / "heatmap.png", horizon=H, title="aac")
+    assert out == tmp_path / "sub" / "heatmap.png"
+    assert_png(out, tmp_path)
+    # a constant chunk size and an explicit bin width work too
+    assert_png(
+        plots.chunk_size_heatmap(fixed_records(), tmp_path / "fixed.png", horizon=H, step_bin=7), tmp_path
+    )
+
+
+def test_chunk_size_heatmap_rejects_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="at least one"):
+        plots.chunk_size_heatmap([], tmp_path / "x.png", horizon=H)
+    with pytest.raises(ValueError, match="chunk sizes"):
+        plots.chunk_size_heatmap(fixed_records(h=12), tmp_path / "x.png", horizon=H)
+    assert not list(tmp_path.iterdir())
+
+
+def test_entropy_curves(tmp_path):
+    records = aac_records() + fixed_records()  # non-AAC records are ignored
+    assert_png(plots.entropy_curves(records, tmp_path / "entropy.png", title="E(t)", max_curves=5), tmp_path)
+    with pytest.raises(ValueError, match="entropy"):
+        plots.entropy_curves(fixed_records(), tmp_path / "none.png")
+
+
+def test_success_bars(tmp_path):
+    s = summary(fixed=(20, 50), fixed_h4=(31, 50), aac=(50, 50), bid=(0, 50))
+    assert_png(plots.success_bars(s, tmp_path / "bars.png", title="Lift"), tmp_path)
+
+
+def test_success_vs_chunk_size(tmp_path):
+    s = summary(
+        fixed=(20, 50), fixed_h2=(25, 50), fixed_h4=(31, 50), fixed_h8=(28, 50), aac=(40, 50), bid=(30, 50)
+    )
+    assert_png(plots.success_vs_chunk_size(s, tmp_path / "sweep.png", horizon=16), tmp_path)
+    assert plots.fixed_chunk_size("fixed_h12", 16) == 12
+    assert plots.fixed_chunk_size("fixed", 16) == 16
+    assert plots.fixed_chunk_size("fixed_hx", 16) is None
+    assert plots.fixed_chunk_size("aac", 16) is None
+    with pytest.raises(ValueError, match="fixed"):
+        plots.success_vs_chunk_size(summary(aac=(1, 2)), tmp_path / "none.png")
+
+
+def test_a_failed_plot_leaves_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "bars.png"
+    target.write_bytes(b"old")
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr("matplotlib.figure.Figure.savefig", boom)
+    with pytest.raises(RuntimeError):
+        plots.success_bars(summary(aac=(1, 2)), target)
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["bars.png"]

@@ -1,0 +1,148 @@
+"""Paired tests and intervals of vla.eval.stats against known values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vla.eval.rollout import EpisodeResult
+from vla.eval.stats import (
+    bootstrap_ci,
+    holm_bonferroni,
+    mcnemar_exact,
+    minimum_detectable_difference,
+    paired_comparison,
+    wilson_interval,
+)
+
+
+def _results(strategy: str, outcomes: list[bool], task: str = "Lift", seeds: list[int] | None = None):
+    seeds = seeds if seeds is not None else list(range(100, 100 + len(outcomes)))
+    return [
+        EpisodeResult(task, strategy, i, s, ok, 50, 3, 3) for i, (s, ok) in enumerate(zip(seeds, outcomes))
+    ]
+
+
+@pytest.mark.parametrize(
+    ("b", "c", "expected"),
+    [
+        (0, 5, 0.0625),
+        (5, 0, 0.0625),
+        (3, 3, 1.0),
+        (1, 9, 0.021484375),
+        (0, 0, 1.0),
+        (0, 1, 1.0),
+        (2, 8, 0.109375),
+    ],
+)
+def test_mcnemar_exact_known_values(b, c, expected):
+    assert mcnemar_exact(b, c) == pytest.approx(expected, abs=1e-15)
+
+
+def test_mcnemar_exact_large_counts_and_validation():
+    p = mcnemar_exact(2000, 2300)  # exact integer tail, no overflow
+    assert 0.0 < p < 1e-3
+    with pytest.raises(ValueError, match="b must be"):
+        mcnemar_exact(-1, 3)
+    with pytest.raises(ValueError, match="c must be"):
+        mcnemar_exact(1, 2.0)
+
+
+def test_paired_comparison_counts():
+    a = _results("aac", [True, True, False, False, True, True])
+    b = _results("fixed", [True, False, True, False, False, False])
+    out = paired_comparison(a, list(reversed(b)))  # pairing is by seed, not by position
+    assert out["n_pairs"] == 6
+    assert (out["both"], out["a_only"], out["b_only"], out["neither"]) == (1, 3, 1, 1)
+    assert out["difference"] == pytest.approx(4 / 6 - 2 / 6)
+    assert out["p_value"] == mcnemar_exact(3, 1)
+
+
+def test_paired_comparison_pairs_by_task_and_seed():
+    a = _results("aac", [True], task="Lift", seeds=[7]) + _results("aac", [False], task="Door", seeds=[7])
+    b = _results("fixed", [False], task="Door", seeds=[7]) + _results(
+        "fixed", [False], task="Lift", seeds=[7]
+    )
+    out = paired_comparison(a, b)
+    assert (out["a_only"], out["neither"]) == (1, 1)
+
+
+def test_paired_comparison_rejects_unpaired_input_naming_the_seeds():
+    a = _results("aac", [True, False, True], seeds=[1, 2, 3])
+    b = _results("fixed", [True, False, True], seeds=[1, 2, 4])
+    with pytest.raises(
+        ValueError, match=r"only in results_a \[Lift/seed=3\].*only in results_b \[Lift/seed=4\]"
+    ):
+        paired_comparison(a, b)
+    with pytest.raises(ValueError, match="ambiguous"):
+        paired_comparison(a + a[:1], b)
+    with pytest.raises(ValueError, match="at least one pair"):
+        paired_comparison([], [])
+
+
+def test_holm_bonferroni_known_example():
+    assert holm_bonferroni([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert holm_bonferroni([0.5, 0.9]) == pytest.approx([1.0, 1.0])  # capped at 1
+    assert holm_bonferroni([]) == []
+    with pytest.raises(ValueError):
+        holm_bonferroni([0.1, float("nan")])
+
+
+def test_bootstrap_ci_contains_the_mean_and_narrows_with_more_data():
+    rng = np.random.default_rng(1)
+    small = (rng.random(40) < 0.6).tolist()
+    large = (rng.random(1000) < 0.6).tolist()
+    lo_s, hi_s = bootstrap_ci(small)
+    lo_l, hi_l = bootstrap_ci(large)
+    assert lo_s <= np.mean(small) <= hi_s
+    assert lo_l <= np.mean(large) <= hi_l
+    assert hi_l - lo_l < (hi_s - lo_s) / 2
+    assert bootstrap_ci(small) == (lo_s, hi_s)  # seeded
+    assert bootstrap_ci([True] * 10) == (1.0, 1.0)
+    # close to Wilson's interval for a moderate n
+    w_lo, w_hi = wilson_interval(sum(large), len(large))
+    assert abs(lo_l - w_lo) < 0.01 and abs(hi_l - w_hi) < 0.01
+
+
+def test_bootstrap_ci_groups_average_the_group_means():
+    groups = [[True] * 30 + [False] * 10, [False] * 5 + [True] * 5]  # 0.75 and 0.5
+    lo, hi = bootstrap_ci(groups)
+    assert lo <= 0.625 <= hi
+    flat_lo, flat_hi = bootstrap_ci(groups[0] + groups[1])  # pooled mean 0.7, not the task average
+    assert flat_lo <= 0.7 <= flat_hi
+    with pytest.raises(ValueError, match="group 1"):
+        bootstrap_ci([[True], []])
+    with pytest.raises(ValueError, match="level"):
+        bootstrap_ci([True, False], level=1.0)
+
+
+def _exact_mcnemar_power(n: int, psi: float, delta: float, alpha: float = 0.05) -> float:
+    """P(exact McNemar rejects) when a pair is discordant w.p. psi, and a discordant pair favours a w.p. q."""
+    q = (psi + delta) / (2 * psi)
+    power = 0.0
+    for d in range(n + 1):
+        p_d = math.comb(n, d) * psi**d * (1 - psi) ** (n - d)
+        reject = sum(
+            math.comb(d, k) * q**k * (1 - q) ** (d - k)
+            for k in range(d + 1)
+            if mcnemar_exact(k, d - k) <= alpha
+        )
+        power += p_d * reject
+    return power
+
+
+def test_minimum_detectable_difference_matches_exact_power_roughly():
+    delta = minimum_detectable_difference(60, discordant_rate=0.3)
+    assert 0.0 < delta < 0.3
+    assert 0.7 < _exact_mcnemar_power(60, 0.3, delta) < 0.9
+    # ~ (z_a + z_b) sqrt(psi / n) for large n, shrinking as 1/sqrt(n)
+    assert minimum_detectable_difference(10_000, 0.3) == pytest.approx(
+        (1.959964 + 0.841621) * math.sqrt(0.3 / 1e4), rel=0.01
+    )
+    assert minimum_detectable_difference(400) < minimum_detectable_difference(100)
+    with pytest.raises(ValueError):
+        minimum_detectable_difference(0)
+    with pytest.raises(ValueError):
+        minimum_detectable_difference(50, discordant_rate=0.0)

@@ -1,0 +1,221 @@
+"""Figures of an evaluation: chunk-size decisions over time, AAC's entropy curves, success rates.
+
+Figures are drawn on a bare `Figure` with an Agg canvas (never pyplot): no display is needed, no global
+backend is switched under other code, and no figure outlives its function. Every file is written to a
+temporary sibling and renamed (`atomic_path`), so a reader never sees a half-written PNG.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from vla.utils.io import atomic_path
+
+if TYPE_CHECKING:
+    from vla.inference.strategies import ReplanRecord
+
+_FIXED = re.compile(r"fixed(?:_h(\d+))?")
+
+
+def _new_figure(width: float = 7.0, height: float = 4.0) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | os.PathLike) -> Path:
+    final = Path(path)
+    with atomic_path(final) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)  # explicit: the temp name does not end in .png
+    return final
+
+
+def chunk_size_heatmap(
+    records: Sequence[ReplanRecord],
+    path: str | os.PathLike,
+    horizon: int,
+    title: str = "",
+    step_bin: int | None = None,
+) -> Path:
+    """The paper's "Distribution of chunk size decisions": how the chosen chunk size moves over an episode.
+
+    x: env step at the replan, in bins of `step_bin` steps (default: ~40 bins over the longest episode);
+    y: chunk size 1..horizon; colour: fraction of the replans in that step bin that chose that size (each
+    column sums to 1; bins without replans are blank). The line is the mean chunk size per bin."""
+    if horizon < 1:
+        raise ValueError(f"horizon must be >= 1, got {horizon}")
+    if not records:
+        raise ValueError("chunk_size_heatmap needs at least one replan record, got none")
+    steps = np.array([r.step for r in records], dtype=np.int64)
+    sizes = np.array([r.chunk_size for r in records], dtype=np.int64)
+    if steps.min() < 0:
+        raise ValueError(f"records: env steps must be >= 0, got {int(steps.min())}")
+    if sizes.min() < 1 or sizes.max() > horizon:
+        raise ValueError(
+            f"records: chunk sizes must lie in [1, horizon={horizon}], got [{sizes.min()}, {sizes.max()}]"
+        )
+    if step_bin is None:
+        step_bin = max(1, math.ceil((int(steps.max()) + 1) / 40))
+    if step_bin < 1:
+        raise ValueError(f"step_bin must be >= 1, got {step_bin}")
+    bins = steps // step_bin
+    num_bins = int(bins.max()) + 1
+    counts = np.zeros((horizon, num_bins))
+    np.add.at(counts, (sizes - 1, bins), 1.0)
+    totals = counts.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fraction = np.where(totals > 0, counts / totals, np.nan)
+        mean_size = (np.arange(1, horizon + 1) @ counts) / totals
+    edges_x = np.arange(num_bins + 1) * step_bin
+    edges_y = np.arange(horizon + 1) + 0.5
+
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    mesh = ax.pcolormesh(
+        edges_x, edges_y, np.ma.masked_invalid(fraction), cmap="viridis", vmin=0.0, vmax=1.0, shading="flat"
+    )
+    centres = (np.arange(num_bins) + 0.5) * step_bin
+    has = totals > 0
+    ax.plot(centres[has], mean_size[has], color="white", lw=2.2)
+    ax.plot(centres[has], mean_size[has], color="tab:red", lw=1.2, label="mean chunk size")
+    fig.colorbar(mesh, ax=ax, label="fraction of replans")
+    ax.set_xlabel(f"env step (bins of {step_bin})")
+    ax.set_ylabel("chunk size")
+    ax.set_ylim(0.5, horizon + 0.5)
+    ax.set_yticks(_int_ticks(horizon))
+    ax.set_title(title or "Distribution of chunk size decisions")
+    ax.legend(loc="upper right", fontsize="small")
+    return _save(fig, path)
+
+
+def _int_ticks(horizon: int) -> list[int]:
+    step = max(1, math.ceil(horizon / 8))
+    ticks = list(range(1, horizon + 1, step))
+    return ticks if ticks[-1] == horizon else [*ticks, horizon]
+
+
+def entropy_curves(
+    records: Sequence[ReplanRecord],
+    path: str | os.PathLike,
+    title: str = "",
+    max_curves: int = 60,
+    seed: int = 0,
+) -> Path:
+    """AAC's per-step action entropy E(t) over the chunk, t = 1..H: where the samples stop agreeing.
+
+    Thin lines: a seeded random sample of at most `max_curves` replans (all of them would be a smear);
+    thick line: the mean over every AAC replan given. Vertical markers: the mean entropy elbow h_E and,
+    when recorded, the mean motion bound xi, so one sees which of the two sets h* = max(xi, h_E)."""
+    aac = [r for r in records if r.extra.get("entropy")]
+    if not aac:
+        raise ValueError("entropy_curves needs records with extra['entropy'] (AAC replans), got none")
+    length = max(len(r.extra["entropy"]) for r in aac)
+    curves = np.full((len(aac), length), np.nan)
+    for i, r in enumerate(aac):
+        curves[i, : len(r.extra["entropy"])] = r.extra["entropy"]
+    t = np.arange(1, length + 1)
+    rng = np.random.default_rng(seed)
+    shown = np.sort(rng.choice(len(aac), size=min(max_curves, len(aac)), replace=False))
+
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    for i in shown:
+        ax.plot(t, curves[i], color="tab:blue", lw=0.6, alpha=0.25)
+    ax.plot(t, np.nanmean(curves, axis=0), color="black", lw=2.0, label=f"mean of {len(aac)} replans")
+    markers = (("h_entropy", "tab:red", "--", "mean $h_E$"), ("xi", "tab:green", ":", r"mean $\xi$"))
+    for key, colour, style, label in markers:
+        values = [r.extra[key] for r in aac if r.extra.get(key) is not None]
+        if values:
+            mean = float(np.mean(values))
+            ax.axvline(mean, color=colour, ls=style, lw=1.5, label=f"{label} = {mean:.1f}")
+    ax.set_xlabel("t (action index in the chunk)")
+    ax.set_ylabel("E(t)")
+    ax.set_xlim(1, max(length, 2))
+    ax.set_title(title or "AAC action entropy over the chunk")
+    ax.legend(loc="best", fontsize="small")
+    return _save(fig, path)
+
+
+def success_bars(summary: dict[str, dict], path: str | os.PathLike, title: str = "") -> Path:
+    """Success rate per strategy with its Wilson 95% interval: at 50 episodes the intervals are wide, and
+    a bar chart without them invites reading noise as a ranking."""
+    if not summary:
+        raise ValueError("success_bars needs at least one strategy, got an empty summary")
+    names = list(summary)
+    rates = np.array([summary[n]["success_rate"] for n in names], dtype=float)
+    low = np.array([summary[n]["success_low"] for n in names], dtype=float)
+    high = np.array([summary[n]["success_high"] for n in names], dtype=float)
+
+    fig = _new_figure(max(5.0, 0.8 * len(names) + 2.0), 4.0)
+    ax = fig.add_subplot()
+    x = np.arange(len(names))
+    ax.bar(x, rates, color="tab:blue", alpha=0.8)
+    ax.errorbar(x, rates, yerr=[rates - low, high - rates], fmt="none", ecolor="black", capsize=4, lw=1.2)
+    for pos, n in zip(x, names):
+        row = summary[n]
+        if "successes" in row and "episodes" in row:
+            ax.annotate(
+                f"{row['successes']}/{row['episodes']}",
+                (pos, 0.0),
+                xytext=(0, 3),
+                textcoords="offset points",
+                ha="center",
+                fontsize="small",
+                color="white" if rates[pos] > 0.1 else "black",
+            )
+    ax.set_xticks(x, names, rotation=30 if len(names) > 4 else 0, ha="right" if len(names) > 4 else "center")
+    ax.set_ylim(0.0, 1.05)
+    ax.set_ylabel("success rate (Wilson 95% CI)")
+    ax.set_title(title or "Success rate per strategy")
+    return _save(fig, path)
+
+
+def fixed_chunk_size(name: str, horizon: int) -> int | None:
+    """h of a fixed-chunk strategy from its name (`fixed_h4` -> 4, `fixed` -> horizon), else None."""
+    match = _FIXED.fullmatch(name)
+    if match is None:
+        return None
+    return int(match.group(1)) if match.group(1) else horizon
+
+
+def success_vs_chunk_size(
+    summary: dict[str, dict], path: str | os.PathLike, horizon: int = 16, title: str = ""
+) -> Path:
+    """Success of the fixed-chunk sweep against h (the paper's motivation: no single h is best), with the
+    other strategies as horizontal reference lines. Strategies named `fixed_h<h>` give x = h; `fixed`
+    executes the whole chunk, x = horizon."""
+    fixed = sorted((h, name) for name in summary if (h := fixed_chunk_size(name, horizon)) is not None)
+    if not fixed:
+        raise ValueError(f"success_vs_chunk_size needs fixed / fixed_h<h> strategies, got {list(summary)}")
+    hs = np.array([h for h, _ in fixed], dtype=float)
+    rates = np.array([summary[n]["success_rate"] for _, n in fixed], dtype=float)
+    low = np.array([summary[n]["success_low"] for _, n in fixed], dtype=float)
+    high = np.array([summary[n]["success_high"] for _, n in fixed], dtype=float)
+
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    ax.errorbar(
+        hs, rates, yerr=[rates - low, high - rates], fmt="o-", color="black", capsize=4, label="fixed chunk"
+    )
+    colours = iter(["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink"])
+    fixed_names = {n for _, n in fixed}
+    for name, row in summary.items():
+        if name not in fixed_names:
+            colour = next(colours, "tab:gray")
+            ax.axhline(row["success_rate"], color=colour, ls="--", lw=1.3, label=name)
+    ax.set_xlabel("executed chunk size h")
+    ax.set_ylabel("success rate (Wilson 95% CI)")
+    ax.set_xticks(sorted(set(hs.astype(int).tolist())))
+    ax.set_ylim(0.0, 1.05)
+    ax.set_title(title or "Success rate vs fixed chunk size")
+    ax.legend(loc="best", fontsize="small")
+    return _save(fig, path)
