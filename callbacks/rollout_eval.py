@@ -1,24 +1,31 @@
-"""Rollouts in robosuite during validation: every n epochs, n seeded episodes per strategy.
+"""Rollouts in robosuite during validation: every n epochs, n seeded episodes per task and strategy.
 
 Every strategy runs on the same initial states (paired), envs are built lazily on first use and
-shared by all strategies, the sanity check is skipped, and results land in the loggers under
-`val/<task>/<strategy>/...` and as a Markdown table in the run directory.
+shared by all strategies, the sanity check is skipped. Logged per task and strategy under
+`val/<task>/<strategy>/...`: success rate with its Wilson 95% interval, the paired comparison
+against a reference strategy (discordant pairs, exact McNemar p), mean episode length, model samples
+per episode, mean executed chunk size, ms per inference. Artifacts (CSV records, the chunk-size
+heatmap, AAC entropy curves, the success table, plots) land in `<output_dir>/rollouts/epoch_NNN/<task>/`
+and, as images, in the loggers that take them. The best success rate of `checkpoint_strategy` keeps a
+checkpoint (`best_success.ckpt`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import lightning as L
+import numpy as np
 
 from vla.envs import EnvConfig
-from vla.eval.report import format_success_table, summarize
+from vla.eval.artifacts import write_evaluation_artifacts
+from vla.eval.report import summarize
 from vla.eval.rollout import EpisodeResult, RolloutRunner, episode_seeds
-from vla.inference.strategies import RolloutStrategy
+from vla.eval.stats import paired_comparison
+from vla.inference.strategies import ReplanRecord, RolloutStrategy
 from vla.utils.config import build_dataclass
-from vla.utils.io import atomic_path
 
 
 class RolloutEvalCallback(L.Callback):
@@ -26,6 +33,7 @@ class RolloutEvalCallback(L.Callback):
         self,
         env: EnvConfig | Mapping,
         strategies: Mapping[str, RolloutStrategy],
+        tasks: Sequence[str] | None = None,
         num_episodes: int = 10,
         every_n_epochs: int = 1,
         num_envs: int = 1,
@@ -33,14 +41,18 @@ class RolloutEvalCallback(L.Callback):
         torch_threads: int | None = 1,
         horizon: int | None = None,
         seed: int = 0,
+        reference: str | None = None,
+        checkpoint_strategy: str | None = None,
         on_last_epoch: bool = True,
+        artifacts: bool = True,
         progress: bool = True,
         output_dir: str | None = None,
     ) -> None:
         super().__init__()
-        self.env_cfg = build_dataclass(EnvConfig, env, "callbacks.rollout_eval.env")
+        base = build_dataclass(EnvConfig, env, "callbacks.rollout_eval.env")
         if horizon is not None:  # a rollout cap of its own, without touching the env used for demos
-            self.env_cfg = dataclasses.replace(self.env_cfg, horizon=horizon)
+            base = dataclasses.replace(base, horizon=horizon)
+        self.env_cfgs = [dataclasses.replace(base, task=t) for t in (tasks or [base.task])]
         if not strategies:
             raise ValueError("callbacks.rollout_eval.strategies is empty: select at least one strategy=...")
         for name, strategy in strategies.items():
@@ -49,56 +61,146 @@ class RolloutEvalCallback(L.Callback):
                     f"strategies.{name} is {type(strategy).__name__}, expected a RolloutStrategy"
                 )
             strategy.name = name
+        for what, name in (("reference", reference), ("checkpoint_strategy", checkpoint_strategy)):
+            if name is not None and name not in strategies:
+                raise ValueError(
+                    f"callbacks.rollout_eval.{what}={name!r} is not among the strategies {list(strategies)}"
+                )
         if num_episodes < 1 or every_n_epochs < 1 or num_envs < 1:
             raise ValueError("rollout_eval needs num_episodes, every_n_epochs and num_envs >= 1")
         self.strategies = dict(strategies)
         self.num_episodes, self.every_n_epochs, self.num_envs = num_episodes, every_n_epochs, num_envs
-        self.seed, self.on_last_epoch, self.progress = seed, on_last_epoch, progress
-        self.output_dir = output_dir
-        self.subprocess, self.torch_threads = subprocess, torch_threads
-        self._runner: RolloutRunner | None = None
-        self.history: list[dict] = []  # one entry per evaluation: epoch, per-strategy summaries
-        self.last_results: list[EpisodeResult] = []
+        self.subprocess, self.torch_threads, self.seed = subprocess, torch_threads, seed
+        self.reference = reference or next(iter(self.strategies))
+        self.checkpoint_strategy = checkpoint_strategy or self.reference
+        self.on_last_epoch, self.artifacts, self.progress, self.output_dir = (
+            on_last_epoch,
+            artifacts,
+            progress,
+            output_dir,
+        )
+        self._runners: dict[str, RolloutRunner] = {}
+        self.best_success = -1.0
+        self.history: list[dict] = []  # per evaluation: epoch, per-task summaries and comparisons
+
+    @property
+    def env_cfg(self) -> EnvConfig:
+        return self.env_cfgs[0]
 
     def _due(self, trainer: L.Trainer) -> bool:
         epoch = trainer.current_epoch + 1
         last = trainer.max_epochs is not None and epoch >= trainer.max_epochs
         return epoch % self.every_n_epochs == 0 or (self.on_last_epoch and last) or bool(trainer.fast_dev_run)
 
+    def _runner(self, cfg: EnvConfig) -> RolloutRunner:
+        if cfg.task not in self._runners:
+            self._runners[cfg.task] = RolloutRunner(
+                cfg, self.num_envs, subprocess=self.subprocess, torch_threads=self.torch_threads
+            )
+        return self._runners[cfg.task]
+
+    def evaluate(self, policy) -> dict[str, dict]:
+        """Run every strategy on every task; returns {task: {"results", "records", "summary", "comparisons"}}."""
+        out = {}
+        for cfg in self.env_cfgs:
+            seeds = episode_seeds(cfg.task, self.num_episodes, self.seed)
+            results: list[EpisodeResult] = []
+            records: dict[str, list[ReplanRecord]] = {}
+            for name, strategy in self.strategies.items():
+                episodes, recs = self._runner(cfg).run(policy, strategy, seeds, progress=self.progress)
+                results += episodes
+                records[name] = recs
+            ref = [r for r in results if r.strategy == self.reference]
+            comparisons = {
+                n: paired_comparison([r for r in results if r.strategy == n], ref)
+                for n in self.strategies
+                if n != self.reference
+            }
+            out[cfg.task] = {
+                "results": results,
+                "records": records,
+                "summary": summarize(results),
+                "comparisons": comparisons,
+            }
+        return out
+
     def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if trainer.sanity_checking or not self._due(trainer):
             return
-        if self._runner is None:
-            self._runner = RolloutRunner(
-                self.env_cfg, self.num_envs, subprocess=self.subprocess, torch_threads=self.torch_threads
-            )
-        seeds = episode_seeds(self.env_cfg.task, self.num_episodes, self.seed)
-        results: list[EpisodeResult] = []
-        for strategy in self.strategies.values():
-            episodes, _ = self._runner.run(pl_module.eval_policy, strategy, seeds, progress=self.progress)
-            results += episodes
-        summary = summarize(results)
-        task = self.env_cfg.task
-        for name, row in summary.items():
-            for metric in (
-                "success_rate",
-                "success_low",
-                "success_high",
-                "mean_length",
-                "samples_per_episode",
-            ):
-                pl_module.log(f"val/{task}/{name}/{metric}", float(row[metric]), sync_dist=False)
-        self.last_results = results
-        self.history.append({"epoch": trainer.current_epoch, "summary": summary})
-        self._write_table(trainer, summary)
+        policy = pl_module.eval_policy
+        evaluation = self.evaluate(policy)
+        for task, ev in evaluation.items():
+            for name, value in flatten_metrics(task, ev).items():
+                pl_module.log(name, value, sync_dist=False)
+            if self.artifacts and trainer.is_global_zero:
+                out = (
+                    Path(self.output_dir or trainer.default_root_dir)
+                    / "rollouts"
+                    / f"epoch_{trainer.current_epoch:03d}"
+                    / task
+                )
+                paths = write_evaluation_artifacts(
+                    out, task, ev["results"], ev["records"], policy.horizon, self.reference
+                )
+                log_images(trainer, {k: v for k, v in paths.items() if v.suffix == ".png"}, task)
+        self.history.append({"epoch": trainer.current_epoch, "tasks": evaluation})
+        self._maybe_checkpoint(trainer, evaluation)
 
-    def _write_table(self, trainer: L.Trainer, summary: dict) -> None:
-        out = Path(self.output_dir or trainer.default_root_dir) / "rollouts"
-        table = format_success_table(summary, title=f"{self.env_cfg.task}, epoch {trainer.current_epoch}")
-        with atomic_path(out / f"epoch_{trainer.current_epoch:03d}.md") as tmp:
-            tmp.write_text(table + "\n")
+    def _maybe_checkpoint(self, trainer: L.Trainer, evaluation: dict) -> None:
+        if self.checkpoint_strategy is None or trainer.fast_dev_run:
+            return
+        rate = float(
+            np.mean([ev["summary"][self.checkpoint_strategy]["success_rate"] for ev in evaluation.values()])
+        )
+        if rate > self.best_success:
+            self.best_success = rate
+            path = Path(self.output_dir or trainer.default_root_dir) / "checkpoints" / "best_success.ckpt"
+            trainer.save_checkpoint(path)
 
     def teardown(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
-        if self._runner is not None:
-            self._runner.close()
-            self._runner = None
+        for runner in self._runners.values():
+            runner.close()
+        self._runners.clear()
+
+
+def flatten_metrics(task: str, ev: dict) -> dict[str, float]:
+    """Scalar metrics of one task's evaluation, keyed `val/<task>/<strategy>/<metric>`."""
+    metrics: dict[str, float] = {}
+    for name, row in ev["summary"].items():
+        prefix = f"val/{task}/{name}"
+        for key in ("success_rate", "success_low", "success_high", "mean_length", "samples_per_episode"):
+            metrics[f"{prefix}/{key}"] = float(row[key])
+        records = ev["records"][name]
+        if records:
+            metrics[f"{prefix}/mean_chunk_size"] = float(np.mean([r.chunk_size for r in records]))
+            metrics[f"{prefix}/ms_per_inference"] = float(np.mean([r.ms for r in records]))
+        if name in ev["comparisons"]:
+            cmp = ev["comparisons"][name]
+            for key in ("difference", "a_only", "b_only", "p_value"):
+                metrics[f"{prefix}/vs_reference_{key}"] = float(cmp[key])
+    return metrics
+
+
+def log_images(trainer: L.Trainer, images: dict[str, Path], task: str) -> None:
+    """Figures to the loggers that show images (TensorBoard, wandb); CSV loggers are skipped."""
+    if not images:
+        return
+    import imageio.v3 as iio
+
+    for logger in trainer.loggers:
+        name = type(logger).__name__
+        if name == "TensorBoardLogger":
+            for key, path in images.items():
+                logger.experiment.add_image(
+                    f"rollouts/{task}/{key}",
+                    iio.imread(path)[..., :3],
+                    trainer.global_step,
+                    dataformats="HWC",
+                )
+        elif name == "WandbLogger":
+            logger.log_image(
+                key=f"rollouts/{task}",
+                images=[str(p) for p in images.values()],
+                caption=list(images),
+                step=trainer.global_step,
+            )

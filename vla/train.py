@@ -71,19 +71,17 @@ def train(cfg: DictConfig) -> dict[str, float]:
 
 def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds: float) -> None:
     from callbacks.rollout_eval import RolloutEvalCallback
-    from vla.eval.report import format_success_table
+    from vla.eval.artifacts import success_table_markdown
 
-    print(
-        f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}"
-    )
+    print(f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}")
     ckpt = getattr(trainer.checkpoint_callback, "last_model_path", "") or ""
     if ckpt and Path(ckpt).exists():
         print(f"checkpoint: {ckpt}")
     for cb in callbacks:
         if isinstance(cb, RolloutEvalCallback) and cb.history:
             last = cb.history[-1]
-            print(
-                format_success_table(
-                    last["summary"], title=f"{cb.env_cfg.task} rollouts after epoch {last['epoch']}"
-                )
-            )
+            for task, ev in last["tasks"].items():
+                title = f"{task} rollouts after epoch {last['epoch'] + 1} ({cb.num_episodes} paired episodes each)"
+                print(success_table_markdown(ev["summary"], cb.reference, ev["comparisons"], title=title))
+            where = Path(cb.output_dir or trainer.default_root_dir) / "rollouts" / f"epoch_{last['epoch']:03d}"
+            print(f"rollout artifacts (records CSV, chunk-size heatmaps, entropy curves, plots): {where}")

@@ -2,12 +2,16 @@ rollout_eval:
   _target_: callbacks.rollout_eval.RolloutEvalCallback
   env: ${env}
   strategies: ${strategies}
+  tasks: null             # several tasks: a list (default: env.task)
   num_episodes: 20
   every_n_epochs: 30
   num_envs: 4             # envs stepped as one batch
   subprocess: false       # true: one spawned worker process per env
   torch_threads: 1        # inference threads during rollouts (more only wait on a busy CPU)
-  horizon: null          # rollout cap; null = the task's
+  horizon: null           # rollout cap; null = the task's
   seed: ${seed}
+  reference: null         # paired comparisons (McNemar) against this strategy; null = the first
+  checkpoint_strategy: null   # keep checkpoints/best_success.ckpt on its best success; null = reference
+  artifacts: true
   on_last_epoch: true
   output_dir: ${paths.output_dir}
