@@ -21,10 +21,8 @@ import numpy as np
 
 from vla.envs import EnvConfig
 from vla.eval.artifacts import write_evaluation_artifacts
-from vla.eval.report import summarize
-from vla.eval.rollout import EpisodeResult, RolloutRunner, episode_seeds
-from vla.eval.stats import paired_comparison
-from vla.inference.strategies import ReplanRecord, RolloutStrategy
+from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
+from vla.inference.strategies import RolloutStrategy
 from vla.utils.config import build_dataclass
 
 
@@ -79,7 +77,16 @@ class RolloutEvalCallback(L.Callback):
             progress,
             output_dir,
         )
-        self._runners: dict[str, RolloutRunner] = {}
+        self.evaluator = StrategyEvaluator(
+            self.env_cfgs,
+            self.strategies,
+            num_episodes,
+            seed,
+            num_envs,
+            subprocess,
+            torch_threads,
+            self.reference,
+        )
         self.best_success = -1.0
         self.history: list[dict] = []  # per evaluation: epoch, per-task summaries and comparisons
 
@@ -92,43 +99,11 @@ class RolloutEvalCallback(L.Callback):
         last = trainer.max_epochs is not None and epoch >= trainer.max_epochs
         return epoch % self.every_n_epochs == 0 or (self.on_last_epoch and last) or bool(trainer.fast_dev_run)
 
-    def _runner(self, cfg: EnvConfig) -> RolloutRunner:
-        if cfg.task not in self._runners:
-            self._runners[cfg.task] = RolloutRunner(
-                cfg, self.num_envs, subprocess=self.subprocess, torch_threads=self.torch_threads
-            )
-        return self._runners[cfg.task]
-
-    def evaluate(self, policy) -> dict[str, dict]:
-        """Run every strategy on every task; returns {task: {"results", "records", "summary", "comparisons"}}."""
-        out = {}
-        for cfg in self.env_cfgs:
-            seeds = episode_seeds(cfg.task, self.num_episodes, self.seed)
-            results: list[EpisodeResult] = []
-            records: dict[str, list[ReplanRecord]] = {}
-            for name, strategy in self.strategies.items():
-                episodes, recs = self._runner(cfg).run(policy, strategy, seeds, progress=self.progress)
-                results += episodes
-                records[name] = recs
-            ref = [r for r in results if r.strategy == self.reference]
-            comparisons = {
-                n: paired_comparison([r for r in results if r.strategy == n], ref)
-                for n in self.strategies
-                if n != self.reference
-            }
-            out[cfg.task] = {
-                "results": results,
-                "records": records,
-                "summary": summarize(results),
-                "comparisons": comparisons,
-            }
-        return out
-
     def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if trainer.sanity_checking or not self._due(trainer):
             return
         policy = pl_module.eval_policy
-        evaluation = self.evaluate(policy)
+        evaluation = self.evaluator.run(policy, progress=self.progress)
         for task, ev in evaluation.items():
             for name, value in flatten_metrics(task, ev).items():
                 pl_module.log(name, value, sync_dist=False)
@@ -158,27 +133,7 @@ class RolloutEvalCallback(L.Callback):
             trainer.save_checkpoint(path)
 
     def teardown(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
-        for runner in self._runners.values():
-            runner.close()
-        self._runners.clear()
-
-
-def flatten_metrics(task: str, ev: dict) -> dict[str, float]:
-    """Scalar metrics of one task's evaluation, keyed `val/<task>/<strategy>/<metric>`."""
-    metrics: dict[str, float] = {}
-    for name, row in ev["summary"].items():
-        prefix = f"val/{task}/{name}"
-        for key in ("success_rate", "success_low", "success_high", "mean_length", "samples_per_episode"):
-            metrics[f"{prefix}/{key}"] = float(row[key])
-        records = ev["records"][name]
-        if records:
-            metrics[f"{prefix}/mean_chunk_size"] = float(np.mean([r.chunk_size for r in records]))
-            metrics[f"{prefix}/ms_per_inference"] = float(np.mean([r.ms for r in records]))
-        if name in ev["comparisons"]:
-            cmp = ev["comparisons"][name]
-            for key in ("difference", "a_only", "b_only", "p_value"):
-                metrics[f"{prefix}/vs_reference_{key}"] = float(cmp[key])
-    return metrics
+        self.evaluator.close()
 
 
 def log_images(trainer: L.Trainer, images: dict[str, Path], task: str) -> None:

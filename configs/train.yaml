@@ -5,7 +5,7 @@ defaults:
   - env: lift_lowdim
   - data: demos
   - model: flow_mlp
-  - strategy: [fixed, fixed_short]
+  - strategy: [fixed, fixed_short, ema, bid, aac]
   - callbacks: default
   - logger: csv
   - trainer: default
@@ -18,3 +18,4 @@ seed: 0
 ckpt_path: null          # a checkpoint to resume from (optimizer, schedule and epoch restored)
 optimized_metric: val/loss
 strategies: {}           # filled by the strategy group: name -> RolloutStrategy
+weak_checkpoint: ${paths.output_dir}/checkpoints/weak.ckpt   # BID's weak policy (callbacks/weak_checkpoint)

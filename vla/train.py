@@ -10,6 +10,8 @@ from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+import vla.utils.resolvers  # noqa: F401  (registers ${dirname:...})
+
 REQUIRED_KEYS = ("data", "model", "trainer", "env", "paths", "seed")
 
 
@@ -73,7 +75,9 @@ def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds
     from callbacks.rollout_eval import RolloutEvalCallback
     from vla.eval.artifacts import success_table_markdown
 
-    print(f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}")
+    print(
+        f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}"
+    )
     ckpt = getattr(trainer.checkpoint_callback, "last_model_path", "") or ""
     if ckpt and Path(ckpt).exists():
         print(f"checkpoint: {ckpt}")
@@ -83,5 +87,7 @@ def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds
             for task, ev in last["tasks"].items():
                 title = f"{task} rollouts after epoch {last['epoch'] + 1} ({cb.num_episodes} paired episodes each)"
                 print(success_table_markdown(ev["summary"], cb.reference, ev["comparisons"], title=title))
-            where = Path(cb.output_dir or trainer.default_root_dir) / "rollouts" / f"epoch_{last['epoch']:03d}"
+            where = (
+                Path(cb.output_dir or trainer.default_root_dir) / "rollouts" / f"epoch_{last['epoch']:03d}"
+            )
             print(f"rollout artifacts (records CSV, chunk-size heatmaps, entropy curves, plots): {where}")

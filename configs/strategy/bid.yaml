@@ -8,5 +8,5 @@ strategies:
     num_samples: 15
     num_mode: 3
     beta: 0.5
-    weak_checkpoint: ${paths.output_dir}/checkpoints/weak.ckpt   # used once it exists
+    weak_checkpoint: ${weak_checkpoint}   # used once it exists
     delay: 0

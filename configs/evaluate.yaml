@@ -1,0 +1,26 @@
+# Evaluate a saved checkpoint: the same paired rollouts and artifacts as during training.
+defaults:
+  - _self_
+  - paths: default
+  - env: lift_lowdim
+  - strategy: [fixed, fixed_short, ema, bid, aac]
+  - hydra: default
+
+task_name: evaluate
+ckpt_path: ???           # path/to/last.ckpt (required)
+name: default            # evaluations of the same name share a directory and resume there
+output_dir: ${paths.log_dir}/evaluate/${name}
+tasks: null              # a list of task names; null = env.task
+num_episodes: 20
+num_envs: 4
+subprocess: false        # true: one spawned worker process per env
+torch_threads: 1
+horizon: null            # rollout cap; null = the task's
+seed: 0                  # initial states: the same seeds as the training callback with seed 0
+reference: null          # paired comparisons against this strategy; null = the first
+strategies: {}
+weak_checkpoint: ${dirname:${ckpt_path}}/weak.ckpt   # BID's weak policy, next to the checkpoint
+
+hydra:
+  run:
+    dir: ${output_dir}

@@ -1,0 +1,15 @@
+"""Evaluate a checkpoint with any strategies: `python scripts/evaluate.py ckpt_path=... strategy=[fixed,aac]`."""
+
+import hydra
+from omegaconf import DictConfig
+
+from vla.evaluate import evaluate
+
+
+@hydra.main(version_base="1.3", config_path="../configs", config_name="evaluate")
+def main(cfg: DictConfig) -> None:
+    evaluate(cfg)
+
+
+if __name__ == "__main__":
+    main()

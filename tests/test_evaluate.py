@@ -1,0 +1,88 @@
+"""scripts/evaluate.py's job: paired results independent of the env count, resumable, with artifacts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import open_dict
+
+from tests.conftest import CONFIG_DIR
+from vla.data.datamodule import DemoDataModule
+from vla.eval.artifacts import read_episodes_csv
+from vla.evaluate import evaluate
+from vla.lit_module import VLALitModule
+
+KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+
+
+@pytest.fixture(scope="module")
+def checkpoint(lift_demos: Path, tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("ckpt")
+    dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=KEYS, horizon=16, num_demos=4, batch_size=64)
+    module = VLALitModule(policy={"state_keys": KEYS, "head": {"hidden_dim": 32}})
+    trainer = L.Trainer(
+        max_steps=2,
+        logger=False,
+        enable_progress_bar=False,
+        enable_checkpointing=False,
+        default_root_dir=root,
+        limit_val_batches=0,
+    )
+    trainer.fit(module, datamodule=dm)
+    trainer.save_checkpoint(root / "last.ckpt")
+    return root / "last.ckpt"
+
+
+def compose_eval(overrides: list[str]):
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("evaluate", overrides=overrides)
+    return cfg
+
+
+def run(checkpoint: Path, out: Path, *extra: str) -> dict:
+    cfg = compose_eval(
+        [
+            f"ckpt_path={checkpoint}",
+            "num_episodes=3",
+            "horizon=12",
+            "strategy=[fixed,fixed_short,aac]",
+            "strategies.aac.num_samples=4",
+            *extra,
+        ]
+    )
+    with open_dict(cfg):
+        cfg.output_dir = str(out)
+        cfg.paths.root_dir = str(out)
+    return evaluate(cfg)
+
+
+def test_results_do_not_depend_on_env_count_and_resume(checkpoint: Path, tmp_path: Path) -> None:
+    one = run(checkpoint, tmp_path / "one", "num_envs=1")
+    two = run(checkpoint, tmp_path / "two", "num_envs=2", "subprocess=true")
+    timing = lambda m: {k: v for k, v in m.items() if not k.endswith("ms_per_inference")}  # noqa: E731
+    assert timing(one) == timing(two)
+    a = read_episodes_csv(tmp_path / "one" / "Lift" / "episodes.csv")
+    b = read_episodes_csv(tmp_path / "two" / "Lift" / "episodes.csv")
+    assert [(r.strategy, r.seed, r.success, r.length) for r in a] == [
+        (r.strategy, r.seed, r.success, r.length) for r in b
+    ]
+    parts = list((tmp_path / "one" / "partial").rglob("Lift__*.json"))
+    assert len(parts) == 3
+    (tmp_path / "one" / "partial").joinpath(
+        parts[0].parent.name, "Lift__aac.json"
+    ).unlink()  # an interruption
+    again = run(checkpoint, tmp_path / "one", "num_envs=1")
+    assert timing(again) == timing(one)
+    table = (tmp_path / "one" / "Lift" / "success.md").read_text()
+    assert all(name in table for name in ("fixed", "fixed_h4", "aac", "McNemar"))
+
+
+def test_missing_checkpoint_is_named(tmp_path: Path) -> None:
+    cfg = compose_eval([f"ckpt_path={tmp_path / 'nope.ckpt'}"])
+    with pytest.raises(FileNotFoundError, match=r"nope\.ckpt"):
+        evaluate(cfg)

@@ -1,0 +1,126 @@
+"""Run a set of strategies on a set of tasks, paired on the same seeds: the engine behind the
+rollout callback and scripts/evaluate.py. With a `resume_dir`, each finished (task, strategy) is
+saved, so an interrupted evaluation picks up where it stopped."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from vla.envs import EnvConfig
+from vla.eval.report import summarize
+from vla.eval.rollout import EpisodeResult, RolloutRunner, episode_seeds
+from vla.eval.stats import paired_comparison
+from vla.inference.strategies import ReplanRecord, RolloutStrategy
+from vla.utils.io import atomic_path
+
+
+class StrategyEvaluator:
+    def __init__(
+        self,
+        env_cfgs: Sequence[EnvConfig],
+        strategies: Mapping[str, RolloutStrategy],
+        num_episodes: int,
+        seed: int = 0,
+        num_envs: int = 1,
+        subprocess: bool = False,
+        torch_threads: int | None = 1,
+        reference: str | None = None,
+    ) -> None:
+        if not strategies:
+            raise ValueError("no strategies to evaluate: select at least one strategy=...")
+        if num_episodes < 1 or num_envs < 1:
+            raise ValueError(f"num_episodes and num_envs must be >= 1, got {num_episodes} and {num_envs}")
+        for name, strategy in strategies.items():
+            if not isinstance(strategy, RolloutStrategy):
+                raise ValueError(
+                    f"strategies.{name} is {type(strategy).__name__}, expected a RolloutStrategy"
+                )
+            strategy.name = name
+        self.reference = reference or next(iter(strategies))
+        if self.reference not in strategies:
+            raise ValueError(f"reference={self.reference!r} is not among the strategies {list(strategies)}")
+        self.env_cfgs, self.strategies = list(env_cfgs), dict(strategies)
+        self.num_episodes, self.seed = num_episodes, seed
+        self.num_envs, self.subprocess, self.torch_threads = num_envs, subprocess, torch_threads
+        self._runners: dict[str, RolloutRunner] = {}
+
+    def runner(self, cfg: EnvConfig) -> RolloutRunner:
+        if cfg.task not in self._runners:  # envs are made on first use and shared by all strategies
+            self._runners[cfg.task] = RolloutRunner(
+                cfg, self.num_envs, subprocess=self.subprocess, torch_threads=self.torch_threads
+            )
+        return self._runners[cfg.task]
+
+    def run(self, policy, resume_dir: str | Path | None = None, progress: bool = True) -> dict[str, dict]:
+        """{task: {"results", "records", "summary", "comparisons"}} for every task."""
+        out = {}
+        for cfg in self.env_cfgs:
+            seeds = episode_seeds(cfg.task, self.num_episodes, self.seed)
+            results: list[EpisodeResult] = []
+            records: dict[str, list[ReplanRecord]] = {}
+            for name, strategy in self.strategies.items():
+                part = None if resume_dir is None else Path(resume_dir) / f"{cfg.task}__{name}.json"
+                if part is not None and part.exists():
+                    episodes, recs = _load_part(part)
+                else:
+                    episodes, recs = self.runner(cfg).run(policy, strategy, seeds, progress=progress)
+                    if part is not None:
+                        _save_part(part, episodes, recs)
+                results += episodes
+                records[name] = recs
+            out[cfg.task] = evaluation_summary(results, records, self.reference)
+        return out
+
+    def close(self) -> None:
+        for runner in self._runners.values():
+            runner.close()
+        self._runners.clear()
+
+
+def evaluation_summary(
+    results: list[EpisodeResult], records: dict[str, list[ReplanRecord]], reference: str
+) -> dict:
+    ref = [r for r in results if r.strategy == reference]
+    strategies = list(dict.fromkeys(r.strategy for r in results))
+    comparisons = {
+        n: paired_comparison([r for r in results if r.strategy == n], ref)
+        for n in strategies
+        if n != reference
+    }
+    return {"results": results, "records": records, "summary": summarize(results), "comparisons": comparisons}
+
+
+def flatten_metrics(task: str, ev: dict, prefix: str = "val") -> dict[str, float]:
+    """Scalar metrics of one task's evaluation, keyed `<prefix>/<task>/<strategy>/<metric>`."""
+    metrics: dict[str, float] = {}
+    for name, row in ev["summary"].items():
+        key = f"{prefix}/{task}/{name}"
+        for metric in ("success_rate", "success_low", "success_high", "mean_length", "samples_per_episode"):
+            metrics[f"{key}/{metric}"] = float(row[metric])
+        records = ev["records"].get(name) or []
+        if records:
+            metrics[f"{key}/mean_chunk_size"] = float(np.mean([r.chunk_size for r in records]))
+            metrics[f"{key}/ms_per_inference"] = float(np.mean([r.ms for r in records]))
+        if name in ev["comparisons"]:
+            for metric in ("difference", "a_only", "b_only", "p_value"):
+                metrics[f"{key}/vs_reference_{metric}"] = float(ev["comparisons"][name][metric])
+    return metrics
+
+
+def _save_part(path: Path, results: list[EpisodeResult], records: list[ReplanRecord]) -> None:
+    payload = {
+        "results": [dataclasses.asdict(r) for r in results],
+        "records": [dataclasses.asdict(r) for r in records],
+    }
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(payload))
+
+
+def _load_part(path: Path) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
+    payload = json.loads(path.read_text())
+    return [EpisodeResult(**r) for r in payload["results"]], [ReplanRecord(**r) for r in payload["records"]]

@@ -1,0 +1,85 @@
+"""The job behind scripts/evaluate.py: a saved checkpoint, any strategies, tasks and episode counts."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from vla.envs import EnvConfig
+from vla.eval.artifacts import success_table_markdown, write_evaluation_artifacts
+from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
+from vla.lit_module import load_policy
+from vla.train import build  # also registers the config resolvers
+from vla.utils.config import build_dataclass
+from vla.utils.io import atomic_path
+
+
+def evaluation_key(cfg: DictConfig) -> str:
+    """Same checkpoint (path and mtime), strategies, tasks, episodes and seed -> same key: safe to resume."""
+    ckpt = Path(cfg.ckpt_path)
+    desc = {
+        "ckpt": [str(ckpt.resolve()), ckpt.stat().st_mtime_ns],
+        "strategies": OmegaConf.to_container(cfg.strategies, resolve=True),
+        "env": OmegaConf.to_container(cfg.env, resolve=True),
+        "tasks": OmegaConf.to_container(cfg.tasks, resolve=True) if cfg.get("tasks") else None,
+        "episodes": cfg.num_episodes,
+        "seed": cfg.seed,
+        "horizon": cfg.get("horizon"),
+    }
+    return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def evaluate(cfg: DictConfig) -> dict[str, float]:
+    if not cfg.get("ckpt_path"):
+        raise ValueError("ckpt_path is required: python scripts/evaluate.py ckpt_path=path/to/last.ckpt")
+    if not Path(cfg.ckpt_path).exists():
+        raise FileNotFoundError(f"ckpt_path={cfg.ckpt_path} does not exist")
+    start = time.time()
+    policy = load_policy(cfg.ckpt_path)
+    base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
+    if cfg.get("horizon"):
+        base = dataclasses.replace(base, horizon=cfg.horizon)
+    env_cfgs = [dataclasses.replace(base, task=t) for t in (cfg.get("tasks") or [base.task])]
+    strategies = {name: build(node, f"strategies.{name}") for name, node in cfg.strategies.items()}
+    evaluator = StrategyEvaluator(
+        env_cfgs,
+        strategies,
+        cfg.num_episodes,
+        cfg.seed,
+        cfg.num_envs,
+        cfg.subprocess,
+        cfg.torch_threads,
+        cfg.get("reference"),
+    )
+    out_dir = Path(cfg.output_dir)
+    key = evaluation_key(cfg)
+    resume_dir = out_dir / "partial" / key
+    if resume_dir.exists():
+        print(f"resuming the evaluation saved in {resume_dir}")
+    try:
+        evaluation = evaluator.run(policy, resume_dir=resume_dir, progress=True)
+    finally:
+        evaluator.close()
+    metrics: dict[str, float] = {}
+    for task, ev in evaluation.items():
+        metrics.update(flatten_metrics(task, ev, prefix="eval"))
+        write_evaluation_artifacts(
+            out_dir / task, task, ev["results"], ev["records"], policy.horizon, evaluator.reference
+        )
+        print(
+            success_table_markdown(
+                ev["summary"],
+                evaluator.reference,
+                ev["comparisons"],
+                title=f"{task}: {cfg.num_episodes} paired episodes per strategy",
+            )
+        )
+    with atomic_path(out_dir / "metrics.json") as tmp:
+        tmp.write_text(json.dumps(metrics, indent=1))
+    print(f"evaluated in {time.time() - start:.0f} s; artifacts in {out_dir}")
+    return metrics
