@@ -21,7 +21,7 @@ import numpy as np
 
 from vla.envs import EnvConfig
 from vla.eval.artifacts import write_evaluation_artifacts
-from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
+from vla.eval.evaluation import StrategyEvaluator, flatten_metrics, merge_shards
 from vla.inference.strategies import RolloutStrategy
 from vla.utils.config import build_dataclass
 
@@ -103,7 +103,17 @@ class RolloutEvalCallback(L.Callback):
         if trainer.sanity_checking or not self._due(trainer):
             return
         policy = pl_module.eval_policy
-        evaluation = self.evaluator.run(policy, progress=self.progress)
+        if trainer.world_size > 1:  # DDP: each rank runs its shard of the episodes, then all gather
+            import torch.distributed as dist
+
+            shard = self.evaluator.run(
+                policy, progress=False, shard=(trainer.global_rank, trainer.world_size)
+            )
+            shards: list = [None] * trainer.world_size
+            dist.all_gather_object(shards, shard)
+            evaluation = merge_shards(shards, self.reference)
+        else:
+            evaluation = self.evaluator.run(policy, progress=self.progress)
         for task, ev in evaluation.items():
             for name, value in flatten_metrics(task, ev).items():
                 pl_module.log(name, value, sync_dist=False)

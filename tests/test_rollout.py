@@ -94,3 +94,21 @@ def test_subprocess_workers_match_in_process_and_survive_a_crash() -> None:
         np.testing.assert_allclose(envs.reset(1, 123)["cube_pos"], obs_a["cube_pos"])
     finally:
         workers.close()
+
+
+def test_sharded_evaluation_merges_to_the_whole() -> None:
+    """DDP shards (rank, world) cover the episodes once each and merge to the unsharded evaluation."""
+    from vla.eval.evaluation import StrategyEvaluator, merge_shards
+
+    cfg = EnvConfig(task="Lift", horizon=8)
+    evaluator = StrategyEvaluator([cfg], {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}, num_episodes=5)
+    whole = evaluator.run(StepCounterPolicy(), progress=False)["Lift"]
+    shards = [evaluator.run(StepCounterPolicy(), progress=False, shard=(r, 2)) for r in range(2)]
+    evaluator.close()
+    merged = merge_shards(shards, "a")["Lift"]
+    key = lambda r: (r.strategy, r.episode, r.seed, r.length, r.num_samples)  # noqa: E731
+    assert sorted(map(key, merged["results"])) == sorted(map(key, whole["results"]))
+    assert merged["summary"] == whole["summary"]
+    assert sorted((r.episode, r.step) for r in merged["records"]["b"]) == sorted(
+        (r.episode, r.step) for r in whole["records"]["b"]
+    )

@@ -56,11 +56,22 @@ class StrategyEvaluator:
             )
         return self._runners[cfg.task]
 
-    def run(self, policy, resume_dir: str | Path | None = None, progress: bool = True) -> dict[str, dict]:
-        """{task: {"results", "records", "summary", "comparisons"}} for every task."""
+    def run(
+        self,
+        policy,
+        resume_dir: str | Path | None = None,
+        progress: bool = True,
+        shard: tuple[int, int] = (0, 1),
+    ) -> dict[str, dict]:
+        """{task: {"results", "records", "summary", "comparisons"}} for every task.
+
+        `shard=(rank, world_size)` runs episodes rank, rank + world_size, ... only (DDP); gather the
+        shards' results and records with `merge_shards`."""
+        rank, world = shard
         out = {}
         for cfg in self.env_cfgs:
-            seeds = episode_seeds(cfg.task, self.num_episodes, self.seed)
+            all_seeds = episode_seeds(cfg.task, self.num_episodes, self.seed)
+            seeds = all_seeds[rank::world]
             results: list[EpisodeResult] = []
             records: dict[str, list[ReplanRecord]] = {}
             for name, strategy in self.strategies.items():
@@ -69,6 +80,11 @@ class StrategyEvaluator:
                     episodes, recs = _load_part(part)
                 else:
                     episodes, recs = self.runner(cfg).run(policy, strategy, seeds, progress=progress)
+                    for r in episodes:  # the runner numbers a shard's episodes from 0: restore global indices
+                        r.episode = all_seeds.index(r.seed)
+                    index = {i: all_seeds.index(s) for i, s in enumerate(seeds)}
+                    for rec in recs:
+                        rec.episode = index[rec.episode]
                     if part is not None:
                         _save_part(part, episodes, recs)
                 results += episodes
@@ -80,6 +96,23 @@ class StrategyEvaluator:
         for runner in self._runners.values():
             runner.close()
         self._runners.clear()
+
+
+def merge_shards(shards: Sequence[dict[str, dict]], reference: str) -> dict[str, dict]:
+    """Combine `run(..., shard=(r, w))` outputs of all ranks into one evaluation."""
+    merged = {}
+    for task in shards[0]:
+        results = sorted(
+            (r for s in shards for r in s[task]["results"]), key=lambda r: (r.strategy, r.episode)
+        )
+        order = list(dict.fromkeys(r.strategy for s in shards for r in s[task]["results"]))
+        results.sort(key=lambda r: order.index(r.strategy))
+        records = {
+            name: [rec for s in shards for rec in s[task]["records"][name]]
+            for name in shards[0][task]["records"]
+        }
+        merged[task] = evaluation_summary(results, records, reference)
+    return merged
 
 
 def evaluation_summary(
