@@ -41,6 +41,7 @@ class RolloutEvalCallback(L.Callback):
         seed: int = 0,
         reference: str | None = None,
         checkpoint_strategy: str | None = None,
+        perturbation: Mapping | None = None,
         on_last_epoch: bool = True,
         artifacts: bool = True,
         progress: bool = True,
@@ -86,6 +87,7 @@ class RolloutEvalCallback(L.Callback):
             subprocess,
             torch_threads,
             self.reference,
+            perturbation,
         )
         self.best_success = -1.0
         self.history: list[dict] = []  # per evaluation: epoch, per-task summaries and comparisons

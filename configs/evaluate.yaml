@@ -18,6 +18,7 @@ torch_threads: 1
 horizon: null            # rollout cap; null = the task's
 seed: 0                  # initial states: the same seeds as the training callback with seed 0
 reference: null          # paired comparisons against this strategy; null = the first
+perturbation: null       # vla.envs.perturb.PerturbationConfig fields, e.g. {displace_prob: 1.0}
 strategies: {}
 weak_checkpoint: ${dirname:${ckpt_path}}/weak.ckpt   # BID's weak policy, next to the checkpoint
 

@@ -112,3 +112,18 @@ def test_sharded_evaluation_merges_to_the_whole() -> None:
     assert sorted((r.episode, r.step) for r in merged["records"]["b"]) == sorted(
         (r.episode, r.step) for r in whole["records"]["b"]
     )
+
+
+def test_perturbations_reach_rollouts_identically_for_every_strategy() -> None:
+    import json
+
+    cfg = {"displace_prob": 1.0, "displace_window": [2, 3], "displace_only_if_free": False}
+    runner = RolloutRunner(EnvConfig(task="Lift", horizon=6), num_envs=2, perturbation=cfg)
+    seeds = episode_seeds("Lift", 2)
+    a, _ = runner.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
+    b, _ = runner.run(StepCounterPolicy(), FixedChunk(h=2, name="b"), seeds)
+    runner.close()
+    events = [json.loads(r.perturbations) for r in a]
+    assert all(e and e[0]["kind"] == "displace" and e[0]["applied"] for e in events)
+    assert [r.perturbations for r in a] == [r.perturbations for r in b]  # paired: the same draws
+    assert events[0][0]["offset"] != events[1][0]["offset"]

@@ -22,19 +22,36 @@ def test_fast_dev_run_end_to_end(tmp_path: Path, lift_demos: Path) -> None:
     for name in ("fixed", "fixed_h4"):
         assert 0.0 <= metrics[f"val/Lift/{name}/success_rate"] <= 1.0
         assert metrics[f"val/Lift/{name}/mean_length"] <= 20
-        assert f"val/Lift/{name}/mean_chunk_size" in metrics and f"val/Lift/{name}/ms_per_inference" in metrics
-    assert metrics["val/Lift/fixed/mean_chunk_size"] == 16 and metrics["val/Lift/fixed_h4/mean_chunk_size"] == 4
+        assert (
+            f"val/Lift/{name}/mean_chunk_size" in metrics and f"val/Lift/{name}/ms_per_inference" in metrics
+        )
+    assert (
+        metrics["val/Lift/fixed/mean_chunk_size"] == 16 and metrics["val/Lift/fixed_h4/mean_chunk_size"] == 4
+    )
     assert "val/Lift/fixed_h4/vs_reference_p_value" in metrics
     out = tmp_path / "run" / "rollouts" / "epoch_000" / "Lift"
-    for artifact in ("episodes.csv", "records.csv", "success.md", "success_bars.png", "success_vs_chunk_size.png"):
+    for artifact in (
+        "episodes.csv",
+        "records.csv",
+        "success.md",
+        "success_bars.png",
+        "success_vs_chunk_size.png",
+    ):
         assert (out / artifact).stat().st_size > 0, artifact
 
 
 def test_every_strategy_inside_fit(tmp_path: Path, lift_demos: Path) -> None:
     """The callback runs one tiny episode per strategy inside trainer.fit: keys logged, artifacts written."""
     cfg = compose_train(
-        ["debug=fast_dev_run", f"data.dataset_path={lift_demos}", "data.num_demos=4", "strategy=[all]",
-         "strategies.bid.num_samples=4", "strategies.aac.num_samples=4", "logger=[csv,tensorboard]"],
+        [
+            "debug=fast_dev_run",
+            f"data.dataset_path={lift_demos}",
+            "data.num_demos=4",
+            "strategy=[all]",
+            "strategies.bid.num_samples=4",
+            "strategies.aac.num_samples=4",
+            "logger=[csv,tensorboard]",
+        ],
         tmp_path,
     )
     metrics = train(cfg)

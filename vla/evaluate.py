@@ -27,11 +27,16 @@ def evaluation_key(cfg: DictConfig) -> str:
         "strategies": OmegaConf.to_container(cfg.strategies, resolve=True),
         "env": OmegaConf.to_container(cfg.env, resolve=True),
         "tasks": OmegaConf.to_container(cfg.tasks, resolve=True) if cfg.get("tasks") else None,
+        "perturbation": perturbation_of(cfg),
         "episodes": cfg.num_episodes,
         "seed": cfg.seed,
         "horizon": cfg.get("horizon"),
     }
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def perturbation_of(cfg: DictConfig) -> dict | None:
+    return OmegaConf.to_container(cfg.perturbation, resolve=True) if cfg.get("perturbation") else None
 
 
 def evaluate(cfg: DictConfig) -> dict[str, float]:
@@ -55,6 +60,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         cfg.subprocess,
         cfg.torch_threads,
         cfg.get("reference"),
+        perturbation_of(cfg),
     )
     out_dir = Path(cfg.output_dir)
     key = evaluation_key(cfg)

@@ -13,5 +13,6 @@ rollout_eval:
   reference: null         # paired comparisons (McNemar) against this strategy; null = the first
   checkpoint_strategy: null   # keep checkpoints/best_success.ckpt on its best success; null = reference
   artifacts: true
+  perturbation: null      # e.g. {displace_prob: 1.0, displace_distance: [0.03, 0.06]} or {init_range_scale: 2.0}
   on_last_epoch: true
   output_dir: ${paths.output_dir}

@@ -65,10 +65,18 @@ def _init_worker(cfg: CollectConfig) -> None:
     _WORKER["env"] = RobosuiteEnv(cfg.env)
 
 
-def run_expert_episode(env: RobosuiteEnv, task: str, seed: int, noise: ExpertNoise) -> tuple[bool, Episode]:
-    """One expert episode from a seed; obs_t is recorded before action_t, as robomimic does."""
+def run_expert_episode(
+    env: RobosuiteEnv,
+    task: str,
+    seed: int,
+    noise: ExpertNoise | None = None,
+    expert_seed: int | None = None,
+    max_steps: int | None = None,
+) -> tuple[bool, Episode]:
+    """One expert episode from `env.reset(seed)` (the expert's draws from `expert_seed`, default `seed`),
+    until success or the cap; obs_t is recorded before action_t, as robomimic does."""
     obs = env.reset(seed)
-    expert = make_expert(task, np.random.default_rng(seed), noise)
+    expert = make_expert(task, np.random.default_rng(seed if expert_seed is None else expert_seed), noise)
     expert.reset(env.env, obs)
     frames: dict[str, list] = {k: [] for k in obs}
     actions, rewards, dones, states = [], [], [], []
@@ -82,6 +90,7 @@ def run_expert_episode(env: RobosuiteEnv, task: str, seed: int, noise: ExpertNoi
         actions.append(action)
         rewards.append(reward)
         dones.append(done)
+        done = done or (max_steps is not None and len(actions) >= max_steps)
     episode = Episode(
         obs={k: np.stack(v) for k, v in frames.items()},
         actions=np.stack(actions),

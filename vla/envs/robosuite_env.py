@@ -62,6 +62,15 @@ class RobosuiteEnv:
         self.env = robosuite.make(cfg.task, seed=0, **self.env_kwargs)
         self._apply_render_settings()
         self.steps = 0
+        self.perturb_cfg = None
+        self.perturber = None
+
+    def set_perturbation(self, cfg) -> None:
+        """Perturb the next episodes (vla.envs.perturb.PerturbationConfig or its fields; None = nominal)."""
+        from vla.envs.perturb import PerturbationConfig
+        from vla.utils.config import build_dataclass
+
+        self.perturb_cfg = None if cfg is None else build_dataclass(PerturbationConfig, cfg, "perturbation")
 
     def _apply_render_settings(self) -> None:
         model = self.env.sim.model
@@ -81,10 +90,15 @@ class RobosuiteEnv:
         return self.spec.instruction
 
     def reset(self, seed: int) -> dict[str, np.ndarray]:
+        from vla.envs.perturb import Perturber
+
+        # drawn from the episode seed alone: every strategy meets the same perturbations
+        self.perturber = Perturber(self.perturb_cfg, seed)
+        self.perturber.before_reset(self)
         # The placement sampler shares env.rng: reseeding it in place makes the reset a function of seed.
         self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
         self.steps = 0
-        return self._obs(self.env.reset())
+        return self.perturber.noisy(self._obs(self.env.reset()))
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
         """Returns (obs, reward, done, info); done when the task succeeds or the horizon is reached."""
@@ -97,12 +111,13 @@ class RobosuiteEnv:
         self.steps += 1
         success = self.is_success()
         truncated = self.steps >= self.cfg.max_steps
-        return (
-            self._obs(obs),
-            float(reward),
-            success or truncated,
-            {"success": success, "truncated": truncated},
-        )
+        info = {"success": success, "truncated": truncated}
+        obs = self._obs(obs)
+        if self.perturber is not None:
+            obs = self.perturber.noisy(self.perturber.after_step(self, self.steps, obs))
+            if success or truncated:
+                info["perturbations"] = list(self.perturber.events)
+        return obs, float(reward), success or truncated, info
 
     def is_success(self) -> bool:
         return bool(self.env._check_success())

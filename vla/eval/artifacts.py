@@ -153,6 +153,7 @@ def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeResult]:
                     num_replans=int(row["num_replans"]),
                     num_samples=int(row["num_samples"]),
                     error=row["error"] or None,
+                    perturbations=row["perturbations"],
                 )
             )
     return results

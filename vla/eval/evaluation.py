@@ -30,7 +30,11 @@ class StrategyEvaluator:
         subprocess: bool = False,
         torch_threads: int | None = 1,
         reference: str | None = None,
+        perturbation=None,
     ) -> None:
+        self.perturbation = (
+            perturbation  # vla.envs.perturb.PerturbationConfig (or its fields), None = nominal
+        )
         if not strategies:
             raise ValueError("no strategies to evaluate: select at least one strategy=...")
         if num_episodes < 1 or num_envs < 1:
@@ -52,7 +56,11 @@ class StrategyEvaluator:
     def runner(self, cfg: EnvConfig) -> RolloutRunner:
         if cfg.task not in self._runners:  # envs are made on first use and shared by all strategies
             self._runners[cfg.task] = RolloutRunner(
-                cfg, self.num_envs, subprocess=self.subprocess, torch_threads=self.torch_threads
+                cfg,
+                self.num_envs,
+                subprocess=self.subprocess,
+                torch_threads=self.torch_threads,
+                perturbation=self.perturbation,
             )
         return self._runners[cfg.task]
 

@@ -3,6 +3,7 @@ success OR-ed over time. Every strategy gets the same episode seeds, so comparis
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -28,6 +29,7 @@ class EpisodeResult:
     num_replans: int
     num_samples: int
     error: str | None = None  # a crashed or hung env worker: the episode counts as a failure
+    perturbations: str = ""  # JSON list of what was perturbed (vla.envs.perturb events)
 
 
 def episode_seeds(task: str, num_episodes: int, seed: int = 0) -> list[int]:
@@ -46,10 +48,14 @@ class RolloutRunner:
         subprocess: bool = False,
         timeout_s: float = 120.0,
         torch_threads: int | None = 1,
+        perturbation=None,
     ) -> None:
         self.env_cfg, self.torch_threads = env_cfg, torch_threads
         self.instruction = get_task(env_cfg.task).instruction
         self.envs = make_envs(env_cfg, num_envs, subprocess=subprocess, timeout_s=timeout_s)
+        if perturbation is not None:
+            for i in range(self.envs.num_envs):
+                self.envs.call(i, "set_perturbation", perturbation)
 
     def run(
         self, policy: FlowPolicy, strategy: RolloutStrategy, seeds: Sequence[int], progress: bool = False
@@ -95,6 +101,7 @@ class RolloutRunner:
                     len(replans),
                     sum(r.num_samples for r in replans),
                     info.get("error"),
+                    json.dumps(info.get("perturbations") or []),
                 )
             )
             bar.update(1)

@@ -1,6 +1,12 @@
 """Scripted experts: one per task, registered by task name."""
 
+from vla.data.experts import (
+    door,  # noqa: F401
+    lift,  # noqa: F401  (registers)
+    nut_assembly,  # noqa: F401
+    pick_place,  # noqa: F401
+    stack,  # noqa: F401
+)
 from vla.data.experts.base import EXPERTS, ExpertNoise, ScriptedExpert, make_expert, register_expert
-from vla.data.experts import lift  # noqa: F401  (registers)
 
 __all__ = ["EXPERTS", "ExpertNoise", "ScriptedExpert", "make_expert", "register_expert"]

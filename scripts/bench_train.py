@@ -1,0 +1,116 @@
+"""Training throughput with and without the frozen-feature cache.
+
+    python scripts/bench_train.py [--encoder timm_minilm] [--demos 4] [--steps 30]
+
+Collects (once) a few Lift demos with camera images, then trains the GR00T-style head for a few
+steps twice: reading cached encoder features, and encoding frames on the fly. Prints samples/s of
+each (after warm-up; the one-off cache build is timed separately) and, last, a JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import lightning as L
+import torch
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class Throughput(L.Callback):
+    def __init__(self, warmup: int) -> None:
+        self.warmup, self.samples, self.start = warmup, 0, None
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if trainer.global_step == self.warmup:
+            self.start = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if self.start is not None:
+            self.samples += len(batch["actions"])
+
+    def rate(self) -> float:
+        return self.samples / (time.perf_counter() - self.start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--encoder", default="timm_minilm", help="configs/model/encoder/<name>.yaml")
+    parser.add_argument("--demos", type=int, default=4)
+    parser.add_argument("--steps", type=int, default=30)
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from vla.data.collect import CollectConfig, collect_demos
+    from vla.data.datamodule import DemoDataModule
+    from vla.envs import EnvConfig
+    from vla.lit_module import VLALitModule
+
+    encoder = yaml.safe_load((ROOT / "configs/model/encoder" / f"{args.encoder}.yaml").read_text())
+    encoder.pop("_target_")
+    cameras = [k.removesuffix("_image") for k in encoder["camera_keys"]]
+    dataset = ROOT / "data" / "demos" / f"Lift_{'_'.join(cameras)}_{args.image_size}.hdf5"
+    env = EnvConfig(task="Lift", cameras=cameras, image_size=args.image_size)
+    collect_demos(CollectConfig(env=env, num_demos=args.demos, out_path=str(dataset)))
+    head = yaml.safe_load((ROOT / "configs/model/groot_small.yaml").read_text())["policy"]["head"]
+    keys = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]
+    rates, build_s = {}, None
+    with tempfile.TemporaryDirectory() as cache_dir:
+        for mode in ("cached", "on_the_fly"):
+            dm = DemoDataModule(
+                dataset_path=str(dataset),
+                obs_keys=keys,
+                horizon=16,
+                num_demos=args.demos,
+                batch_size=args.batch,
+                val_fraction=0.0,
+                feature_cache_dir=cache_dir if mode == "cached" else None,
+            )
+            module = VLALitModule(policy={"state_keys": keys, "head": head, "encoder": encoder})
+            meter = Throughput(warmup=3)
+            trainer = L.Trainer(
+                max_steps=args.steps + 3,
+                logger=False,
+                enable_progress_bar=False,
+                enable_checkpointing=False,
+                limit_val_batches=0,
+                callbacks=[meter],
+                default_root_dir=cache_dir,
+            )
+            start = time.perf_counter()
+            trainer.fit(module, datamodule=dm)
+            if mode == "cached":
+                build_s = time.perf_counter() - start - (args.steps * args.batch) / max(meter.rate(), 1e-9)
+            rates[mode] = meter.rate()
+    ratio = rates["cached"] / rates["on_the_fly"]
+    print(
+        f"encoder {args.encoder}, {args.demos} demos at {args.image_size}px, batch {args.batch}, {args.threads} threads"
+    )
+    print(f"cached features: {rates['cached']:.1f} samples/s (cache built once in ~{build_s:.0f} s)")
+    print(f"on the fly:      {rates['on_the_fly']:.1f} samples/s")
+    print(f"speed-up from the cache: {ratio:.1f}x")
+    print(
+        json.dumps(
+            {
+                "encoder": args.encoder,
+                "device": "cpu",
+                "cached_samples_per_s": round(rates["cached"], 2),
+                "on_the_fly_samples_per_s": round(rates["on_the_fly"], 2),
+                "ratio": round(ratio, 2),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
