@@ -69,7 +69,8 @@ class VLALitModule(L.LightningModule):
         if self.policy.encoder is not None:
             dm.attach_encoder(self.policy.encoder)
         states, actions = dm.normalization_data()
-        self.policy.fit_normalizers(states, actions)
+        full = dm.train_set.masks.all(dim=1)  # chunks that do not run past the episode end
+        self.policy.fit_normalizers(states, actions, dm.train_set.actions[full])
         if self.ema_decay is not None:
             from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 

@@ -120,6 +120,8 @@ class FlowPolicy(nn.Module):
         self.state_dims = {k: spec.state_dims[k] for k in cfg.state_keys}
         state_dim = sum(self.state_dims.values())
         self.state_normalizer = Normalizer(state_dim, cfg.norm_mode)
+        # AAC's `alpha: auto`, calibrated on the training demonstrations (NaN until then)
+        self.register_buffer("aac_alpha", torch.tensor(float("nan")))
         self.action_normalizer = Normalizer(spec.action_dim, cfg.norm_mode)
         self.encoder = None
         if cfg.encoder is not None:
@@ -140,9 +142,14 @@ class FlowPolicy(nn.Module):
     def action_dim(self) -> int:
         return self.spec.action_dim
 
-    def fit_normalizers(self, states: Tensor, actions: Tensor) -> None:
+    def fit_normalizers(self, states: Tensor, actions: Tensor, action_chunks: Tensor | None = None) -> None:
+        """Statistics of the training data; `action_chunks` [M, H, D] (raw) also calibrate AAC's alpha."""
         self.state_normalizer.fit(states)
         self.action_normalizer.fit(actions)
+        if action_chunks is not None and action_chunks.shape[-1] == 7 and len(action_chunks):
+            from vla.inference.aac import calibrate_alpha
+
+            self.aac_alpha.fill_(calibrate_alpha(action_chunks))
 
     def state_vector(self, obs: Mapping[str, Tensor | np.ndarray]) -> Tensor:
         """Concatenate the configured keys of a batched obs dict into [B, state_dim], checking shapes."""

@@ -150,3 +150,21 @@ def test_bad_strategy_parameters_raise() -> None:
         FixedChunk(delay=-1)
     with pytest.raises(ValueError, match="beta"):
         EMABlend(beta=2.0)
+
+
+def test_aac_alpha_auto_uses_the_calibrated_threshold() -> None:
+    from vla.inference.aac import calibrate_alpha
+
+    policy = tiny_policy()
+    with pytest.raises(ValueError, match="auto"):
+        run(AdaptiveChunking(num_samples=4, alpha="auto"), policy, 1)
+    chunks = torch.rand(40, H, D) * 2 - 1
+    policy.fit_normalizers(torch.randn(50, 1), torch.rand(50, D) * 2 - 1, chunks)
+    assert float(policy.aac_alpha) == pytest.approx(calibrate_alpha(chunks))
+    strategy = AdaptiveChunking(num_samples=4, alpha="auto")
+    assert strategy.resolve_alpha(policy) == pytest.approx(float(policy.aac_alpha))
+    run(strategy, policy, 3)
+    slow = calibrate_alpha(chunks * 0.1)
+    assert slow < calibrate_alpha(chunks)  # smaller demo motions give a smaller threshold
+    with pytest.raises(ValueError, match="alpha"):
+        AdaptiveChunking(alpha=-1.0)

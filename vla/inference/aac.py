@@ -245,3 +245,19 @@ def select_chunk_size(
     return aac_diagnostics(
         chunks, raw, alpha=alpha, gripper_weight=gripper_weight, min_chunk=min_chunk, eps=eps
     ).chunk_size
+
+
+@torch.no_grad()
+def calibrate_alpha(raw_chunks: Tensor, quantile: float = 0.9, gripper_weight: float = 0.2) -> float:
+    """`alpha: auto`: the motion bound m(H) of the training demonstrations' H-step action chunks, at
+    `quantile`, so that xi only binds on the fastest chunks of the data (with robosuite's OSC inputs a
+    fixed alpha = 3 made xi set h* almost everywhere, leaving the entropy rule idle).
+
+    raw_chunks: [M, H, 7] demonstrated chunks in the env's action space."""
+    if raw_chunks.dim() != 3 or raw_chunks.shape[-1] != 7 or raw_chunks.shape[1] < 2:
+        raise ValueError(f"raw_chunks must be [M, H>=2, 7], got shape {tuple(raw_chunks.shape)}")
+    if not 0.0 < quantile < 1.0:
+        raise ValueError(f"quantile must be in (0, 1), got {quantile}")
+    chunks = raw_chunks[:, None]  # each demo chunk as a single sample
+    motion = aac_diagnostics(chunks, chunks, alpha=1e9, gripper_weight=gripper_weight).motion[:, -1]
+    return float(torch.quantile(motion.double(), quantile))

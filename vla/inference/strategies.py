@@ -285,15 +285,28 @@ class AdaptiveChunking(RolloutStrategy):
         super().__init__(num_samples, delay)
         if execute not in self.EXECUTE:
             raise ValueError(f"aac: execute must be one of {self.EXECUTE}, got {execute!r}")
+        if alpha != "auto" and not (isinstance(alpha, int | float) and alpha > 0):
+            raise ValueError(f"aac: alpha must be a positive number or 'auto', got {alpha!r}")
         self.alpha, self.gripper_weight, self.min_chunk = alpha, gripper_weight, min_chunk
         self.execute, self.name = execute, name
+
+    def resolve_alpha(self, policy: FlowPolicy) -> float:
+        """`alpha: auto` reads the threshold calibrated on the training demos, stored in the checkpoint."""
+        if self.alpha != "auto":
+            return float(self.alpha)
+        value = float(getattr(policy, "aac_alpha", float("nan")))
+        if not np.isfinite(value):
+            raise ValueError(
+                "aac: alpha='auto' needs a policy trained with this version (no calibrated aac_alpha)"
+            )
+        return value
 
     def choose(self, policy, obs, envs, steps, seeds):
         samples = policy.sample_chunks(obs, self.num_samples, seeds=seeds)
         diag = aac_diagnostics(
             samples.normalized,
             samples.raw,
-            alpha=self.alpha,
+            alpha=self.resolve_alpha(policy),
             gripper_weight=self.gripper_weight,
             min_chunk=self.min_chunk,
         )
