@@ -77,3 +77,70 @@ def test_episode_length_mismatch_is_rejected() -> None:
         Episode(
             obs={}, actions=np.zeros((3, 7)), rewards=np.zeros(2), dones=np.zeros(3), states=np.zeros((3, 1))
         )
+
+
+def test_reads_a_file_laid_out_as_robomimic_documents(tmp_path: Path) -> None:
+    """A file written with h5py directly in robomimic's documented layout (next_obs, masks, env_args)."""
+    import json
+
+    from vla.data.datamodule import DemoDataModule
+
+    path = tmp_path / "robomimic.hdf5"
+    rng = np.random.default_rng(0)
+    with h5py.File(path, "w") as f:
+        data = f.create_group("data")
+        data.attrs["env_args"] = json.dumps(
+            {"env_name": "Lift", "type": 1, "env_kwargs": {"control_freq": 20}}
+        )
+        total = 0
+        for i, n in enumerate([6, 4, 5]):
+            demo = data.create_group(f"demo_{i}")
+            demo.attrs["num_samples"] = n
+            demo.attrs["model_file"] = "<mujoco/>"
+            demo.create_dataset("actions", data=rng.uniform(-1, 1, (n, 7)))
+            demo.create_dataset("rewards", data=np.r_[np.zeros(n - 1), 1.0])
+            demo.create_dataset("dones", data=np.r_[np.zeros(n - 1), 1].astype(np.int64))
+            demo.create_dataset("states", data=rng.normal(size=(n, 32)))
+            for group in ("obs", "next_obs"):
+                g = demo.create_group(group)
+                g.create_dataset("robot0_eef_pos", data=rng.normal(size=(n, 3)))
+                g.create_dataset("object", data=rng.normal(size=(n, 10)))
+                g.create_dataset("agentview_image", data=rng.integers(0, 255, (n, 8, 8, 3), dtype=np.uint8))
+            total += n
+        data.attrs["total"] = total
+        mask = f.create_group("mask")
+        mask.create_dataset("train", data=np.array([b"demo_0", b"demo_1"]))
+        mask.create_dataset("valid", data=np.array([b"demo_2"]))
+    eps = read_dataset(path, ["robot0_eef_pos", "object"])
+    assert [len(e) for e in eps] == [6, 4, 5]
+    assert read_env_args(path)["env_name"] == "Lift"
+    dm = DemoDataModule(
+        dataset_path=str(path),
+        obs_keys=["robot0_eef_pos", "object"],
+        horizon=4,
+        num_demos=3,
+        val_fraction=0.34,
+        batch_size=4,
+    )
+    dm.setup()
+    assert dm.spec.state_dims == {"robot0_eef_pos": 3, "object": 10} and dm.spec.action_dim == 7
+    assert len(dm.train_set) + len(dm.val_set) == 15
+    assert next(iter(dm.train_dataloader()))["obs"]["instruction"][0] == "lift the red cube"
+
+
+def test_chunks_pad_with_the_last_action_and_mask_it() -> None:
+    from vla.data.chunks import ChunkDataset
+
+    ep = make_episode(3, 0)
+    ds = ChunkDataset([ep, make_episode(2, 1)], ["robot0_eef_pos"], horizon=4)
+    assert len(ds) == 5
+    item = ds[1]  # episode 0, step 1: actions 1, 2, then the last action (2) repeated
+    np.testing.assert_allclose(item["actions"][:2].numpy(), ep.actions[1:3], rtol=1e-6)
+    np.testing.assert_allclose(item["actions"][2:].numpy(), ep.actions[[2, 2]], rtol=1e-6)
+    assert item["action_mask"].tolist() == [True, True, False, False]
+    assert ds[3]["action_mask"].tolist() == [True, True, False, False]  # episode 1 starts afresh
+    np.testing.assert_allclose(
+        ds[3]["obs"]["robot0_eef_pos"].numpy(), make_episode(2, 1).obs["robot0_eef_pos"][0], rtol=1e-6
+    )
+    with pytest.raises(ValueError, match="horizon"):
+        ChunkDataset([ep], ["robot0_eef_pos"], horizon=0)

@@ -96,3 +96,27 @@ def test_vision_checkpoint_rolls_out(camera_demos: Path, tmp_path: Path) -> None
     results, records = runner.run(policy, FixedChunk(h=4), episode_seeds("Lift", 1))
     runner.close()
     assert results[0].length == 6 and [r.step for r in records] == [0, 4]
+
+
+def test_augmentation_on_the_fly_only(camera_demos: Path) -> None:
+    from vla.data.augment import AugmentConfig, ImageAugment
+
+    with pytest.raises(ValueError, match="feature_cache_dir=null"):
+        DemoDataModule(dataset_path=str(camera_demos), augment={"crop_scale": 0.95})
+    frame = torch.randint(0, 255, (32, 32, 3), dtype=torch.uint8)
+    out = ImageAugment(AugmentConfig())(frame)
+    assert out.shape == frame.shape and out.dtype == torch.uint8 and not torch.equal(out, frame)
+    dm = DemoDataModule(
+        dataset_path=str(camera_demos),
+        obs_keys=KEYS,
+        horizon=8,
+        num_demos=2,
+        val_fraction=0.5,
+        feature_cache_dir=None,
+        augment={"crop_scale": 0.9},
+    )
+    dm.setup()
+    dm.attach_encoder(build_encoder(ENCODER))
+    raw = dm.train_set.images["agentview_image"][0]
+    assert not torch.equal(dm.train_set[0]["obs"]["agentview_image"], raw)  # training frames are augmented
+    assert torch.equal(dm.val_set[0]["obs"]["agentview_image"], dm.val_set.images["agentview_image"][0])

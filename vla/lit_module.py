@@ -117,7 +117,10 @@ class VLALitModule(L.LightningModule):
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint[CHECKPOINT_KEY] = {**self.policy.export_config(), "optim": asdict(self.optim_cfg)}
+        payload = {**self.policy.export_config(), "optim": asdict(self.optim_cfg)}
+        if self.policy.encoder is not None:  # to detect a changed local model folder at load time
+            payload["encoder_spec"] = self.policy.encoder.spec()
+        checkpoint[CHECKPOINT_KEY] = payload
 
 
 def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
@@ -129,6 +132,19 @@ def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu")
     if CHECKPOINT_KEY not in ckpt:
         raise ValueError(f"{path} is not a vla checkpoint (no '{CHECKPOINT_KEY}' entry)")
     policy = FlowPolicy.from_config(ckpt[CHECKPOINT_KEY])
+    saved_spec = ckpt[CHECKPOINT_KEY].get("encoder_spec")
+    if saved_spec is not None and policy.encoder is not None:
+        import json
+
+        now = json.loads(json.dumps(policy.encoder.spec(), default=str))
+        if now != json.loads(json.dumps(saved_spec, default=str)):
+            import warnings
+
+            warnings.warn(
+                f"{path}: the frozen encoder rebuilt from the checkpoint's config differs from the one it was "
+                f"trained with (spec {now} vs {saved_spec}); its features may not match",
+                stacklevel=2,
+            )
     prefix = "ema.module." if any(k.startswith("ema.module.") for k in ckpt["state_dict"]) else "policy."
     state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
     policy.load_state_dict(state)

@@ -26,6 +26,7 @@ class ChunkDataset(Dataset):
         instructions: Sequence[str] | None = None,
         image_keys: Sequence[str] = (),
         features: Sequence | None = None,
+        augment=None,
     ) -> None:
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
@@ -38,6 +39,7 @@ class ChunkDataset(Dataset):
         self.frame_step = np.concatenate([np.arange(n) for n in lengths]) if lengths else np.zeros(0, int)
         self.instructions = list(instructions) if instructions is not None else None
         self.features = features
+        self.augment = augment  # applied to camera frames per item (training only)
         self.max_tokens = max((f.tokens.shape[1] for f in features), default=0) if features else 0
         chunks, masks = [], []
         for ep in episodes:
@@ -53,7 +55,7 @@ class ChunkDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         obs = {k: v[i] for k, v in self.obs.items()}
-        obs.update({k: v[i] for k, v in self.images.items()})
+        obs.update({k: self.augment(v[i]) if self.augment else v[i] for k, v in self.images.items()})
         ep = int(self.frame_episode[i])
         if self.instructions is not None:
             obs["instruction"] = self.instructions[ep]

@@ -30,6 +30,7 @@ class DataConfig:
     seed: int = 0
     collect: CollectConfig | None = None
     feature_cache_dir: str | None = "data/feature_cache"  # frozen-encoder features; null = encode on the fly
+    augment: dict | None = None  # GR00T-style image augmentation (AugmentConfig fields); on-the-fly only
 
     def __post_init__(self) -> None:
         if self.collect is not None:
@@ -41,6 +42,15 @@ class DataConfig:
             raise ValueError(f"data.val_fraction must be in [0, 1), got {self.val_fraction}")
         if self.batch_size < 1:
             raise ValueError(f"data.batch_size must be >= 1, got {self.batch_size}")
+        if self.augment is not None:
+            from vla.data.augment import AugmentConfig
+
+            self.augment = build_dataclass(AugmentConfig, self.augment, "data.augment")
+            if self.feature_cache_dir:
+                raise ValueError(
+                    "data.augment needs frames encoded on the fly: set data.feature_cache_dir=null "
+                    "(cached features are of unaugmented frames)"
+                )
 
 
 class DemoDataModule(L.LightningDataModule):
@@ -120,7 +130,13 @@ class DemoDataModule(L.LightningDataModule):
                     ep.obs.update(img.obs)
         train_idx, val_idx = split_indices(len(episodes), cfg.val_fraction, cfg.seed)
 
-        def subset(idx: list[int]) -> ChunkDataset:
+        augment = None
+        if cfg.augment is not None and image_keys:
+            from vla.data.augment import ImageAugment
+
+            augment = ImageAugment(cfg.augment)
+
+        def subset(idx: list[int], train: bool = False) -> ChunkDataset:
             return ChunkDataset(
                 [episodes[i] for i in idx],
                 self._keys,
@@ -128,9 +144,10 @@ class DemoDataModule(L.LightningDataModule):
                 [instructions[i] for i in idx],
                 image_keys,
                 None if features is None else [features[i] for i in idx],
+                augment if train else None,
             )
 
-        self.train_set = subset(train_idx)
+        self.train_set = subset(train_idx, train=True)
         self.val_set = subset(val_idx) if val_idx else None
 
     def normalization_data(self) -> tuple[torch.Tensor, torch.Tensor]:
