@@ -1,0 +1,60 @@
+"""Every strategy through 2 spawned env workers on Lift: chunk sizes recorded, AAC's vary in an episode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+
+from vla.data.datamodule import DemoDataModule
+from vla.envs import EnvConfig
+from vla.eval.evaluation import StrategyEvaluator
+from vla.inference.strategies import (
+    AdaptiveChunking,
+    BidirectionalDecoding,
+    EMABlend,
+    FixedChunk,
+    InpaintingRTC,
+    TemporalEnsembling,
+)
+from vla.lit_module import VLALitModule
+
+KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+
+
+def test_every_strategy_with_two_workers(lift_demos: Path, tmp_path: Path) -> None:
+    dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=KEYS, horizon=16, num_demos=4, batch_size=64)
+    module = VLALitModule(policy={"state_keys": KEYS, "head": {"hidden_dim": 64}}, optim={"lr": 1e-3})
+    L.Trainer(
+        max_steps=40,
+        logger=False,
+        enable_progress_bar=False,
+        enable_checkpointing=False,
+        default_root_dir=tmp_path,
+        limit_val_batches=0,
+    ).fit(module, datamodule=dm)
+    strategies = {
+        "fixed": FixedChunk(16),
+        "fixed_h4": FixedChunk(4),
+        "ensemble": TemporalEnsembling(),
+        "ema": EMABlend(h=8),
+        "bid": BidirectionalDecoding(h=8, num_samples=6),
+        "aac": AdaptiveChunking(num_samples=10),
+        "rtc": InpaintingRTC(h=8, delay=2),
+    }
+    evaluator = StrategyEvaluator(
+        [EnvConfig(task="Lift", horizon=40)], strategies, num_episodes=2, num_envs=2, subprocess=True
+    )
+    try:
+        ev = evaluator.run(module.policy.eval(), progress=False)["Lift"]
+    finally:
+        evaluator.close()
+    for name in strategies:
+        assert ev["summary"][name]["episodes"] == 2
+        assert ev["records"][name], name
+    assert {r.chunk_size for r in ev["records"]["fixed_h4"]} == {4}
+    assert {r.chunk_size for r in ev["records"]["ensemble"]} == {1}
+    aac = ev["records"]["aac"]
+    sizes = {episode: {r.chunk_size for r in aac if r.episode == episode} for episode in (0, 1)}
+    assert any(len(s) > 1 for s in sizes.values()), sizes  # h* changes within an episode
+    assert all(2 <= r.chunk_size <= 16 for r in aac)
