@@ -405,3 +405,44 @@ def test_timm_cnn_flattens_feature_map_and_pads_text() -> None:
         build_encoder({"kind": "timm", "model": "resnet18", "checkpoint_path": "/no/such/weights.pth"})
     with pytest.raises(ValueError, match="not a timm model"):
         build_encoder({"kind": "timm", "model": "no_such_net"})
+
+
+@pytest.mark.parametrize("fixture", ["siglip_dir", "paligemma_dir"])
+def test_hf_encoders_train_the_head(fixture: str, request, tmp_path: Path) -> None:
+    """A dual tower and a single VLM, loaded by local path, through training steps of the GR00T head:
+    the head's loss falls and the frozen encoder neither changes nor gets gradients."""
+    from vla.policy import DataSpec, FlowPolicy, PolicyConfig
+
+    model_dir = request.getfixturevalue(fixture)
+    head = {
+        "kind": "groot",
+        "hidden_dim": 32,
+        "num_layers": 2,
+        "num_heads": 4,
+        "output_dim": 32,
+        "encoder_hidden_dim": 32,
+        "vl_adapter_heads": 4,
+        "num_future_tokens": 2,
+    }
+    encoder = {"kind": "hf", "model": str(model_dir), "camera_keys": ["agentview_image"]}
+    torch.manual_seed(0)
+    policy = FlowPolicy(
+        PolicyConfig(state_keys=["s"], horizon=4, head=head, encoder=encoder), DataSpec({"s": 3}, 7)
+    )
+    policy.fit_normalizers(torch.randn(20, 3), torch.rand(20, 7) * 2 - 1)
+    before = {n: p.detach().clone() for n, p in policy.encoder.named_parameters()}
+    batch = {
+        "obs": {"s": torch.randn(4, 3), **images(4, seed=1), "instruction": ["lift the cube"] * 4},
+        "actions": torch.rand(4, 4, 7) * 2 - 1,
+    }
+    opt = torch.optim.AdamW(policy.trainable_parameters(), lr=3e-3)
+    losses = []
+    for step in range(15):
+        loss = policy.compute_loss(batch, generator=torch.Generator().manual_seed(step % 3))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert sum(losses[-3:]) < sum(losses[:3])
+    for name, param in policy.encoder.named_parameters():
+        assert param.grad is None and torch.equal(param, before[name]), name
