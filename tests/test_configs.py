@@ -39,7 +39,8 @@ def test_default_objects_build(tmp_path: Path) -> None:
     module = build(cfg.model, "model")
     assert module.policy_cfg.head.hidden_dim == cfg.model.policy.head.hidden_dim
     strategies = {k: build(v, f"strategies.{k}") for k, v in cfg.strategies.items()}
-    assert {s.h for s in strategies.values()} == {16, 4}
+    assert {s.h for s in strategies.values() if hasattr(s, "h")} == {16, 4, 8}
+    assert set(strategies) == {"fixed", "fixed_h4", "ema", "bid", "aac"}
     trainer = build(cfg.trainer, "trainer", logger=False, enable_progress_bar=False)
     assert trainer.max_epochs == cfg.trainer.max_epochs
 

@@ -38,11 +38,12 @@ def test_same_episode_seed_gives_the_same_draws() -> None:
 
 
 def _cube_offsets(env: RobosuiteEnv, scale: float, n: int = 20) -> np.ndarray:
-    cfg = PerturbationConfig(init_range_scale=scale)
+    env.set_perturbation(PerturbationConfig(init_range_scale=scale))
     out = []
     for seed in range(n):
-        obs = Perturber(cfg, seed).reset(env, seed)
+        obs = env.reset(seed)
         out.append(obs["cube_pos"][:2] - env.env.table_offset[:2])
+    env.set_perturbation(None)
     return np.array(out)
 
 
@@ -62,52 +63,59 @@ def test_init_range_scale_spreads_initial_positions(lift_env: RobosuiteEnv) -> N
 
 def test_displacement_moves_the_cube_by_the_drawn_offset(lift_env: RobosuiteEnv) -> None:
     cfg = PerturbationConfig(displace_prob=1.0, displace_window=(6, 9), displace_distance=(0.04, 0.05))
-    perturber = Perturber(cfg, seed=3)
-    obs = perturber.reset(lift_env)
-    positions = {0: obs["cube_pos"].copy()}
-    jump = None
-    for _ in range(12):
-        raw_obs, _, _, _ = lift_env.step(np.zeros(7))
-        obs = perturber.after_step(lift_env, lift_env.steps, raw_obs)
-        if obs is not raw_obs:
-            jump = (lift_env.steps, raw_obs["cube_pos"].copy(), obs["cube_pos"].copy())
-        positions[lift_env.steps] = obs["cube_pos"].copy()
-    assert jump is not None and jump[0] == perturber.displace_step
-    _, before, after = jump
-    np.testing.assert_allclose(after[:2] - before[:2], perturber.displace_offset, atol=1e-6)
-    assert abs(after[2] - before[2]) < 1e-3
-    assert abs(positions[12][2] - before[2]) < 1e-3, "the cube stays on the table"
-    np.testing.assert_allclose(positions[12][:2], after[:2], atol=2e-3)  # and stays where it was put
-    assert perturber.events == [
-        {
-            "kind": "displace",
-            "step": perturber.displace_step,
-            "offset": list(perturber.displace_offset),
-            "applied": True,
-            "object": "cube",
-        }
-    ]
+    runs = []
+    for _ in range(2):  # the same episode seed twice: the same displacement
+        lift_env.set_perturbation(cfg)
+        obs = lift_env.reset(3)
+        perturber = lift_env.perturber
+        positions, jump = {0: obs["cube_pos"].copy()}, None
+        for _ in range(12):
+            before = obs["cube_pos"].copy()
+            obs, _, _, _ = lift_env.step(np.zeros(7))
+            if lift_env.steps == perturber.displace_step:
+                jump = (before, obs["cube_pos"].copy())
+            positions[lift_env.steps] = obs["cube_pos"].copy()
+        assert jump is not None
+        before, after = jump
+        np.testing.assert_allclose(after[:2] - before[:2], perturber.displace_offset, atol=1e-3)
+        assert abs(after[2] - before[2]) < 1e-3
+        assert abs(positions[12][2] - before[2]) < 1e-3, "the cube stays on the table"
+        np.testing.assert_allclose(positions[12][:2], after[:2], atol=2e-3)  # and stays where it was put
+        assert perturber.events == [
+            {
+                "kind": "displace",
+                "step": perturber.displace_step,
+                "offset": list(perturber.displace_offset),
+                "applied": True,
+                "object": "cube",
+            }
+        ]
+        runs.append((perturber.displace_step, positions[12]))
+    lift_env.set_perturbation(None)
+    assert runs[0][0] == runs[1][0]
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
 
 
 def test_displacement_is_skipped_while_the_gripper_touches_the_object(lift_env, monkeypatch) -> None:
     import vla.envs.perturb as perturb
 
     monkeypatch.setattr(perturb, "touches_gripper", lambda raw_env, obj: True)
-    perturber = Perturber(PerturbationConfig(displace_prob=1.0, displace_window=(1, 1)), seed=0)
-    obs = perturber.reset(lift_env)
-    obs, _, _, _ = lift_env.step(np.zeros(7))
-    assert perturber.after_step(lift_env, 1, obs) is obs
-    assert perturber.events[0]["applied"] is False and "gripper" in perturber.events[0]["reason"]
+    lift_env.set_perturbation(PerturbationConfig(displace_prob=1.0, displace_window=(1, 1)))
+    lift_env.reset(0)
+    lift_env.step(np.zeros(7))
+    events = lift_env.perturber.events
+    lift_env.set_perturbation(None)
+    assert events[0]["applied"] is False and "gripper" in events[0]["reason"]
 
 
 def test_door_records_that_no_displacement_applies() -> None:
     env = RobosuiteEnv(EnvConfig(task="Door"))
     try:
-        perturber = Perturber(PerturbationConfig(displace_prob=1.0, displace_window=(2, 2)), seed=0)
-        perturber.reset(env)
+        env.set_perturbation(PerturbationConfig(displace_prob=1.0, displace_window=(2, 2)))
+        env.reset(0)
         for _ in range(3):
-            perturber.step(env, np.zeros(env.action_dim))
-        (event,) = perturber.events
+            env.step(np.zeros(env.action_dim))
+        (event,) = env.perturber.events
         assert event["kind"] == "displace" and event["step"] == 2 and event["applied"] is False
         assert "hinged" in event["reason"]
     finally:

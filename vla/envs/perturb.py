@@ -209,19 +209,6 @@ class Perturber:
         return out
 
     # convenience for drivers outside RobosuiteEnv -------------------------------------------------
-    def reset(self, env: RobosuiteEnv, seed: int | None = None) -> dict[str, np.ndarray]:
-        """`before_reset`, `env.reset(seed)` (this perturber's seed by default), `noisy`."""
-        self.before_reset(env)
-        return self.noisy(env.reset(self.seed if seed is None else seed))
-
-    def step(self, env: RobosuiteEnv, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
-        """`env.step`, `after_step`, `noisy`; on the last step `info["perturbations"]` holds the events."""
-        obs, reward, done, info = env.step(action)
-        obs = self.noisy(self.after_step(env, env.steps, obs))
-        if done:
-            info = {**info, "perturbations": [dict(e) for e in self.events]}
-        return obs, reward, done, info
-
     def summary(self) -> dict:
         """A JSON-ready record of the drawn plan and what happened, for evaluation records."""
         return {
