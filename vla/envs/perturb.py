@@ -6,18 +6,11 @@ strategy evaluated on episode seed s meets the same perturbation. The draws are 
 whatever the config, so configs differing only in `displace_prob` displace nested sets of episodes
 (every episode displaced at p=0.3 is displaced at p=0.5, by the same offset at the same step).
 
-Call sites (the wrapper owns the env; a `Perturber` lives for one episode)::
-
-    perturber = Perturber(PerturbationConfig(init_range_scale=2.0, displace_prob=0.5), seed)
-    perturber.before_reset(env)                # scales the placement ranges for this reset
-    obs = perturber.noisy(env.reset(seed))
-    while not done:
-        obs, reward, done, info = env.step(action)
-        obs = perturber.after_step(env, env.steps, obs)  # refreshed obs when it displaced the object
-        obs = perturber.noisy(obs)             # what the policy sees; the sim state stays exact
-    records = perturber.events                 # [{"kind", "step", "offset", "applied", ...}]
-
-`Perturber.reset(env, seed)` and `Perturber.step(env, action)` bundle exactly these calls.
+`RobosuiteEnv` applies them itself: `env.set_perturbation(PerturbationConfig(...))`, then every
+`env.reset(seed)` makes this episode's `Perturber(cfg, seed)` (`env.perturber`), scales the placement
+ranges (`before_reset`), and every `env.step` applies `after_step` and `noisy`; the last step's
+`info["perturbations"]` holds the events ([{"kind", "step", "offset", "applied", ...}]). The
+rollout runner passes `perturbation=` to every env, in this process or in worker processes.
 
 Step numbering: `step` is the number of control steps taken in the episode (`RobosuiteEnv.steps` after
 the increment), so the displacement drawn for step k happens right after the k-th action and the
