@@ -2,3 +2,9 @@
 inference-time action-chunking strategies on robosuite."""
 
 __version__ = "0.1.0"
+
+from vla.envs.rendering import configure_gl as _configure_gl
+
+# MuJoCo reads MUJOCO_GL when it is first imported (robosuite imports it): choose the offscreen backend
+# before any submodule can import it.
+_configure_gl()

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 SCRIPT = """
+from vla.data.collect import collect_demos  # imports the experts (and robosuite) before vla.envs
 from vla.envs import EnvConfig, RobosuiteEnv
 RobosuiteEnv(EnvConfig(task="Lift"))
 env = RobosuiteEnv(EnvConfig(task="Lift", cameras=["agentview"], image_size=16))
