@@ -42,6 +42,8 @@ class RolloutEvalCallback(L.Callback):
         reference: str | None = None,
         checkpoint_strategy: str | None = None,
         perturbation: Mapping | None = None,
+        video_episodes: int = 0,
+        video_camera: str = "agentview",
         on_last_epoch: bool = True,
         artifacts: bool = True,
         progress: bool = True,
@@ -51,6 +53,9 @@ class RolloutEvalCallback(L.Callback):
         base = build_dataclass(EnvConfig, env, "callbacks.rollout_eval.env")
         if horizon is not None:  # a rollout cap of its own, without touching the env used for demos
             base = dataclasses.replace(base, horizon=horizon)
+        if video_episodes:  # film the first episodes of each strategy (renders only those frames)
+            base = dataclasses.replace(base, video_camera=video_camera)
+        self.video_episodes = video_episodes
         self.env_cfgs = [dataclasses.replace(base, task=t) for t in (tasks or [base.task])]
         if not strategies:
             raise ValueError("callbacks.rollout_eval.strategies is empty: select at least one strategy=...")
@@ -105,31 +110,32 @@ class RolloutEvalCallback(L.Callback):
         if trainer.sanity_checking or not self._due(trainer):
             return
         policy = pl_module.eval_policy
+        epoch_dir = (
+            Path(self.output_dir or trainer.default_root_dir)
+            / "rollouts"
+            / f"epoch_{trainer.current_epoch:03d}"
+        )
+        videos = {"video_episodes": self.video_episodes, "video_dir": epoch_dir / "videos"}
         if trainer.world_size > 1:  # DDP: each rank runs its shard of the episodes, then all gather
             import torch.distributed as dist
 
             shard = self.evaluator.run(
-                policy, progress=False, shard=(trainer.global_rank, trainer.world_size)
+                policy, progress=False, shard=(trainer.global_rank, trainer.world_size), **videos
             )
             shards: list = [None] * trainer.world_size
             dist.all_gather_object(shards, shard)
             evaluation = merge_shards(shards, self.reference)
         else:
-            evaluation = self.evaluator.run(policy, progress=self.progress)
+            evaluation = self.evaluator.run(policy, progress=self.progress, **videos)
         for task, ev in evaluation.items():
             for name, value in flatten_metrics(task, ev).items():
                 pl_module.log(name, value, sync_dist=False)
             if self.artifacts and trainer.is_global_zero:
-                out = (
-                    Path(self.output_dir or trainer.default_root_dir)
-                    / "rollouts"
-                    / f"epoch_{trainer.current_epoch:03d}"
-                    / task
-                )
                 paths = write_evaluation_artifacts(
-                    out, task, ev["results"], ev["records"], policy.horizon, self.reference
+                    epoch_dir / task, task, ev["results"], ev["records"], policy.horizon, self.reference
                 )
                 log_images(trainer, {k: v for k, v in paths.items() if v.suffix == ".png"}, task)
+                log_videos(trainer, sorted((epoch_dir / "videos" / task).glob("*.mp4")), task)
         self.history.append({"epoch": trainer.current_epoch, "tasks": evaluation})
         self._maybe_checkpoint(trainer, evaluation)
 
@@ -169,5 +175,17 @@ def log_images(trainer: L.Trainer, images: dict[str, Path], task: str) -> None:
                 key=f"rollouts/{task}",
                 images=[str(p) for p in images.values()],
                 caption=list(images),
+                step=trainer.global_step,
+            )
+
+
+def log_videos(trainer: L.Trainer, videos: list[Path], task: str) -> None:
+    """Rollout videos to wandb (TensorBoard's video support needs moviepy; the mp4 files stay on disk)."""
+    for logger in trainer.loggers:
+        if type(logger).__name__ == "WandbLogger" and videos:
+            logger.log_video(
+                key=f"rollouts/{task}/videos",
+                videos=[str(v) for v in videos],
+                caption=[v.stem for v in videos],
                 step=trainer.global_step,
             )

@@ -7,7 +7,7 @@ defaults:
   - model: flow_mlp
   - strategy: [fixed, fixed_short, ema, bid, aac]
   - callbacks: default
-  - logger: csv
+  - logger: [csv, wandb]
   - trainer: default
   - hydra: default
   - experiment: null

@@ -127,3 +127,24 @@ def test_perturbations_reach_rollouts_identically_for_every_strategy() -> None:
     assert all(e and e[0]["kind"] == "displace" and e[0]["applied"] for e in events)
     assert [r.perturbations for r in a] == [r.perturbations for r in b]  # paired: the same draws
     assert events[0][0]["offset"] != events[1][0]["offset"]
+
+
+def test_rollout_videos_are_written(tmp_path) -> None:
+    import imageio.v3 as iio
+
+    runner = RolloutRunner(EnvConfig(task="Lift", horizon=5, video_camera="agentview", video_size=32))
+    runner.run(
+        StepCounterPolicy(),
+        FixedChunk(h=4, name="a"),
+        episode_seeds("Lift", 2),
+        video_episodes=1,
+        video_dir=tmp_path,
+    )
+    runner.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_ep000.mp4"]
+    frames = iio.imread(tmp_path / "a_ep000.mp4")
+    assert frames.shape == (6, 32, 32, 3)  # the reset frame and one per step
+    with pytest.raises(ValueError, match="video_camera"):
+        RolloutRunner(EnvConfig(task="Lift", horizon=5)).run(
+            StepCounterPolicy(), FixedChunk(h=4), [1], video_episodes=1, video_dir=tmp_path
+        )

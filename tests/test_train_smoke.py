@@ -44,10 +44,15 @@ def test_every_strategy_inside_fit(tmp_path: Path, lift_demos: Path) -> None:
     """The callback runs one tiny episode per strategy inside trainer.fit: keys logged, artifacts written."""
     cfg = compose_train(
         [
-            "debug=fast_dev_run",
             f"data.dataset_path={lift_demos}",
             "data.num_demos=4",
             "strategy=[all]",
+            "trainer.max_epochs=1",
+            "+trainer.limit_train_batches=1",
+            "callbacks.rollout_eval.num_episodes=1",
+            "callbacks.rollout_eval.horizon=20",
+            "callbacks.rollout_eval.video_episodes=1",
+            "callbacks.rollout_eval.progress=false",
             "strategies.bid.num_samples=4",
             "strategies.aac.num_samples=4",
             "logger=[csv,tensorboard]",
@@ -64,6 +69,11 @@ def test_every_strategy_inside_fit(tmp_path: Path, lift_demos: Path) -> None:
     assert all(f",{name}," in records for name in names)
     assert (out / "entropy_aac.png").exists()
     assert list((tmp_path / "run" / "tensorboard").rglob("events.out.tfevents.*"))
+    videos = sorted(
+        p.name for p in (tmp_path / "run" / "rollouts" / "epoch_000" / "videos" / "Lift").iterdir()
+    )
+    assert videos == [f"{name}_ep000.mp4" for name in sorted(names)]
+    assert (tmp_path / "run" / "checkpoints" / "best_success.ckpt").exists()
 
 
 def test_train_script_cli(tmp_path: Path, lift_demos: Path) -> None:

@@ -63,7 +63,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         build(node, f"logger.{name}") for name, node in (cfg.get("logger") or {}).items() if node is not None
     ]
     trainer: L.Trainer = build(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False)
-    for logger in loggers:
+    for logger in trainer.loggers:  # empty under fast_dev_run: no wandb run for a smoke test
         logger.log_hyperparams(OmegaConf.to_container(cfg, resolve=True))
     trainer.fit(model, datamodule=datamodule, ckpt_path=resolve_ckpt_path(cfg.get("ckpt_path"), cfg))
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
@@ -90,4 +90,9 @@ def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds
             where = (
                 Path(cb.output_dir or trainer.default_root_dir) / "rollouts" / f"epoch_{last['epoch']:03d}"
             )
-            print(f"rollout artifacts (records CSV, chunk-size heatmaps, entropy curves, plots): {where}")
+            print(
+                f"rollout artifacts (records CSV, chunk-size heatmaps, entropy curves, plots, videos): {where}"
+            )
+    runs = sorted((Path(cfg.paths.output_dir) / "wandb").glob("offline-run-*"))
+    if runs:
+        print(f"offline wandb run: {runs[-1]}  (upload with: wandb sync {runs[-1]})")

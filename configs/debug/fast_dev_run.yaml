@@ -11,4 +11,5 @@ callbacks:
     num_episodes: 1
     num_envs: 1
     horizon: 20
+    video_episodes: 0
     progress: false

@@ -24,6 +24,8 @@ class EnvConfig:
     control_freq: int = 20
     cameras: list[str] = field(default_factory=list)
     image_size: int = 84
+    video_camera: str | None = None  # a camera to film rollouts from (rendered only when asked)
+    video_size: int = 128
     use_object_obs: bool = True
     gl_backend: str | None = None
     shadows: bool = False  # off: ~1.5x faster software rendering
@@ -51,7 +53,7 @@ class RobosuiteEnv:
     def __init__(self, cfg: EnvConfig) -> None:
         self.cfg = cfg
         self.spec = get_task(cfg.task)
-        if cfg.cameras:
+        if cfg.cameras or cfg.video_camera:
             configure_gl(cfg.gl_backend)
             check_offscreen_gl()
         import robosuite
@@ -119,6 +121,14 @@ class RobosuiteEnv:
                 info["perturbations"] = list(self.perturber.events)
         return obs, float(reward), success or truncated, info
 
+    def render_frame(self) -> np.ndarray:
+        """One video frame [S, S, 3] uint8 from `video_camera`, top row first."""
+        if not self.cfg.video_camera:
+            raise ValueError("render_frame needs EnvConfig.video_camera")
+        size = self.cfg.video_size
+        image = self.env.sim.render(camera_name=self.cfg.video_camera, width=size, height=size)
+        return np.ascontiguousarray(image[::-1])  # MuJoCo renders bottom row first
+
     def is_success(self) -> bool:
         return bool(self.env._check_success())
 
@@ -141,7 +151,7 @@ def robosuite_kwargs(cfg: EnvConfig) -> dict:
         "robots": cfg.robot,
         "controller_configs": load_composite_controller_config(controller=cfg.controller, robot=cfg.robot),
         "has_renderer": False,
-        "has_offscreen_renderer": bool(cfg.cameras),
+        "has_offscreen_renderer": bool(cfg.cameras or cfg.video_camera),
         "use_camera_obs": bool(cfg.cameras),
         "use_object_obs": cfg.use_object_obs,
         "camera_names": cfg.cameras or "agentview",

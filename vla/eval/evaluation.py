@@ -70,6 +70,8 @@ class StrategyEvaluator:
         resume_dir: str | Path | None = None,
         progress: bool = True,
         shard: tuple[int, int] = (0, 1),
+        video_episodes: int = 0,
+        video_dir: str | Path | None = None,
     ) -> dict[str, dict]:
         """{task: {"results", "records", "summary", "comparisons"}} for every task.
 
@@ -87,7 +89,14 @@ class StrategyEvaluator:
                 if part is not None and part.exists():
                     episodes, recs = _load_part(part)
                 else:
-                    episodes, recs = self.runner(cfg).run(policy, strategy, seeds, progress=progress)
+                    episodes, recs = self.runner(cfg).run(
+                        policy,
+                        strategy,
+                        seeds,
+                        progress=progress,
+                        video_episodes=video_episodes if rank == 0 else 0,
+                        video_dir=None if video_dir is None else Path(video_dir) / cfg.task,
+                    )
                     for r in episodes:  # the runner numbers a shard's episodes from 0: restore global indices
                         r.episode = all_seeds.index(r.seed)
                     index = {i: all_seeds.index(s) for i, s in enumerate(seeds)}

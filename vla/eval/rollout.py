@@ -4,8 +4,10 @@ success OR-ed over time. Every strategy gets the same episode seeds, so comparis
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -58,8 +60,19 @@ class RolloutRunner:
                 self.envs.call(i, "set_perturbation", perturbation)
 
     def run(
-        self, policy: FlowPolicy, strategy: RolloutStrategy, seeds: Sequence[int], progress: bool = False
+        self,
+        policy: FlowPolicy,
+        strategy: RolloutStrategy,
+        seeds: Sequence[int],
+        progress: bool = False,
+        video_episodes: int = 0,
+        video_dir: str | Path | None = None,
     ) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
+        """Episodes for `seeds`; the first `video_episodes` are filmed from the env's `video_camera`
+        into `video_dir/<strategy>_ep<k>.mp4`."""
+        if video_episodes and not self.env_cfg.video_camera:
+            raise ValueError("video_episodes > 0 needs env.video_camera (e.g. agentview)")
+        frames: dict[int, list[np.ndarray]] = {}
         num_envs = self.envs.num_envs
         was_training, threads = policy.training, torch.get_num_threads()
         if self.torch_threads:  # small-batch inference next to busy env processes: extra threads only wait
@@ -86,9 +99,13 @@ class RolloutRunner:
                 0,
             )
             strategy.reset_env(env_idx, episode, seed)
+            if episode < video_episodes:
+                frames[env_idx] = [self.envs.call(env_idx, "render_frame")]
 
         def finish(env_idx: int, info: dict) -> None:
             episode, seed = current[env_idx]
+            if env_idx in frames:
+                write_video(Path(video_dir) / f"{strategy.name}_ep{episode:03d}.mp4", frames.pop(env_idx))
             replans = [r for r in strategy.records if r.env == env_idx and r.episode == episode]
             results.append(
                 EpisodeResult(
@@ -123,6 +140,8 @@ class RolloutRunner:
                     ):
                         steps[env_idx] += 1
                         obs[env_idx] = ob
+                        if env_idx in frames and ob:
+                            frames[env_idx].append(self.envs.call(env_idx, "render_frame"))
                         if done:
                             finish(env_idx, info)
         finally:
@@ -134,3 +153,17 @@ class RolloutRunner:
 
     def close(self) -> None:
         self.envs.close()
+
+
+def write_video(path: Path, frames: Sequence[np.ndarray], fps: int = 20) -> Path:
+    """An mp4 (H.264 through imageio's ffmpeg), written to a temporary name and renamed."""
+    import imageio.v3 as iio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")  # ffmpeg picks the container from the suffix
+    try:
+        iio.imwrite(tmp, np.stack(frames), fps=fps, codec="libx264", macro_block_size=1)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
