@@ -137,7 +137,8 @@ def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeResult]:
     results = []
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        if tuple(reader.fieldnames or ()) != EPISODE_COLUMNS:
+        columns = tuple(reader.fieldnames or ())
+        if columns not in (EPISODE_COLUMNS, EPISODE_COLUMNS[:-1]):  # files from before `perturbations` too
             raise ValueError(f"{path}: expected columns {EPISODE_COLUMNS}, got {reader.fieldnames}")
         for line, row in enumerate(reader, start=2):
             if row["success"] not in ("True", "False"):
@@ -153,7 +154,7 @@ def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeResult]:
                     num_replans=int(row["num_replans"]),
                     num_samples=int(row["num_samples"]),
                     error=row["error"] or None,
-                    perturbations=row["perturbations"],
+                    perturbations=row.get("perturbations", ""),
                 )
             )
     return results
