@@ -158,8 +158,10 @@ class FlowPolicy(nn.Module):
             if key not in obs:
                 raise ValueError(f"observation lacks key {key!r} (has {sorted(obs)})")
             value = torch.as_tensor(obs[key], dtype=torch.float32, device=self.state_normalizer.offset.device)
-            if value.dim() != 2 or value.shape[-1] != dim:
+            if value.dim() != 2 or value.shape[-1] > dim:
                 raise ValueError(f"observation {key!r} has shape {tuple(value.shape)}, expected [B, {dim}]")
+            if value.shape[-1] < dim:  # a task with a narrower object state: zero-padded as in training
+                value = torch.nn.functional.pad(value, (0, dim - value.shape[-1]))
             parts.append(value)
         return torch.cat(parts, dim=-1)
 

@@ -9,6 +9,7 @@ batch_size: 256
 num_workers: 0
 seed: ${seed}
 feature_cache_dir: ${paths.data_dir}/feature_cache   # frozen-encoder features; null = encode on the fly
+tasks: null              # several tasks: [Lift, Stack, ...] with dataset_path containing {task}
 augment: null            # e.g. {crop_scale: 0.95} (GR00T-style; needs feature_cache_dir=null)
 collect:
   env: ${env}

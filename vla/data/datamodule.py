@@ -29,6 +29,7 @@ class DataConfig:
     num_workers: int = 0
     seed: int = 0
     collect: CollectConfig | None = None
+    tasks: list[str] | None = None  # several tasks: dataset_path is a pattern with {task}, num_demos per task
     feature_cache_dir: str | None = "data/feature_cache"  # frozen-encoder features; null = encode on the fly
     augment: dict | None = None  # GR00T-style image augmentation (AugmentConfig fields); on-the-fly only
 
@@ -36,6 +37,13 @@ class DataConfig:
         if self.collect is not None:
             self.collect = build_dataclass(CollectConfig, self.collect, "data.collect")
         self.obs_keys = list(self.obs_keys)
+        if self.tasks is not None:
+            self.tasks = list(self.tasks)
+            if not self.tasks or "{task}" not in self.dataset_path:
+                raise ValueError(
+                    f"data.tasks={self.tasks} needs a non-empty list and a data.dataset_path with '{{task}}', "
+                    f"got {self.dataset_path!r}"
+                )
         if self.num_demos < 1:
             raise ValueError(f"data.num_demos must be >= 1, got {self.num_demos}")
         if not 0.0 <= self.val_fraction < 1.0:
@@ -63,45 +71,51 @@ class DemoDataModule(L.LightningDataModule):
         self.encoder = None
         self.cache_hit: bool | None = None
 
+    @property
+    def dataset_paths(self) -> list[tuple[str | None, str]]:
+        """(task, path) of every dataset: one, or one per task of `data.tasks`."""
+        if self.cfg.tasks is None:
+            return [(None, self.cfg.dataset_path)]
+        return [(task, self.cfg.dataset_path.format(task=task)) for task in self.cfg.tasks]
+
     def prepare_data(self) -> None:
         cfg = self.cfg
-        if self._available_demos() >= cfg.num_demos:
-            return
-        if cfg.collect is None:
-            raise FileNotFoundError(
-                f"{cfg.dataset_path} has fewer than data.num_demos={cfg.num_demos} demos and data.collect is "
-                f"not set; collect them with scripts/collect_demos.py"
+        for task, path in self.dataset_paths:
+            if _available_demos(path) >= cfg.num_demos:
+                continue
+            if cfg.collect is None:
+                raise FileNotFoundError(
+                    f"{path} has fewer than data.num_demos={cfg.num_demos} demos and data.collect is "
+                    f"not set; collect them with scripts/collect_demos.py"
+                )
+            collect = dataclasses.replace(cfg.collect, num_demos=cfg.num_demos, out_path=path)
+            if task is not None:
+                collect = dataclasses.replace(collect, env=dataclasses.replace(collect.env, task=task))
+            result = collect_demos(collect)
+            print(
+                f"collected {result.num_demos} demos ({result.num_failed} failed attempts, "
+                f"mean length {result.mean_length:.0f} steps) -> {result.path}"
             )
-        collect = dataclasses.replace(cfg.collect, num_demos=cfg.num_demos, out_path=cfg.dataset_path)
-        result = collect_demos(collect)
-        print(
-            f"collected {result.num_demos} demos ({result.num_failed} failed attempts, "
-            f"mean length {result.mean_length:.0f} steps) -> {result.path}"
-        )
-
-    def _available_demos(self) -> int:
-        path = Path(self.cfg.dataset_path)
-        if not path.exists():
-            return 0
-        import h5py
-
-        with h5py.File(path, "r") as f:
-            return len(f["data"].keys()) if "data" in f else 0
 
     def setup(self, stage: str | None = None) -> None:
         if self.train_set is not None:
             return
         cfg = self.cfg
-        episodes = read_dataset(cfg.dataset_path, cfg.obs_keys or None, limit=cfg.num_demos)
-        if len(episodes) < cfg.num_demos:
-            raise ValueError(
-                f"{cfg.dataset_path} holds {len(episodes)} demos, data.num_demos={cfg.num_demos}"
-            )
+        episodes, sources = [], []
+        for _, path in self.dataset_paths:
+            found = read_dataset(path, cfg.obs_keys or None, limit=cfg.num_demos)
+            if len(found) < cfg.num_demos:
+                raise ValueError(f"{path} holds {len(found)} demos, data.num_demos={cfg.num_demos}")
+            episodes += found
+            sources += [path] * len(found)
         keys = cfg.obs_keys or [k for k, v in episodes[0].obs.items() if v.ndim == 2]
-        self.spec = DataSpec(
-            {k: int(episodes[0].obs[k].shape[-1]) for k in keys}, int(episodes[0].actions.shape[-1])
-        )
-        self._episodes, self._keys = episodes, keys
+        # tasks differ in object-state width: every key is zero-padded to its widest (the policy does the same)
+        dims = {k: max(int(ep.obs[k].shape[-1]) for ep in episodes) for k in keys}
+        for ep in episodes:
+            for k in keys:
+                ep.obs[k] = pad_last(ep.obs[k], dims[k])
+        self.spec = DataSpec(dims, int(episodes[0].actions.shape[-1]))
+        self._episodes, self._sources, self._keys = episodes, sources, keys
         self._build_sets()
 
     def attach_encoder(self, encoder) -> None:
@@ -111,7 +125,7 @@ class DemoDataModule(L.LightningDataModule):
 
     def _build_sets(self) -> None:
         cfg, episodes = self.cfg, self._episodes
-        instructions = [episode_instruction(cfg.dataset_path, ep) for ep in episodes]
+        instructions = [episode_instruction(src, ep) for src, ep in zip(self._sources, episodes, strict=True)]
         image_keys, features = [], None
         if self.encoder is not None:
             if cfg.feature_cache_dir:
@@ -125,7 +139,11 @@ class DemoDataModule(L.LightningDataModule):
                 self.cache_hit = cache.last_hit
             else:
                 image_keys = list(self.encoder.camera_keys)
-                images = read_dataset(cfg.dataset_path, image_keys, limit=cfg.num_demos)
+                images = [
+                    img
+                    for _, path in self.dataset_paths
+                    for img in read_dataset(path, image_keys, limit=cfg.num_demos)
+                ]
                 for ep, img in zip(episodes, images, strict=True):
                     ep.obs.update(img.obs)
         train_idx, val_idx = split_indices(len(episodes), cfg.val_fraction, cfg.seed)
@@ -185,6 +203,21 @@ class EpochSeededSampler(torch.utils.data.Sampler):
 
     def __len__(self) -> int:
         return self.size
+
+
+def _available_demos(path: str) -> int:
+    if not Path(path).exists():
+        return 0
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return len(f["data"].keys()) if "data" in f else 0
+
+
+def pad_last(array: np.ndarray, width: int) -> np.ndarray:
+    """Zero-pad the last dim to `width` (a task with a narrower object state among wider ones)."""
+    missing = width - array.shape[-1]
+    return array if missing == 0 else np.pad(array, [(0, 0)] * (array.ndim - 1) + [(0, missing)])
 
 
 def split_indices(num_episodes: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:

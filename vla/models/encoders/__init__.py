@@ -41,6 +41,10 @@ def build_encoder(cfg: EncoderConfig | Mapping[str, Any]) -> FrozenEncoder:
         from vla.models.encoders.tiny import TinyEncoder
 
         return TinyEncoder(cfg)
+    if cfg.kind == "text":
+        from vla.models.encoders.timm_text import TextOnlyEncoder
+
+        return TextOnlyEncoder(cfg)
     if cfg.kind == "hf":
         from vla.models.encoders.hf import HFEncoder
 

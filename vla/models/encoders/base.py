@@ -30,7 +30,7 @@ from torch import Tensor, nn
 from vla.utils.config import to_plain
 
 SPEC_VERSION = 1
-KINDS = ("hf", "timm", "tiny")
+KINDS = ("hf", "timm", "tiny", "text")
 DTYPES = {"float32": torch.float32, "float16": torch.float16, "bfloat16": torch.bfloat16}
 HF_MODES = ("auto", "dual", "vlm")
 DEFAULT_CAMERAS = ("agentview_image", "robot0_eye_in_hand_image")
@@ -87,7 +87,9 @@ class EncoderConfig:
                 f"EncoderConfig.model must name the model for kind={self.kind!r} "
                 "(hf: hub id or local folder; timm: a timm model name)"
             )
-        if not self.camera_keys or not all(isinstance(k, str) and k for k in self.camera_keys):
+        if self.kind == "text":  # language only: the instruction, no cameras (low-dim state + language)
+            self.camera_keys = []
+        elif not self.camera_keys or not all(isinstance(k, str) and k for k in self.camera_keys):
             raise ValueError(
                 f"EncoderConfig.camera_keys must be a non-empty list of names, got {self.camera_keys!r}"
             )

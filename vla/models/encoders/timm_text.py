@@ -204,3 +204,26 @@ class TimmTextEncoder(FrozenEncoder):
             "text_tokens": self.text.max_tokens,
             **self.text.spec(),
         }
+
+
+class TextOnlyEncoder(FrozenEncoder):
+    """The instruction alone through a frozen text encoder (default: the bundled, pretrained
+    all-MiniLM-L6-v2): language conditioning for low-dimensional policies, no cameras."""
+
+    kind = "text"
+
+    def __init__(self, cfg: EncoderConfig) -> None:
+        super().__init__(cfg)
+        self.text = TextEncoder(cfg.text_model, cfg.select_layer, cfg.max_text_tokens, cfg.torch_dtype)
+        self._freeze()
+
+    def _encode(self, frames: list[Tensor], instructions: list[str]) -> EncoderOutput:
+        hidden, mask = self.text(instructions, self.device)
+        return concat_streams([(hidden.to(self.dtype), mask, 0)], self.out_dim)
+
+    @property
+    def out_dim(self) -> int:
+        return self.text.dim
+
+    def _spec_extra(self) -> dict[str, Any]:
+        return self.text.spec()
