@@ -29,7 +29,14 @@ def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
     )
     dm.prepare_data()
     assert (tmp_path / "Lift.hdf5").exists() and (tmp_path / "Stack.hdf5").exists()
-    module = VLALitModule(policy={"state_keys": KEYS, "horizon": 8, "head": {"hidden_dim": 32}})
+    module = VLALitModule(
+        policy={
+            "state_keys": KEYS,
+            "horizon": 8,
+            "head": {"hidden_dim": 32},
+            "encoder": {"kind": "text", "max_text_tokens": 8},
+        }
+    )  # language via MiniLM
     L.Trainer(
         max_steps=3,
         logger=False,
@@ -38,6 +45,7 @@ def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
         default_root_dir=tmp_path,
         limit_val_batches=0,
     ).fit(module, datamodule=dm)
+    assert dm.cache_hit is False and dm.train_set[0]["obs"]["vl_tokens"].shape == (8, 384)
     widths = {"Lift": 10, "Stack": 23}  # robosuite's object-state sizes
     assert dm.spec.state_dims["object-state"] == max(widths.values())
     instructions = {

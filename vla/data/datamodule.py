@@ -132,11 +132,12 @@ class DemoDataModule(L.LightningDataModule):
                 from vla.data.feature_cache import FeatureCache
 
                 cache = FeatureCache(cfg.feature_cache_dir)
-                all_instructions = dataset_instructions(cfg.dataset_path)
-                features = list(cache.get_or_build(self.encoder, cfg.dataset_path, all_instructions))[
-                    : len(episodes)
-                ]
-                self.cache_hit = cache.last_hit
+                features, hits = [], []
+                for _, path in self.dataset_paths:
+                    found = list(cache.get_or_build(self.encoder, path, dataset_instructions(path)))
+                    features += found[: self._sources.count(path)]
+                    hits.append(cache.last_hit)
+                self.cache_hit = all(hits)
             else:
                 image_keys = list(self.encoder.camera_keys)
                 images = [
