@@ -174,7 +174,8 @@ def test_yaml_configs_instantiate() -> None:
     assert {f.stem for f in files} >= {"tiny", "timm_minilm", "siglip", "paligemma", "eagle_like"}
     for file in files:
         cfg = instantiate(OmegaConf.load(file), _convert_="all")
-        assert isinstance(cfg, EncoderConfig) and cfg.camera_keys == CAMS, file.name
+        assert isinstance(cfg, EncoderConfig), file.name
+        assert cfg.camera_keys == ([] if cfg.kind == "text" else CAMS), file.name
     encoder = build_encoder(instantiate(OmegaConf.load(Path(CONFIG_DIR) / "model/encoder/tiny.yaml")))
     check_output(encoder(images(1), ["lift"]), 1, 2 * 16 + 32, 32)
 
