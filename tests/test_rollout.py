@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from vla.envs import EnvConfig
-from vla.eval.report import format_success_table, summarize
+from vla.eval.artifacts import success_table_markdown
+from vla.eval.report import summarize
 from vla.eval.rollout import RolloutRunner, episode_seeds
 from vla.eval.stats import wilson_interval
 from vla.inference.strategies import FixedChunk
@@ -60,7 +61,7 @@ def test_rollouts_are_paired_and_reproducible() -> None:
     summary = summarize(res_a + res_b)
     assert list(summary) == ["a", "b"] and summary["a"]["episodes"] == 3
     assert summary["a"]["samples_per_episode"] == 3.0  # ceil(12 / 4) replans, 1 sample each
-    assert "| a | 0/3 |" in format_success_table(summary)
+    assert "| **a** | 0/3 |" in success_table_markdown(summary)  # all tie at 0/3: every row is best
     runner.close()
 
 

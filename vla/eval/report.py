@@ -1,4 +1,4 @@
-"""Summaries and tables of rollout results."""
+"""Per-strategy summaries of rollout results (the tables are in vla.eval.artifacts)."""
 
 from __future__ import annotations
 
@@ -27,18 +27,3 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, dict]:
             "samples_per_episode": float(np.mean([r.num_samples for r in rows])),
         }
     return out
-
-
-def format_success_table(summary: dict[str, dict], title: str = "") -> str:
-    lines = [f"### {title}"] if title else []
-    lines += [
-        "| strategy | success | rate | 95% CI (Wilson) | mean length | samples/episode |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, row in summary.items():
-        lines.append(
-            f"| {name} | {row['successes']}/{row['episodes']} | {row['success_rate']:.0%} | "
-            f"[{row['success_low']:.0%}, {row['success_high']:.0%}] | {row['mean_length']:.1f} | "
-            f"{row['samples_per_episode']:.1f} |"
-        )
-    return "\n".join(lines)
