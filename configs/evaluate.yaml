@@ -15,8 +15,11 @@ num_episodes: 20
 num_envs: 4
 subprocess: false        # true: one spawned worker process per env
 torch_threads: 1
+progress: true           # a progress bar per (task, strategy)
 horizon: null            # rollout cap; null = the task's
+horizons: null           # per-task caps, e.g. {Lift: 120, Stack: 250}; override `horizon` for those tasks
 seed: 0                  # initial states: the same seeds as the training callback with seed 0
+noise_seed: 0            # the policy's sampling noise; 0 = derived from the episode seed as in training
 reference: null          # paired comparisons against this strategy; null = the first
 perturbation: null       # vla.envs.perturb.PerturbationConfig fields, e.g. {displace_prob: 1.0}
 strategies: {}

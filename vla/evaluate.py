@@ -31,8 +31,22 @@ def evaluation_key(cfg: DictConfig) -> str:
         "episodes": cfg.num_episodes,
         "seed": cfg.seed,
         "horizon": cfg.get("horizon"),
+        "horizons": horizons_of(cfg),
+        "noise_seed": cfg.get("noise_seed", 0),
     }
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def horizons_of(cfg: DictConfig) -> dict[str, int]:
+    """Per-task rollout caps ({task: steps}); they override `horizon` for the tasks they name."""
+    horizons = OmegaConf.to_container(cfg.horizons, resolve=True) if cfg.get("horizons") else {}
+    tasks = list(cfg.get("tasks") or [cfg.env.task])
+    for task, cap in horizons.items():
+        if task not in tasks:
+            raise ValueError(f"horizons.{task}: not among the evaluated tasks {tasks}")
+        if not isinstance(cap, int) or cap < 1:
+            raise ValueError(f"horizons.{task} must be a positive number of control steps, got {cap!r}")
+    return horizons
 
 
 def perturbation_of(cfg: DictConfig) -> dict | None:
@@ -49,7 +63,11 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
     if cfg.get("horizon"):
         base = dataclasses.replace(base, horizon=cfg.horizon)
-    env_cfgs = [dataclasses.replace(base, task=t) for t in (cfg.get("tasks") or [base.task])]
+    caps = horizons_of(cfg)
+    env_cfgs = [
+        dataclasses.replace(base, task=t, horizon=caps.get(t, base.horizon))
+        for t in (cfg.get("tasks") or [base.task])
+    ]
     strategies = {name: build(node, f"strategies.{name}") for name, node in cfg.strategies.items()}
     evaluator = StrategyEvaluator(
         env_cfgs,
@@ -61,6 +79,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         cfg.torch_threads,
         cfg.get("reference"),
         perturbation_of(cfg),
+        cfg.get("noise_seed", 0),
     )
     out_dir = Path(cfg.output_dir)
     key = evaluation_key(cfg)
@@ -68,7 +87,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     if resume_dir.exists():
         print(f"resuming the evaluation saved in {resume_dir}")
     try:
-        evaluation = evaluator.run(policy, resume_dir=resume_dir, progress=True)
+        evaluation = evaluator.run(policy, resume_dir=resume_dir, progress=cfg.get("progress", True))
     finally:
         evaluator.close()
     metrics: dict[str, float] = {}

@@ -31,7 +31,9 @@ class StrategyEvaluator:
         torch_threads: int | None = 1,
         reference: str | None = None,
         perturbation=None,
+        noise_seed: int = 0,
     ) -> None:
+        self.noise_seed = noise_seed  # the policy's sampling noise (vla.eval.rollout.policy_noise_seed)
         self.perturbation = (
             perturbation  # vla.envs.perturb.PerturbationConfig (or its fields), None = nominal
         )
@@ -96,6 +98,7 @@ class StrategyEvaluator:
                         progress=progress,
                         video_episodes=video_episodes if rank == 0 else 0,
                         video_dir=None if video_dir is None else Path(video_dir) / cfg.task,
+                        noise_seed=self.noise_seed,
                     )
                     for r in episodes:  # the runner numbers a shard's episodes from 0: restore global indices
                         r.episode = all_seeds.index(r.seed)

@@ -39,6 +39,11 @@ def episode_seeds(task: str, num_episodes: int, seed: int = 0) -> list[int]:
     return [derive_seed("eval", task, seed, i) for i in range(num_episodes)]
 
 
+def policy_noise_seed(episode_seed: int, noise_seed: int = 0) -> int:
+    """The seed a strategy draws an episode's sampling noise from; noise seed 0 keeps the episode seed."""
+    return episode_seed if noise_seed == 0 else derive_seed(episode_seed, "noise", noise_seed)
+
+
 class RolloutRunner:
     """A batch of envs (made once, reused by every strategy), stepped together; episodes are dealt to envs
     as they free up, so the result of an episode depends only on its seed."""
@@ -67,9 +72,12 @@ class RolloutRunner:
         progress: bool = False,
         video_episodes: int = 0,
         video_dir: str | Path | None = None,
+        noise_seed: int = 0,
     ) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
         """Episodes for `seeds`; the first `video_episodes` are filmed from the env's `video_camera`
-        into `video_dir/<strategy>_ep<k>.mp4`."""
+        into `video_dir/<strategy>_ep<k>.mp4`. `noise_seed` changes the policy's sampling noise only
+        (initial states and perturbations stay those of the episode seed): repeats of one evaluation
+        with different noise seeds separate the policy's randomness from the strategy's effect."""
         if video_episodes and not self.env_cfg.video_camera:
             raise ValueError("video_episodes > 0 needs env.video_camera (e.g. agentview)")
         frames: dict[int, list[np.ndarray]] = {}
@@ -98,7 +106,7 @@ class RolloutRunner:
                 (episode, seed),
                 0,
             )
-            strategy.reset_env(env_idx, episode, seed)
+            strategy.reset_env(env_idx, episode, policy_noise_seed(seed, noise_seed))
             if episode < video_episodes:
                 frames[env_idx] = [self.envs.call(env_idx, "render_frame")]
 

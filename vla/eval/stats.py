@@ -154,6 +154,44 @@ def bootstrap_ci(
     return (float(low), float(high))
 
 
+def cluster_bootstrap_ci(
+    outcomes: Sequence[Sequence[Sequence[float]]],
+    num_resamples: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile interval of a task-averaged mean from outcomes[task][block][episode], resampling seed blocks
+    (a training seed x noise seed each) within each task and then episodes within each drawn block.
+
+    Seeds are sampled, tasks chosen: so the interval widens when one seed's policy is much better than
+    another's, which an episode-only bootstrap would hide. Outcomes may be successes (0/1) or paired
+    differences (-1/0/1); a task's statistic is the mean over its resampled episodes."""
+    if num_resamples < 1:
+        raise ValueError(f"num_resamples must be >= 1, got {num_resamples}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    if not outcomes:
+        raise ValueError("cluster_bootstrap_ci needs at least one task, got none")
+    rng = np.random.default_rng(seed)
+    total = np.zeros(num_resamples)
+    for t, blocks in enumerate(outcomes):
+        arrays = [np.asarray(b, dtype=np.float64) for b in blocks]
+        if not arrays or any(a.ndim != 1 or a.size == 0 for a in arrays):
+            raise ValueError(f"task {t}: every block must be a non-empty flat sequence of outcomes")
+        drawn = rng.integers(0, len(arrays), size=(num_resamples, len(arrays)))
+        sums, counts = np.zeros(num_resamples), np.zeros(num_resamples)
+        for j, a in enumerate(arrays):  # episodes of each block resampled once, used wherever it is drawn
+            block_sums = a[rng.integers(0, a.size, size=(num_resamples, a.size))].sum(axis=1)
+            times = (drawn == j).sum(axis=1)
+            sums += times * block_sums
+            counts += times * a.size
+        total += sums / counts
+    total /= len(outcomes)
+    tail = (1.0 - level) / 2
+    low, high = np.quantile(total, [tail, 1.0 - tail])
+    return (float(low), float(high))
+
+
 def minimum_detectable_difference(
     n_pairs: int, discordant_rate: float = 0.3, alpha: float = 0.05, power: float = 0.8
 ) -> float:

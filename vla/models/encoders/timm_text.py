@@ -76,8 +76,27 @@ class TextEncoder(torch.nn.Module):
         check_select_layer(select_layer, int(getattr(config, "num_hidden_layers", 0)), f"text model {path!r}")
         self.max_tokens = min(max_tokens, getattr(config, "max_position_embeddings", None) or max_tokens)
         self.dim = int(config.hidden_size)
+        # frozen and padded to max_length, so an instruction's features do not depend on its batch: a
+        # rollout asks for the same few instructions at every replan, and this keeps them (~25 ms saved each)
+        # (inference-mode tensors must not reach autograd, so they are kept apart)
+        self._cache: dict[tuple[str, str, bool], tuple[Tensor, Tensor]] = {}
+
+    CACHE_SIZE = 4096
 
     def forward(self, instructions: list[str], device: torch.device) -> tuple[Tensor, Tensor]:
+        where = (str(torch.device(device)), torch.is_inference_mode_enabled())
+        missing = list(dict.fromkeys(i for i in instructions if (i, *where) not in self._cache))
+        if missing:
+            with torch.no_grad():
+                hidden, mask = self._encode(missing, device)
+            if len(self._cache) + len(missing) > self.CACHE_SIZE:
+                self._cache.clear()
+            for k, text in enumerate(missing):
+                self._cache[(text, *where)] = (hidden[k], mask[k])
+        rows = [self._cache[(i, *where)] for i in instructions]
+        return torch.stack([h for h, _ in rows]), torch.stack([m for _, m in rows])
+
+    def _encode(self, instructions: list[str], device: torch.device) -> tuple[Tensor, Tensor]:
         text = self.tokenizer(
             instructions,
             padding="max_length",

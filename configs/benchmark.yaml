@@ -1,0 +1,42 @@
+# The benchmark: train the experiment's policy once per training seed, then evaluate every checkpoint on the
+# grid (conditions x training seeds x policy noise seeds, strategies paired on the same initial states) and
+# write the report. Resumable: rerun the same command after an interruption.
+#   python scripts/benchmark.py                       # grid=cpu_subset: fits ~2 h on 2 CPU cores
+#   python scripts/benchmark.py grid=full jobs=16     # the whole grid, for a bigger machine
+defaults:
+  - _self_
+  - paths: default
+  - grid: cpu_subset
+  - hydra: default
+
+task_name: benchmark
+experiment: robosuite_benchmark   # configs/experiment/<name>.yaml: the policy trained once per seed
+root: ${paths.log_dir}/benchmark/${grid_name}
+grid_name: ???                    # set by the grid
+jobs: 2                           # train/evaluate subprocesses at once, one thread each
+num_envs: 4                       # envs batched in one evaluation process
+train_overrides: []               # extra scripts/train.py overrides, e.g. [trainer.max_epochs=10]
+eval_overrides: []                # extra scripts/evaluate.py overrides
+report_dir: ${root}/report        # results.md, its figures and a copy of the records
+report_only: false                # true: rewrite the report from the records on disk, run nothing
+command: ""                       # the command quoted in the report (default: this invocation)
+conditions:                       # vla.envs.perturb.PerturbationConfig fields; null = nominal
+  nominal: null
+  ood_init:                       # initial object positions from twice the training range (LIBERO-Pro-style)
+    init_range_scale: 2.0
+  displaced:                      # the task object moved 3-6 cm once, steps 10-40, the same for every strategy
+    displace_prob: 1.0
+    displace_distance: [0.03, 0.06]
+    displace_window: [10, 40]
+    displace_only_if_free: false
+horizons:                         # rollout caps (20 Hz steps), ~1.6-2.5x the experts' mean episode length
+  Lift: 100
+  Stack: 160
+  PickPlaceCan: 240
+  Door: 200
+  NutAssemblyRound: 240
+  PickPlaceBread: 240
+
+hydra:
+  run:
+    dir: ${root}

@@ -1,0 +1,261 @@
+"""The benchmark grid behind scripts/benchmark.py: train one policy per training seed, then evaluate every
+checkpoint under every condition and policy noise seed, paired across strategies, and write the report.
+
+Each unit of work is a `scripts/train.py` or `scripts/evaluate.py` subprocess with its own log, run `jobs`
+at a time. The grid is resumable at every level: a finished job leaves a marker and is skipped, an
+interrupted training resumes from its last.ckpt, an interrupted evaluation from its saved (task, strategy)
+parts. Layout under `root`:
+
+    train/seed<T>/checkpoints/last.ckpt
+    <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv, records.csv   (one dir per grid part)
+    logs/<job>.log
+
+Within one (training seed, noise seed) block, every strategy meets the same initial states; blocks draw
+different initial states (`eval_seed`), so all pairs of a cell are independent.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tqdm.auto import tqdm
+
+from vla.utils.io import atomic_path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class GridPart:
+    """One evaluated slice of the grid: these strategy config groups on these tasks and conditions."""
+
+    strategies: list[str]  # configs/strategy/<name>.yaml groups
+    tasks: list[str]
+    conditions: list[str]  # keys of BenchmarkConfig.conditions
+    train_seeds: list[int]
+    noise_seeds: list[int]
+    episodes: int  # per (task, strategy, training seed, noise seed) block
+
+    def __post_init__(self) -> None:
+        for name in ("strategies", "tasks", "conditions", "train_seeds", "noise_seeds"):
+            if not getattr(self, name):
+                raise ValueError(f"benchmark grid: `{name}` must list at least one entry")
+        if self.episodes < 1:
+            raise ValueError(f"benchmark grid: episodes must be >= 1, got {self.episodes}")
+
+
+@dataclass
+class BenchmarkConfig:
+    root: str
+    experiment: str  # configs/experiment/<name>.yaml: the policy
+    parts: dict[str, GridPart]  # name -> a slice of the grid; evaluated under <root>/<name>/
+    conditions: dict[str, dict | None]  # name -> vla.envs.perturb.PerturbationConfig fields (None: nominal)
+    horizons: dict[str, int] = field(default_factory=dict)  # per-task rollout caps
+    train_overrides: list[str] = field(default_factory=list)
+    eval_overrides: list[str] = field(default_factory=list)
+    jobs: int = 2  # subprocesses at once (each one single-threaded)
+    num_envs: int = 4  # envs batched in one evaluation process
+
+    def __post_init__(self) -> None:
+        if not self.parts:
+            raise ValueError("benchmark: `parts` must name at least one slice of the grid")
+        self.parts = {
+            name: part if isinstance(part, GridPart) else GridPart(**part)
+            for name, part in self.parts.items()
+        }
+        for name, part in self.parts.items():
+            if name in ("train", "logs"):
+                raise ValueError(f"benchmark parts.{name}: the name is reserved for {name}/ under root")
+            unknown = [c for c in part.conditions if c not in self.conditions]
+            if unknown:
+                raise ValueError(
+                    f"benchmark parts.{name}.conditions: {unknown} not among conditions {list(self.conditions)}"
+                )
+        if self.jobs < 1 or self.num_envs < 1:
+            raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
+
+    @property
+    def train_seeds(self) -> list[int]:
+        return sorted({s for part in self.parts.values() for s in part.train_seeds})
+
+
+@dataclass
+class Job:
+    name: str
+    argv: list[str]
+    done: Path  # exists once the job has finished
+    after: list[str] = field(default_factory=list)  # jobs that must finish first
+
+
+def eval_seed(train_seed: int, noise_seed: int) -> int:
+    """The initial-state seed of a (training seed, noise seed) block: distinct blocks, distinct states."""
+    return 1000 * (train_seed + 1) + noise_seed
+
+
+def checkpoint_dir(root: Path, train_seed: int) -> Path:
+    return root / "train" / f"seed{train_seed}"
+
+
+def _hydra_value(value) -> str:
+    """A Python value as a Hydra override value (dicts and lists in Hydra's grammar)."""
+    if value is None:
+        return "null"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list | tuple):
+        return "[" + ",".join(_hydra_value(v) for v in value) + "]"
+    return str(value)
+
+
+def plan(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
+    """Every job of the grid, trainings first, then the parts' evaluations in their config order."""
+    root = Path(cfg.root)
+    jobs: list[Job] = []
+    for seed in cfg.train_seeds:
+        out = checkpoint_dir(root, seed)
+        argv = [python, str(ROOT / "scripts/train.py"), f"experiment={cfg.experiment}", f"seed={seed}"]
+        argv += [f"hydra.run.dir={out}", *cfg.train_overrides]
+        jobs.append(Job(f"train_seed{seed}", argv, out / "done.json"))
+    for kind, part in cfg.parts.items():
+        for condition in part.conditions:
+            for seed in part.train_seeds:
+                for noise in part.noise_seeds:
+                    out = root / kind / condition / f"seed{seed}" / f"noise{noise}"
+                    ckpt = checkpoint_dir(root, seed) / "checkpoints" / "last.ckpt"
+                    argv = [
+                        python,
+                        str(ROOT / "scripts/evaluate.py"),
+                        f"ckpt_path={ckpt}",
+                        f"output_dir={out}",
+                        f"strategy={_hydra_value(part.strategies)}",
+                        f"tasks={_hydra_value(part.tasks)}",
+                        f"num_episodes={part.episodes}",
+                        f"seed={eval_seed(seed, noise)}",
+                        f"noise_seed={noise}",
+                        f"num_envs={cfg.num_envs}",
+                        f"perturbation={_hydra_value(cfg.conditions[condition])}",
+                        "torch_threads=1",
+                        "progress=false",
+                    ]
+                    caps = {t: h for t, h in cfg.horizons.items() if t in part.tasks}
+                    if caps:
+                        argv.append(f"horizons={_hydra_value(caps)}")
+                    argv += cfg.eval_overrides
+                    name = f"{kind}_{condition}_seed{seed}_noise{noise}"
+                    jobs.append(Job(name, argv, out / "metrics.json", after=[f"train_seed{seed}"]))
+    return jobs
+
+
+def _resume_training(job: Job) -> list[str]:
+    last = job.done.parent / "checkpoints" / "last.ckpt"
+    return [*job.argv, f"ckpt_path={last}"] if last.exists() else job.argv
+
+
+def run_job(job: Job, log_dir: Path) -> float:
+    """Run one job to completion (its log in `log_dir/<name>.log`); seconds taken. Raises on failure."""
+    argv = _resume_training(job) if job.name.startswith("train_") else job.argv
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log = log_dir / f"{job.name}.log"
+    start = time.time()
+    with open(log, "a") as f:
+        f.write(f"$ {shlex.join(argv)}\n")
+        f.flush()
+        rc = subprocess.call(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
+    seconds = time.time() - start
+    if rc != 0:
+        raise RuntimeError(f"benchmark job {job.name} failed (exit {rc}); see {log}")
+    if job.name.startswith("train_"):
+        with atomic_path(job.done) as tmp:
+            tmp.write_text(json.dumps({"seconds": seconds}))
+    if not job.done.exists():
+        raise RuntimeError(f"benchmark job {job.name} exited 0 but left no {job.done}; see {log}")
+    return seconds
+
+
+def perf_jobs(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
+    """The Performance section's measurements (scripts/bench_*.py; each prints a JSON last line)."""
+    perf = Path(cfg.root) / "perf"
+    ckpt = checkpoint_dir(Path(cfg.root), cfg.train_seeds[0]) / "checkpoints" / "last.ckpt"
+    scripts = {
+        "bench_envs": ["scripts/bench_envs.py", "--task", "Lift", "--steps", "200"],
+        "bench_inference": ["scripts/bench_inference.py", "--ckpt", str(ckpt), "--threads", "1"],
+        "bench_train": ["scripts/bench_train.py", "--steps", "30"],
+    }
+    return [
+        Job(name, [python, str(ROOT / a[0]), *a[1:]], perf / f"{name}.json") for name, a in scripts.items()
+    ]
+
+
+def run_perf(cfg: BenchmarkConfig) -> None:
+    """One benchmark at a time, after the rollouts (timings on a busy machine would mislead)."""
+    from vla.eval.benchmark_report import machine_description
+
+    perf = Path(cfg.root) / "perf"
+    perf.mkdir(parents=True, exist_ok=True)
+    with atomic_path(perf / "machine.txt") as tmp:
+        tmp.write_text(machine_description())
+    for job in perf_jobs(cfg):
+        if job.done.exists():
+            continue
+        tqdm.write(f"measuring {job.name}")
+        out = subprocess.run(job.argv, capture_output=True, text=True, cwd=ROOT)
+        log = Path(cfg.root) / "logs" / f"{job.name}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        log.write_text(out.stdout + out.stderr)
+        last = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
+        if out.returncode != 0 or not last.startswith("{"):
+            tqdm.write(f"FAILED {job.name} (exit {out.returncode}); see {log}")
+            continue
+        with atomic_path(job.done) as tmp:
+            tmp.write_text(last)
+
+
+def run(cfg: BenchmarkConfig) -> dict[str, float]:
+    """Run every job not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of those run."""
+    jobs = plan(cfg)
+    log_dir = Path(cfg.root) / "logs"
+    todo = [j for j in jobs if not j.done.exists()]
+    done = {j.name for j in jobs if j.done.exists()}
+    print(f"benchmark: {len(jobs)} jobs, {len(done)} already done, {len(todo)} to run; logs in {log_dir}")
+    timings: dict[str, float] = {}
+    failed: dict[str, str] = {}
+    bar = tqdm(total=len(todo), desc="benchmark jobs")
+    with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
+        running: dict = {}
+        while todo or running:
+            ready = [j for j in todo if all(a in done for a in j.after)]
+            blocked = [j for j in todo if any(a in failed for a in j.after)]
+            for j in blocked:
+                todo.remove(j)
+                failed[j.name] = "a job it depends on failed"
+                bar.update(1)
+            for j in ready[: cfg.jobs - len(running)]:
+                todo.remove(j)
+                running[pool.submit(run_job, j, log_dir)] = j
+            if not running:
+                break
+            finished = next(as_completed(running))
+            job = running.pop(finished)
+            try:
+                timings[job.name] = finished.result()
+                done.add(job.name)
+                tqdm.write(f"done {job.name} in {timings[job.name]:.0f} s")
+            except Exception as err:  # one failed job does not stop the independent ones
+                failed[job.name] = str(err)
+                tqdm.write(f"FAILED {job.name}: {err}")
+            bar.update(1)
+    bar.close()
+    timing_file = Path(cfg.root) / "timings.json"
+    previous = json.loads(timing_file.read_text()) if timing_file.exists() else {}
+    with atomic_path(timing_file) as tmp:
+        tmp.write_text(json.dumps({**previous, **timings}, indent=1))
+    if failed:
+        raise RuntimeError("benchmark jobs failed:\n" + "\n".join(f"  {k}: {v}" for k, v in failed.items()))
+    return timings
