@@ -12,20 +12,15 @@ import time
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from vla.benchmark import BenchmarkConfig, run, run_perf
+from vla.benchmark import benchmark_config, run, run_perf
 from vla.eval.benchmark_report import grid_description, write_report
-from vla.utils.config import build_dataclass
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="benchmark")
 def main(cfg: DictConfig) -> None:
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    fields = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
-    bench = build_dataclass(
-        BenchmarkConfig, {k: plain[k] for k in (*fields, "jobs", "num_envs")}, "benchmark"
-    )
+    bench = benchmark_config(cfg)
     start = time.time()
     if not cfg.report_only:
         run(bench)

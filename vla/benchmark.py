@@ -86,6 +86,22 @@ class BenchmarkConfig:
         return sorted({s for part in self.parts.values() for s in part.train_seeds})
 
 
+def benchmark_config(cfg) -> BenchmarkConfig:
+    """The typed grid from a composed configs/benchmark.yaml (only its grid keys are resolved)."""
+    from omegaconf import OmegaConf
+
+    from vla.utils.config import build_dataclass
+
+    keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
+    plain = {
+        k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
+        for k in keys
+    }
+    return build_dataclass(
+        BenchmarkConfig, {**plain, "jobs": cfg.jobs, "num_envs": cfg.num_envs}, "benchmark"
+    )
+
+
 @dataclass
 class Job:
     name: str

@@ -1,0 +1,175 @@
+"""The benchmark grid: configs compose into valid train/evaluate jobs, the scheduler resumes and isolates
+failures, the report's numbers come from the records, and the policy noise seed changes only the noise."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+
+import vla.benchmark as benchmark
+from tests.conftest import CONFIG_DIR, compose_train
+from vla.benchmark import BenchmarkConfig, GridPart, Job, benchmark_config, eval_seed, plan
+from vla.eval.artifacts import write_episodes_csv, write_records_csv
+from vla.eval.benchmark_report import BenchmarkReport, load_benchmark, write_report
+from vla.eval.rollout import EpisodeResult, policy_noise_seed
+from vla.eval.stats import cluster_bootstrap_ci, mcnemar_exact
+from vla.inference.strategies import ReplanRecord
+from vla.train import validate
+
+GRIDS = sorted(p.stem for p in (Path(CONFIG_DIR) / "grid").glob("*.yaml"))
+
+
+def compose_benchmark(overrides: list[str]) -> BenchmarkConfig:
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("benchmark", overrides=["paths.root_dir=/tmp/bench-test", *overrides])
+    return benchmark_config(cfg)
+
+
+def overrides_of(job: Job) -> list[str]:
+    return [a for a in job.argv[2:] if not a.startswith("hydra.run.dir=")]
+
+
+@pytest.mark.parametrize("grid", GRIDS)
+def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
+    bench = compose_benchmark([f"grid={grid}"])
+    jobs = plan(bench)
+    trains = [j for j in jobs if j.name.startswith("train_")]
+    evals = [j for j in jobs if not j.name.startswith("train_")]
+    assert len(trains) == len(bench.train_seeds)
+    expected = sum(len(p.conditions) * len(p.train_seeds) * len(p.noise_seeds) for p in bench.parts.values())
+    assert len(evals) == expected and len({j.name for j in jobs}) == len(jobs)
+    cfg = compose_train(overrides_of(trains[0]), tmp_path)  # the training job is a valid train.py call
+    validate(cfg)
+    assert cfg.callbacks.get("rollout_eval") is None  # the grid evaluates, not the training run
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        for job in evals[:: max(1, len(evals) // 4)]:  # and evaluations are valid evaluate.py calls
+            ev = compose("evaluate", overrides=overrides_of(job))
+            assert ev.strategies and set(ev.horizons) == set(ev.tasks)
+            assert ev.seed == eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed)
+
+
+def test_blocks_draw_distinct_initial_states() -> None:
+    seeds = {eval_seed(t, n) for t in range(4) for n in range(8)}
+    assert len(seeds) == 32
+
+
+def test_bad_grid_is_named() -> None:
+    part = {"strategies": ["aac"], "tasks": ["Lift"], "conditions": ["windy"], "train_seeds": [0]}
+    with pytest.raises(ValueError, match=r"parts.main.conditions: \['windy'\]"):
+        BenchmarkConfig("r", "e", {"main": {**part, "noise_seeds": [0], "episodes": 1}}, {"nominal": None})
+    with pytest.raises(ValueError, match="reserved"):
+        BenchmarkConfig(
+            "r", "e", {"train": GridPart(["aac"], ["Lift"], ["nominal"], [0], [0], 1)}, {"nominal": None}
+        )
+    with pytest.raises(ValueError, match="noise_seeds"):
+        GridPart(["aac"], ["Lift"], ["nominal"], [0], [], 1)
+
+
+def _fake(name: str, tmp: Path, code: str = "", after: list[str] | None = None) -> Job:
+    done = tmp / f"{name}.done"
+    body = code or f"open({str(done)!r}, 'w').write('ok')"
+    return Job(name, [sys.executable, "-c", body], done, after or [])
+
+
+def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch) -> None:
+    jobs = [
+        _fake("train_seed0", tmp_path),
+        _fake("train_seed1", tmp_path, code="raise SystemExit(3)"),
+        _fake("eval_a", tmp_path, after=["train_seed0"]),
+        _fake("eval_b", tmp_path, after=["train_seed1"]),
+    ]
+    monkeypatch.setattr(benchmark, "plan", lambda cfg: jobs)
+    bench = BenchmarkConfig(
+        str(tmp_path), "e", {"p": GridPart(["aac"], ["Lift"], ["nominal"], [0], [0], 1)}, {"nominal": None}
+    )
+    with pytest.raises(
+        RuntimeError, match=r"train_seed1: benchmark job train_seed1 failed \(exit 3\)"
+    ) as err:
+        benchmark.run(bench)
+    assert "eval_b: a job it depends on failed" in str(err.value)
+    assert (tmp_path / "eval_a.done").exists() and not (tmp_path / "eval_b.done").exists()
+    assert (tmp_path / "logs" / "train_seed1.log").read_text().startswith("$ ")
+    jobs[1] = _fake("train_seed1", tmp_path)  # fixed: a rerun only runs what is not done
+    jobs[0] = _fake("train_seed0", tmp_path, code="raise SystemExit(1)")  # done already, must not rerun
+    timings = benchmark.run(bench)
+    assert set(timings) == {"train_seed1", "eval_b"}
+    assert set(json.loads((tmp_path / "timings.json").read_text())) == {
+        "train_seed0",
+        "train_seed1",
+        "eval_a",
+        "eval_b",
+    }
+
+
+def test_cluster_bootstrap() -> None:
+    assert cluster_bootstrap_ci([[[1.0] * 10, [1.0] * 10]]) == (1.0, 1.0)
+    even = [[[1, 0] * 10, [1, 0] * 10]]
+    split = [[[1] * 20, [0] * 20]]  # same rate, but the seeds disagree completely
+    lo_e, hi_e = cluster_bootstrap_ci(even)
+    lo_s, hi_s = cluster_bootstrap_ci(split)
+    assert lo_e < 0.5 < hi_e and hi_s - lo_s > 2 * (hi_e - lo_e)
+    assert cluster_bootstrap_ci(split, seed=3) == cluster_bootstrap_ci(split, seed=3)
+    with pytest.raises(ValueError, match="task 0"):
+        cluster_bootstrap_ci([[[]]])
+
+
+def test_noise_seed_zero_keeps_the_episode_seed() -> None:
+    assert policy_noise_seed(123, 0) == 123
+    assert len({policy_noise_seed(123, n) for n in range(5)}) == 5
+
+
+def _write_block(root: Path, part: str, cond: str, t: int, n: int, outcomes: dict[str, list[bool]]) -> None:
+    task_dir = root / part / cond / f"seed{t}" / f"noise{n}" / "Lift"
+    results, records = [], {}
+    for strategy, wins in outcomes.items():
+        for i, ok in enumerate(wins):
+            results.append(EpisodeResult("Lift", strategy, i, 100 * t + 10 * n + i, ok, 50, 5, 5))
+        extra = {"h_entropy": 4, "xi": 6, "bound": "xi", "entropy": [0.1] * 16} if strategy == "aac" else {}
+        records[strategy] = [
+            ReplanRecord(0, i, 0, 0, 6 if strategy == "aac" else 16, 1, 2.0, dict(extra))
+            for i in range(len(wins))
+        ]
+        if strategy == "aac":
+            records[strategy].append(ReplanRecord(0, 0, 1, 6, 3, 1, 2.0, {**extra, "bound": "entropy"}))
+    write_episodes_csv(results, task_dir / "episodes.csv")
+    write_records_csv(records, "Lift", task_dir / "records.csv")
+
+
+def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    root = tmp_path / "run"
+    truth = {}
+    for t in (0, 1):
+        for n in (0, 1):
+            block = {
+                s: list(rng.random(10) < p) for s, p in (("fixed_h16", 0.4), ("fixed_h4", 0.6), ("aac", 0.7))
+            }
+            truth[(t, n)] = block
+            _write_block(root, "main", "nominal", t, n, block)
+    text = write_report(root, tmp_path / "docs")
+    episodes, records = load_benchmark(tmp_path / "docs" / "records")
+    assert len(episodes) == 4 * 3 * 10 and (tmp_path / "docs" / "records" / "main").is_dir()
+    wins = {s: sum(sum(b[s]) for b in truth.values()) for s in ("fixed_h16", "fixed_h4", "aac")}
+    aac_row = next(line for line in text.splitlines() if line.startswith("| aac |"))
+    assert f"{100 * wins['aac'] / 40:.1f} [" in aac_row
+    a_only = sum(
+        a and not b for blk in truth.values() for a, b in zip(blk["aac"], blk["fixed_h16"], strict=True)
+    )
+    b_only = sum(
+        b and not a for blk in truth.values() for a, b in zip(blk["aac"], blk["fixed_h16"], strict=True)
+    )
+    row = next(line for line in text.splitlines() if "aac vs fixed_h16 |" in line)
+    assert f"| 40 | {a_only} | {b_only} |" in row and f"{mcnemar_exact(a_only, b_only):.3g}" in row
+    assert "@@holm" not in text
+    terms = next(line for line in text.splitlines() if line.startswith("| main | nominal | Lift | aac |"))
+    assert "| 44 |" in terms and "91%" in terms  # 40 xi-bound replans of 44
+    report = BenchmarkReport(episodes, records, tmp_path / "again")
+    assert report.pairs("main", "nominal", "aac", "fixed_h16")["n"] == 40
