@@ -447,3 +447,19 @@ def test_hf_encoders_train_the_head(fixture: str, request, tmp_path: Path) -> No
     assert sum(losses[-3:]) < sum(losses[:3])
     for name, param in policy.encoder.named_parameters():
         assert param.grad is None and torch.equal(param, before[name]), name
+
+
+def test_instruction_features_are_cached_exactly() -> None:
+    """Rollouts re-encode the same instruction at every replan: the text encoder keeps each one's features,
+    equal to encoding the batch afresh, and keeps inference-mode tensors apart from training ones."""
+    encoder = build_encoder({"kind": "text", "max_text_tokens": 8})
+    texts = ["lift the red cube", "open the door", "lift the red cube"]
+    first = encoder({}, texts).tokens
+    text = encoder.text
+    fresh, _ = text._encode(texts, torch.device("cpu"))
+    assert torch.allclose(first, fresh, atol=1e-5) and len(text._cache) == 2
+    assert torch.equal(encoder({}, texts[::-1]).tokens, first.flip(0))  # served from the cache
+    with torch.inference_mode():
+        inside = encoder({}, texts[:1]).tokens
+    assert torch.allclose(inside, first[:1]) and len(text._cache) == 3
+    assert not encoder({}, texts[:1]).tokens.is_inference()

@@ -99,7 +99,10 @@ class BenchmarkReport:
 
     # selections -------------------------------------------------------------------------------------
     def parts(self) -> list[str]:
-        return _ordered(e.block.part for e in self.episodes)
+        """The widest parts (most tasks) first: the main table leads."""
+        names = _ordered(e.block.part for e in self.episodes)
+        width = {p: len({e.result.task for e in self.episodes if e.block.part == p}) for p in names}
+        return sorted(names, key=lambda p: (-width[p], p))
 
     def conditions(self, part: str) -> list[str]:
         return _ordered(e.block.condition for e in self.episodes if e.block.part == part)
@@ -322,18 +325,22 @@ class BenchmarkReport:
                 lines.append(f"| {condition} | {s} | {cells} | {spread:.0f} |")
         return [*lines, ""]
 
-    def ablation_table(self, part: str, reference_part: str, names: Sequence[str]) -> list[str]:
-        """Success and cost of AAC variants, with the main grid's `aac` (N = 20, alpha = 3) on the same blocks."""
+    def ablation_table(self, part: str, names: Sequence[str]) -> list[str]:
+        """Success and cost of AAC variants on the ablation's blocks; a variant the ablation did not run
+        (the main grid's `aac`: N = 20, alpha = 3) is read from the part that has it, on the same blocks."""
         lines = []
+        blocks = {(e.block.train_seed, e.block.noise_seed) for e in self.episodes if e.block.part == part}
         for condition in self.conditions(part):
             tasks = self.tasks(part, condition)
             lines += [
-                f"Condition `{condition}`:",
+                f"Condition `{condition}`, blocks {sorted(blocks)} (training seed, noise seed):",
                 "",
-                "| variant | " + " | ".join(tasks) + " | average | ms per replan | mean h* | h* set by xi |",
-                "|---" * (len(tasks) + 5) + "|",
+                "| variant | "
+                + " | ".join(tasks)
+                + " | average [95% CI] | ms per replan | samples per episode "
+                "| mean h* | h* set by xi |",
+                "|---" * (len(tasks) + 6) + "|",
             ]
-            blocks = {(e.block.train_seed, e.block.noise_seed) for e in self.episodes if e.block.part == part}
             for name in names:
                 src = next(
                     (
@@ -341,39 +348,44 @@ class BenchmarkReport:
                         for q in [part, *self.parts()]
                         if any(self.by[(q, condition, t, name)] for t in tasks)
                     ),
-                    reference_part,
+                    None,
                 )
-                cells = []
-                for t in tasks:
-                    rows = [
+                if src is None:
+                    continue
+                rows = {
+                    t: [
                         e
                         for e in self.by[(src, condition, t, name)]
                         if (e.block.train_seed, e.block.noise_seed) in blocks
                     ]
-                    cells.append(_cell(rows) if rows else "—")
+                    for t in tasks
+                }
+                cells = [_cell(r) if r else "—" for r in rows.values()]
+                present = [r for r in rows.values() if r]
+                mean = float(np.mean([np.mean([e.result.success for e in r]) for r in present]))
+                low, high = cluster_bootstrap_ci([self.blocks(r) for r in present])
                 recs = [
                     r
                     for (b, task, s), rr in self.records.items()
-                    if b.part == src
-                    and b.condition == condition
-                    and s == name
+                    if (b.part, b.condition, s) == (src, condition, name)
                     and task in tasks
                     and (b.train_seed, b.noise_seed) in blocks
                     for r in rr
                 ]
-                avg = self.average(src, condition, name) if src == part else None
-                avg_text = (
-                    "—" if avg is None else f"{100 * avg[0]:.1f} [{100 * avg[1]:.0f}, {100 * avg[2]:.0f}]"
-                )
+                samples = np.mean([e.result.num_samples for r in present for e in r])
                 if recs:
                     xi = np.mean([r.extra.get("bound") == "xi" for r in recs])
-                    cost = f"{np.mean([r.ms for r in recs]):.1f} | {np.mean([r.chunk_size for r in recs]):.1f} | {100 * xi:.0f}%"
+                    cost = (
+                        f"{np.mean([r.ms for r in recs]):.1f} | {samples:.0f} | "
+                        f"{np.mean([r.chunk_size for r in recs]):.1f} | {100 * xi:.0f}%"
+                    )
                 else:
-                    cost = "— | — | —"
+                    cost = f"— | {samples:.0f} | — | —"
+                label = name if src == part else f"{name} (from part `{src}`)"
                 lines.append(
-                    f"| {name}{' (main grid)' if src != part else ''} | "
+                    f"| {label} | "
                     + " | ".join(cells)
-                    + f" | {avg_text} | {cost} |"
+                    + f" | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] | {cost} |"
                 )
             lines.append("")
         return lines
@@ -454,15 +466,12 @@ class BenchmarkReport:
         self._lines += self.aac_terms()
         for part in ablation_parts:
             names = self.strategies(part)
-            reference = next(iter(main_parts), part)
             by_n = ["aac_n1", "aac_n5", "aac_n10", "aac", "aac_n40"]
             by_alpha = ["aac_alpha1p5", "aac", "aac_alpha6", "aac_alpha_auto"]
             self._lines += [f"## Ablation: number of samples N (part `{part}`)", ""]
-            self._lines += self.ablation_table(part, reference, [n for n in by_n if n in names or n == "aac"])
+            self._lines += self.ablation_table(part, [n for n in by_n if n in names or n == "aac"])
             self._lines += [f"## Ablation: alpha (part `{part}`)", ""]
-            self._lines += self.ablation_table(
-                part, reference, [n for n in by_alpha if n in names or n == "aac"]
-            )
+            self._lines += self.ablation_table(part, [n for n in by_alpha if n in names or n == "aac"])
         for part in self.parts():
             self._lines += [f"## Inference cost (part `{part}`, measured inside the rollouts)", ""]
             self._lines += self.cost_table(part)
