@@ -161,7 +161,8 @@ class BenchmarkReport:
             "low": low,
             "high": high,
             "p": mcnemar_exact(a_only, b_only),
-            "mdd": minimum_detectable_difference(n, max((a_only + b_only) / n, 1e-3)),
+            # at the observed discordant rate; undefined when the two never disagreed
+            "mdd": minimum_detectable_difference(n, (a_only + b_only) / n) if a_only + b_only else None,
         }
 
     # sections ---------------------------------------------------------------------------------------
@@ -210,10 +211,11 @@ class BenchmarkReport:
                 continue
             token = f"@@holm{len(self.family)}@@"
             self.family.append((token, c["p"]))
+            mdd = "—" if c["mdd"] is None else f"{100 * c['mdd']:.1f}"
             lines.append(
                 f"| {condition} | {reference} vs {other} | {c['n']} | {c['a_only']} | {c['b_only']} | "
                 f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | "
-                f"{c['p']:.3g} | {token} | {100 * c['mdd']:.1f} |"
+                f"{c['p']:.3g} | {token} | {mdd} |"
             )
         return lines
 
@@ -234,7 +236,24 @@ class BenchmarkReport:
             others += [s for s in self.strategies(part) if s not in (*others, "aac")]
             lines += self.comparison_rows(part, condition, "aac", others)
             self._best_fixed[(part, condition)] = best
+            self._verdicts.append(self.verdict(part, condition, best))
         return [*lines, ""]
+
+    def verdict(self, part: str, condition: str, best: str) -> str:
+        """One sentence, from the numbers: did AAC beat the best fixed h, relative to the interval?"""
+        c = self.pairs(part, condition, "aac", best)
+        diff, low, high = (100 * c[k] for k in ("difference", "low", "high"))
+        if low > 0:
+            outcome = "AAC beat it: the interval lies above 0"
+        elif high < 0:
+            outcome = "AAC lost to it: the interval lies below 0"
+        else:
+            outcome = "no difference is resolved: the interval contains 0"
+        return (
+            f"- `{condition}` ({part}, {c['n']} pairs): AAC minus the best fixed h ({best}) = {diff:+.1f} pp, "
+            f"95% CI [{low:+.1f}, {high:+.1f}], exact McNemar p = {c['p']:.3g}; {outcome}"
+            + ("." if c["mdd"] is None else f" (the design detects about {100 * c['mdd']:.0f} pp here).")
+        )
 
     def aac_terms(self) -> list[str]:
         """Which term set AAC's h*: the entropy rule (h_entropy) or the motion bound (xi)."""
@@ -451,9 +470,12 @@ class BenchmarkReport:
             "this many pairs detects (alpha 0.05, power 0.8) at the observed discordant rate.",
             "",
         ]
+        self._verdicts: list[str] = []
         for part in main_parts:
             self._lines += self.aac_comparisons(part)
         self._apply_holm()
+        if self._verdicts:
+            self._lines += ["Verdict, computed from the rows above:", "", *self._verdicts, ""]
         for part in main_parts:
             self._lines += [f"## Success at equal compute (part `{part}`)", ""]
             self._lines += self.equal_compute(part)
