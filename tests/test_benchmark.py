@@ -169,7 +169,8 @@ def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
     row = next(line for line in text.splitlines() if "aac vs fixed_h16 |" in line)
     assert f"| 40 | {a_only} | {b_only} |" in row and f"{mcnemar_exact(a_only, b_only):.3g}" in row
     assert "@@holm" not in text
-    terms = next(line for line in text.splitlines() if line.startswith("| main | nominal | Lift | aac |"))
+    terms = next(line for line in text.splitlines() if line.startswith("| nominal | Lift | aac |"))
     assert "| 44 |" in terms and "91%" in terms  # 40 xi-bound replans of 44
     report = BenchmarkReport(episodes, records, tmp_path / "again")
-    assert report.pairs("main", "nominal", "aac", "fixed_h16")["n"] == 40
+    assert report.pairs("nominal", "aac", "fixed_h16")["n"] == 40
+    assert report.compared_tasks("nominal") == ["Lift"]

@@ -1,23 +1,39 @@
 # @package _global_
 # The low-dim + language subset that fits ~2 h on 2 CPU cores (measured: ~55 env steps/s per evaluation
-# process with 4 batched envs, two processes at once). The policy is trained on all five tasks; the nominal
-# table covers four of them (NutAssemblyRound left out: the longest episodes), the out-of-distribution and
-# displacement conditions only Lift (the shortest), the AAC ablations Lift displaced with one training seed.
-# 2 training seeds x 3 noise seeds x 17 initial states = 102 paired episodes per main cell.
+# process with 4 batched envs, two processes at once; failed episodes run to the horizon cap). The policy is
+# trained on all five tasks with 2 training seeds. Measured after 15 epochs: Lift succeeds 20-40% of the
+# time and separates the strategies; Stack, PickPlaceCan and Door succeed rarely, so they get 2 seed blocks
+# (34 pairs, training seed 0) to show where they saturate, and Lift gets everything else:
+# 2 training seeds x 3 noise seeds x 17 initial states = 102 pairs per cell in each of the three conditions,
+# and the AAC ablations (N, alpha) on Lift displaced with training seed 0. NutAssemblyRound is not evaluated.
 grid_name: cpu_subset
 parts:
-  main:
+  main:                   # four tasks, blocks (seed 0, noise 0) and (seed 0, noise 1)
     strategies: [fixed_sweep, ensemble, ema, bid, aac]
     tasks: [Lift, Stack, PickPlaceCan, Door]
     conditions: [nominal]
-    train_seeds: [0, 1]
-    noise_seeds: [0, 1, 2]
+    train_seeds: [0]
+    noise_seeds: [0, 1]
     episodes: 17
-  lift:
+  lift_seed0:             # Lift's third nominal block of training seed 0, and its perturbed conditions
+    strategies: [fixed_sweep, ensemble, ema, bid, aac]
+    tasks: [Lift]
+    conditions: [nominal]
+    train_seeds: [0]
+    noise_seeds: [2]
+    episodes: 17
+  lift_perturbed_seed0:
     strategies: [fixed_sweep, ensemble, ema, bid, aac]
     tasks: [Lift]
     conditions: [ood_init, displaced]
-    train_seeds: [0, 1]
+    train_seeds: [0]
+    noise_seeds: [0, 1, 2]
+    episodes: 17
+  lift_seed1:             # training seed 1: Lift in every condition
+    strategies: [fixed_sweep, ensemble, ema, bid, aac]
+    tasks: [Lift]
+    conditions: [nominal, ood_init, displaced]
+    train_seeds: [1]
     noise_seeds: [0, 1, 2]
     episodes: 17
   ablation:

@@ -88,56 +88,91 @@ def _cell(rows: Sequence[Episode]) -> str:
     return f"{100 * wins / n:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
 
 
+def is_ablation(strategy: str) -> bool:
+    """AAC variants of the ablations (aac_n5, aac_alpha6, ...): tabled apart from the main comparison."""
+    return strategy.startswith("aac_")
+
+
 class BenchmarkReport:
+    """Tables and figures per condition, pooling every part of the grid that ran that condition (parts only
+    split the work: a (condition, training seed, noise seed) block is evaluated in exactly one part)."""
+
     def __init__(self, episodes: Sequence[Episode], records: dict, out_dir: str | Path) -> None:
-        self.episodes, self.records, self.out_dir = list(episodes), records, Path(out_dir)
+        self.episodes, self.out_dir = list(episodes), Path(out_dir)
         self.figures = self.out_dir / "figures"
-        self.by = defaultdict(list)  # (part, condition, task, strategy) -> episodes
+        self.by = defaultdict(list)  # (condition, task, strategy) -> episodes
         for e in self.episodes:
-            self.by[(e.block.part, e.block.condition, e.result.task, e.result.strategy)].append(e)
+            self.by[(e.block.condition, e.result.task, e.result.strategy)].append(e)
+        self.records = defaultdict(list)  # (condition, task, strategy) -> [(block, record)]
+        for (block, task, strategy), recs in records.items():
+            self.records[(block.condition, task, strategy)] += [(block, r) for r in recs]
         self.family: list[tuple[str, float]] = []  # (placeholder, p) of every test, Holm-adjusted at the end
 
     # selections -------------------------------------------------------------------------------------
-    def parts(self) -> list[str]:
-        """The widest parts (most tasks) first: the main table leads."""
-        names = _ordered(e.block.part for e in self.episodes)
-        width = {p: len({e.result.task for e in self.episodes if e.block.part == p}) for p in names}
-        return sorted(names, key=lambda p: (-width[p], p))
+    def conditions(self) -> list[str]:
+        order = {"nominal": 0}
+        found = _ordered(e.block.condition for e in self.episodes)
+        return sorted(found, key=lambda c: (order.get(c, 1), found.index(c)))
 
-    def conditions(self, part: str) -> list[str]:
-        return _ordered(e.block.condition for e in self.episodes if e.block.part == part)
+    def tasks(self, condition: str) -> list[str]:
+        """Tasks of a condition, the most-evaluated first."""
+        count = defaultdict(int)
+        for e in self.episodes:
+            if e.block.condition == condition:
+                count[e.result.task] += 1
+        return sorted(count, key=lambda t: -count[t])
 
-    def tasks(self, part: str, condition: str) -> list[str]:
-        return _ordered(
-            e.result.task for e in self.episodes if e.block.part == part and e.block.condition == condition
-        )
+    def strategies(self, ablation: bool = False) -> list[str]:
+        return [s for s in _ordered(e.result.strategy for e in self.episodes) if is_ablation(s) == ablation]
 
-    def strategies(self, part: str) -> list[str]:
-        return _ordered(e.result.strategy for e in self.episodes if e.block.part == part)
+    def fixed_strategies(self) -> dict[str, int]:
+        return {s: h for s in self.strategies() if (h := fixed_chunk_size(s, HORIZON)) is not None}
 
-    def blocks(self, rows: Sequence[Episode]) -> list[list[float]]:
+    @staticmethod
+    def blocks(rows: Sequence[Episode]) -> list[list[float]]:
         grouped = defaultdict(list)
         for e in rows:
             grouped[(e.block.train_seed, e.block.noise_seed)].append(float(e.result.success))
         return [grouped[k] for k in sorted(grouped)]
 
-    def average(self, part: str, condition: str, strategy: str) -> tuple[float, float, float] | None:
-        """Task-averaged success with its seed-block bootstrap interval."""
-        tasks = [t for t in self.tasks(part, condition) if self.by[(part, condition, t, strategy)]]
-        if not tasks:
+    def rate(self, condition: str, task: str, strategy: str) -> float | None:
+        rows = self.by[(condition, task, strategy)]
+        return float(np.mean([e.result.success for e in rows])) if rows else None
+
+    def compared_tasks(self, condition: str) -> list[str]:
+        """Tasks where some strategy succeeds in (5%, 95%) of episodes: where a comparison is made."""
+        out = []
+        for t in self.tasks(condition):
+            rates = [r for s in self.strategies() if (r := self.rate(condition, t, s)) is not None]
+            if rates and not (all(r <= 0.05 for r in rates) or all(r >= 0.95 for r in rates)):
+                out.append(t)
+        return out
+
+    def average(
+        self, condition: str, strategy: str, tasks: Sequence[str] | None = None, blocks=None
+    ) -> tuple[float, float, float] | None:
+        """Task-averaged success with its seed-block bootstrap interval (optionally on some blocks only)."""
+        rows = []
+        for t in tasks or self.tasks(condition):
+            r = [
+                e
+                for e in self.by[(condition, t, strategy)]
+                if blocks is None or (e.block.train_seed, e.block.noise_seed) in blocks
+            ]
+            if r:
+                rows.append(r)
+        if not rows:
             return None
-        rows = [self.by[(part, condition, t, strategy)] for t in tasks]
         mean = float(np.mean([np.mean([e.result.success for e in r]) for r in rows]))
         low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows])
         return mean, low, high
 
-    def pairs(self, part: str, condition: str, a: str, b: str, tasks: Sequence[str] | None = None) -> dict:
+    def pairs(self, condition: str, a: str, b: str, tasks: Sequence[str] | None = None) -> dict:
         """Paired outcomes of strategies a and b, pooled over tasks: counts, difference, intervals, p."""
-        tasks = tasks or self.tasks(part, condition)
         diffs_by_task, n, a_only, b_only = [], 0, 0, 0
-        for t in tasks:
-            ra = {e.key: e for e in self.by[(part, condition, t, a)]}
-            rb = {e.key: e for e in self.by[(part, condition, t, b)]}
+        for t in tasks or self.tasks(condition):
+            ra = {e.key: e for e in self.by[(condition, t, a)]}
+            rb = {e.key: e for e in self.by[(condition, t, b)]}
             keys = sorted(set(ra) & set(rb))
             if not keys:
                 continue
@@ -166,24 +201,23 @@ class BenchmarkReport:
         }
 
     # sections ---------------------------------------------------------------------------------------
-    def success_table(self, part: str, condition: str) -> list[str]:
-        tasks, strategies = self.tasks(part, condition), self.strategies(part)
-        rates = {
-            (t, s): np.mean([e.result.success for e in self.by[(part, condition, t, s)]])
-            for t in tasks
-            for s in strategies
-            if self.by[(part, condition, t, s)]
+    def success_table(self, condition: str) -> list[str]:
+        tasks, strategies = self.tasks(condition), self.strategies()
+        compared = self.compared_tasks(condition)
+        averages = {
+            s: a for s in strategies if (a := self.average(condition, s, compared or tasks)) is not None
         }
-        averages = {s: a for s in strategies if (a := self.average(part, condition, s)) is not None}
-        best = {t: max(v for (tt, _), v in rates.items() if tt == t) for t in tasks}
-        best_avg = max(v[0] for v in averages.values())
-        lines = ["| strategy | " + " | ".join(tasks) + " | average |", "|---" * (len(tasks) + 2) + "|"]
+        best = {t: max(r for s in strategies if (r := self.rate(condition, t, s)) is not None) for t in tasks}
+        best_avg = max(v[0] for v in averages.values()) if averages else None
+        heads = [f"{t} (n = {len(self.by[(condition, t, strategies[0])])})" for t in tasks]
+        avg_head = "average of " + (", ".join(compared) if compared and compared != tasks else "all tasks")
+        lines = ["| strategy | " + " | ".join(heads) + f" | {avg_head} |", "|---" * (len(tasks) + 2) + "|"]
         for s in strategies:
             cells = []
             for t in tasks:
-                rows = self.by[(part, condition, t, s)]
+                rows = self.by[(condition, t, s)]
                 text = _cell(rows) if rows else "—"
-                cells.append(f"**{text}**" if rows and rates[(t, s)] == best[t] else text)
+                cells.append(f"**{text}**" if rows and self.rate(condition, t, s) == best[t] else text)
             if s in averages:
                 mean, low, high = averages[s]
                 text = f"{100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
@@ -191,22 +225,18 @@ class BenchmarkReport:
             else:
                 cells.append("—")
             lines.append(f"| {s} | " + " | ".join(cells) + " |")
-        n = sorted({len(self.by[(part, condition, t, s)]) for t in tasks for s in strategies} - {0})
-        saturated = [t for t in tasks if all(v >= 0.95 for (tt, _), v in rates.items() if tt == t)] + [
-            t for t in tasks if all(v <= 0.05 for (tt, _), v in rates.items() if tt == t)
-        ]
-        lines += ["", f"Paired episodes per cell: {', '.join(map(str, n))}."]
+        saturated = [t for t in tasks if t not in compared]
+        lines.append("")
         if saturated:
-            lines.append(f"Saturated (every strategy >= 95% or <= 5%): {', '.join(saturated)}.")
+            lines.append(
+                f"Saturated (every strategy <= 5% or >= 95%): {', '.join(saturated)}; no comparison is made there."
+            )
         return [*lines, ""]
 
-    def fixed_strategies(self, part: str) -> dict[str, int]:
-        return {s: h for s in self.strategies(part) if (h := fixed_chunk_size(s, HORIZON)) is not None}
-
-    def comparison_rows(self, part: str, condition: str, reference: str, others: Sequence[str]) -> list[str]:
+    def comparison_rows(self, condition: str, reference: str, others: Sequence[str]) -> list[str]:
         lines = []
         for other in others:
-            c = self.pairs(part, condition, reference, other)
+            c = self.pairs(condition, reference, other, self.compared_tasks(condition))
             if not c["n"]:
                 continue
             token = f"@@holm{len(self.family)}@@"
@@ -219,29 +249,38 @@ class BenchmarkReport:
             )
         return lines
 
-    def aac_comparisons(self, part: str) -> list[str]:
+    def best_fixed(self, condition: str) -> str | None:
+        compared = self.compared_tasks(condition)
+        avg = {
+            s: a[0]
+            for s in self.fixed_strategies()
+            if (a := self.average(condition, s, compared)) is not None
+        }
+        return max(avg, key=avg.get) if avg and compared else None
+
+    def aac_comparisons(self) -> list[str]:
         lines = [
             "| condition | comparison | pairs | first only | second only | difference, pp [95% CI] "
             "| exact McNemar p | Holm p | MDD (pp) |",
             "|---|---|---|---|---|---|---|---|---|",
         ]
-        fixed = self.fixed_strategies(part)
-        for condition in self.conditions(part):
-            avg = {s: a[0] for s in fixed if (a := self.average(part, condition, s)) is not None}
-            if "aac" not in self.strategies(part) or not avg:
+        self._verdicts = []
+        fixed = self.fixed_strategies()
+        for condition in self.conditions():
+            best = self.best_fixed(condition)
+            if "aac" not in self.strategies() or best is None:
                 continue
-            best = max(avg, key=avg.get)
             full = next((s for s, h in fixed.items() if h == HORIZON), None)
             others = [best] + [s for s in [full] if s and s != best]
-            others += [s for s in self.strategies(part) if s not in (*others, "aac")]
-            lines += self.comparison_rows(part, condition, "aac", others)
-            self._best_fixed[(part, condition)] = best
-            self._verdicts.append(self.verdict(part, condition, best))
+            others += [s for s in self.strategies() if s not in (*others, "aac")]
+            lines += self.comparison_rows(condition, "aac", others)
+            self._verdicts.append(self.verdict(condition, best))
         return [*lines, ""]
 
-    def verdict(self, part: str, condition: str, best: str) -> str:
+    def verdict(self, condition: str, best: str) -> str:
         """One sentence, from the numbers: did AAC beat the best fixed h, relative to the interval?"""
-        c = self.pairs(part, condition, "aac", best)
+        tasks = self.compared_tasks(condition)
+        c = self.pairs(condition, "aac", best, tasks)
         diff, low, high = (100 * c[k] for k in ("difference", "low", "high"))
         if low > 0:
             outcome = "AAC beat it: the interval lies above 0"
@@ -250,43 +289,38 @@ class BenchmarkReport:
         else:
             outcome = "no difference is resolved: the interval contains 0"
         return (
-            f"- `{condition}` ({part}, {c['n']} pairs): AAC minus the best fixed h ({best}) = {diff:+.1f} pp, "
-            f"95% CI [{low:+.1f}, {high:+.1f}], exact McNemar p = {c['p']:.3g}; {outcome}"
+            f"- `{condition}` ({', '.join(tasks)}; {c['n']} pairs): AAC minus the best fixed h ({best}) = "
+            f"{diff:+.1f} pp, 95% CI [{low:+.1f}, {high:+.1f}], exact McNemar p = {c['p']:.3g}; {outcome}"
             + ("." if c["mdd"] is None else f" (the design detects about {100 * c['mdd']:.0f} pp here).")
         )
 
     def aac_terms(self) -> list[str]:
         """Which term set AAC's h*: the entropy rule (h_entropy) or the motion bound (xi)."""
         lines = [
-            "| part | condition | task | strategy | replans | mean h* | mean h_entropy | mean xi "
-            "| h* set by xi | by entropy |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            "| condition | task | strategy | replans | mean h* | mean h_entropy | mean xi | h* set by xi | by entropy |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
-        grouped = defaultdict(list)
-        for (block, task, strategy), recs in self.records.items():
-            if recs and "bound" in recs[0].extra:
-                grouped[(block.part, block.condition, task, strategy)] += recs
-        for (part, condition, task, strategy), recs in grouped.items():
+        for (condition, task, strategy), pairs in self.records.items():
+            recs = [r for _, r in pairs]
+            if not recs or "bound" not in recs[0].extra:
+                continue
             xi = np.mean([r.extra["bound"] == "xi" for r in recs])
             lines.append(
-                f"| {part} | {condition} | {task} | {strategy} | {len(recs)} | "
-                f"{np.mean([r.chunk_size for r in recs]):.1f} | "
-                f"{np.mean([r.extra['h_entropy'] for r in recs]):.1f} | "
-                f"{np.mean([r.extra['xi'] for r in recs]):.1f} | {100 * xi:.0f}% | {100 * (1 - xi):.0f}% |"
+                f"| {condition} | {task} | {strategy} | {len(recs)} | {np.mean([r.chunk_size for r in recs]):.1f} | "
+                f"{np.mean([r.extra['h_entropy'] for r in recs]):.1f} | {np.mean([r.extra['xi'] for r in recs]):.1f} | "
+                f"{100 * xi:.0f}% | {100 * (1 - xi):.0f}% |"
             )
         return [*lines, ""]
 
-    def cost_table(self, part: str) -> list[str]:
+    def cost_table(self) -> list[str]:
         lines = [
             "| strategy | samples per replan | ms per replan (mean / median) | replans per episode "
             "| samples per episode | mean executed chunk |",
             "|---|---|---|---|---|---|",
         ]
-        for s in self.strategies(part):
-            recs = [
-                r for (b, _, name), rr in self.records.items() if b.part == part and name == s for r in rr
-            ]
-            eps = [e.result for e in self.episodes if e.block.part == part and e.result.strategy == s]
+        for s in self.strategies() + self.strategies(ablation=True):
+            recs = [r for (_, _, name), pairs in self.records.items() if name == s for _, r in pairs]
+            eps = [e.result for e in self.episodes if e.result.strategy == s]
             if not recs:
                 continue
             ms = [r.ms for r in recs]
@@ -297,20 +331,19 @@ class BenchmarkReport:
             )
         return [*lines, ""]
 
-    def equal_compute(self, part: str) -> list[str]:
+    def equal_compute(self) -> list[str]:
         """Success against samples drawn per episode: what each strategy bought with its inference budget."""
         lines = [
-            "| condition | strategy | samples per episode | task-averaged success [95% CI] |",
+            "| condition | strategy | samples per episode | success [95% CI] |",
             "|---|---|---|---|",
         ]
-        for condition in self.conditions(part):
+        for condition in self.conditions():
+            tasks = self.compared_tasks(condition)
             rows = []
-            for s in self.strategies(part):
-                eps = [
-                    e.result for t in self.tasks(part, condition) for e in self.by[(part, condition, t, s)]
-                ]
-                avg = self.average(part, condition, s)
-                if eps and avg:
+            for s in self.strategies() + self.strategies(ablation=True):
+                eps = [e.result for t in tasks for e in self.by[(condition, t, s)]]
+                avg = self.average(condition, s, tasks) if eps else None
+                if avg:
                     rows.append((np.mean([r.num_samples for r in eps]), s, avg))
             for samples, s, (mean, low, high) in sorted(rows):
                 lines.append(
@@ -318,41 +351,46 @@ class BenchmarkReport:
                 )
         return [*lines, ""]
 
-    def seed_spread(self, part: str) -> list[str]:
-        """Success per (training seed, noise seed) block, pooled over tasks: how much the seeds alone move it."""
-        blocks = sorted(
-            {(e.block.train_seed, e.block.noise_seed) for e in self.episodes if e.block.part == part}
-        )
+    def seed_spread(self) -> list[str]:
+        """Success per (training seed, noise seed) block on the compared tasks: what the seeds alone move."""
+        blocks = sorted({(e.block.train_seed, e.block.noise_seed) for e in self.episodes})
         header = " | ".join(f"T{t}/N{n}" for t, n in blocks)
-        lines = [
-            f"| condition | strategy | {header} | max - min (pp) |",
-            "|---" * (len(blocks) + 3) + "|",
-        ]
-        for condition in self.conditions(part):
-            for s in self.strategies(part):
+        lines = [f"| condition | strategy | {header} | max - min (pp) |", "|---" * (len(blocks) + 3) + "|"]
+        for condition in self.conditions():
+            tasks = self.compared_tasks(condition)
+            for s in self.strategies():
                 rates = []
-                for t, n in blocks:
+                for block in blocks:
                     rows = [
                         e.result.success
-                        for task in self.tasks(part, condition)
-                        for e in self.by[(part, condition, task, s)]
-                        if (e.block.train_seed, e.block.noise_seed) == (t, n)
+                        for t in tasks
+                        for e in self.by[(condition, t, s)]
+                        if (e.block.train_seed, e.block.noise_seed) == block
                     ]
                     rates.append(100 * np.mean(rows) if rows else float("nan"))
+                if all(np.isnan(rates)):
+                    continue
                 cells = " | ".join("—" if np.isnan(r) else f"{r:.0f}" for r in rates)
-                spread = np.nanmax(rates) - np.nanmin(rates)
-                lines.append(f"| {condition} | {s} | {cells} | {spread:.0f} |")
+                lines.append(f"| {condition} | {s} | {cells} | {np.nanmax(rates) - np.nanmin(rates):.0f} |")
         return [*lines, ""]
 
-    def ablation_table(self, part: str, names: Sequence[str]) -> list[str]:
-        """Success and cost of AAC variants on the ablation's blocks; a variant the ablation did not run
-        (the main grid's `aac`: N = 20, alpha = 3) is read from the part that has it, on the same blocks."""
+    def ablation_table(self, names: Sequence[str]) -> list[str]:
+        """AAC variants on the blocks the ablation ran, with the main grid's `aac` (N = 20, alpha = 3) on the
+        same blocks."""
         lines = []
-        blocks = {(e.block.train_seed, e.block.noise_seed) for e in self.episodes if e.block.part == part}
-        for condition in self.conditions(part):
-            tasks = self.tasks(part, condition)
+        variants = [n for n in names if n != "aac"]
+        for condition in self.conditions():
+            tasks = [t for t in self.tasks(condition) if any(self.by[(condition, t, v)] for v in variants)]
+            if not tasks:
+                continue
+            blocks = {
+                (e.block.train_seed, e.block.noise_seed)
+                for v in variants
+                for t in tasks
+                for e in self.by[(condition, t, v)]
+            }
             lines += [
-                f"Condition `{condition}`, blocks {sorted(blocks)} (training seed, noise seed):",
+                f"Condition `{condition}`, blocks (training seed, noise seed) {sorted(blocks)}:",
                 "",
                 "| variant | "
                 + " | ".join(tasks)
@@ -361,158 +399,110 @@ class BenchmarkReport:
                 "|---" * (len(tasks) + 6) + "|",
             ]
             for name in names:
-                src = next(
-                    (
-                        q
-                        for q in [part, *self.parts()]
-                        if any(self.by[(q, condition, t, name)] for t in tasks)
-                    ),
-                    None,
-                )
-                if src is None:
-                    continue
                 rows = {
                     t: [
                         e
-                        for e in self.by[(src, condition, t, name)]
+                        for e in self.by[(condition, t, name)]
                         if (e.block.train_seed, e.block.noise_seed) in blocks
                     ]
                     for t in tasks
                 }
-                cells = [_cell(r) if r else "—" for r in rows.values()]
                 present = [r for r in rows.values() if r]
-                mean = float(np.mean([np.mean([e.result.success for e in r]) for r in present]))
-                low, high = cluster_bootstrap_ci([self.blocks(r) for r in present])
+                if not present:
+                    continue
+                mean, low, high = self.average(condition, name, tasks, blocks)
                 recs = [
                     r
-                    for (b, task, s), rr in self.records.items()
-                    if (b.part, b.condition, s) == (src, condition, name)
-                    and task in tasks
-                    and (b.train_seed, b.noise_seed) in blocks
-                    for r in rr
+                    for t in tasks
+                    for b, r in self.records[(condition, t, name)]
+                    if (b.train_seed, b.noise_seed) in blocks
                 ]
                 samples = np.mean([e.result.num_samples for r in present for e in r])
-                if recs:
-                    xi = np.mean([r.extra.get("bound") == "xi" for r in recs])
-                    cost = (
-                        f"{np.mean([r.ms for r in recs]):.1f} | {samples:.0f} | "
-                        f"{np.mean([r.chunk_size for r in recs]):.1f} | {100 * xi:.0f}%"
-                    )
-                else:
-                    cost = f"— | {samples:.0f} | — | —"
-                label = name if src == part else f"{name} (from part `{src}`)"
+                xi = np.mean([r.extra.get("bound") == "xi" for r in recs]) if recs else float("nan")
+                ms = np.mean([r.ms for r in recs]) if recs else float("nan")
+                size = np.mean([r.chunk_size for r in recs]) if recs else float("nan")
+                cells = [_cell(r) if r else "—" for r in rows.values()]
                 lines.append(
-                    f"| {label} | "
+                    f"| {name} | "
                     + " | ".join(cells)
-                    + f" | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] | {cost} |"
+                    + f" | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] | "
+                    f"{ms:.1f} | {samples:.0f} | {size:.1f} | {100 * xi:.0f}% |"
                 )
             lines.append("")
         return lines
 
-    def figures_for(self, part: str) -> list[str]:
+    def figure_lines(self) -> list[str]:
         lines = []
-        fixed = self.fixed_strategies(part)
-        for condition in self.conditions(part):
-            for t in self.tasks(part, condition):
-                summary = summarize(
-                    [e.result for s in self.strategies(part) for e in self.by[(part, condition, t, s)]]
-                )
+        fixed = self.fixed_strategies()
+        for condition in self.conditions():
+            for t in self.compared_tasks(condition):
+                summary = summarize([e.result for s in self.strategies() for e in self.by[(condition, t, s)]])
                 if fixed and any(s in summary for s in fixed):
                     path = success_vs_chunk_size(
                         summary,
-                        self.figures / f"success_vs_h_{part}_{condition}_{t}.png",
+                        self.figures / f"success_vs_h_{condition}_{t}.png",
                         HORIZON,
                         f"{t} ({condition}): success vs fixed h",
                     )
                     lines.append(f"![{t} {condition} success vs h](figures/{path.name})")
-        for (part_name, condition, task, strategy), recs in self._variable_records(part).items():
-            path = chunk_size_heatmap(
-                recs,
-                self.figures / f"heatmap_{part_name}_{condition}_{task}_{strategy}.png",
-                HORIZON,
-                f"{task} ({condition}) / {strategy}: chunk sizes over the episode",
-            )
-            lines.append(f"![{task} {condition} {strategy} heatmap](figures/{path.name})")
+                recs = [r for _, r in self.records[(condition, t, "aac")]]
+                if len({r.chunk_size for r in recs}) > 1:
+                    path = chunk_size_heatmap(
+                        recs,
+                        self.figures / f"heatmap_{condition}_{t}_aac.png",
+                        HORIZON,
+                        f"{t} ({condition}) / aac: chunk sizes over the episode",
+                    )
+                    lines.append(f"![{t} {condition} aac heatmap](figures/{path.name})")
         return [*lines, ""]
-
-    def _variable_records(self, part: str) -> dict:
-        grouped = defaultdict(list)
-        for (block, task, strategy), recs in self.records.items():
-            if block.part == part:
-                grouped[(block.part, block.condition, task, strategy)] += recs
-        return {
-            k: v for k, v in grouped.items() if len({r.chunk_size for r in v}) > 1 and k[3].startswith("aac")
-        }
 
     # the whole report -------------------------------------------------------------------------------
     def build(self, header: Sequence[str] = (), performance: Sequence[str] = ()) -> str:
-        self._lines: list[str] = ["# Results", "", *header]
-        self._best_fixed: dict = {}
-        main_parts = [p for p in self.parts() if "aac" in self.strategies(p)]
-        ablation_parts = [p for p in self.parts() if p not in main_parts]
-        for part in main_parts:
-            for condition in self.conditions(part):
-                self._lines += [
-                    f"## Success rate: `{condition}` (part `{part}`)",
-                    "",
-                    "%, Wilson 95% interval per cell; the average over tasks with a 95% bootstrap interval "
-                    "that resamples seed blocks (training seed x noise seed) and episodes within them. "
-                    "Best per column in bold.",
-                    "",
-                ]
-                self._lines += self.success_table(part, condition)
-        self._lines += [
-            "## Paired comparisons: AAC against every other strategy (pooled over tasks)",
-            "",
-            "First the best fixed h of that condition (chosen on these same episodes, which favours it), then "
-            "h = 16, then the rest. Difference = first minus second, task-averaged, with a seed-block bootstrap "
-            "interval. Holm's correction runs over every test in this table. MDD: the smallest difference "
-            "this many pairs detects (alpha 0.05, power 0.8) at the observed discordant rate.",
-            "",
-        ]
-        self._verdicts: list[str] = []
-        for part in main_parts:
-            self._lines += self.aac_comparisons(part)
-        self._apply_holm()
-        if self._verdicts:
-            self._lines += ["Verdict, computed from the rows above:", "", *self._verdicts, ""]
-        for part in main_parts:
-            self._lines += [f"## Success at equal compute (part `{part}`)", ""]
-            self._lines += self.equal_compute(part)
-            self._lines += [
-                f"## Seed blocks (part `{part}`): task-pooled success per training seed T and noise seed N",
+        lines: list[str] = ["# Results", "", *header]
+        for condition in self.conditions():
+            lines += [
+                f"## Success rate: `{condition}`",
                 "",
+                "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
+                "the tasks where a comparison is made, with a 95% bootstrap interval that resamples seed "
+                "blocks (training seed x noise seed) and then episodes within them (conservative). "
+                "Best per column in bold.",
+                "",
+                *self.success_table(condition),
             ]
-            self._lines += self.seed_spread(part)
-        self._lines += ["## Which term set AAC's chunk size", ""]
-        self._lines += self.aac_terms()
-        for part in ablation_parts:
-            names = self.strategies(part)
-            by_n = ["aac_n1", "aac_n5", "aac_n10", "aac", "aac_n40"]
-            by_alpha = ["aac_alpha1p5", "aac", "aac_alpha6", "aac_alpha_auto"]
-            self._lines += [f"## Ablation: number of samples N (part `{part}`)", ""]
-            self._lines += self.ablation_table(part, [n for n in by_n if n in names or n == "aac"])
-            self._lines += [f"## Ablation: alpha (part `{part}`)", ""]
-            self._lines += self.ablation_table(part, [n for n in by_alpha if n in names or n == "aac"])
-        for part in self.parts():
-            self._lines += [f"## Inference cost (part `{part}`, measured inside the rollouts)", ""]
-            self._lines += self.cost_table(part)
-        self._lines += [*performance]
-        self._lines += ["## Figures", ""]
-        for part in main_parts:
-            self._lines += self.figures_for(part)
-        return "\n".join(self._lines) + "\n"
-
-    def _apply_holm(self) -> None:
-        if not self.family:
-            return
-        adjusted = holm_bonferroni([p for _, p in self.family])
-        tokens = dict(zip((t for t, _ in self.family), adjusted, strict=True))
-        self._lines = [
-            next((line.replace(t, f"{p:.3g}") for t, p in tokens.items() if t in line), line)
-            for line in self._lines
+        lines += [
+            "## Paired comparisons: AAC against every other strategy",
+            "",
+            "Pooled over the tasks where a comparison is made. First the best fixed h of that condition "
+            "(chosen on these same episodes, which favours it), then h = 16, then the rest. Difference = "
+            "first minus second, task-averaged, with the seed-block bootstrap interval. Holm's correction "
+            "runs over every test in this table. MDD: the smallest difference this many pairs detects "
+            "(alpha 0.05, power 0.8) at the observed discordant rate.",
+            "",
+            *self.aac_comparisons(),
         ]
+        if self._verdicts:
+            lines += ["Verdict, computed from the rows above:", "", *self._verdicts, ""]
+        lines += ["## Success at equal compute (samples drawn per episode)", "", *self.equal_compute()]
+        lines += ["## Seed blocks: success per training seed T and noise seed N", "", *self.seed_spread()]
+        lines += ["## Which term set AAC's chunk size", "", *self.aac_terms()]
+        ablations = self.strategies(ablation=True)
+        by_n = [n for n in ["aac_n1", "aac_n5", "aac_n10", "aac", "aac_n40"] if n in ablations or n == "aac"]
+        by_alpha = [
+            n for n in ["aac_alpha1p5", "aac", "aac_alpha6", "aac_alpha_auto"] if n in ablations or n == "aac"
+        ]
+        if len(by_n) > 1:
+            lines += ["## Ablation: number of samples N (alpha = 3)", "", *self.ablation_table(by_n)]
+        if len(by_alpha) > 1:
+            lines += ["## Ablation: alpha (N = 20)", "", *self.ablation_table(by_alpha)]
+        lines += ["## Inference cost (measured inside the rollouts, two evaluations sharing 2 cores)", ""]
+        lines += [*self.cost_table(), *performance, "## Figures", "", *self.figure_lines()]
+        text = "\n".join(lines) + "\n"
+        adjusted = holm_bonferroni([p for _, p in self.family]) if self.family else []
+        for (token, _), p in zip(self.family, adjusted, strict=True):
+            text = text.replace(token, f"{p:.3g}")
         self.family = []
+        return text
 
 
 def machine_description() -> str:
@@ -607,45 +597,42 @@ def write_report(root: str | Path, out_dir: str | Path, header: Sequence[str] = 
 
 
 def grid_description(bench, full_grid: str | Path | None = None) -> list[str]:
-    """What this run evaluated, and (against the full grid's config) what it left out."""
-    lines = [
-        "## The grid",
-        "",
-        "| part | strategies | tasks | conditions | training seeds | noise seeds | episodes per cell |",
-    ]
-    lines.append("|---|---|---|---|---|---|---|")
+    """What this run evaluated per (condition, task) cell, against the full grid's config: what it left out."""
+    lines = ["## The grid", ""]
     for name, p in bench.parts.items():
-        cell = len(p.train_seeds) * len(p.noise_seeds) * p.episodes
         lines.append(
-            f"| {name} | {', '.join(p.strategies)} | {', '.join(p.tasks)} | {', '.join(p.conditions)} | "
-            f"{', '.join(map(str, p.train_seeds))} | {', '.join(map(str, p.noise_seeds))} | "
-            f"{cell} ({len(p.train_seeds)} x {len(p.noise_seeds)} blocks x {p.episodes}) |"
+            f"- part `{name}`: {', '.join(p.strategies)} on {', '.join(p.tasks)} under {', '.join(p.conditions)}; "
+            f"training seeds {p.train_seeds} x noise seeds {p.noise_seeds} x {p.episodes} initial states"
         )
     lines.append("")
-    if full_grid is None or not Path(full_grid).exists():
-        return lines
-    from omegaconf import OmegaConf
+    full = None
+    if full_grid is not None and Path(full_grid).exists():
+        from omegaconf import OmegaConf
 
-    full = OmegaConf.to_container(OmegaConf.load(full_grid), resolve=False)["parts"]
-    ran = bench.parts.values()
-    left = []
-    for name, p in full.items():
-        for condition in p["conditions"]:
-            for task in p["tasks"]:
-                covering = [q for q in ran if condition in q.conditions and task in q.tasks]
-                groups = {g for q in covering for g in q.strategies}
-                missing = [g for g in p["strategies"] if g not in groups]
-                if not covering:
-                    left.append(f"{name}: {task} under `{condition}` (all strategies)")
-                elif missing:
-                    left.append(f"{name}: {task} under `{condition}`: strategy groups {', '.join(missing)}")
-        target = len(p["train_seeds"]) * len(p["noise_seeds"]) * p["episodes"]
-        sizes = sorted({len(q.train_seeds) * len(q.noise_seeds) * q.episodes for q in ran})
-        if sizes and max(sizes) < target:
-            left.append(
-                f"{name}: {target} episodes per cell in the full grid, {', '.join(map(str, sizes))} here"
-            )
-    if left:
-        lines += [f"Left out, against the full grid ({Path(full_grid).name}):", ""]
-        lines += [f"- {item}" for item in left] + [""]
-    return lines
+        full = OmegaConf.to_container(OmegaConf.load(full_grid), resolve=False)["parts"]
+
+    def cells(parts) -> dict:
+        out = defaultdict(lambda: [0, set()])
+        for p in parts:
+            p = p if isinstance(p, dict) else vars(p)
+            if all(g.endswith("ablation") for g in p["strategies"]):
+                continue  # the ablations are tabled on their own
+            for c in p["conditions"]:
+                for t in p["tasks"]:
+                    out[(c, t)][0] += len(p["train_seeds"]) * len(p["noise_seeds"]) * p["episodes"]
+                    out[(c, t)][1] |= set(p["strategies"])
+        return out
+
+    here = cells(bench.parts.values())
+    wanted = cells(full.values()) if full else {}
+    keys = sorted(set(here) | set(wanted))
+    lines += [
+        "| condition | task | paired episodes per strategy here | in the full grid | strategy groups left out |",
+        "|---|---|---|---|---|",
+    ]
+    for c, t in keys:
+        n, groups = here.get((c, t), (0, set()))
+        m, full_groups = wanted.get((c, t), (0, set()))
+        missing = sorted(g for g in full_groups if g not in groups)
+        lines.append(f"| {c} | {t} | {n or '— (not run)'} | {m or '—'} | {', '.join(missing) or '—'} |")
+    return [*lines, ""]
