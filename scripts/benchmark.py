@@ -15,30 +15,24 @@ import hydra
 from omegaconf import DictConfig
 
 from vla.benchmark import benchmark_config, run, run_perf
-from vla.eval.benchmark_report import grid_description, write_report
+from vla.eval.benchmark_report import write_report
+from vla.utils.io import atomic_path
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="benchmark")
 def main(cfg: DictConfig) -> None:
     bench = benchmark_config(cfg)
     start = time.time()
+    command = (cfg.command or "python scripts/benchmark.py " + " ".join(sys.argv[1:])).strip()
     if not cfg.report_only:
         run(bench)
         run_perf(bench)
-    command = (cfg.command or "python scripts/benchmark.py " + " ".join(sys.argv[1:])).strip()
-    log = Path(bench.root) / "invocations.json"
-    invocations = json.loads(log.read_text()) if log.exists() else []
-    if not cfg.report_only:
+        log = Path(bench.root) / "invocations.json"  # the report's wall time sums these
+        invocations = json.loads(log.read_text()) if log.exists() else []
         invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
-        log.write_text(json.dumps(invocations, indent=1))
-    hours = sum(i["seconds"] for i in invocations) / 3600
-    header = [
-        f"Reproduce with `{command}` (resumable: rerun it after an interruption). "
-        f"Wall time of the run: {hours:.2f} h over {len(invocations)} invocation(s).",
-        "",
-        *grid_description(bench, Path(__file__).resolve().parents[1] / "configs/grid/full.yaml"),
-    ]
-    print(write_report(bench.root, cfg.report_dir, header=header))
+        with atomic_path(log) as tmp:
+            tmp.write_text(json.dumps(invocations, indent=1))
+    print(write_report(bench.root, cfg.report_dir, command=cfg.command))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 
 

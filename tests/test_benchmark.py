@@ -99,8 +99,11 @@ def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch) ->
     assert (tmp_path / "logs" / "train_seed1.log").read_text().startswith("$ ")
     jobs[1] = _fake("train_seed1", tmp_path)  # fixed: a rerun only runs what is not done
     jobs[0] = _fake("train_seed0", tmp_path, code="raise SystemExit(1)")  # done already, must not rerun
+    jobs.append(_fake("eval_c", tmp_path, code="raise SystemExit(1)"))
+    jobs[-1].done.write_text("finished by another invocation")  # must be skipped, not rerun
     timings = benchmark.run(bench)
     assert set(timings) == {"train_seed1", "eval_b"}
+    assert json.loads((tmp_path / "grid.json").read_text())["parts"]["p"]["tasks"] == ["Lift"]
     assert set(json.loads((tmp_path / "timings.json").read_text())) == {
         "train_seed0",
         "train_seed1",
@@ -155,6 +158,9 @@ def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
             truth[(t, n)] = block
             _write_block(root, "main", "nominal", t, n, block)
     text = write_report(root, tmp_path / "docs")
+    assert (
+        write_report(tmp_path / "docs" / "records", tmp_path / "again_docs") == text
+    )  # rebuilt from the copy
     episodes, records = load_benchmark(tmp_path / "docs" / "records")
     assert len(episodes) == 4 * 3 * 10 and (tmp_path / "docs" / "records" / "main").is_dir()
     wins = {s: sum(sum(b[s]) for b in truth.values()) for s in ("fixed_h16", "fixed_h4", "aac")}

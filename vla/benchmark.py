@@ -16,6 +16,7 @@ different initial states (`eval_seed`), so all pairs of a cell are independent.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shlex
 import subprocess
@@ -236,6 +237,9 @@ def run_perf(cfg: BenchmarkConfig) -> None:
 def run(cfg: BenchmarkConfig) -> dict[str, float]:
     """Run every job not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of those run."""
     jobs = plan(cfg)
+    Path(cfg.root).mkdir(parents=True, exist_ok=True)
+    with atomic_path(Path(cfg.root) / "grid.json") as tmp:  # what the report's header describes
+        tmp.write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     log_dir = Path(cfg.root) / "logs"
     todo = [j for j in jobs if not j.done.exists()]
     done = {j.name for j in jobs if j.done.exists()}
@@ -254,8 +258,14 @@ def run(cfg: BenchmarkConfig) -> dict[str, float]:
                 bar.update(1)
             for j in ready[: cfg.jobs - len(running)]:
                 todo.remove(j)
+                if j.done.exists():  # finished meanwhile (another invocation on the same root)
+                    done.add(j.name)
+                    bar.update(1)
+                    continue
                 running[pool.submit(run_job, j, log_dir)] = j
             if not running:
+                if any(all(a in done for a in j.after) for j in todo):
+                    continue  # some were skipped as done meanwhile: launch the next ones
                 break
             finished = next(as_completed(running))
             job = running.pop(finished)

@@ -579,30 +579,70 @@ def copy_records(root: str | Path, out_dir: str | Path) -> Path:
     return dest
 
 
-def write_report(root: str | Path, out_dir: str | Path, header: Sequence[str] = (), copy: bool = True) -> str:
-    """results.md (and figures/, records/) in `out_dir` from the benchmark under `root`."""
+def run_header(root: str | Path, command: str = "") -> list[str]:
+    """How to reproduce the run and how long it took (<root>/invocations.json), and its grid (<root>/grid.json)."""
+    root = Path(root)
+    log = root / "invocations.json"
+    invocations = json.loads(log.read_text()) if log.exists() else []
+    command = command or next((i["command"] for i in reversed(invocations) if i.get("command")), "")
+    lines = []
+    if command:
+        lines.append(f"Reproduce with `{command}` (resumable: rerun it after an interruption).")
+    if invocations:
+        hours = sum(i["seconds"] for i in invocations) / 3600
+        notes = "; ".join(
+            f"{i['seconds'] / 60:.0f} min{': ' + i['note'] if i.get('note') else ''}" for i in invocations
+        )
+        lines.append(f"Wall time of the run: {hours:.2f} h over {len(invocations)} invocation(s) ({notes}).")
+    lines.append("")
+    grid = root / "grid.json"
+    if grid.exists():
+        full = Path(__file__).resolve().parents[2] / "configs" / "grid" / "full.yaml"
+        lines += grid_description(json.loads(grid.read_text()), full)
+    return lines
+
+
+def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy: bool = True) -> str:
+    """results.md (and figures/, records/, perf/) in `out_dir` from the benchmark under `root`."""
     root, out_dir = Path(root), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    source = (
-        copy_records(root, out_dir) if copy and root.resolve() != (out_dir / "records").resolve() else root
-    )
+    same = root.resolve() == out_dir.resolve()
+    source = copy_records(root, out_dir) if copy and not same else root
+    for name in ("perf", "grid.json", "invocations.json"):  # what the header and Performance section read
+        src = root / name
+        if copy and not same and src.exists():
+            if src.is_dir():
+                shutil.copytree(src, out_dir / "records" / name, dirs_exist_ok=True)
+            else:
+                shutil.copyfile(src, out_dir / "records" / name)
+    meta = root if (root / "grid.json").exists() or (root / "perf").exists() else root / "records"
     episodes, records = load_benchmark(source)
-    perf = performance_section(root / "perf") or performance_section(out_dir / "perf")
-    if copy and (root / "perf").is_dir() and root.resolve() != out_dir.resolve():
-        shutil.copytree(root / "perf", out_dir / "perf", dirs_exist_ok=True)
-    text = BenchmarkReport(episodes, records, out_dir).build(header, perf)
+    text = BenchmarkReport(episodes, records, out_dir).build(
+        run_header(meta, command), performance_section(meta / "perf")
+    )
     with atomic_path(out_dir / "results.md") as tmp:
         tmp.write_text(text)
     return text
 
 
-def grid_description(bench, full_grid: str | Path | None = None) -> list[str]:
-    """What this run evaluated per (condition, task) cell, against the full grid's config: what it left out."""
-    lines = ["## The grid", ""]
-    for name, p in bench.parts.items():
+def is_benchmark_root(root: str | Path) -> bool:
+    return any(Path(root).glob("*/*/seed*/noise*/*/episodes.csv"))
+
+
+def grid_description(grid: dict, full_grid: str | Path | None = None) -> list[str]:
+    """What this run evaluated per (condition, task) cell, against the full grid's config: what it left out.
+    `grid`: a BenchmarkConfig as a dict (the run's grid.json)."""
+    lines = [
+        "## The grid",
+        "",
+        f"Policy: `experiment={grid['experiment']}`, trained once per training seed.",
+        "",
+    ]
+    for name, p in grid["parts"].items():
         lines.append(
-            f"- part `{name}`: {', '.join(p.strategies)} on {', '.join(p.tasks)} under {', '.join(p.conditions)}; "
-            f"training seeds {p.train_seeds} x noise seeds {p.noise_seeds} x {p.episodes} initial states"
+            f"- part `{name}`: {', '.join(p['strategies'])} on {', '.join(p['tasks'])} under "
+            f"{', '.join(p['conditions'])}; training seeds {p['train_seeds']} x noise seeds {p['noise_seeds']} "
+            f"x {p['episodes']} initial states"
         )
     lines.append("")
     full = None
@@ -614,7 +654,6 @@ def grid_description(bench, full_grid: str | Path | None = None) -> list[str]:
     def cells(parts) -> dict:
         out = defaultdict(lambda: [0, set()])
         for p in parts:
-            p = p if isinstance(p, dict) else vars(p)
             if all(g.endswith("ablation") for g in p["strategies"]):
                 continue  # the ablations are tabled on their own
             for c in p["conditions"]:
@@ -623,7 +662,7 @@ def grid_description(bench, full_grid: str | Path | None = None) -> list[str]:
                     out[(c, t)][1] |= set(p["strategies"])
         return out
 
-    here = cells(bench.parts.values())
+    here = cells(grid["parts"].values())
     wanted = cells(full.values()) if full else {}
     keys = sorted(set(here) | set(wanted))
     lines += [
