@@ -14,7 +14,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from vla.benchmark import benchmark_config, run, run_perf
+from vla.benchmark import benchmark_config, run, run_perf, save_grid
 from vla.eval.benchmark_report import write_report
 from vla.utils.io import atomic_path
 
@@ -32,6 +32,8 @@ def main(cfg: DictConfig) -> None:
         invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
         with atomic_path(log) as tmp:
             tmp.write_text(json.dumps(invocations, indent=1))
+    else:
+        save_grid(bench)
     print(write_report(bench.root, cfg.report_dir, command=cfg.command))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 

@@ -234,12 +234,19 @@ def run_perf(cfg: BenchmarkConfig) -> None:
             tmp.write_text(last)
 
 
+def save_grid(cfg: BenchmarkConfig) -> Path:
+    """<root>/grid.json: the grid as run, which the report's header describes."""
+    path = Path(cfg.root) / "grid.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
+    return path
+
+
 def run(cfg: BenchmarkConfig) -> dict[str, float]:
     """Run every job not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of those run."""
     jobs = plan(cfg)
-    Path(cfg.root).mkdir(parents=True, exist_ok=True)
-    with atomic_path(Path(cfg.root) / "grid.json") as tmp:  # what the report's header describes
-        tmp.write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
+    save_grid(cfg)
     log_dir = Path(cfg.root) / "logs"
     todo = [j for j in jobs if not j.done.exists()]
     done = {j.name for j in jobs if j.done.exists()}
