@@ -139,12 +139,14 @@ class BenchmarkReport:
         rows = self.by[(condition, task, strategy)]
         return float(np.mean([e.result.success for e in rows])) if rows else None
 
+    SATURATION = 0.10  # a task is compared unless every strategy is below 10% or every one above 90%
+
     def compared_tasks(self, condition: str) -> list[str]:
-        """Tasks where some strategy succeeds in (5%, 95%) of episodes: where a comparison is made."""
-        out = []
+        """Tasks whose success is not saturated (SATURATION): where a comparison is made."""
+        out, edge = [], self.SATURATION
         for t in self.tasks(condition):
             rates = [r for s in self.strategies() if (r := self.rate(condition, t, s)) is not None]
-            if rates and not (all(r <= 0.05 for r in rates) or all(r >= 0.95 for r in rates)):
+            if rates and not (all(r < edge for r in rates) or all(r > 1 - edge for r in rates)):
                 out.append(t)
         return out
 
@@ -229,7 +231,8 @@ class BenchmarkReport:
         lines.append("")
         if saturated:
             lines.append(
-                f"Saturated (every strategy <= 5% or >= 95%): {', '.join(saturated)}; no comparison is made there."
+                f"Saturated (every strategy below {100 * self.SATURATION:.0f}% or every one above "
+                f"{100 - 100 * self.SATURATION:.0f}%): {', '.join(saturated)}; no comparison is made there."
             )
         return [*lines, ""]
 
