@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import gzip
 import json
 import os
 import re
@@ -85,10 +86,17 @@ def write_records_csv(
     return final
 
 
+def open_csv(path: str | os.PathLike):
+    """A CSV for reading, gzip-compressed when its name ends in .gz (the records kept beside a report)."""
+    if str(path).endswith(".gz"):
+        return gzip.open(path, "rt", newline="")
+    return open(path, newline="")
+
+
 def read_records_csv(path: str | os.PathLike) -> dict[str, list[ReplanRecord]]:
     """The inverse of `write_records_csv` (per strategy, in file order), to redraw figures from disk."""
     out: dict[str, list[ReplanRecord]] = {}
-    with open(path, newline="") as f:
+    with open_csv(path) as f:
         reader = csv.DictReader(f)
         if tuple(reader.fieldnames or ()) != RECORD_COLUMNS:
             raise ValueError(f"{path}: expected columns {RECORD_COLUMNS}, got {reader.fieldnames}")
@@ -135,7 +143,7 @@ def write_episodes_csv(results: Sequence[EpisodeResult], path: str | os.PathLike
 def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeResult]:
     """The inverse of `write_episodes_csv` (an empty error cell reads back as None)."""
     results = []
-    with open(path, newline="") as f:
+    with open_csv(path) as f:
         reader = csv.DictReader(f)
         columns = tuple(reader.fieldnames or ())
         if columns not in (EPISODE_COLUMNS, EPISODE_COLUMNS[:-1]):  # files from before `perturbations` too

@@ -7,6 +7,7 @@ every strategy started from the same state with the same perturbation.
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import platform
@@ -59,7 +60,7 @@ def load_benchmark(
 ) -> tuple[list[Episode], dict[tuple[Block, str, str], list[ReplanRecord]]]:
     """Every <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv under `root` (records.csv beside it)."""
     root = Path(root)
-    files = sorted(root.glob("*/*/seed*/noise*/*/episodes.csv"))
+    files = sorted(root.glob("*/*/seed*/noise*/*/episodes.csv*"))
     if not files:
         raise FileNotFoundError(
             f"no <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv under {root}: "
@@ -71,7 +72,7 @@ def load_benchmark(
         task_dir, noise_dir, seed_dir, cond_dir, part_dir = path.parents[0:5]
         block = Block(part_dir.name, cond_dir.name, int(seed_dir.name[4:]), int(noise_dir.name[5:]))
         episodes += [Episode(block, r) for r in read_episodes_csv(path)]
-        rec = task_dir / "records.csv"
+        rec = task_dir / path.name.replace("episodes", "records")
         if rec.exists():
             for strategy, recs in read_records_csv(rec).items():
                 records[(block, task_dir.name, strategy)] = recs
@@ -571,14 +572,21 @@ def performance_section(perf_dir: str | Path) -> list[str]:
 
 
 def copy_records(root: str | Path, out_dir: str | Path) -> Path:
-    """The CSVs the report reads, copied under <out_dir>/records with the same layout (so it can be rebuilt)."""
+    """The CSVs the report reads, gzip-compressed under <out_dir>/records with the same layout, so the
+    report can be rebuilt from them (`scripts/report.py <out_dir>/records --out <out_dir>`)."""
     root, dest = Path(root), Path(out_dir) / "records"
-    for path in sorted(root.glob("*/*/seed*/noise*/*/*.csv")):
-        if path.name not in ("episodes.csv", "records.csv"):
+    for path in sorted(root.glob("*/*/seed*/noise*/*/*.csv*")):
+        if path.name.split(".")[0] not in ("episodes", "records"):
             continue
         target = dest / path.relative_to(root)
+        target = target if target.name.endswith(".gz") else target.with_name(target.name + ".gz")
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(path, target)
+        with atomic_path(target) as tmp:
+            if path.name.endswith(".gz"):
+                shutil.copyfile(path, tmp)
+            else:
+                with open(path, "rb") as src, gzip.GzipFile(tmp, "wb", mtime=0) as out:
+                    shutil.copyfileobj(src, out)
     return dest
 
 
@@ -629,7 +637,7 @@ def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy:
 
 
 def is_benchmark_root(root: str | Path) -> bool:
-    return any(Path(root).glob("*/*/seed*/noise*/*/episodes.csv"))
+    return any(Path(root).glob("*/*/seed*/noise*/*/episodes.csv*"))
 
 
 def grid_description(grid: dict, full_grid: str | Path | None = None) -> list[str]:
