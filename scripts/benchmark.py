@@ -7,6 +7,7 @@ after an interruption; `report_only=true` only rewrites the report from what is 
 """
 
 import json
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -23,16 +24,18 @@ from vla.utils.io import atomic_path
 def main(cfg: DictConfig) -> None:
     bench = benchmark_config(cfg)
     start = time.time()
-    command = (cfg.command or "python scripts/benchmark.py " + " ".join(sys.argv[1:])).strip()
+    command = (cfg.command or shlex.join(["python", "scripts/benchmark.py", *sys.argv[1:]])).strip()
     if not cfg.report_only:
-        run(bench)
-        run_perf(bench)
-        log = Path(bench.root) / "invocations.json"  # the report's wall time sums these
-        invocations = json.loads(log.read_text()) if log.exists() else []
-        invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
-        with atomic_path(log) as tmp:
-            tmp.write_text(json.dumps(invocations, indent=1))
-    else:
+        try:
+            run(bench)
+            run_perf(bench)
+        finally:  # the report's wall time sums these, failed or interrupted invocations included
+            log = Path(bench.root) / "invocations.json"
+            invocations = json.loads(log.read_text()) if log.exists() else []
+            invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
+            with atomic_path(log) as tmp:
+                tmp.write_text(json.dumps(invocations, indent=1))
+    elif not (Path(bench.root) / "grid.json").exists():
         save_grid(bench)
     print(write_report(bench.root, cfg.report_dir, command=cfg.command))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")

@@ -98,12 +98,14 @@ def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch) ->
     assert (tmp_path / "eval_a.done").exists() and not (tmp_path / "eval_b.done").exists()
     assert (tmp_path / "logs" / "train_seed1.log").read_text().startswith("$ ")
     jobs[1] = _fake("train_seed1", tmp_path)  # fixed: a rerun only runs what is not done
-    jobs[0] = _fake("train_seed0", tmp_path, code="raise SystemExit(1)")  # done already, must not rerun
     jobs.append(_fake("eval_c", tmp_path, code="raise SystemExit(1)"))
     jobs[-1].done.write_text("finished by another invocation")  # must be skipped, not rerun
     timings = benchmark.run(bench)
     assert set(timings) == {"train_seed1", "eval_b"}
     assert json.loads((tmp_path / "grid.json").read_text())["parts"]["p"]["tasks"] == ["Lift"]
+    jobs[2] = _fake("eval_a", tmp_path, after=["train_seed0"])
+    jobs[2].argv.append("--changed")  # its settings changed since it ran: it runs again
+    assert set(benchmark.run(bench)) == {"eval_a"}
     assert set(json.loads((tmp_path / "timings.json").read_text())) == {
         "train_seed0",
         "train_seed1",
@@ -141,7 +143,9 @@ def _write_block(root: Path, part: str, cond: str, t: int, n: int, outcomes: dic
             for i in range(len(wins))
         ]
         if strategy == "aac":
-            records[strategy].append(ReplanRecord(0, 0, 1, 6, 3, 1, 2.0, {**extra, "bound": "entropy"}))
+            records[strategy].append(
+                ReplanRecord(0, 0, 1, 6, 3, 1, 2.0, {**extra, "h_entropy": 8, "xi": 3, "bound": "entropy"})
+            )
     write_episodes_csv(results, task_dir / "episodes.csv")
     write_records_csv(records, "Lift", task_dir / "records.csv")
 
@@ -175,8 +179,8 @@ def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
     row = next(line for line in text.splitlines() if "aac vs fixed_h16 |" in line)
     assert f"| 40 | {a_only} | {b_only} |" in row and f"{mcnemar_exact(a_only, b_only):.3g}" in row
     assert "@@holm" not in text
-    terms = next(line for line in text.splitlines() if line.startswith("| nominal | Lift | aac |"))
-    assert "| 44 |" in terms and "91%" in terms  # 40 xi-bound replans of 44
+    terms = next(line for line in text.splitlines() if line.startswith("| nominal | Lift | aac | 44 |"))
+    assert "| 91% | 9% | 0% |" in terms  # 40 replans of 44 with xi 6 > h_entropy 4
     report = BenchmarkReport(episodes, records, tmp_path / "again")
     assert report.pairs("nominal", "aac", "fixed_h16")["n"] == 40
     assert report.compared_tasks("nominal") == ["Lift"]

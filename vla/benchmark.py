@@ -170,6 +170,21 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
     return jobs
 
 
+def _job_file(job: Job) -> Path:
+    return job.done.parent / f"{job.done.stem}.job.json"
+
+
+def is_done(job: Job) -> bool:
+    """Finished, with the same command line: a job whose settings changed since is run again (evaluations
+    then resume their unchanged (task, strategy) parts by key)."""
+    if not job.done.exists():
+        return False
+    recorded = _job_file(job)
+    if not recorded.exists():  # finished before job files were kept
+        return True
+    return json.loads(recorded.read_text())["argv"][1:] == job.argv[1:]  # the interpreter may differ
+
+
 def _resume_training(job: Job) -> list[str]:
     last = job.done.parent / "checkpoints" / "last.ckpt"
     return [*job.argv, f"ckpt_path={last}"] if last.exists() else job.argv
@@ -193,6 +208,8 @@ def run_job(job: Job, log_dir: Path) -> float:
             tmp.write_text(json.dumps({"seconds": seconds}))
     if not job.done.exists():
         raise RuntimeError(f"benchmark job {job.name} exited 0 but left no {job.done}; see {log}")
+    with atomic_path(_job_file(job)) as tmp:
+        tmp.write_text(json.dumps({"argv": job.argv, "seconds": round(seconds)}))
     return seconds
 
 
@@ -216,11 +233,11 @@ def run_perf(cfg: BenchmarkConfig) -> None:
 
     perf = Path(cfg.root) / "perf"
     perf.mkdir(parents=True, exist_ok=True)
-    with atomic_path(perf / "machine.txt") as tmp:
-        tmp.write_text(machine_description())
     for job in perf_jobs(cfg):
         if job.done.exists():
             continue
+        with atomic_path(perf / "machine.txt") as tmp:  # the machine of the measurements made now
+            tmp.write_text(machine_description())
         tqdm.write(f"measuring {job.name}")
         out = subprocess.run(job.argv, capture_output=True, text=True, cwd=ROOT)
         log = Path(cfg.root) / "logs" / f"{job.name}.log"
@@ -248,8 +265,8 @@ def run(cfg: BenchmarkConfig) -> dict[str, float]:
     jobs = plan(cfg)
     save_grid(cfg)
     log_dir = Path(cfg.root) / "logs"
-    todo = [j for j in jobs if not j.done.exists()]
-    done = {j.name for j in jobs if j.done.exists()}
+    todo = [j for j in jobs if not is_done(j)]
+    done = {j.name for j in jobs if is_done(j)}
     print(f"benchmark: {len(jobs)} jobs, {len(done)} already done, {len(todo)} to run; logs in {log_dir}")
     timings: dict[str, float] = {}
     failed: dict[str, str] = {}
@@ -265,7 +282,7 @@ def run(cfg: BenchmarkConfig) -> dict[str, float]:
                 bar.update(1)
             for j in ready[: cfg.jobs - len(running)]:
                 todo.remove(j)
-                if j.done.exists():  # finished meanwhile (another invocation on the same root)
+                if is_done(j):  # finished meanwhile (another invocation on the same root)
                     done.add(j.name)
                     bar.update(1)
                     continue

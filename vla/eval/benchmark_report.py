@@ -56,11 +56,17 @@ class Episode:
 
 
 def load_benchmark(
-    root: str | Path,
+    root: str | Path, parts: Sequence[str] | None = None
 ) -> tuple[list[Episode], dict[tuple[Block, str, str], list[ReplanRecord]]]:
-    """Every <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv under `root` (records.csv beside it)."""
+    """Every <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv under `root` (records.csv beside it),
+    of the named parts only when `parts` is given (default: those of <root>/grid.json, if any). An episode
+    found twice (two parts covering one block) is an error: it would be counted twice."""
     root = Path(root)
+    if parts is None and (root / "grid.json").exists():
+        parts = list(json.loads((root / "grid.json").read_text())["parts"])
     files = sorted(root.glob("*/*/seed*/noise*/*/episodes.csv*"))
+    if parts is not None:
+        files = [f for f in files if f.relative_to(root).parts[0] in parts]
     if not files:
         raise FileNotFoundError(
             f"no <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv under {root}: "
@@ -68,10 +74,19 @@ def load_benchmark(
         )
     episodes: list[Episode] = []
     records: dict[tuple[Block, str, str], list[ReplanRecord]] = {}
+    seen: dict[tuple, Path] = {}
     for path in files:
         task_dir, noise_dir, seed_dir, cond_dir, part_dir = path.parents[0:5]
         block = Block(part_dir.name, cond_dir.name, int(seed_dir.name[4:]), int(noise_dir.name[5:]))
-        episodes += [Episode(block, r) for r in read_episodes_csv(path)]
+        for r in read_episodes_csv(path):
+            episode = Episode(block, r)
+            if (episode.key, r.strategy) in seen:
+                raise ValueError(
+                    f"{path}: episode {episode.key} of {r.strategy} is also in {seen[(episode.key, r.strategy)]}: "
+                    "two parts of the grid cover the same block"
+                )
+            seen[(episode.key, r.strategy)] = path
+            episodes.append(episode)
         rec = task_dir / path.name.replace("episodes", "records")
         if rec.exists():
             for strategy, recs in read_records_csv(rec).items():
@@ -87,6 +102,14 @@ def _cell(rows: Sequence[Episode]) -> str:
     wins, n = sum(e.result.success for e in rows), len(rows)
     low, high = wilson_interval(wins, n)
     return f"{100 * wins / n:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
+
+
+def bound_shares(records: Sequence[ReplanRecord]) -> tuple[float, float, float]:
+    """Fractions of AAC replans whose h* the motion bound set alone (xi > h_entropy), the entropy elbow set
+    alone (h_entropy > xi), and both (equal)."""
+    xi = np.array([r.extra["xi"] for r in records])
+    he = np.array([r.extra["h_entropy"] for r in records])
+    return float(np.mean(xi > he)), float(np.mean(he > xi)), float(np.mean(xi == he))
 
 
 def is_ablation(strategy: str) -> bool:
@@ -119,7 +142,7 @@ class BenchmarkReport:
         """Tasks of a condition, the most-evaluated first."""
         count = defaultdict(int)
         for e in self.episodes:
-            if e.block.condition == condition:
+            if e.block.condition == condition and not is_ablation(e.result.strategy):
                 count[e.result.task] += 1
         return sorted(count, key=lambda t: -count[t])
 
@@ -167,12 +190,14 @@ class BenchmarkReport:
         if not rows:
             return None
         mean = float(np.mean([np.mean([e.result.success for e in r]) for r in rows]))
-        low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows])
+        keys = [sorted({(e.block.train_seed, e.block.noise_seed) for e in r}) for r in rows]
+        shared = all(k == keys[0] for k in keys)
+        low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows], shared_blocks=shared)
         return mean, low, high
 
     def pairs(self, condition: str, a: str, b: str, tasks: Sequence[str] | None = None) -> dict:
         """Paired outcomes of strategies a and b, pooled over tasks: counts, difference, intervals, p."""
-        diffs_by_task, n, a_only, b_only = [], 0, 0, 0
+        diffs_by_task, block_keys, n, a_only, b_only = [], [], 0, 0, 0
         for t in tasks or self.tasks(condition):
             ra = {e.key: e for e in self.by[(condition, t, a)]}
             rb = {e.key: e for e in self.by[(condition, t, b)]}
@@ -187,10 +212,12 @@ class BenchmarkReport:
                 b_only += d < 0
             n += len(keys)
             diffs_by_task.append([grouped[g] for g in sorted(grouped)])
+            block_keys.append(sorted(grouped))
         if not n:
             return {"n": 0}
         mean = float(np.mean([np.mean(np.concatenate(blocks)) for blocks in diffs_by_task]))
-        low, high = cluster_bootstrap_ci(diffs_by_task)
+        shared = all(k == block_keys[0] for k in block_keys)
+        low, high = cluster_bootstrap_ci(diffs_by_task, shared_blocks=shared)
         return {
             "n": n,
             "a_only": a_only,
@@ -210,9 +237,16 @@ class BenchmarkReport:
         averages = {
             s: a for s in strategies if (a := self.average(condition, s, compared or tasks)) is not None
         }
-        best = {t: max(r for s in strategies if (r := self.rate(condition, t, s)) is not None) for t in tasks}
+        best = {
+            t: max((r for s in strategies if (r := self.rate(condition, t, s)) is not None), default=None)
+            for t in tasks
+        }
         best_avg = max(v[0] for v in averages.values()) if averages else None
-        heads = [f"{t} (n = {len(self.by[(condition, t, strategies[0])])})" for t in tasks]
+        heads = []
+        for t in tasks:
+            counts = sorted({len(self.by[(condition, t, s)]) for s in strategies} - {0})
+            n = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+            heads.append(f"{t} (n = {n})")
         avg_head = "average of " + (", ".join(compared) if compared and compared != tasks else "all tasks")
         lines = ["| strategy | " + " | ".join(heads) + f" | {avg_head} |", "|---" * (len(tasks) + 2) + "|"]
         for s in strategies:
@@ -272,7 +306,7 @@ class BenchmarkReport:
         fixed = self.fixed_strategies()
         for condition in self.conditions():
             best = self.best_fixed(condition)
-            if "aac" not in self.strategies() or best is None:
+            if best is None or not any(self.by[(condition, t, "aac")] for t in self.tasks(condition)):
                 continue
             full = next((s for s, h in fixed.items() if h == HORIZON), None)
             others = [best] + [s for s in [full] if s and s != best]
@@ -285,6 +319,8 @@ class BenchmarkReport:
         """One sentence, from the numbers: did AAC beat the best fixed h, relative to the interval?"""
         tasks = self.compared_tasks(condition)
         c = self.pairs(condition, "aac", best, tasks)
+        if not c["n"]:
+            return f"- `{condition}`: AAC and {best} share no paired episodes; no verdict."
         diff, low, high = (100 * c[k] for k in ("difference", "low", "high"))
         if low > 0:
             outcome = "AAC beat it: the interval lies above 0"
@@ -301,18 +337,22 @@ class BenchmarkReport:
     def aac_terms(self) -> list[str]:
         """Which term set AAC's h*: the entropy rule (h_entropy) or the motion bound (xi)."""
         lines = [
-            "| condition | task | strategy | replans | mean h* | mean h_entropy | mean xi | h* set by xi | by entropy |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "h* = max(h_entropy, xi): the entropy elbow or the motion lower bound, whichever is longer; a tie "
+            "means both gave the same h*.",
+            "",
+            "| condition | task | strategy | replans | mean h* | mean h_entropy | mean xi | set by xi | by entropy "
+            "| tie |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for (condition, task, strategy), pairs in self.records.items():
             recs = [r for _, r in pairs]
-            if not recs or "bound" not in recs[0].extra:
+            if not recs or "h_entropy" not in recs[0].extra:
                 continue
-            xi = np.mean([r.extra["bound"] == "xi" for r in recs])
+            xi, entropy, tie = bound_shares(recs)
             lines.append(
                 f"| {condition} | {task} | {strategy} | {len(recs)} | {np.mean([r.chunk_size for r in recs]):.1f} | "
                 f"{np.mean([r.extra['h_entropy'] for r in recs]):.1f} | {np.mean([r.extra['xi'] for r in recs]):.1f} | "
-                f"{100 * xi:.0f}% | {100 * (1 - xi):.0f}% |"
+                f"{100 * xi:.0f}% | {100 * entropy:.0f}% | {100 * tie:.0f}% |"
             )
         return [*lines, ""]
 
@@ -359,23 +399,26 @@ class BenchmarkReport:
         """Success per (training seed, noise seed) block on the compared tasks: what the seeds alone move."""
         blocks = sorted({(e.block.train_seed, e.block.noise_seed) for e in self.episodes})
         header = " | ".join(f"T{t}/N{n}" for t, n in blocks)
-        lines = [f"| condition | strategy | {header} | max - min (pp) |", "|---" * (len(blocks) + 3) + "|"]
+        lines = [
+            f"| condition | task | strategy | {header} | max - min (pp) |",
+            "|---" * (len(blocks) + 4) + "|",
+        ]
         for condition in self.conditions():
-            tasks = self.compared_tasks(condition)
-            for s in self.strategies():
-                rates = []
-                for block in blocks:
-                    rows = [
-                        e.result.success
-                        for t in tasks
-                        for e in self.by[(condition, t, s)]
-                        if (e.block.train_seed, e.block.noise_seed) == block
-                    ]
-                    rates.append(100 * np.mean(rows) if rows else float("nan"))
-                if all(np.isnan(rates)):
-                    continue
-                cells = " | ".join("—" if np.isnan(r) else f"{r:.0f}" for r in rates)
-                lines.append(f"| {condition} | {s} | {cells} | {np.nanmax(rates) - np.nanmin(rates):.0f} |")
+            for t in self.compared_tasks(condition):
+                for s in self.strategies():
+                    rates = []
+                    for block in blocks:
+                        rows = [
+                            e.result.success
+                            for e in self.by[(condition, t, s)]
+                            if (e.block.train_seed, e.block.noise_seed) == block
+                        ]
+                        rates.append(100 * np.mean(rows) if rows else float("nan"))
+                    if all(np.isnan(rates)):
+                        continue
+                    cells = " | ".join("—" if np.isnan(r) else f"{r:.0f}" for r in rates)
+                    spread = np.nanmax(rates) - np.nanmin(rates)
+                    lines.append(f"| {condition} | {t} | {s} | {cells} | {spread:.0f} |")
         return [*lines, ""]
 
     def ablation_table(self, names: Sequence[str]) -> list[str]:
@@ -399,7 +442,7 @@ class BenchmarkReport:
                 "| variant | "
                 + " | ".join(tasks)
                 + " | average [95% CI] | ms per replan | samples per episode "
-                "| mean h* | h* set by xi |",
+                "| mean h* | h* set by xi alone |",
                 "|---" * (len(tasks) + 6) + "|",
             ]
             for name in names:
@@ -422,7 +465,7 @@ class BenchmarkReport:
                     if (b.train_seed, b.noise_seed) in blocks
                 ]
                 samples = np.mean([e.result.num_samples for r in present for e in r])
-                xi = np.mean([r.extra.get("bound") == "xi" for r in recs]) if recs else float("nan")
+                xi = bound_shares(recs)[0] if recs else float("nan")
                 ms = np.mean([r.ms for r in recs]) if recs else float("nan")
                 size = np.mean([r.chunk_size for r in recs]) if recs else float("nan")
                 cells = [_cell(r) if r else "—" for r in rows.values()]
@@ -464,12 +507,15 @@ class BenchmarkReport:
     def build(self, header: Sequence[str] = (), performance: Sequence[str] = ()) -> str:
         lines: list[str] = ["# Results", "", *header]
         for condition in self.conditions():
+            if not self.tasks(condition):
+                continue  # only ablation variants ran there
             lines += [
                 f"## Success rate: `{condition}`",
                 "",
                 "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
                 "the tasks where a comparison is made, with a 95% bootstrap interval that resamples seed "
-                "blocks (training seed x noise seed) and then episodes within them (conservative). "
+                "blocks (training seed x noise seed) and then episodes within them (one draw of blocks for all tasks "
+                "when they share them). "
                 "Best per column in bold.",
                 "",
                 *self.success_table(condition),
@@ -488,7 +534,14 @@ class BenchmarkReport:
         if self._verdicts:
             lines += ["Verdict, computed from the rows above:", "", *self._verdicts, ""]
         lines += ["## Success at equal compute (samples drawn per episode)", "", *self.equal_compute()]
-        lines += ["## Seed blocks: success per training seed T and noise seed N", "", *self.seed_spread()]
+        lines += [
+            "## Seed blocks: success per training seed T and noise seed N",
+            "",
+            "Each block has its own initial states, so a column differs from another by the policy's noise, "
+            "the states and (across T) the trained weights.",
+            "",
+            *self.seed_spread(),
+        ]
         lines += ["## Which term set AAC's chunk size", "", *self.aac_terms()]
         ablations = self.strategies(ablation=True)
         by_n = [n for n in ["aac_n1", "aac_n5", "aac_n10", "aac", "aac_n40"] if n in ablations or n == "aac"]
@@ -575,8 +628,14 @@ def copy_records(root: str | Path, out_dir: str | Path) -> Path:
     """The CSVs the report reads, gzip-compressed under <out_dir>/records with the same layout, so the
     report can be rebuilt from them (`scripts/report.py <out_dir>/records --out <out_dir>`)."""
     root, dest = Path(root), Path(out_dir) / "records"
+    if dest.exists():  # a previous copy may hold parts this run no longer has
+        shutil.rmtree(dest)
+    grid = root / "grid.json"
+    parts = set(json.loads(grid.read_text())["parts"]) if grid.exists() else None
     for path in sorted(root.glob("*/*/seed*/noise*/*/*.csv*")):
         if path.name.split(".")[0] not in ("episodes", "records"):
+            continue
+        if parts is not None and path.relative_to(root).parts[0] not in parts:
             continue
         target = dest / path.relative_to(root)
         target = target if target.name.endswith(".gz") else target.with_name(target.name + ".gz")
@@ -617,11 +676,14 @@ def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy:
     """results.md (and figures/, records/, perf/) in `out_dir` from the benchmark under `root`."""
     root, out_dir = Path(root), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    same = root.resolve() == out_dir.resolve()
-    source = copy_records(root, out_dir) if copy and not same else root
+    in_place = root.resolve() in (
+        out_dir.resolve(),
+        (out_dir / "records").resolve(),
+    )  # rebuilding from the copy
+    source = copy_records(root, out_dir) if copy and not in_place else root
     for name in ("perf", "grid.json", "invocations.json"):  # what the header and Performance section read
         src = root / name
-        if copy and not same and src.exists():
+        if copy and not in_place and src.exists():
             if src.is_dir():
                 shutil.copytree(src, out_dir / "records" / name, dirs_exist_ok=True)
             else:

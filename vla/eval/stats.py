@@ -159,34 +159,46 @@ def cluster_bootstrap_ci(
     num_resamples: int = 2000,
     seed: int = 0,
     level: float = 0.95,
+    shared_blocks: bool = False,
 ) -> tuple[float, float]:
-    """Percentile interval of a task-averaged mean from outcomes[task][block][episode], resampling seed blocks
-    (a training seed x noise seed each) within each task and then episodes within each drawn block.
+    """Percentile interval of a task-averaged mean from outcomes[task][block][episode]: each resample draws
+    seed blocks (a training seed x noise seed each) with replacement, then episodes within each drawn block.
 
-    Seeds are sampled, tasks chosen: so the interval widens when one seed's policy is much better than
-    another's, which an episode-only bootstrap would hide. Outcomes may be successes (0/1) or paired
-    differences (-1/0/1); a task's statistic is the mean over its resampled episodes."""
+    Seeds are sampled, tasks chosen: the interval widens when one seed's policy is much better than another's,
+    which an episode-only bootstrap would hide. `shared_blocks=True` (every task has the same blocks, in the
+    same order) draws one set of blocks per resample for all tasks, so a seed effect common to every task
+    stays in the task average's variance. Outcomes may be successes (0/1) or paired differences (-1/0/1).
+    With a handful of blocks the block-level variance is itself poorly estimated: read the interval as a
+    rough guide, not an exact coverage statement."""
     if num_resamples < 1:
         raise ValueError(f"num_resamples must be >= 1, got {num_resamples}")
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must lie in (0, 1), got {level}")
     if not outcomes:
         raise ValueError("cluster_bootstrap_ci needs at least one task, got none")
-    rng = np.random.default_rng(seed)
-    total = np.zeros(num_resamples)
-    for t, blocks in enumerate(outcomes):
-        arrays = [np.asarray(b, dtype=np.float64) for b in blocks]
+    tasks = [[np.asarray(b, dtype=np.float64) for b in blocks] for blocks in outcomes]
+    for t, arrays in enumerate(tasks):
         if not arrays or any(a.ndim != 1 or a.size == 0 for a in arrays):
             raise ValueError(f"task {t}: every block must be a non-empty flat sequence of outcomes")
-        drawn = rng.integers(0, len(arrays), size=(num_resamples, len(arrays)))
+    if shared_blocks and len({len(a) for a in tasks}) != 1:
+        raise ValueError("shared_blocks=True needs the same number of blocks in every task")
+    rng = np.random.default_rng(seed)
+    shared = rng.integers(0, len(tasks[0]), size=(num_resamples, len(tasks[0]))) if shared_blocks else None
+    total = np.zeros(num_resamples)
+    for arrays in tasks:
+        drawn = (
+            shared if shared is not None else rng.integers(0, len(arrays), size=(num_resamples, len(arrays)))
+        )
         sums, counts = np.zeros(num_resamples), np.zeros(num_resamples)
-        for j, a in enumerate(arrays):  # episodes of each block resampled once, used wherever it is drawn
-            block_sums = a[rng.integers(0, a.size, size=(num_resamples, a.size))].sum(axis=1)
-            times = (drawn == j).sum(axis=1)
-            sums += times * block_sums
-            counts += times * a.size
+        for j, a in enumerate(arrays):
+            times = (drawn == j).sum(axis=1)  # how often block j is drawn in each resample
+            for k in range(1, int(times.max()) + 1):  # each draw of a block resamples its episodes anew
+                picked = times >= k
+                draws = a[rng.integers(0, a.size, size=(int(picked.sum()), a.size))].sum(axis=1)
+                sums[picked] += draws
+                counts[picked] += a.size
         total += sums / counts
-    total /= len(outcomes)
+    total /= len(tasks)
     tail = (1.0 - level) / 2
     low, high = np.quantile(total, [tail, 1.0 - tail])
     return (float(low), float(high))
