@@ -527,7 +527,11 @@ class BenchmarkReport:
             "(chosen on these same episodes, which favours it), then h = 16, then the rest. Difference = "
             "first minus second, task-averaged, with the seed-block bootstrap interval. Holm's correction "
             "runs over every test in this table. MDD: the smallest difference this many pairs detects "
-            "(alpha 0.05, power 0.8) at the observed discordant rate.",
+            "(alpha 0.05, power 0.8) at the observed discordant rate. The counts, McNemar p and MDD pool the "
+            "pairs of all compared tasks, the difference averages over tasks (the same when one task is "
+            "compared). McNemar treats pairs as independent given the policy; pairs of one training seed "
+            "share its weights, so p speaks for these trained policies, the interval (over seed blocks) a "
+            "little more widely.",
             "",
             *self.aac_comparisons(),
         ]
