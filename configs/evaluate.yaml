@@ -15,6 +15,7 @@ num_episodes: 20
 num_envs: 4
 subprocess: false        # true: one spawned worker process per env
 torch_threads: 1
+device: cpu              # where the policy runs (cuda on a GPU machine); the envs always run on the CPU
 progress: true           # a progress bar per (task, strategy)
 horizon: null            # rollout cap; null = the task's
 horizons: null           # per-task caps, e.g. {Lift: 120, Stack: 250}; override `horizon` for those tasks

@@ -59,7 +59,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     if not Path(cfg.ckpt_path).exists():
         raise FileNotFoundError(f"ckpt_path={cfg.ckpt_path} does not exist")
     start = time.time()
-    policy = load_policy(cfg.ckpt_path)
+    policy = load_policy(cfg.ckpt_path).to(cfg.get("device", "cpu"))
     base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
     if cfg.get("horizon"):
         base = dataclasses.replace(base, horizon=cfg.horizon)
