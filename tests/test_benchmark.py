@@ -69,6 +69,14 @@ def test_bad_grid_is_named() -> None:
         BenchmarkConfig(
             "r", "e", {"train": GridPart(["aac"], ["Lift"], ["nominal"], [0], [0], 1)}, {"nominal": None}
         )
+    lift = GridPart(["aac"], ["Lift"], ["nominal"], [0], [0, 1], 1)
+    with pytest.raises(ValueError, match=r"parts.b and parts.a both evaluate .*'Lift', 0, 1"):
+        BenchmarkConfig(
+            "r",
+            "e",
+            {"a": lift, "b": GridPart(["aac"], ["Lift"], ["nominal"], [0], [1], 1)},
+            {"nominal": None},
+        )
     with pytest.raises(ValueError, match="noise_seeds"):
         GridPart(["aac"], ["Lift"], ["nominal"], [0], [], 1)
 

@@ -17,6 +17,7 @@ different initial states (`eval_seed`), so all pairs of a cell are independent.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import shlex
 import subprocess
@@ -79,6 +80,17 @@ class BenchmarkConfig:
                 raise ValueError(
                     f"benchmark parts.{name}.conditions: {unknown} not among conditions {list(self.conditions)}"
                 )
+        owner: dict[tuple, str] = {}
+        for name, part in self.parts.items():  # a block evaluated twice would be counted twice
+            for cell in itertools.product(
+                part.conditions, part.tasks, part.train_seeds, part.noise_seeds, part.strategies
+            ):
+                if cell in owner:
+                    raise ValueError(
+                        f"benchmark parts.{name} and parts.{owner[cell]} both evaluate (condition, task, "
+                        f"training seed, noise seed, strategies) = {cell}"
+                    )
+                owner[cell] = name
         if self.jobs < 1 or self.num_envs < 1:
             raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
 
