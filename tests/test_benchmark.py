@@ -192,3 +192,10 @@ def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
     report = BenchmarkReport(episodes, records, tmp_path / "again")
     assert report.pairs("nominal", "aac", "fixed_h16")["n"] == 40
     assert report.compared_tasks("nominal") == ["Lift"]
+
+
+def test_wall_time_counts_overlapping_invocations_once() -> None:
+    from vla.eval.benchmark_report import wall_seconds
+
+    runs = [{"started": 0, "seconds": 100}, {"started": 50, "seconds": 100}, {"started": 300, "seconds": 10}]
+    assert wall_seconds(runs) == 160

@@ -159,6 +159,14 @@ class BenchmarkReport:
             grouped[(e.block.train_seed, e.block.noise_seed)].append(float(e.result.success))
         return [grouped[k] for k in sorted(grouped)]
 
+    def cell_sizes(self) -> dict[tuple[str, str], int]:
+        """(condition, task) -> the fewest episodes any main strategy has there (what the run delivered)."""
+        out: dict[tuple[str, str], int] = {}
+        for (condition, task, strategy), rows in self.by.items():
+            if not is_ablation(strategy):
+                out[(condition, task)] = min(out.get((condition, task), len(rows)), len(rows))
+        return out
+
     def rate(self, condition: str, task: str, strategy: str) -> float | None:
         rows = self.by[(condition, task, strategy)]
         return float(np.mean([e.result.success for e in rows])) if rows else None
@@ -653,7 +661,18 @@ def copy_records(root: str | Path, out_dir: str | Path) -> Path:
     return dest
 
 
-def run_header(root: str | Path, command: str = "") -> list[str]:
+def wall_seconds(invocations: Sequence[dict]) -> float:
+    """Length of the union of the invocations' [started, started + seconds] intervals: two invocations
+    running side by side on one root take the wall time of one."""
+    spans = sorted((i["started"], i["started"] + i["seconds"]) for i in invocations)
+    total, end = 0.0, float("-inf")
+    for start, stop in spans:
+        total += max(0.0, stop - max(start, end))
+        end = max(end, stop)
+    return total
+
+
+def run_header(root: str | Path, command: str = "", actual: dict | None = None) -> list[str]:
     """How to reproduce the run and how long it took (<root>/invocations.json), and its grid (<root>/grid.json)."""
     root = Path(root)
     log = root / "invocations.json"
@@ -663,16 +682,19 @@ def run_header(root: str | Path, command: str = "") -> list[str]:
     if command:
         lines.append(f"Reproduce with `{command}` (resumable: rerun it after an interruption).")
     if invocations:
-        hours = sum(i["seconds"] for i in invocations) / 3600
+        hours = wall_seconds(invocations) / 3600
         notes = "; ".join(
             f"{i['seconds'] / 60:.0f} min{': ' + i['note'] if i.get('note') else ''}" for i in invocations
         )
-        lines.append(f"Wall time of the run: {hours:.2f} h over {len(invocations)} invocation(s) ({notes}).")
+        lines.append(
+            f"Wall time of the run: {hours:.2f} h from the first start to the last end, over "
+            f"{len(invocations)} invocation(s), overlapping ones counted once ({notes})."
+        )
     lines.append("")
     grid = root / "grid.json"
     if grid.exists():
         full = Path(__file__).resolve().parents[2] / "configs" / "grid" / "full.yaml"
-        lines += grid_description(json.loads(grid.read_text()), full)
+        lines += grid_description(json.loads(grid.read_text()), full, actual)
     return lines
 
 
@@ -694,9 +716,8 @@ def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy:
                 shutil.copyfile(src, out_dir / "records" / name)
     meta = root if (root / "grid.json").exists() or (root / "perf").exists() else root / "records"
     episodes, records = load_benchmark(source)
-    text = BenchmarkReport(episodes, records, out_dir).build(
-        run_header(meta, command), performance_section(meta / "perf")
-    )
+    report = BenchmarkReport(episodes, records, out_dir)
+    text = report.build(run_header(meta, command, report.cell_sizes()), performance_section(meta / "perf"))
     with atomic_path(out_dir / "results.md") as tmp:
         tmp.write_text(text)
     return text
@@ -706,7 +727,9 @@ def is_benchmark_root(root: str | Path) -> bool:
     return any(Path(root).glob("*/*/seed*/noise*/*/episodes.csv*"))
 
 
-def grid_description(grid: dict, full_grid: str | Path | None = None) -> list[str]:
+def grid_description(
+    grid: dict, full_grid: str | Path | None = None, actual: dict | None = None
+) -> list[str]:
     """What this run evaluated per (condition, task) cell, against the full grid's config: what it left out.
     `grid`: a BenchmarkConfig as a dict (the run's grid.json)."""
     lines = [
@@ -743,12 +766,16 @@ def grid_description(grid: dict, full_grid: str | Path | None = None) -> list[st
     wanted = cells(full.values()) if full else {}
     keys = sorted(set(here) | set(wanted))
     lines += [
-        "| condition | task | paired episodes per strategy here | in the full grid | strategy groups left out |",
-        "|---|---|---|---|---|",
+        "| condition | task | paired episodes per strategy: planned | run | in the full grid "
+        "| strategy groups left out |",
+        "|---|---|---|---|---|---|",
     ]
     for c, t in keys:
         n, groups = here.get((c, t), (0, set()))
+        ran = (actual or {}).get((c, t), 0)
         m, full_groups = wanted.get((c, t), (0, set()))
         missing = sorted(g for g in full_groups if g not in groups)
-        lines.append(f"| {c} | {t} | {n or '— (not run)'} | {m or '—'} | {', '.join(missing) or '—'} |")
+        lines.append(
+            f"| {c} | {t} | {n or '— (not run)'} | {ran or '—'} | {m or '—'} | {', '.join(missing) or '—'} |"
+        )
     return [*lines, ""]
