@@ -43,6 +43,10 @@ class Block:
     train_seed: int
     noise_seed: int
 
+    @property
+    def seeds(self) -> tuple[int, int]:
+        return (self.train_seed, self.noise_seed)
+
 
 @dataclass
 class Episode:
@@ -51,8 +55,7 @@ class Episode:
 
     @property
     def key(self) -> tuple:
-        b = self.block
-        return (b.condition, b.train_seed, b.noise_seed, self.result.task, self.result.seed)
+        return (self.block.condition, *self.block.seeds, self.result.task, self.result.seed)
 
 
 def load_benchmark(
@@ -156,7 +159,7 @@ class BenchmarkReport:
     def blocks(rows: Sequence[Episode]) -> list[list[float]]:
         grouped = defaultdict(list)
         for e in rows:
-            grouped[(e.block.train_seed, e.block.noise_seed)].append(float(e.result.success))
+            grouped[e.block.seeds].append(float(e.result.success))
         return [grouped[k] for k in sorted(grouped)]
 
     def cell_sizes(self) -> dict[tuple[str, str], int]:
@@ -188,20 +191,20 @@ class BenchmarkReport:
         """Task-averaged success with its seed-block bootstrap interval (optionally on some blocks only)."""
         rows = []
         for t in tasks or self.tasks(condition):
-            r = [
-                e
-                for e in self.by[(condition, t, strategy)]
-                if blocks is None or (e.block.train_seed, e.block.noise_seed) in blocks
-            ]
+            r = [e for e in self.by[(condition, t, strategy)] if blocks is None or e.block.seeds in blocks]
             if r:
                 rows.append(r)
         if not rows:
             return None
-        mean = float(np.mean([np.mean([e.result.success for e in r]) for r in rows]))
-        keys = [sorted({(e.block.train_seed, e.block.noise_seed) for e in r}) for r in rows]
+        mean = self._task_mean(rows)
+        keys = [sorted({e.block.seeds for e in r}) for r in rows]
         shared = all(k == keys[0] for k in keys)
         low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows], shared_blocks=shared)
         return mean, low, high
+
+    @staticmethod
+    def _task_mean(rows_by_task: Sequence[Sequence[Episode]]) -> float:
+        return float(np.mean([np.mean([e.result.success for e in r]) for r in rows_by_task]))
 
     def pairs(self, condition: str, a: str, b: str, tasks: Sequence[str] | None = None) -> dict:
         """Paired outcomes of strategies a and b, pooled over tasks: counts, difference, intervals, p."""
@@ -279,10 +282,14 @@ class BenchmarkReport:
             )
         return [*lines, ""]
 
-    def comparison_rows(self, condition: str, reference: str, others: Sequence[str]) -> list[str]:
-        lines = []
+    def comparison_rows(
+        self, condition: str, reference: str, others: Sequence[str]
+    ) -> tuple[list[str], dict[str, dict]]:
+        """Table rows of `reference` against each of `others`, and the paired comparisons behind them."""
+        lines, computed = [], {}
+        tasks = self.compared_tasks(condition)
         for other in others:
-            c = self.pairs(condition, reference, other, self.compared_tasks(condition))
+            c = computed[other] = self.pairs(condition, reference, other, tasks)
             if not c["n"]:
                 continue
             token = f"@@holm{len(self.family)}@@"
@@ -293,24 +300,27 @@ class BenchmarkReport:
                 f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | "
                 f"{c['p']:.3g} | {token} | {mdd} |"
             )
-        return lines
+        return lines, computed
 
     def best_fixed(self, condition: str) -> str | None:
         compared = self.compared_tasks(condition)
-        avg = {
-            s: a[0]
-            for s in self.fixed_strategies()
-            if (a := self.average(condition, s, compared)) is not None
-        }
-        return max(avg, key=avg.get) if avg and compared else None
+        means = {}
+        for s in self.fixed_strategies():  # the ranking needs the means only, not their intervals
+            rows = [r for t in compared if (r := self.by[(condition, t, s)])]
+            if rows:
+                means[s] = self._task_mean(rows)
+        return max(means, key=means.get) if means and compared else None
 
-    def aac_comparisons(self) -> list[str]:
-        lines = [
-            "| condition | comparison | pairs | first only | second only | difference, pp [95% CI] "
-            "| exact McNemar p | Holm p | MDD (pp) |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        self._verdicts = []
+    def aac_comparisons(self) -> tuple[list[str], list[str]]:
+        """The AAC comparison table and one verdict line per condition."""
+        verdicts, lines = (
+            [],
+            [
+                "| condition | comparison | pairs | first only | second only | difference, pp [95% CI] "
+                "| exact McNemar p | Holm p | MDD (pp) |",
+                "|---|---|---|---|---|---|---|---|---|",
+            ],
+        )
         fixed = self.fixed_strategies()
         for condition in self.conditions():
             best = self.best_fixed(condition)
@@ -319,14 +329,15 @@ class BenchmarkReport:
             full = next((s for s, h in fixed.items() if h == HORIZON), None)
             others = [best] + [s for s in [full] if s and s != best]
             others += [s for s in self.strategies() if s not in (*others, "aac")]
-            lines += self.comparison_rows(condition, "aac", others)
-            self._verdicts.append(self.verdict(condition, best))
-        return [*lines, ""]
+            rows, computed = self.comparison_rows(condition, "aac", others)
+            lines += rows
+            verdicts.append(self.verdict(condition, best, computed[best]))
+        return [*lines, ""], verdicts
 
-    def verdict(self, condition: str, best: str) -> str:
-        """One sentence, from the numbers: did AAC beat the best fixed h, relative to the interval?"""
+    def verdict(self, condition: str, best: str, c: dict) -> str:
+        """One sentence, from the numbers (`c`: pairs(condition, "aac", best)): did AAC beat the best fixed
+        h, relative to the interval?"""
         tasks = self.compared_tasks(condition)
-        c = self.pairs(condition, "aac", best, tasks)
         if not c["n"]:
             return f"- `{condition}`: AAC and {best} share no paired episodes; no verdict."
         diff, low, high = (100 * c[k] for k in ("difference", "low", "high"))
@@ -405,7 +416,7 @@ class BenchmarkReport:
 
     def seed_spread(self) -> list[str]:
         """Success per (training seed, noise seed) block on the compared tasks: what the seeds alone move."""
-        blocks = sorted({(e.block.train_seed, e.block.noise_seed) for e in self.episodes})
+        blocks = sorted({e.block.seeds for e in self.episodes})
         header = " | ".join(f"T{t}/N{n}" for t, n in blocks)
         lines = [
             f"| condition | task | strategy | {header} | max - min (pp) |",
@@ -417,9 +428,7 @@ class BenchmarkReport:
                     rates = []
                     for block in blocks:
                         rows = [
-                            e.result.success
-                            for e in self.by[(condition, t, s)]
-                            if (e.block.train_seed, e.block.noise_seed) == block
+                            e.result.success for e in self.by[(condition, t, s)] if e.block.seeds == block
                         ]
                         rates.append(100 * np.mean(rows) if rows else float("nan"))
                     if all(np.isnan(rates)):
@@ -438,12 +447,7 @@ class BenchmarkReport:
             tasks = [t for t in self.tasks(condition) if any(self.by[(condition, t, v)] for v in variants)]
             if not tasks:
                 continue
-            blocks = {
-                (e.block.train_seed, e.block.noise_seed)
-                for v in variants
-                for t in tasks
-                for e in self.by[(condition, t, v)]
-            }
+            blocks = {e.block.seeds for v in variants for t in tasks for e in self.by[(condition, t, v)]}
             lines += [
                 f"Condition `{condition}`, blocks (training seed, noise seed) {sorted(blocks)}:",
                 "",
@@ -455,23 +459,13 @@ class BenchmarkReport:
             ]
             for name in names:
                 rows = {
-                    t: [
-                        e
-                        for e in self.by[(condition, t, name)]
-                        if (e.block.train_seed, e.block.noise_seed) in blocks
-                    ]
-                    for t in tasks
+                    t: [e for e in self.by[(condition, t, name)] if e.block.seeds in blocks] for t in tasks
                 }
                 present = [r for r in rows.values() if r]
                 if not present:
                     continue
                 mean, low, high = self.average(condition, name, tasks, blocks)
-                recs = [
-                    r
-                    for t in tasks
-                    for b, r in self.records[(condition, t, name)]
-                    if (b.train_seed, b.noise_seed) in blocks
-                ]
+                recs = [r for t in tasks for b, r in self.records[(condition, t, name)] if b.seeds in blocks]
                 samples = np.mean([e.result.num_samples for r in present for e in r])
                 xi = bound_shares(recs)[0] if recs else float("nan")
                 ms = np.mean([r.ms for r in recs]) if recs else float("nan")
@@ -541,10 +535,11 @@ class BenchmarkReport:
             "share its weights, so p speaks for these trained policies, the interval (over seed blocks) a "
             "little more widely.",
             "",
-            *self.aac_comparisons(),
         ]
-        if self._verdicts:
-            lines += ["Verdict, computed from the rows above:", "", *self._verdicts, ""]
+        table, verdicts = self.aac_comparisons()
+        lines += table
+        if verdicts:
+            lines += ["Verdict, computed from the rows above:", "", *verdicts, ""]
         lines += ["## Success at equal compute (samples drawn per episode)", "", *self.equal_compute()]
         lines += [
             "## Seed blocks: success per training seed T and noise seed N",
