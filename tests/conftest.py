@@ -14,6 +14,22 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 CONFIG_DIR = str(Path(__file__).resolve().parents[1] / "configs")
 
 
+def fit_briefly(module, datamodule, root: Path, max_steps: int):
+    """Train `module` for a few steps, silently and without validation or checkpoints; the trainer."""
+    import lightning as L
+
+    trainer = L.Trainer(
+        max_steps=max_steps,
+        logger=False,
+        enable_progress_bar=False,
+        enable_checkpointing=False,
+        default_root_dir=root,
+        limit_val_batches=0,
+    )
+    trainer.fit(module, datamodule=datamodule)
+    return trainer
+
+
 @pytest.fixture(scope="session")
 def lift_demos(tmp_path_factory) -> Path:
     """Four Lift expert demos (robomimic layout), shared by the tests that need real data."""

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import lightning as L
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import open_dict
 
-from tests.conftest import CONFIG_DIR
+from tests.conftest import CONFIG_DIR, fit_briefly
 from vla.data.datamodule import DemoDataModule
 from vla.eval.artifacts import read_episodes_csv
 from vla.evaluate import evaluate
@@ -24,15 +23,7 @@ def checkpoint(lift_demos: Path, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("ckpt")
     dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=KEYS, horizon=16, num_demos=4, batch_size=64)
     module = VLALitModule(policy={"state_keys": KEYS, "head": {"hidden_dim": 32}})
-    trainer = L.Trainer(
-        max_steps=2,
-        logger=False,
-        enable_progress_bar=False,
-        enable_checkpointing=False,
-        default_root_dir=root,
-        limit_val_batches=0,
-    )
-    trainer.fit(module, datamodule=dm)
+    trainer = fit_briefly(module, dm, root, 2)
     trainer.save_checkpoint(root / "last.ckpt")
     return root / "last.ckpt"
 

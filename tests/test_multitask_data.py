@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import lightning as L
-
+from tests.conftest import fit_briefly
 from vla.data.collect import CollectConfig
 from vla.data.datamodule import DemoDataModule
 from vla.envs import EnvConfig
@@ -37,14 +36,7 @@ def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
             "encoder": {"kind": "text", "max_text_tokens": 8},
         }
     )  # language via MiniLM
-    L.Trainer(
-        max_steps=3,
-        logger=False,
-        enable_progress_bar=False,
-        enable_checkpointing=False,
-        default_root_dir=tmp_path,
-        limit_val_batches=0,
-    ).fit(module, datamodule=dm)
+    fit_briefly(module, dm, tmp_path, 3)
     assert dm.cache_hit is False and dm.train_set[0]["obs"]["vl_tokens"].shape == (8, 384)
     widths = {"Lift": 10, "Stack": 23}  # robosuite's object-state sizes
     assert dm.spec.state_dims["object-state"] == max(widths.values())

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import lightning as L
 import pytest
 import torch
 
+from tests.conftest import fit_briefly
 from vla.data.collect import CollectConfig, collect_demos
 from vla.data.datamodule import DemoDataModule
 from vla.envs import EnvConfig
@@ -51,15 +51,7 @@ def fit(
         feature_cache_dir=cache_dir,
     )
     module = VLALitModule(policy={"state_keys": KEYS, "horizon": 8, "head": HEAD, "encoder": ENCODER})
-    trainer = L.Trainer(
-        max_steps=steps,
-        logger=False,
-        enable_progress_bar=False,
-        enable_checkpointing=False,
-        default_root_dir=tmp_path,
-        limit_val_batches=0,
-    )
-    trainer.fit(module, datamodule=dm)
+    fit_briefly(module, dm, tmp_path, steps)
     return module, dm
 
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import lightning as L
-
+from tests.conftest import fit_briefly
 from vla.data.datamodule import DemoDataModule
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator
@@ -25,14 +24,7 @@ KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-stat
 def test_every_strategy_with_two_workers(lift_demos: Path, tmp_path: Path) -> None:
     dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=KEYS, horizon=16, num_demos=4, batch_size=64)
     module = VLALitModule(policy={"state_keys": KEYS, "head": {"hidden_dim": 64}}, optim={"lr": 1e-3})
-    L.Trainer(
-        max_steps=40,
-        logger=False,
-        enable_progress_bar=False,
-        enable_checkpointing=False,
-        default_root_dir=tmp_path,
-        limit_val_batches=0,
-    ).fit(module, datamodule=dm)
+    fit_briefly(module, dm, tmp_path, 40)
     strategies = {
         "fixed": FixedChunk(16),
         "fixed_h4": FixedChunk(4),
