@@ -23,7 +23,7 @@ from vla.envs import EnvConfig
 from vla.eval.artifacts import write_evaluation_artifacts
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics, merge_shards
 from vla.inference.strategies import RolloutStrategy
-from vla.utils.config import build_dataclass
+from vla.utils.config import build_dataclass, positive_int
 
 
 class RolloutEvalCallback(L.Callback):
@@ -59,19 +59,13 @@ class RolloutEvalCallback(L.Callback):
         self.env_cfgs = [dataclasses.replace(base, task=t) for t in (tasks or [base.task])]
         if not strategies:
             raise ValueError("callbacks.rollout_eval.strategies is empty: select at least one strategy=...")
-        for name, strategy in strategies.items():
-            if not isinstance(strategy, RolloutStrategy):
-                raise ValueError(
-                    f"strategies.{name} is {type(strategy).__name__}, expected a RolloutStrategy"
-                )
-            strategy.name = name
         for what, name in (("reference", reference), ("checkpoint_strategy", checkpoint_strategy)):
             if name is not None and name not in strategies:
                 raise ValueError(
                     f"callbacks.rollout_eval.{what}={name!r} is not among the strategies {list(strategies)}"
                 )
-        if num_episodes < 1 or every_n_epochs < 1 or num_envs < 1:
-            raise ValueError("rollout_eval needs num_episodes, every_n_epochs and num_envs >= 1")
+        for key, value in (("num_episodes", num_episodes), ("every_n_epochs", every_n_epochs)):
+            positive_int(value, f"callbacks.rollout_eval.{key}")
         self.strategies = dict(strategies)
         self.num_episodes, self.every_n_epochs, self.num_envs = num_episodes, every_n_epochs, num_envs
         self.subprocess, self.torch_threads, self.seed = subprocess, torch_threads, seed

@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def build_policy(args: argparse.Namespace):
     from hydra import compose, initialize_config_dir
 
+    from vla.checkpoint import load_policy
     from vla.envs import EnvConfig, RobosuiteEnv
-    from vla.lit_module import load_policy
     from vla.policy import DataSpec, FlowPolicy, PolicyConfig
     from vla.utils.config import build_dataclass, to_plain
 

@@ -17,6 +17,7 @@ from omegaconf import DictConfig
 
 from vla.benchmark import benchmark_config, run, run_perf, save_grid
 from vla.eval.benchmark_report import write_report
+from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path
 
 
@@ -42,4 +43,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

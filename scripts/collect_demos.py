@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 
 from vla.data.collect import CollectConfig, collect_demos
 from vla.envs import get_task
+from vla.utils.cli import run_cli
 from vla.utils.config import build_dataclass, to_plain
 
 COLLECT_KEYS = ("num_demos", "out_path", "workers", "seed", "noise", "max_attempts_factor")
@@ -90,4 +91,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -4,6 +4,7 @@ import hydra
 from omegaconf import DictConfig
 
 from vla.evaluate import evaluate
+from vla.utils.cli import run_cli
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="evaluate")
@@ -12,4 +13,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -4,6 +4,7 @@ import hydra
 from omegaconf import DictConfig
 
 from vla.train import train
+from vla.utils.cli import run_cli
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="train")
@@ -13,4 +14,4 @@ def main(cfg: DictConfig) -> float | None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -13,6 +13,11 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 CONFIG_DIR = str(Path(__file__).resolve().parents[1] / "configs")
 
+# float32 results computed along different paths (batch size, thread count, folding, CPU vendor, device)
+# agree to about 1e-6 relative, not bit for bit: 1.85e-6 apart (1e-3 relative on a tiny value) was seen
+# on an Intel Xeon where the AMD CI machine was exact. Tests that compare such results use this.
+F32_TOL = {"rtol": 1e-4, "atol": 1e-5}
+
 
 def fit_briefly(module, datamodule, root: Path, max_steps: int):
     """Train `module` for a few steps, silently and without validation or checkpoints; the trainer."""

@@ -56,7 +56,8 @@ def test_results_do_not_depend_on_env_count_and_resume(checkpoint: Path, tmp_pat
     one = run(checkpoint, tmp_path / "one", "num_envs=1")
     two = run(checkpoint, tmp_path / "two", "num_envs=2", "subprocess=true")
     timing = lambda m: {k: v for k, v in m.items() if not k.endswith("ms_per_inference")}  # noqa: E731
-    assert timing(one) == timing(two)
+    # integer outcomes exactly; float metrics (means, intervals) to float tolerance
+    assert timing(one) == pytest.approx(timing(two), rel=1e-9, abs=1e-12)
     a = read_episodes_csv(tmp_path / "one" / "Lift" / "episodes.csv")
     b = read_episodes_csv(tmp_path / "two" / "Lift" / "episodes.csv")
     assert [(r.strategy, r.seed, r.success, r.length) for r in a] == [
@@ -68,7 +69,7 @@ def test_results_do_not_depend_on_env_count_and_resume(checkpoint: Path, tmp_pat
         parts[0].parent.name, "Lift__aac.json"
     ).unlink()  # an interruption
     again = run(checkpoint, tmp_path / "one", "num_envs=1")
-    assert timing(again) == timing(one)
+    assert timing(again) == pytest.approx(timing(one), rel=1e-9, abs=1e-12)
     table = (tmp_path / "one" / "Lift" / "success.md").read_text()
     assert all(name in table for name in ("fixed", "fixed_h4", "aac", "McNemar"))
 

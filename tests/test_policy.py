@@ -6,8 +6,10 @@ import lightning as L
 import pytest
 import torch
 
+from tests.conftest import F32_TOL
+from vla.checkpoint import load_policy
 from vla.data.datamodule import DemoDataModule
-from vla.lit_module import VLALitModule, load_policy
+from vla.lit_module import VLALitModule
 from vla.models.mlp_head import MLPHeadConfig
 from vla.policy import DataSpec, FlowPolicy, PolicyConfig
 
@@ -41,7 +43,7 @@ def test_sampling_is_per_row_deterministic() -> None:
     o = obs(3)
     full = policy.sample_chunks(o, 4, seeds=[7, 8, 9]).raw
     single = policy.sample_chunks({k: v[1:2] for k, v in o.items()}, 4, seeds=[8]).raw
-    torch.testing.assert_close(full[1:2], single)
+    torch.testing.assert_close(full[1:2], single, **F32_TOL)  # a batch of 3 vs a batch of 1
     assert not torch.allclose(full[0], full[1])
     torch.testing.assert_close(policy.sample_chunks(o, 4, seeds=[7, 8, 9]).raw, full)
 

@@ -8,8 +8,9 @@ import lightning as L
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 
+from vla.checkpoint import load_policy
 from vla.data.datamodule import DemoDataModule
-from vla.lit_module import VLALitModule, load_policy
+from vla.lit_module import VLALitModule
 
 KEYS = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
 

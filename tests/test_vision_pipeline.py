@@ -8,12 +8,13 @@ import pytest
 import torch
 
 from tests.conftest import fit_briefly
+from vla.checkpoint import load_policy, read_checkpoint
 from vla.data.collect import CollectConfig, collect_demos
 from vla.data.datamodule import DemoDataModule
 from vla.envs import EnvConfig
 from vla.eval.rollout import RolloutRunner, episode_seeds
 from vla.inference.strategies import FixedChunk
-from vla.lit_module import VLALitModule, load_policy
+from vla.lit_module import VLALitModule
 from vla.models.encoders import build_encoder
 
 KEYS = ["robot0_eef_pos", "robot0_gripper_qpos"]
@@ -80,9 +81,7 @@ def test_vision_checkpoint_rolls_out(camera_demos: Path, tmp_path: Path) -> None
     module, _ = fit(camera_demos, tmp_path, str(tmp_path / "cache"), steps=2)
     ckpt = tmp_path / "v.ckpt"
     module.trainer.save_checkpoint(ckpt)
-    assert not any(
-        k.startswith("policy.encoder.") for k in torch.load(ckpt, weights_only=False)["state_dict"]
-    )
+    assert not any(k.startswith("policy.encoder.") for k in read_checkpoint(ckpt)["state_dict"])
     policy = load_policy(ckpt)
     runner = RolloutRunner(EnvConfig(task="Lift", cameras=["agentview"], image_size=32, horizon=6))
     results, records = runner.run(policy, FixedChunk(h=4), episode_seeds("Lift", 1))

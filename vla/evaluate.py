@@ -10,12 +10,12 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from vla.checkpoint import load_policy
 from vla.envs import EnvConfig
 from vla.eval.artifacts import success_table_markdown, write_evaluation_artifacts
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
-from vla.lit_module import load_policy
 from vla.train import build  # also registers the config resolvers
-from vla.utils.config import build_dataclass
+from vla.utils.config import build_dataclass, positive_int
 from vla.utils.io import atomic_path
 
 
@@ -58,11 +58,13 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         raise ValueError("ckpt_path is required: python scripts/evaluate.py ckpt_path=path/to/last.ckpt")
     if not Path(cfg.ckpt_path).exists():
         raise FileNotFoundError(f"ckpt_path={cfg.ckpt_path} does not exist")
+    for key in ("num_episodes", "num_envs"):  # before anything slow starts
+        positive_int(cfg.get(key), key)
     start = time.time()
     policy = load_policy(cfg.ckpt_path).to(cfg.get("device", "cpu"))
     base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
-    if cfg.get("horizon"):
-        base = dataclasses.replace(base, horizon=cfg.horizon)
+    if cfg.get("horizon") is not None:  # 0 is an error, never "unset"
+        base = dataclasses.replace(base, horizon=positive_int(cfg.horizon, "horizon"))
     caps = horizons_of(cfg)
     env_cfgs = [
         dataclasses.replace(base, task=t, horizon=caps.get(t, base.horizon))

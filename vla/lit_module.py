@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import lightning as L
 import torch
 
+from vla.checkpoint import CHECKPOINT_KEY
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.utils.config import build_dataclass
-
-CHECKPOINT_KEY = "vla"
 
 
 @dataclass
@@ -121,31 +119,3 @@ class VLALitModule(L.LightningModule):
         if self.policy.encoder is not None:  # to detect a changed local model folder at load time
             payload["encoder_spec"] = self.policy.encoder.spec()
         checkpoint[CHECKPOINT_KEY] = payload
-
-
-def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
-    """Rebuild a ready (eval-mode) policy, normalizers included, from a Lightning checkpoint."""
-    path = Path(ckpt_path)
-    if not path.exists():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    ckpt = torch.load(path, map_location=map_location, weights_only=False)
-    if CHECKPOINT_KEY not in ckpt:
-        raise ValueError(f"{path} is not a vla checkpoint (no '{CHECKPOINT_KEY}' entry)")
-    policy = FlowPolicy.from_config(ckpt[CHECKPOINT_KEY])
-    saved_spec = ckpt[CHECKPOINT_KEY].get("encoder_spec")
-    if saved_spec is not None and policy.encoder is not None:
-        import json
-
-        now = json.loads(json.dumps(policy.encoder.spec(), default=str))
-        if now != json.loads(json.dumps(saved_spec, default=str)):
-            import warnings
-
-            warnings.warn(
-                f"{path}: the frozen encoder rebuilt from the checkpoint's config differs from the one it was "
-                f"trained with (spec {now} vs {saved_spec}); its features may not match",
-                stacklevel=2,
-            )
-    prefix = "ema.module." if any(k.startswith("ema.module.") for k in ckpt["state_dict"]) else "policy."
-    state = {k[len(prefix) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
-    policy.load_state_dict(state)
-    return policy.eval()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 
@@ -11,6 +12,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 import vla.utils.resolvers  # noqa: F401  (registers ${dirname:...})
+from vla.checkpoint import read_checkpoint
+from vla.utils.io import atomic_path
 
 REQUIRED_KEYS = ("data", "model", "trainer", "env", "paths", "seed")
 
@@ -34,18 +37,71 @@ def validate(cfg: DictConfig) -> None:
         )
 
 
+RUN_IDENTITY_KEYS = ("seed", "env", "data", "model")  # what fixes a run's weights: a resume must match them
+
+
 def resolve_ckpt_path(ckpt_path: str | None, cfg: DictConfig) -> str | None:
-    """`last`: the newest `last.ckpt` of this task's earlier runs, so `ckpt_path=last` resumes."""
-    if ckpt_path != "last":
-        if ckpt_path and not Path(ckpt_path).exists():
-            raise FileNotFoundError(f"ckpt_path={ckpt_path} does not exist")
-        return ckpt_path
+    """`last`: the newest `last.ckpt` of this task's earlier runs whose config matches this one (seed, env,
+    data, model), so `ckpt_path=last` never resumes another experiment. The checkpoint is read once as
+    data (`vla.checkpoint.read_checkpoint`): a file that holds code is refused before Lightning sees it."""
+    if ckpt_path is None:
+        return None
+    if ckpt_path == "last":
+        ckpt_path = _matching_last_checkpoint(cfg)
+        print(f"resuming from {ckpt_path}")
+    elif not Path(ckpt_path).exists():
+        raise FileNotFoundError(f"ckpt_path={ckpt_path} does not exist")
+    read_checkpoint(ckpt_path)
+    return str(ckpt_path)
+
+
+def _run_identity(node: DictConfig) -> dict:
+    return {
+        k: OmegaConf.to_container(node[k], resolve=False)
+        if isinstance(node.get(k), DictConfig)
+        else node.get(k)
+        for k in RUN_IDENTITY_KEYS
+    }
+
+
+def _matching_last_checkpoint(cfg: DictConfig) -> str:
     runs = Path(cfg.paths.log_dir) / cfg.get("task_name", "train")
-    found = sorted(runs.glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
+    found = sorted(runs.glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime, reverse=True)
     if not found:
         raise FileNotFoundError(f"ckpt_path=last: no last.ckpt under {runs}")
-    print(f"resuming from {found[-1]}")
-    return str(found[-1])
+    wanted = _run_identity(cfg)
+    for ckpt in found:
+        saved = ckpt.parent.parent / ".hydra" / "config.yaml"
+        if saved.exists() and _run_identity(OmegaConf.load(saved)) == wanted:
+            return str(ckpt)
+    newest = found[0].parent.parent / ".hydra" / "config.yaml"
+    if not newest.exists():
+        raise ValueError(
+            f"ckpt_path=last: {found[0]} has no saved config ({newest}) to check against this run's; "
+            f"pass its path as ckpt_path=... to resume it anyway"
+        )
+    other = _run_identity(OmegaConf.load(newest))
+    differs = [k for k in RUN_IDENTITY_KEYS if other[k] != wanted[k]]
+    raise ValueError(
+        f"ckpt_path=last: none of the {len(found)} last.ckpt under {runs} was trained with this config; the "
+        f"newest, {found[0]}, differs in {differs} (its config: {newest}). Resume it by path (ckpt_path=...) "
+        f"with its settings, or start afresh"
+    )
+
+
+def carry_weak_checkpoint(ckpt_path: str | None, cfg: DictConfig) -> Path | None:
+    """A resumed run is a new run directory: bring BID's weak policy (saved early in the original run, next
+    to its checkpoints) along, or BID would silently lose its forward contrast."""
+    target = cfg.get("weak_checkpoint")
+    if not ckpt_path or not target or Path(target).exists():
+        return None
+    source = Path(ckpt_path).parent / Path(target).name
+    if not source.exists() or source.resolve() == Path(target).resolve():
+        return None
+    with atomic_path(target) as tmp:
+        shutil.copy2(source, tmp)
+    print(f"carried BID's weak policy {source} -> {target}")
+    return Path(target)
 
 
 def train(cfg: DictConfig) -> dict[str, float]:
@@ -65,7 +121,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
     trainer: L.Trainer = build(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False)
     for logger in trainer.loggers:  # empty under fast_dev_run: no wandb run for a smoke test
         logger.log_hyperparams(OmegaConf.to_container(cfg, resolve=True))
-    trainer.fit(model, datamodule=datamodule, ckpt_path=resolve_ckpt_path(cfg.get("ckpt_path"), cfg))
+    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
+    carry_weak_checkpoint(ckpt_path, cfg)
+    trainer.fit(model, datamodule=datamodule, ckpt_path=ckpt_path, weights_only=True)
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     _print_summary(cfg, trainer, callbacks, time.time() - start)
     return metrics

@@ -290,10 +290,14 @@ def test_non_finite_raises(name: str, bad: float) -> None:
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_follows_the_input_device() -> None:
+    """Floats agree to tolerance across devices, not bit for bit; the integer h* (and xi) is compared exactly on
+    float64 inputs, where a flip needs a tie within ~1e-15 (random inputs have none)."""
     gen = torch.Generator().manual_seed(5)
     chunks, raw = torch.randn(4, 20, 16, 7, generator=gen), torch.randn(4, 20, 16, 7, generator=gen)
     cpu = aac_diagnostics(chunks, raw)
     gpu = aac_diagnostics(chunks.cuda(), raw.cuda())
     assert gpu.chunk_size.device.type == "cuda"
-    assert torch.equal(gpu.chunk_size.cpu(), cpu.chunk_size)
-    assert torch.allclose(gpu.entropy.cpu(), cpu.entropy)
+    torch.testing.assert_close(gpu.entropy.cpu(), cpu.entropy, rtol=1e-6, atol=1e-9)
+    cpu64 = aac_diagnostics(chunks.double(), raw.double())
+    gpu64 = aac_diagnostics(chunks.double().cuda(), raw.double().cuda())
+    assert torch.equal(gpu64.chunk_size.cpu(), cpu64.chunk_size) and torch.equal(gpu64.xi.cpu(), cpu64.xi)

@@ -239,6 +239,8 @@ def test_follows_the_input_device() -> None:
     strong, weak = torch.randn(4, 15, 16, 7, generator=gen), torch.randn(4, 15, 16, 7, generator=gen)
     prior = torch.randn(4, 8, 7, generator=gen)
     for args in [(strong, None, None), (strong, weak, prior)]:
+        # float64 inputs: the chosen index flips across devices only at a tie within ~1e-15
+        args = tuple(None if a is None else a.double() for a in args)
         got = bid_select(*(None if a is None else a.cuda() for a in args))
         assert got.device.type == "cuda"
         assert torch.equal(got.cpu(), bid_select(*args))

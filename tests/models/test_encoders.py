@@ -14,7 +14,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from tests.conftest import CONFIG_DIR
+from tests.conftest import CONFIG_DIR, F32_TOL
 from vla.models.encoders import EncoderConfig, EncoderOutput, build_encoder
 from vla.models.encoders.preprocess import ImageTransform
 
@@ -461,5 +461,6 @@ def test_instruction_features_are_cached_exactly() -> None:
     assert torch.equal(encoder({}, texts[::-1]).tokens, first.flip(0))  # served from the cache
     with torch.inference_mode():
         inside = encoder({}, texts[:1]).tokens
-    assert torch.allclose(inside, first[:1]) and len(text._cache) == 3
+    torch.testing.assert_close(inside, first[:1], **F32_TOL)  # a batch of 1 vs a batch of 3
+    assert len(text._cache) == 3
     assert not encoder({}, texts[:1]).tokens.is_inference()

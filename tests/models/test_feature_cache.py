@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.conftest import F32_TOL
 from vla.data.feature_cache import FeatureCache
 from vla.data.hdf5 import Episode, write_dataset
 from vla.models.encoders import build_encoder
@@ -63,7 +64,7 @@ def test_build_then_hit_identical_and_matches_the_encoder(tmp_path: Path) -> Non
     # the cached features are exactly what the encoder gives on the frames
     ep = episodes()[1]
     direct = enc({k: torch.from_numpy(ep.obs[k]) for k in CAMS}, ["lift the cube"] * len(ep))
-    np.testing.assert_allclose(first[1].tokens, direct.tokens.numpy(), atol=1e-6)
+    np.testing.assert_allclose(first[1].tokens, direct.tokens.numpy(), **F32_TOL)  # other batch size
     np.testing.assert_array_equal(first[1].mask, direct.mask.numpy())
 
     second = FeatureCache(tmp_path / "cache", progress=False).get_or_build(

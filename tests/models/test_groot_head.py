@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from tests.conftest import F32_TOL
 from vla.models.groot_head import GrootActionHead, GrootHeadConfig
 
 CFG = GrootHeadConfig(
@@ -43,7 +44,7 @@ def test_samples_share_context_exactly() -> None:
     joint = head.velocity(x, t, ctx)
     for n in range(3):
         single = head.velocity(x[:, n : n + 1], t.view(2, 3)[:, n], ctx)
-        torch.testing.assert_close(joint[:, n : n + 1], single, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(joint[:, n : n + 1], single, **F32_TOL)
 
 
 def test_masked_vl_tokens_are_ignored() -> None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import itertools
 import json
 import multiprocessing as mp
+import signal
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -18,9 +20,17 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from vla.data.experts import ExpertNoise, make_expert
-from vla.data.hdf5 import Episode, read_episode_file, write_dataset, write_episode_file
+from vla.data.hdf5 import (
+    DatasetError,
+    Episode,
+    open_hdf5,
+    read_episode_file,
+    write_dataset,
+    write_episode_file,
+)
 from vla.envs import EnvConfig, RobosuiteEnv
 from vla.envs.robosuite_env import env_args
+from vla.utils.cli import ReportedInterrupt
 from vla.utils.config import build_dataclass
 from vla.utils.io import atomic_path
 from vla.utils.seeding import derive_seed
@@ -63,6 +73,12 @@ _WORKER: dict = {}
 def _init_worker(cfg: CollectConfig) -> None:
     _WORKER["cfg"] = cfg
     _WORKER["env"] = RobosuiteEnv(cfg.env)
+
+
+def _init_pool_worker(cfg: CollectConfig) -> None:
+    """Ctrl-C is the parent's to handle: a worker finishes its episode instead of printing a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(cfg)
 
 
 def run_expert_episode(
@@ -136,14 +152,38 @@ def _check_manifest(cfg: CollectConfig) -> None:
             tmp.write_text(json.dumps(wanted, indent=1))
 
 
+def _shard_is_whole(path: Path) -> bool:
+    """A shard that opens and holds as many actions as it says (a truncated or garbled one does not)."""
+    try:
+        with open_hdf5(path) as f:
+            group = f.get("episode")
+            return (
+                group is not None
+                and "actions" in group
+                and group.attrs.get("num_samples") == len(group["actions"])
+            )
+    except DatasetError:
+        return False
+
+
+def _finished_attempts(parts: Path) -> dict[int, bool]:
+    """Attempt index -> success, from the shards on disk; unreadable shards are removed and re-collected."""
+    done = {}
+    for p in sorted(parts.glob("ep_*.*")):
+        if p.suffix not in (".hdf5", ".failed"):
+            continue
+        if p.suffix == ".hdf5" and not _shard_is_whole(p):
+            print(f"{p} is damaged (it does not open whole): collecting that episode again", file=sys.stderr)
+            p.unlink()
+            continue
+        done[int(p.stem.split("_")[1])] = p.suffix == ".hdf5"
+    return done
+
+
 def collect_demos(cfg: CollectConfig, progress: bool = True) -> CollectResult:
     _check_manifest(cfg)
     parts = _parts_dir(cfg)
-    done = {
-        int(p.stem.split("_")[1]): p.suffix == ".hdf5"
-        for p in parts.glob("ep_*.*")
-        if p.suffix in (".hdf5", ".failed")
-    }
+    done = _finished_attempts(parts)
     max_attempts = int(np.ceil(cfg.num_demos * cfg.max_attempts_factor))
     successes = sum(done.values())
     bar = tqdm(
@@ -157,7 +197,9 @@ def collect_demos(cfg: CollectConfig, progress: bool = True) -> CollectResult:
     ctx = mp.get_context("spawn")  # never fork after GL init
     pool = None
     if cfg.workers > 1:
-        pool = ProcessPoolExecutor(cfg.workers, mp_context=ctx, initializer=_init_worker, initargs=(cfg,))
+        pool = ProcessPoolExecutor(
+            cfg.workers, mp_context=ctx, initializer=_init_pool_worker, initargs=(cfg,)
+        )
     else:
         _init_worker(cfg)
     try:
@@ -171,6 +213,17 @@ def collect_demos(cfg: CollectConfig, progress: bool = True) -> CollectResult:
                 if success and successes < cfg.num_demos:
                     bar.update(1)
                 successes += success
+    except KeyboardInterrupt:
+        bar.close()
+        if pool:  # the running episodes finish and are kept; the queued ones are dropped
+            pool.shutdown(cancel_futures=True)
+        kept_now = sum(_finished_attempts(parts).values())
+        print(
+            f"\ninterrupted: {kept_now} {cfg.env.task} demo(s) are kept in {parts}; "
+            f"run the same command again to resume",
+            file=sys.stderr,
+        )
+        raise ReportedInterrupt from None
     finally:
         bar.close()
         if pool:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import lightning as L
 import numpy as np
@@ -13,7 +12,7 @@ from torch.utils.data import DataLoader
 
 from vla.data.chunks import ChunkDataset
 from vla.data.collect import CollectConfig, collect_demos
-from vla.data.hdf5 import Episode, read_dataset
+from vla.data.hdf5 import Episode, count_demos, read_dataset
 from vla.policy import DataSpec
 from vla.utils.config import build_dataclass
 
@@ -32,6 +31,9 @@ class DataConfig:
     tasks: list[str] | None = None  # several tasks: dataset_path is a pattern with {task}, num_demos per task
     feature_cache_dir: str | None = "data/feature_cache"  # frozen-encoder features; null = encode on the fly
     augment: dict | None = None  # GR00T-style image augmentation (AugmentConfig fields); on-the-fly only
+    action_limit: float | None = (
+        1.0  # demos' actions must lie in [-limit, limit] (OSC input); null: unchecked
+    )
 
     def __post_init__(self) -> None:
         if self.collect is not None:
@@ -50,6 +52,8 @@ class DataConfig:
             raise ValueError(f"data.val_fraction must be in [0, 1), got {self.val_fraction}")
         if self.batch_size < 1:
             raise ValueError(f"data.batch_size must be >= 1, got {self.batch_size}")
+        if self.action_limit is not None and self.action_limit <= 0:
+            raise ValueError(f"data.action_limit must be > 0 or null, got {self.action_limit}")
         if self.augment is not None:
             from vla.data.augment import AugmentConfig
 
@@ -81,7 +85,7 @@ class DemoDataModule(L.LightningDataModule):
     def prepare_data(self) -> None:
         cfg = self.cfg
         for task, path in self.dataset_paths:
-            if _available_demos(path) >= cfg.num_demos:
+            if count_demos(path) >= cfg.num_demos:
                 continue
             if cfg.collect is None:
                 raise FileNotFoundError(
@@ -103,7 +107,9 @@ class DemoDataModule(L.LightningDataModule):
         cfg = self.cfg
         episodes, sources = [], []
         for _, path in self.dataset_paths:
-            found = read_dataset(path, cfg.obs_keys or None, limit=cfg.num_demos)
+            found = read_dataset(
+                path, cfg.obs_keys or None, limit=cfg.num_demos, action_limit=cfg.action_limit
+            )
             if len(found) < cfg.num_demos:
                 raise ValueError(f"{path} holds {len(found)} demos, data.num_demos={cfg.num_demos}")
             episodes += found
@@ -206,15 +212,6 @@ class EpochSeededSampler(torch.utils.data.Sampler):
         return self.size
 
 
-def _available_demos(path: str) -> int:
-    if not Path(path).exists():
-        return 0
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        return len(f["data"].keys()) if "data" in f else 0
-
-
 def pad_last(array: np.ndarray, width: int) -> np.ndarray:
     """Zero-pad the last dim to `width` (a task with a narrower object state among wider ones)."""
     missing = width - array.shape[-1]
@@ -248,12 +245,10 @@ def _task_instruction(dataset_path: str) -> str:
 
 def dataset_instructions(dataset_path: str) -> list[str]:
     """One instruction per demo of the whole file, in index order (the feature cache encodes them all)."""
-    import h5py
-
-    from vla.data.hdf5 import demo_names
+    from vla.data.hdf5 import demo_names, open_hdf5
 
     default = _task_instruction(dataset_path)
-    with h5py.File(dataset_path, "r") as f:
+    with open_hdf5(dataset_path) as f:
         out = []
         for name in demo_names(f):
             value = f["data"][name].attrs.get("instruction", default)

@@ -30,12 +30,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from vla.data.hdf5 import Episode, demo_names
+from vla.data.hdf5 import Episode, demo_names, open_hdf5
 from vla.models.encoders.base import FrozenEncoder
 
 CACHE_VERSION = 1
@@ -96,7 +95,7 @@ def hdf5_fingerprint(path: str | os.PathLike, cameras: Sequence[str]) -> dict[st
         raise FileNotFoundError(f"dataset {path} does not exist")
     stat = path.stat()
     demos = []
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         for name in demo_names(f):
             obs = f["data"][name]["obs"]
             _check_cameras(obs, cameras, f"{path}:data/{name}/obs")
@@ -138,7 +137,7 @@ def episodes_fingerprint(episodes: Sequence[Episode], cameras: Sequence[str]) ->
 @contextlib.contextmanager
 def _hdf5_sources(path: Path, cameras: Sequence[str]) -> Iterator[list[tuple[int, FrameSource]]]:
     """Per demo: (length, read(start, stop)); frames are read lazily, a batch at a time."""
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         sources = []
         for name in demo_names(f):
             obs = f["data"][name]["obs"]

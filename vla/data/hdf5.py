@@ -3,8 +3,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,6 +15,30 @@ import numpy as np
 from vla.utils.io import atomic_path
 
 IMAGE_COMPRESSION = {"compression": "gzip", "compression_opts": 4}
+ACTION_TOLERANCE = 0.05  # relative slack on the controller range: clipping noise, not garbage
+
+
+class DatasetError(ValueError):
+    """A dataset that cannot be used as it is; the message names the file, the demo and the field."""
+
+
+@contextlib.contextmanager
+def open_hdf5(path: str | Path, mode: str = "r") -> Iterator[h5py.File]:
+    """h5py.File whose open and read errors name the file (h5py's own say only 'unable to open')."""
+    try:
+        f = h5py.File(path, mode)
+    except OSError as err:
+        raise DatasetError(f"{path}: not a readable HDF5 file ({_first_line(err)})") from None
+    with f:
+        try:
+            yield f
+        except (OSError, KeyError) as err:  # truncated data, a missing object
+            raise DatasetError(f"{path}: {_first_line(err)}") from None
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip().strip('"')
+    return text.splitlines()[0] if text else type(err).__name__
 
 
 @dataclass
@@ -58,20 +83,53 @@ def _write_episode(group: h5py.Group, ep: Episode) -> None:
 
 
 def _read_episode(group: h5py.Group, obs_keys: Sequence[str] | None = None) -> Episode:
+    where = f"{group.file.filename}:{group.name}"
+    for needed in ("actions", "obs"):
+        if needed not in group:
+            raise DatasetError(f"{where} has no '{needed}' (it has {sorted(group.keys())})")
     keys = list(group["obs"].keys()) if obs_keys is None else list(obs_keys)
     missing = [k for k in keys if k not in group["obs"]]
     if missing:
-        raise ValueError(
-            f"{group.file.filename}:{group.name}/obs lacks keys {missing}; it has {sorted(group['obs'].keys())}"
+        raise DatasetError(f"{where}/obs lacks keys {missing}; it has {sorted(group['obs'].keys())}")
+    try:
+        actions = group["actions"][()]
+        return Episode(
+            obs={k: group["obs"][k][()] for k in keys},
+            actions=actions,
+            rewards=group["rewards"][()] if "rewards" in group else np.zeros(len(actions)),
+            dones=group["dones"][()] if "dones" in group else np.zeros(len(actions)),
+            states=group["states"][()] if "states" in group else np.zeros((len(actions), 0)),
+            attrs=dict(group.attrs),
         )
-    return Episode(
-        obs={k: group["obs"][k][()] for k in keys},
-        actions=group["actions"][()],
-        rewards=group["rewards"][()] if "rewards" in group else np.zeros(len(group["actions"])),
-        dones=group["dones"][()] if "dones" in group else np.zeros(len(group["actions"])),
-        states=group["states"][()] if "states" in group else np.zeros((len(group["actions"]), 0)),
-        attrs=dict(group.attrs),
-    )
+    except (OSError, ValueError) as err:  # unreadable data, or fields of different lengths
+        raise DatasetError(f"{where}: {_first_line(err)}") from None
+
+
+def check_episode(ep: Episode, where: str, action_limit: float | None = None) -> None:
+    """Refuse values no controller or demonstrator produces: non-finite numbers anywhere, and actions
+    outside [-action_limit, action_limit] (with ACTION_TOLERANCE slack). Names the field and the step."""
+    fields = {"actions": ep.actions, "rewards": ep.rewards, "states": ep.states}
+    fields.update({f"obs/{k}": v for k, v in ep.obs.items()})
+    for name, values in fields.items():
+        values = np.asarray(values)
+        if values.dtype.kind not in "fc" or values.size == 0:
+            continue
+        finite = np.isfinite(values).reshape(len(values), -1).all(axis=1)
+        if not finite.all():
+            step = int(np.argmin(finite))
+            raise DatasetError(
+                f"{where}/{name} has non-finite values (first at step {step} of {len(values)})"
+            )
+    if action_limit is not None and ep.actions.size:
+        worst = np.abs(ep.actions).max(axis=-1)
+        bound = action_limit * (1 + ACTION_TOLERANCE)
+        if worst.max() > bound:
+            step = int(np.argmax(worst > bound))
+            raise DatasetError(
+                f"{where}/actions leave the controller range [-{action_limit:g}, {action_limit:g}]: "
+                f"|a| = {worst.max():.3g} at most, first over {bound:.3g} at step {step} of {len(worst)} "
+                f"(set data.action_limit=null to skip this check for a dataset with other action units)"
+            )
 
 
 def write_episode_file(path: str | Path, ep: Episode) -> None:
@@ -81,7 +139,9 @@ def write_episode_file(path: str | Path, ep: Episode) -> None:
 
 
 def read_episode_file(path: str | Path) -> Episode:
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
+        if "episode" not in f:
+            raise DatasetError(f"{path} has no 'episode' group: not an episode shard")
         return _read_episode(f["episode"])
 
 
@@ -109,23 +169,40 @@ def write_dataset(
 def demo_names(f: h5py.File) -> list[str]:
     """Demo groups sorted by index (robomimic's order), not lexicographically."""
     if "data" not in f:
-        raise ValueError(f"{f.filename} has no 'data' group: not a robomimic-format file")
+        raise DatasetError(f"{f.filename} has no 'data' group: not a robomimic-format file")
     return sorted(f["data"].keys(), key=lambda n: int(n.split("_")[-1]) if n.split("_")[-1].isdigit() else n)
 
 
 def read_env_args(path: str | Path) -> dict:
-    with h5py.File(path, "r") as f:
+    with open_hdf5(path) as f:
         if "data" not in f or "env_args" not in f["data"].attrs:
-            raise ValueError(f"{path} has no data.attrs['env_args']: not a robomimic-format file")
+            raise DatasetError(f"{path} has no data.attrs['env_args']: not a robomimic-format file")
         return json.loads(f["data"].attrs["env_args"])
 
 
 def read_dataset(
-    path: str | Path, obs_keys: Sequence[str] | None = None, limit: int | None = None
+    path: str | Path,
+    obs_keys: Sequence[str] | None = None,
+    limit: int | None = None,
+    action_limit: float | None = None,
 ) -> list[Episode]:
+    """The first `limit` demos, each checked (`check_episode`): bad data fails here, naming file, demo and
+    field, before a normalizer or a strategy's calibration meets it."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"dataset {path} does not exist; collect it with scripts/collect_demos.py")
-    with h5py.File(path, "r") as f:
-        names = demo_names(f)[:limit]
-        return [_read_episode(f["data"][n], obs_keys) for n in names]
+    with open_hdf5(path) as f:
+        episodes = []
+        for name in demo_names(f)[:limit]:
+            episode = _read_episode(f["data"][name], obs_keys)
+            check_episode(episode, f"{path}:data/{name}", action_limit)
+            episodes.append(episode)
+        return episodes
+
+
+def count_demos(path: str | Path) -> int:
+    """Demos in a robomimic-format file; 0 when the file does not exist."""
+    if not Path(path).exists():
+        return 0
+    with open_hdf5(path) as f:
+        return len(f["data"].keys()) if "data" in f else 0

@@ -1,8 +1,10 @@
 """Batches of envs: in this process, or one spawned worker process per env.
 
 Workers are spawned, never forked (forking after GL or CUDA init breaks both). A worker that
-crashes or does not answer within `timeout_s` turns its current episode into a recorded error
-(`info["error"]`, done=True) and is restarted; the other envs go on.
+crashes or does not answer within `timeout_s` ends its current episode with `info["error"]`
+(done=True) and is restarted; the other envs go on. That is an infrastructure fault, not a policy
+failure: `vla.eval.rollout.RolloutRunner` re-runs such an episode from its seed on the fresh worker.
+A worker that fails to start is started again, up to `start_retries` times.
 """
 
 from __future__ import annotations
@@ -81,19 +83,30 @@ class SubprocEnvs:
     """One env per spawned process, stepped in parallel."""
 
     def __init__(
-        self, cfg: EnvConfig, num_envs: int, timeout_s: float = 120.0, start_timeout_s: float = 300.0
+        self,
+        cfg: EnvConfig,
+        num_envs: int,
+        timeout_s: float = 120.0,
+        start_timeout_s: float = 300.0,
+        start_retries: int = 2,
     ) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.cfg, self.timeout_s, self.start_timeout_s = cfg, timeout_s, start_timeout_s
+        self.start_retries = start_retries
         self.ctx = mp.get_context("spawn")
         self.procs: list = [None] * num_envs
         self.conns: list = [None] * num_envs
-        self.restarts = 0
-        for i in range(num_envs):
-            self._launch(i)
-        for i in range(num_envs):
-            self._await_ready(i)
+        self.restarts = 0  # workers replaced after a crash or hang
+        self.failed_starts = 0  # start-ups that had to be tried again
+        try:
+            for i in range(num_envs):  # all start in parallel; each is then awaited (and retried) in turn
+                self._launch(i)
+            for i in range(num_envs):
+                self._await_ready(i)
+        except BaseException:
+            self.close()
+            raise
 
     @property
     def num_envs(self) -> int:
@@ -107,9 +120,24 @@ class SubprocEnvs:
         self.procs[i], self.conns[i] = proc, parent
 
     def _await_ready(self, i: int) -> None:
-        status, payload = self._recv(i, self.start_timeout_s)
-        if status != "ready":
-            raise WorkerError(f"env worker {i} failed to start:\n{payload}")
+        """Wait for worker i's env; a worker that dies or fails while starting is started again."""
+        for attempt in range(self.start_retries + 1):
+            if attempt:
+                self._stop(i)
+                self.failed_starts += 1
+                self._launch(i)
+            status, payload = self._recv(i, self.start_timeout_s)
+            if status == "ready":
+                return
+        raise WorkerError(
+            f"env worker {i} failed to start {self.start_retries + 1} times; last error:\n{payload}"
+        )
+
+    def _stop(self, i: int) -> None:
+        proc = self.procs[i]
+        if proc.is_alive():
+            proc.kill()
+        proc.join(timeout=5)
 
     def _recv(self, i: int, timeout: float) -> tuple[str, Any]:
         conn = self.conns[i]
@@ -121,10 +149,7 @@ class SubprocEnvs:
             return "error", f"env worker {i} died ({err!r}, exit code {self.procs[i].exitcode})"
 
     def _restart(self, i: int) -> None:
-        proc = self.procs[i]
-        if proc.is_alive():
-            proc.kill()
-        proc.join(timeout=5)
+        self._stop(i)
         self.restarts += 1
         self._launch(i)
         self._await_ready(i)
@@ -169,6 +194,8 @@ class SubprocEnvs:
 
     def close(self) -> None:
         for i, proc in enumerate(self.procs):
+            if proc is None:
+                continue
             with contextlib.suppress(BrokenPipeError, OSError):
                 self.conns[i].send(("close", ()))
             proc.join(timeout=5)

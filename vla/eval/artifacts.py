@@ -225,6 +225,14 @@ def success_table_markdown(
             else:
                 cells += ["—", "—", "—", "—"]
         lines.append("| " + " | ".join(cells) + " |")
+    dropped = max((row.get("dropped_pairs", 0) for row in summary.values()), default=0)
+    if dropped:
+        errors = ", ".join(f"{n}: {row['errors']}" for n, row in summary.items() if row.get("errors"))
+        lines += [
+            "",
+            f"**{dropped} episode pair(s) left out of every row**: their env worker kept dying, so they have "
+            f"no outcome (errored episodes per strategy: {errors}).",
+        ]
     if reference is not None and holm:
         lines += [
             "",

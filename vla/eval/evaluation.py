@@ -16,6 +16,7 @@ from vla.eval.report import summarize
 from vla.eval.rollout import EpisodeResult, RolloutRunner, episode_seeds
 from vla.eval.stats import paired_comparison
 from vla.inference.strategies import ReplanRecord, RolloutStrategy
+from vla.utils.config import positive_int
 from vla.utils.io import atomic_path
 
 
@@ -39,8 +40,12 @@ class StrategyEvaluator:
         )
         if not strategies:
             raise ValueError("no strategies to evaluate: select at least one strategy=...")
-        if num_episodes < 1 or num_envs < 1:
-            raise ValueError(f"num_episodes and num_envs must be >= 1, got {num_episodes} and {num_envs}")
+        positive_int(num_episodes, "num_episodes")
+        positive_int(num_envs, "num_envs")
+        positive_int(seed, "seed", minimum=0)
+        positive_int(noise_seed, "noise_seed", minimum=0)
+        if torch_threads is not None:
+            positive_int(torch_threads, "torch_threads")
         for name, strategy in strategies.items():
             if not isinstance(strategy, RolloutStrategy):
                 raise ValueError(
@@ -88,23 +93,29 @@ class StrategyEvaluator:
             records: dict[str, list[ReplanRecord]] = {}
             for name, strategy in self.strategies.items():
                 part = None if resume_dir is None else Path(resume_dir) / f"{cfg.task}__{name}.json"
-                if part is not None and part.exists():
-                    episodes, recs = _load_part(part)
-                else:
-                    episodes, recs = self.runner(cfg).run(
+                episodes, recs = _load_part(part) if part is not None and part.exists() else ([], [])
+                errored = {r.seed for r in episodes if r.error}  # a rerun tries those again
+                todo = [s for s in seeds if s in errored] if episodes else seeds
+                if todo:
+                    new, new_recs = self.runner(cfg).run(
                         policy,
                         strategy,
-                        seeds,
+                        todo,
                         progress=progress,
-                        video_episodes=video_episodes if rank == 0 else 0,
+                        video_episodes=video_episodes if rank == 0 and todo is seeds else 0,
                         video_dir=None if video_dir is None else Path(video_dir) / cfg.task,
                         noise_seed=self.noise_seed,
                     )
-                    for r in episodes:  # the runner numbers a shard's episodes from 0: restore global indices
+                    for r in new:  # the runner numbers its episodes from 0: restore global indices
                         r.episode = all_seeds.index(r.seed)
-                    index = {i: all_seeds.index(s) for i, s in enumerate(seeds)}
-                    for rec in recs:
+                    index = {i: all_seeds.index(s) for i, s in enumerate(todo)}
+                    for rec in new_recs:
                         rec.episode = index[rec.episode]
+                    episodes = sorted(
+                        [r for r in episodes if r.seed not in errored] + new, key=lambda r: r.episode
+                    )
+                    redone = {all_seeds.index(s) for s in errored}
+                    recs = [rec for rec in recs if rec.episode not in redone] + new_recs
                     if part is not None:
                         _save_part(part, episodes, recs)
                 results += episodes
@@ -153,7 +164,15 @@ def flatten_metrics(task: str, ev: dict, prefix: str = "val") -> dict[str, float
     metrics: dict[str, float] = {}
     for name, row in ev["summary"].items():
         key = f"{prefix}/{task}/{name}"
-        for metric in ("success_rate", "success_low", "success_high", "mean_length", "samples_per_episode"):
+        for metric in (
+            "success_rate",
+            "success_low",
+            "success_high",
+            "mean_length",
+            "samples_per_episode",
+            "errors",
+            "dropped_pairs",
+        ):
             metrics[f"{key}/{metric}"] = float(row[metric])
         records = ev["records"].get(name) or []
         if records:

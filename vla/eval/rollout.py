@@ -30,7 +30,7 @@ class EpisodeResult:
     length: int
     num_replans: int
     num_samples: int
-    error: str | None = None  # a crashed or hung env worker: the episode counts as a failure
+    error: str | None = None  # an env worker that kept dying: no outcome, the pair is left out of every table
     perturbations: str = ""  # JSON list of what was perturbed (vla.envs.perturb events)
 
 
@@ -56,8 +56,12 @@ class RolloutRunner:
         timeout_s: float = 120.0,
         torch_threads: int | None = 1,
         perturbation=None,
+        env_retries: int = 2,
     ) -> None:
-        self.env_cfg, self.torch_threads = env_cfg, torch_threads
+        """`env_retries`: how often an episode whose env worker died is re-run, from the same seed and
+        policy noise, on a fresh worker before it is recorded as an error."""
+        self.env_cfg, self.torch_threads, self.env_retries = env_cfg, torch_threads, env_retries
+        self.reruns = 0  # episodes re-run after an env worker died
         self.instruction = get_task(env_cfg.task).instruction
         self.envs = make_envs(env_cfg, num_envs, subprocess=subprocess, timeout_s=timeout_s)
         if perturbation is not None:
@@ -99,8 +103,10 @@ class RolloutRunner:
             leave=False,
         )
 
-        def launch(env_idx: int) -> None:
-            episode, seed = pending.pop(0)
+        attempts: dict[int, int] = {}  # episode -> re-runs after a dead env worker
+
+        def launch(env_idx: int, job: tuple[int, int]) -> None:
+            episode, seed = job
             obs[env_idx], current[env_idx], steps[env_idx] = (
                 self.envs.reset(env_idx, seed),
                 (episode, seed),
@@ -132,10 +138,23 @@ class RolloutRunner:
             bar.update(1)
             current[env_idx] = None
             if pending:
-                launch(env_idx)
+                launch(env_idx, pending.pop(0))
+
+        def rerun(env_idx: int, info: dict) -> None:
+            """The worker died (and was replaced): the episode starts over from its seed, its records gone."""
+            episode, seed = current[env_idx]
+            attempts[episode] = attempts.get(episode, 0) + 1
+            self.reruns += 1
+            strategy.discard_episode(env_idx, episode)
+            frames.pop(env_idx, None)
+            tqdm.write(
+                f"{self.env_cfg.task}/{strategy.name}: episode {episode} (seed {seed}) lost its env worker "
+                f"({info['error'].splitlines()[0]}); re-running it ({attempts[episode]}/{self.env_retries})"
+            )
+            launch(env_idx, (episode, seed))
 
         for i in range(min(num_envs, len(pending))):
-            launch(i)
+            launch(i, pending.pop(0))
         try:
             with torch.inference_mode():
                 while any(c is not None for c in current):
@@ -150,7 +169,13 @@ class RolloutRunner:
                         obs[env_idx] = ob
                         if env_idx in frames and ob:
                             frames[env_idx].append(self.envs.call(env_idx, "render_frame"))
-                        if done:
+                        if (
+                            done
+                            and info.get("error")
+                            and attempts.get(current[env_idx][0], 0) < self.env_retries
+                        ):
+                            rerun(env_idx, info)
+                        elif done:
                             finish(env_idx, info)
         finally:
             bar.close()

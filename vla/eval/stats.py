@@ -50,13 +50,24 @@ def mcnemar_exact(b: int, c: int) -> float:
     return min(1.0, tail / 2 ** (n - 1))
 
 
+def usable_pairs(results: Sequence[EpisodeResult]) -> tuple[list[EpisodeResult], int]:
+    """The results without the episodes that errored (an env worker kept dying: an infrastructure fault,
+    not a policy failure), dropped for every strategy so that pairs stay pairs; and how many were dropped."""
+    errored = {(r.task, int(r.seed)) for r in results if r.error}
+    return [r for r in results if (r.task, int(r.seed)) not in errored], len(errored)
+
+
 def paired_comparison(results_a: Sequence[EpisodeResult], results_b: Sequence[EpisodeResult]) -> dict:
     """Compare two strategies on the episodes they share, paired by (task, seed).
 
     a_only: a succeeded where b failed; b_only the converse; difference = rate_a - rate_b (equal to
     (a_only - b_only) / n_pairs); p_value: exact McNemar on (a_only, b_only). Unpaired input raises
-    ValueError: dropping the unmatched episodes silently would bias the comparison."""
+    ValueError: dropping the unmatched episodes silently would bias the comparison. Pairs where either
+    episode errored (its env worker kept dying) carry no outcome and are left out."""
     a, b = _by_pair(results_a, "results_a"), _by_pair(results_b, "results_b")
+    errored = {key for side in (a, b) for key, r in side.items() if r.error}  # no outcome: not a pair
+    a = {k: r for k, r in a.items() if k not in errored}
+    b = {k: r for k, r in b.items() if k not in errored}
     if a.keys() != b.keys():
         only_a = sorted(a.keys() - b.keys())
         only_b = sorted(b.keys() - a.keys())

@@ -13,6 +13,7 @@ actions are left. The first chunk of an episode is waited for (the robot starts 
 from __future__ import annotations
 
 import time
+import warnings
 from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass, field
@@ -74,6 +75,10 @@ class RolloutStrategy(ABC):
         self.last_step = [0] * num_envs
         self.held = [None] * num_envs
         self.records = []
+
+    def discard_episode(self, env: int, episode: int) -> None:
+        """Forget an episode's replans (its env died and it is re-run from the start)."""
+        self.records = [r for r in self.records if not (r.env == env and r.episode == episode)]
 
     def reset_env(self, env: int, episode: int, episode_seed: int) -> None:
         self.queues[env].clear()
@@ -238,9 +243,16 @@ class BidirectionalDecoding(RolloutStrategy):
     def start(self, num_envs: int) -> None:
         super().start(num_envs)
         if self.weak_policy is None and self.weak_checkpoint and Path(self.weak_checkpoint).exists():
-            from vla.lit_module import load_policy  # the early checkpoint appears during training
+            from vla.checkpoint import load_policy  # the early checkpoint appears during training
 
             self.weak_policy = load_policy(self.weak_checkpoint)
+        if self.weak_policy is None:
+            where = f"{self.weak_checkpoint} does not exist (yet)" if self.weak_checkpoint else "none is set"
+            warnings.warn(
+                f"{self.name}: running WITHOUT a weak policy ({where}): no forward contrast, half the "
+                f"samples per replan; its records say forward_contrast: false",
+                stacklevel=2,
+            )
 
     @property
     def samples_per_replan(self) -> int:

@@ -1,0 +1,85 @@
+"""Reading checkpoints without running code from them, and rebuilding a policy from one (torch only).
+
+A checkpoint is data: tensors, numbers, strings and containers of them. It is read with
+`torch.load(weights_only=True)`, whose unpickler refuses every other object, so a crafted file that
+would construct an arbitrary Python object (and run code while doing so) is rejected before anything
+in it runs. vla's own checkpoints (Lightning's `.ckpt` files with a `vla` entry) hold nothing else.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import warnings
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from vla.policy import FlowPolicy
+
+CHECKPOINT_KEY = "vla"
+
+
+class CheckpointError(ValueError):
+    """A file that is not a vla checkpoint, or one that holds more than data."""
+
+
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """The checkpoint's contents as plain data; refuses files that hold code or are not checkpoints."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:
+        reason = str(err).strip().splitlines()
+        if any("weights only" in line.lower() or "weights_only" in line for line in reason):
+            unsupported = next((line.strip() for line in reason if "GLOBAL" in line or "global" in line), "")
+            raise CheckpointError(
+                f"refusing to load {path}: it holds Python objects other than tensors and plain data "
+                f"({unsupported or reason[0]}). vla reads checkpoints with weights_only=True and never "
+                f"runs code from a file; nothing in it was executed"
+            ) from None
+        raise CheckpointError(
+            f"{path} is not a readable torch checkpoint ({reason[0] if reason else type(err).__name__})"
+        ) from None
+    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"{path} is not a readable torch checkpoint ({first})") from None
+    if not isinstance(ckpt, dict) or CHECKPOINT_KEY not in ckpt or "state_dict" not in ckpt:
+        raise CheckpointError(
+            f"{path} is not a vla checkpoint (expected a dict with '{CHECKPOINT_KEY}' and 'state_dict' entries)"
+        )
+    return ckpt
+
+
+def policy_state(ckpt: dict[str, Any]) -> dict[str, torch.Tensor]:
+    """The policy's weights: the EMA copy when the run kept one (that is what rollouts used)."""
+    state_dict = ckpt["state_dict"]
+    prefix = "ema.module." if any(k.startswith("ema.module.") for k in state_dict) else "policy."
+    return {k[len(prefix) :]: v for k, v in state_dict.items() if k.startswith(prefix)}
+
+
+def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
+    """Rebuild a ready (eval-mode) policy, normalizers included, from a checkpoint."""
+    ckpt = read_checkpoint(ckpt_path, map_location)
+    payload = ckpt[CHECKPOINT_KEY]
+    try:
+        policy = FlowPolicy.from_config(payload)
+    except (KeyError, TypeError) as err:
+        raise CheckpointError(
+            f"{ckpt_path}: its '{CHECKPOINT_KEY}' entry is not a policy config ({err})"
+        ) from None
+    saved_spec = payload.get("encoder_spec")
+    if saved_spec is not None and policy.encoder is not None:
+        now = json.loads(json.dumps(policy.encoder.spec(), default=str))
+        if now != json.loads(json.dumps(saved_spec, default=str)):
+            warnings.warn(
+                f"{ckpt_path}: the frozen encoder rebuilt from the checkpoint's config differs from the one it "
+                f"was trained with (spec {now} vs {saved_spec}); its features may not match",
+                stacklevel=2,
+            )
+    policy.load_state_dict(policy_state(ckpt))
+    return policy.eval()
