@@ -46,6 +46,21 @@ def lift_demos(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def tiny_checkpoint(lift_demos: Path, tmp_path_factory) -> Path:
+    """A vla checkpoint of a tiny Lift policy after two training steps (weights barely trained)."""
+    from vla.data.datamodule import DemoDataModule
+    from vla.lit_module import VLALitModule
+
+    keys = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+    root = tmp_path_factory.mktemp("ckpt")
+    dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=keys, horizon=16, num_demos=4, batch_size=64)
+    module = VLALitModule(policy={"state_keys": keys, "head": {"hidden_dim": 32}})
+    trainer = fit_briefly(module, dm, root, 2)
+    trainer.save_checkpoint(root / "last.ckpt")
+    return root / "last.ckpt"
+
+
 def compose_train(overrides: list[str], root: Path):
     """Compose configs/train.yaml as scripts/train.py would, with outputs under `root`."""
     from hydra import compose, initialize_config_dir

@@ -9,23 +9,16 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import open_dict
 
-from tests.conftest import CONFIG_DIR, fit_briefly
-from vla.data.datamodule import DemoDataModule
+from tests.conftest import CONFIG_DIR
 from vla.eval.artifacts import read_episodes_csv
 from vla.evaluate import evaluate
-from vla.lit_module import VLALitModule
 
 KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
 
 
 @pytest.fixture(scope="module")
-def checkpoint(lift_demos: Path, tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("ckpt")
-    dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=KEYS, horizon=16, num_demos=4, batch_size=64)
-    module = VLALitModule(policy={"state_keys": KEYS, "head": {"hidden_dim": 32}})
-    trainer = fit_briefly(module, dm, root, 2)
-    trainer.save_checkpoint(root / "last.ckpt")
-    return root / "last.ckpt"
+def checkpoint(tiny_checkpoint: Path) -> Path:
+    return tiny_checkpoint
 
 
 def compose_eval(overrides: list[str]):

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import lightning as L
+import pytest
 import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
+from omegaconf import open_dict
 
+from tests.conftest import compose_train
 from vla.checkpoint import load_policy
 from vla.data.datamodule import DemoDataModule
+from vla.eval.artifacts import read_records_csv
 from vla.lit_module import VLALitModule
+from vla.train import resolve_ckpt_path
 
 KEYS = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
 
@@ -83,3 +92,70 @@ def test_ema_weights_are_used_and_saved(lift_demos: Path, tmp_path: Path) -> Non
     assert not torch.allclose(raw, ema)
     loaded = load_policy(tmp_path / "last.ckpt")
     torch.testing.assert_close(loaded.head.net[0].weight, ema)
+
+
+# A real interruption: scripts/train.py SIGKILLed, then `ckpt_path=last` -------------------------------------
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tiny_run(demos: Path) -> list[str]:
+    """Overrides for a 3-epoch run on 4 demos with BID rollouts every epoch and its weak policy at epoch 1."""
+    return [
+        f"data.dataset_path={demos}",
+        "data.num_demos=4",
+        "data.batch_size=64",
+        "model.policy.head.hidden_dim=32",
+        "strategy=[bid]",
+        "strategies.bid.num_samples=3",
+        "trainer.max_epochs=3",
+        "callbacks.weak_checkpoint.epoch=1",
+        "callbacks.rollout_eval.every_n_epochs=1",
+        "callbacks.rollout_eval.num_episodes=1",
+        "callbacks.rollout_eval.num_envs=1",
+        "callbacks.rollout_eval.horizon=8",
+        "callbacks.rollout_eval.video_episodes=0",
+        "callbacks.rollout_eval.progress=false",
+        "callbacks.progress=null",
+        "logger=[csv]",
+    ]
+
+
+def train_script(root: Path, demos: Path, *extra: str) -> subprocess.CompletedProcess:
+    args = [*tiny_run(demos), *extra]
+    env = {**os.environ, "VLA_ROOT": str(root), "PYTHONPATH": str(ROOT)}
+    return subprocess.run(
+        [sys.executable, "scripts/train.py", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_a_killed_run_resumes_with_bids_weak_policy(lift_demos: Path, tmp_path: Path) -> None:
+    killed = train_script(
+        tmp_path,
+        lift_demos,
+        "+callbacks.kill._target_=tests.helpers.SigkillAtEpoch",
+        "+callbacks.kill.epoch=2",
+    )
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
+    (first,) = (tmp_path / "outputs" / "train" / "runs").iterdir()
+    assert (first / "checkpoints" / "weak.ckpt").exists() and (first / "checkpoints" / "last.ckpt").exists()
+
+    resumed = train_script(tmp_path, lift_demos, "ckpt_path=last")
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"resuming from {first / 'checkpoints' / 'last.ckpt'}" in resumed.stdout
+    second = next(p for p in (tmp_path / "outputs" / "train" / "runs").iterdir() if p != first)
+    assert (second / "checkpoints" / "weak.ckpt").exists()  # carried into the new run directory
+    assert not (second / "rollouts" / "epoch_001").exists()  # epochs 0-1 ran before the kill
+    records = read_records_csv(second / "rollouts" / "epoch_002" / "Lift" / "records.csv")["bid"]
+    assert records and all(r.extra["forward_contrast"] and r.num_samples == 6 for r in records)
+
+    # `last` never resumes a run of another config: a different seed is refused, naming both
+    with pytest.raises(ValueError, match=r"differs in \['seed'\]"):
+        cfg = compose_train([*tiny_run(lift_demos), "seed=1"], tmp_path)
+        with open_dict(cfg):
+            cfg.paths.log_dir = str(tmp_path / "outputs")
+        resolve_ckpt_path("last", cfg)

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 import warnings
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -36,16 +36,17 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     except pickle.UnpicklingError as err:
         reason = str(err).strip().splitlines()
         if any("weights only" in line.lower() or "weights_only" in line for line in reason):
-            unsupported = next((line.strip() for line in reason if "GLOBAL" in line or "global" in line), "")
+            found = re.search(r"GLOBAL ([\w.]+)", str(err))
+            what = f"it references {found.group(1)}" if found else "it holds objects that are not data"
             raise CheckpointError(
-                f"refusing to load {path}: it holds Python objects other than tensors and plain data "
-                f"({unsupported or reason[0]}). vla reads checkpoints with weights_only=True and never "
-                f"runs code from a file; nothing in it was executed"
+                f"refusing to load {path}: {what}, and a checkpoint may hold only tensors and plain data. "
+                f"vla reads checkpoints with weights_only=True and never runs code from a file; nothing in "
+                f"it was executed"
             ) from None
         raise CheckpointError(
             f"{path} is not a readable torch checkpoint ({reason[0] if reason else type(err).__name__})"
         ) from None
-    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as err:
+    except Exception as err:  # not a torch file: garbage trips the unpickler anywhere (KeyError, EOF, zip, ...)
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise CheckpointError(f"{path} is not a readable torch checkpoint ({first})") from None
     if not isinstance(ckpt, dict) or CHECKPOINT_KEY not in ckpt or "state_dict" not in ckpt:

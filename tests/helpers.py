@@ -1,0 +1,60 @@
+"""Test helpers.
+
+ScriptedLiftPolicy: a policy for rollout tests that succeeds on some Lift episodes and fails on others,
+with no training:
+a reactive reach-grasp-lift controller whose approach is jittered by noise drawn from the replan seed
+(noise 0.2 succeeds in about 6 of 10 episodes of 60 steps). Outcomes then differ between episodes, so a
+test that compares success counts compares something."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import lightning as L
+import numpy as np
+import torch
+
+from vla.policy import ChunkSamples
+
+OPEN_GRIPPER_QPOS = 0.039  # finger joint of the Panda gripper, open; about 0.027 when closed on the cube
+
+
+class ScriptedLiftPolicy:
+    horizon, action_dim, training = 8, 7, False
+
+    def __init__(self, noise: float = 0.2) -> None:
+        self.noise = noise
+
+    def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None):
+        eef, cube, grip = (np.asarray(obs[k]) for k in ("robot0_eef_pos", "cube_pos", "robot0_gripper_qpos"))
+        out = np.zeros((len(eef), num_samples, self.horizon, 7))
+        for b in range(len(eef)):
+            offset = cube[b] - eef[b]
+            closed = abs(grip[b][0]) < OPEN_GRIPPER_QPOS - 0.01
+            if np.linalg.norm(offset) < 0.012 or (closed and np.linalg.norm(offset) < 0.03):
+                out[b] = [0, 0, 1.0 if closed else 0.0, 0, 0, 0, 1.0]  # close, then lift
+                continue
+            out[b] = np.r_[np.clip(offset / 0.05, -1, 1), 0, 0, 0, -1.0]  # reach with the gripper open
+            rng = np.random.default_rng(None if seeds is None else int(seeds[b]))
+            out[b, :, :, :3] += rng.normal(0, self.noise, (num_samples, 1, 3))
+        raw = torch.as_tensor(np.clip(out, -1, 1))
+        return ChunkSamples(raw.clone(), raw)
+
+    def eval(self):
+        return self
+
+    def train(self, mode: bool = True):
+        return self
+
+
+class SigkillAtEpoch(L.Callback):
+    """SIGKILLs its own process when epoch `epoch` starts (the epochs before it, and their checkpoints, are
+    complete): a training run killed from outside, for resume tests."""
+
+    def __init__(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.current_epoch == self.epoch:
+            os.kill(os.getpid(), signal.SIGKILL)
