@@ -100,10 +100,9 @@ def _describe(hint: Any) -> str:
     if origin is typing.Literal:
         return "one of " + ", ".join(repr(a) for a in args)
     if origin is not None:
-        return f"a {origin.__name__}" + (
-            f" of {_describe(args[0])}" if args and args[0] is not Ellipsis else ""
-        )
-    return f"a {getattr(hint, '__name__', str(hint))}"
+        inner = f" of {_describe(args[0])}" if args and args[0] is not Ellipsis else ""
+        return origin.__name__ + inner
+    return getattr(hint, "__name__", str(hint))
 
 
 def positive_int(value: Any, key: str, minimum: int = 1) -> int:
