@@ -101,13 +101,16 @@ def test_success_table_markdown_bold_best_and_p_values():
     header = next(line for line in lines if line.startswith("| strategy"))
     assert "McNemar p" in header and "Holm p" in header and "Δ vs fixed" in header
     aac_row = next(line for line in lines if line.startswith("| **aac**"))
-    assert "**87.5%**" in aac_row and "7/8" in aac_row
+    # fixed's episode 3 errored (its worker died): that pair has no outcome and leaves every row
+    assert "**100.0%**" in aac_row and "7/7" in aac_row
     # aac vs fixed: 5 wins, 0 losses, p = 2 / 2**5; fixed_h4 vs fixed: 2/0, p = 0.5; Holm: 2 * 0.0625
-    assert "+62.5 pp" in aac_row and "| 5/0 | 0.0625 | 0.125 |" in aac_row
+    assert "+71.4 pp" in aac_row and "| 5/0 | 0.0625 | 0.125 |" in aac_row
     h4_row = next(line for line in lines if line.startswith("| fixed_h4 |"))
-    assert "+25.0 pp" in h4_row and "| 2/0 | 0.500 | 0.500 |" in h4_row
+    assert "+28.6 pp" in h4_row and "| 2/0 | 0.500 | 0.500 |" in h4_row and "| 4/7 |" in h4_row
     assert "(reference)" in next(line for line in lines if line.startswith("| fixed |"))
-    assert table.count("**") == 4  # only the best row is bold
+    note = "**1 episode pair(s) left out of every row**"
+    assert note in table and "(errored episodes per strategy: fixed: 1)" in table
+    assert table.replace(note, "").count("**") == 4  # only the best row is bold
     # without a reference: the plain columns only
     plain = artifacts.success_table_markdown(summary)
     assert "McNemar" not in plain and "**aac**" in plain
