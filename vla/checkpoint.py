@@ -46,7 +46,9 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CheckpointError(
             f"{path} is not a readable torch checkpoint ({reason[0] if reason else type(err).__name__})"
         ) from None
-    except Exception as err:  # not a torch file: garbage trips the unpickler anywhere (KeyError, EOF, zip, ...)
+    except (
+        Exception
+    ) as err:  # not a torch file: garbage trips the unpickler anywhere (KeyError, EOF, zip, ...)
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise CheckpointError(f"{path} is not a readable torch checkpoint ({first})") from None
     if not isinstance(ckpt, dict) or CHECKPOINT_KEY not in ckpt or "state_dict" not in ckpt:
