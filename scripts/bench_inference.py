@@ -24,7 +24,8 @@ def build_policy(args: argparse.Namespace):
 
     from vla.checkpoint import load_policy
     from vla.envs import EnvConfig, RobosuiteEnv
-    from vla.policy import DataSpec, FlowPolicy, PolicyConfig
+    from vla.policy import FlowPolicy, PolicyConfig
+    from vla.types import DataSpec
     from vla.utils.config import build_dataclass, to_plain
 
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):

@@ -106,8 +106,8 @@ def test_typed_config_fields_name_the_key(lift_demos: Path, tmp_path: Path) -> N
     cfg = compose_train([f"data.dataset_path={lift_demos}", "data.num_demos=abc"], tmp_path)
     with pytest.raises(ValueError, match=r"config 'data.num_demos' must be int, got 'abc' \(str\)"):
         build(cfg.data, "data")
-    cfg = compose_train(["model.optim.lr=fast"], tmp_path)
-    with pytest.raises(ValueError, match=r"'model.optim.lr' must be float, got 'fast'"):
+    cfg = compose_train(["model.optimizer.lr=fast"], tmp_path)
+    with pytest.raises(ValueError, match=r"config 'model.optimizer' could not be built: .*str"):
         build(cfg.model, "model")
     cfg = compose_train(["data.collect.workers=0.5"], tmp_path)
     with pytest.raises(ValueError, match=r"'data.collect.workers' must be int, got 0.5"):

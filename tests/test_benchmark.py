@@ -15,12 +15,12 @@ from hydra.core.global_hydra import GlobalHydra
 import vla.benchmark as benchmark
 from tests.conftest import CONFIG_DIR, compose_train
 from vla.benchmark import BenchmarkConfig, GridPart, Job, benchmark_config, eval_seed, plan
-from vla.eval.artifacts import write_episodes_csv, write_records_csv
 from vla.eval.benchmark_report import BenchmarkReport, load_benchmark, write_report
-from vla.eval.rollout import EpisodeResult, policy_noise_seed
+from vla.eval.records import write_episodes_csv, write_records_csv
+from vla.eval.rollout import policy_noise_seed
 from vla.eval.stats import cluster_bootstrap_ci, mcnemar_exact
-from vla.inference.strategies import ReplanRecord
 from vla.train import validate
+from vla.types import EpisodeResult, ReplanRecord
 
 GRIDS = sorted(p.stem for p in (Path(CONFIG_DIR) / "grid").glob("*.yaml"))
 

@@ -10,7 +10,7 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import open_dict
 
 from tests.conftest import CONFIG_DIR
-from vla.eval.artifacts import read_episodes_csv
+from vla.eval.records import read_episodes_csv
 from vla.evaluate import evaluate
 
 KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]

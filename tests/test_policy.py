@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import lightning as L
@@ -11,7 +12,8 @@ from vla.checkpoint import load_policy
 from vla.data.datamodule import DemoDataModule
 from vla.lit_module import VLALitModule
 from vla.models.mlp_head import MLPHeadConfig
-from vla.policy import DataSpec, FlowPolicy, PolicyConfig
+from vla.policy import FlowPolicy, PolicyConfig
+from vla.types import DataSpec
 
 SPEC = DataSpec({"a": 3, "b": 2}, action_dim=7)
 
@@ -66,7 +68,8 @@ def test_loss_falls_on_real_demos_and_checkpoint_round_trips(lift_demos: Path, t
         dataset_path=str(lift_demos), obs_keys=keys, horizon=8, num_demos=4, batch_size=32, val_fraction=0.25
     )
     module = VLALitModule(
-        policy={"state_keys": keys, "horizon": 8, "head": {"hidden_dim": 256}}, optim={"lr": 2e-3}
+        policy={"state_keys": keys, "horizon": 8, "head": {"hidden_dim": 256}},
+        optimizer=partial(torch.optim.AdamW, lr=2e-3),
     )
     trainer = L.Trainer(
         max_epochs=40,
@@ -106,3 +109,6 @@ def test_loss_falls_on_real_demos_and_checkpoint_round_trips(lift_demos: Path, t
         module.policy.sample_chunks(sample_obs, 3, seeds=[1, 2]).raw,
     )
     torch.testing.assert_close(policy.action_normalizer.scale, module.policy.action_normalizer.scale)
+    # what strategies calibrated on the demos travels in the checkpoint, not in the weights
+    assert policy.strategy_metadata == module.policy.strategy_metadata
+    assert policy.strategy_metadata["aac_alpha"] > 0 and "aac_alpha" not in dict(policy.state_dict())

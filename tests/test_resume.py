@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+from functools import partial
 from pathlib import Path
 
 import lightning as L
@@ -17,7 +18,7 @@ from omegaconf import open_dict
 from tests.conftest import compose_train
 from vla.checkpoint import load_policy
 from vla.data.datamodule import DemoDataModule
-from vla.eval.artifacts import read_records_csv
+from vla.eval.records import read_records_csv
 from vla.lit_module import VLALitModule
 from vla.train import resolve_ckpt_path
 
@@ -30,7 +31,7 @@ def make(dataset: Path, ema: float | None = None) -> tuple[VLALitModule, DemoDat
     )
     module = VLALitModule(
         policy={"state_keys": KEYS, "horizon": 8, "head": {"hidden_dim": 64}},
-        optim={"lr": 1e-3},
+        optimizer=partial(torch.optim.AdamW, lr=1e-3),
         ema_decay=ema,
     )
     return module, dm

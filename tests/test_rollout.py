@@ -5,12 +5,11 @@ import pytest
 import torch
 
 from vla.envs import EnvConfig
-from vla.eval.artifacts import success_table_markdown
-from vla.eval.report import summarize
 from vla.eval.rollout import RolloutRunner, episode_seeds
-from vla.eval.stats import wilson_interval
+from vla.eval.stats import summarize, wilson_interval
 from vla.inference.strategies import FixedChunk
 from vla.policy import ChunkSamples
+from vla.report.tables import success_table_markdown
 
 
 class StepCounterPolicy:
@@ -108,10 +107,10 @@ def test_sharded_evaluation_merges_to_the_whole() -> None:
     evaluator.close()
     merged = merge_shards(shards, "a")["Lift"]
     key = lambda r: (r.strategy, r.episode, r.seed, r.length, r.num_samples)  # noqa: E731
-    assert sorted(map(key, merged["results"])) == sorted(map(key, whole["results"]))
-    assert merged["summary"] == whole["summary"]
-    assert sorted((r.episode, r.step) for r in merged["records"]["b"]) == sorted(
-        (r.episode, r.step) for r in whole["records"]["b"]
+    assert sorted(map(key, merged.results)) == sorted(map(key, whole.results))
+    assert merged.summary == whole.summary
+    assert sorted((r.episode, r.step) for r in merged.records["b"]) == sorted(
+        (r.episode, r.step) for r in whole.records["b"]
     )
 
 

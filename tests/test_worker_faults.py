@@ -13,10 +13,10 @@ import vla.eval.rollout as rollout
 from tests.helpers import ScriptedLiftPolicy
 from vla.envs import EnvConfig
 from vla.envs.vector import SubprocEnvs
-from vla.eval.artifacts import success_table_markdown
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
 from vla.eval.rollout import RolloutRunner, episode_seeds
 from vla.inference.strategies import FixedChunk
+from vla.report.tables import success_table_markdown
 
 ENV = EnvConfig(task="Lift", horizon=60)
 SEEDS = episode_seeds("Lift", 6)
@@ -95,7 +95,7 @@ def test_a_worker_killed_at_start_up_is_started_again(uninterrupted, monkeypatch
     finally:
         evaluator.close()
     assert made[0].failed_starts == 1
-    assert outcome(ev["results"], ev["records"]["fixed_h4"]) == uninterrupted
+    assert outcome(ev.results, ev.records["fixed_h4"]) == uninterrupted
 
 
 def test_an_episode_that_keeps_failing_is_left_out_then_retried(uninterrupted, tmp_path: Path) -> None:
@@ -113,18 +113,18 @@ def test_an_episode_that_keeps_failing_is_left_out_then_retried(uninterrupted, t
         # env 1's first episode is SEEDS[1]: killed at step 10 on both of its tries
         evaluator.strategies["fixed_h4"] = KillWorker(runner, times=2, h=4, name="fixed_h4")
         ev = evaluator.run(ScriptedLiftPolicy(), resume_dir=resume, progress=False)["Lift"]
-        errored = [r for r in ev["results"] if r.error]
+        errored = [r for r in ev.results if r.error]
         assert [(r.strategy, r.seed) for r in errored] == [("fixed_h4", SEEDS[1])]
         for name in ("fixed_h4", "fixed"):  # the pair is gone from both rows, and counted
-            row = ev["summary"][name]
+            row = ev.summary[name]
             assert row["episodes"] == len(SEEDS) - 1 and row["dropped_pairs"] == 1
-        assert ev["summary"]["fixed_h4"]["errors"] == 1 and ev["summary"]["fixed"]["errors"] == 0
-        assert ev["comparisons"]["fixed"]["n_pairs"] == len(SEEDS) - 1
-        metrics = flatten_metrics("Lift", ev, prefix="eval")
+        assert ev.summary["fixed_h4"]["errors"] == 1 and ev.summary["fixed"]["errors"] == 0
+        assert ev.comparisons["fixed"]["n_pairs"] == len(SEEDS) - 1
+        metrics = flatten_metrics(ev, prefix="eval")
         assert metrics["eval/Lift/fixed_h4/errors"] == 1 and metrics["eval/Lift/fixed/dropped_pairs"] == 1
-        table = success_table_markdown(ev["summary"], "fixed_h4", ev["comparisons"])
+        table = success_table_markdown(ev.summary, "fixed_h4", ev.comparisons)
         assert "1 episode pair(s) left out of every row" in table and "fixed_h4: 1" in table
-        kept = [r for r in ev["results"] if r.strategy == "fixed_h4" and not r.error]
+        kept = [r for r in ev.results if r.strategy == "fixed_h4" and not r.error]
         assert outcome(kept, [])[0] == [row for row in uninterrupted[0] if row[0] != SEEDS[1]]
 
         # a rerun of the same evaluation re-runs the errored episode only, and reuses the rest
@@ -132,6 +132,6 @@ def test_an_episode_that_keeps_failing_is_left_out_then_retried(uninterrupted, t
         again = evaluator.run(ScriptedLiftPolicy(), resume_dir=resume, progress=False)["Lift"]
     finally:
         evaluator.close()
-    assert not any(r.error for r in again["results"]) and again["summary"]["fixed_h4"]["dropped_pairs"] == 0
-    h4 = [r for r in again["results"] if r.strategy == "fixed_h4"]
-    assert outcome(h4, again["records"]["fixed_h4"]) == uninterrupted
+    assert not any(r.error for r in again.results) and again.summary["fixed_h4"]["dropped_pairs"] == 0
+    h4 = [r for r in again.results if r.strategy == "fixed_h4"]
+    assert outcome(h4, again.records["fixed_h4"]) == uninterrupted

@@ -84,5 +84,11 @@ def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu")
                 f"was trained with (spec {now} vs {saved_spec}); its features may not match",
                 stacklevel=2,
             )
-    policy.load_state_dict(policy_state(ckpt))
+    state = policy_state(ckpt)
+    metadata = dict(payload.get("strategy_metadata") or {})
+    legacy = state.pop("aac_alpha", None)  # checkpoints from before strategy_metadata kept it as a buffer
+    if legacy is not None and "aac_alpha" not in metadata and torch.isfinite(legacy):
+        metadata["aac_alpha"] = float(legacy)
+    policy.load_state_dict(state)
+    policy.strategy_metadata = metadata
     return policy.eval()

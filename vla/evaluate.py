@@ -12,8 +12,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from vla.checkpoint import load_policy
 from vla.envs import EnvConfig
-from vla.eval.artifacts import success_table_markdown, write_evaluation_artifacts
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
+from vla.report.artifacts import write_evaluation_artifacts
+from vla.report.tables import success_table_markdown
 from vla.train import build  # also registers the config resolvers
 from vla.utils.config import build_dataclass, positive_int
 from vla.utils.io import atomic_path
@@ -94,15 +95,13 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         evaluator.close()
     metrics: dict[str, float] = {}
     for task, ev in evaluation.items():
-        metrics.update(flatten_metrics(task, ev, prefix="eval"))
-        write_evaluation_artifacts(
-            out_dir / task, task, ev["results"], ev["records"], policy.horizon, evaluator.reference
-        )
+        metrics.update(flatten_metrics(ev, prefix="eval"))
+        write_evaluation_artifacts(out_dir / task, ev, policy.horizon)
         print(
             success_table_markdown(
-                ev["summary"],
+                ev.summary,
                 evaluator.reference,
-                ev["comparisons"],
+                ev.comparisons,
                 title=f"{task}: {cfg.num_episodes} paired episodes per strategy",
             )
         )

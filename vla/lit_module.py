@@ -1,34 +1,19 @@
-"""The LightningModule: flow-matching loss, AdamW + cosine schedule with warmup, checkpoint payload."""
+"""The LightningModule: flow-matching loss, optimizer and schedule from config, checkpoint payload."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from functools import partial
 
 import lightning as L
 import torch
 
 from vla.checkpoint import CHECKPOINT_KEY
+from vla.inference.aac import calibrate_alpha
+from vla.models.encoders import build_encoder
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.utils.config import build_dataclass
-
-
-@dataclass
-class OptimConfig:
-    lr: float = 1e-4
-    weight_decay: float = 1e-5
-    betas: tuple[float, float] = (0.95, 0.999)  # GR00T's fine-tuning recipe
-    warmup_ratio: float = 0.05
-    min_lr_ratio: float = 0.0
-
-    def __post_init__(self) -> None:
-        self.betas = tuple(self.betas)
-        if self.lr <= 0:
-            raise ValueError(f"optim.lr must be > 0, got {self.lr}")
-        if not 0 <= self.warmup_ratio < 1:
-            raise ValueError(f"optim.warmup_ratio must be in [0, 1), got {self.warmup_ratio}")
-        if len(self.betas) != 2 or not all(0 <= b < 1 for b in self.betas):
-            raise ValueError(f"optim.betas must be two numbers in [0, 1), got {self.betas}")
 
 
 def cosine_with_warmup(step: int, total: int, warmup: int, min_ratio: float = 0.0) -> float:
@@ -38,19 +23,63 @@ def cosine_with_warmup(step: int, total: int, warmup: int, min_ratio: float = 0.
     return min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+def warmup_cosine_schedule(
+    optimizer: torch.optim.Optimizer, total_steps: int, warmup_ratio: float = 0.05, min_lr_ratio: float = 0.0
+) -> torch.optim.lr_scheduler.LambdaLR:
+    """GR00T's schedule: linear warmup over `warmup_ratio` of the steps, then cosine decay to `min_lr_ratio`."""
+    if not 0 <= warmup_ratio < 1:
+        raise ValueError(f"warmup_ratio must be in [0, 1), got {warmup_ratio}")
+    if not 0 <= min_lr_ratio <= 1:
+        raise ValueError(f"min_lr_ratio must be in [0, 1], got {min_lr_ratio}")
+    warmup = int(warmup_ratio * total_steps)
+    return torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda step: cosine_with_warmup(step, total_steps, warmup, min_lr_ratio)
+    )
+
+
+# GR00T's fine-tuning recipe; configs/model/*.yaml set the same through `optimizer` / `scheduler`
+DEFAULT_OPTIMIZER = partial(torch.optim.AdamW, lr=1e-4, betas=(0.95, 0.999), weight_decay=1e-5)
+DEFAULT_SCHEDULER = partial(warmup_cosine_schedule, warmup_ratio=0.05)
+
+
+def _check_builds(factory: Callable, where: str, *args, **kwargs) -> None:
+    """Build once on a dummy parameter, so that a bad value fails at start-up naming the config key."""
+    try:
+        factory(*args, **kwargs)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"config '{where}' could not be built: {err}") from None
+
+
+def strategy_metadata(chunks: torch.Tensor) -> dict[str, float]:
+    """What inference strategies calibrate on the training chunks [C, H, D] (raw): AAC's `alpha: auto`, the
+    demos' p90 motion bound (7-D single-arm actions only). Saved in the checkpoint beside the weights."""
+    if chunks.shape[-1] != 7 or not len(chunks):
+        return {}
+    return {"aac_alpha": float(calibrate_alpha(chunks))}
+
+
 class VLALitModule(L.LightningModule):
     """The policy is built in `setup` because its input dims and normalizer come from the data."""
 
     def __init__(
         self,
         policy: PolicyConfig | dict,
-        optim: OptimConfig | dict | None = None,
+        optimizer: Callable[..., torch.optim.Optimizer] | None = None,
+        scheduler: Callable[..., torch.optim.lr_scheduler.LRScheduler] | None = None,
         ema_decay: float | None = None,
         seed: int = 0,
     ) -> None:
+        """`optimizer(params)` and `scheduler(optimizer, total_steps=...)` are partials (Hydra `_partial_:
+        true`), checked here on a dummy parameter; None is GR00T's AdamW and warmup-cosine schedule."""
         super().__init__()
         self.policy_cfg = build_dataclass(PolicyConfig, policy, "model.policy")
-        self.optim_cfg = build_dataclass(OptimConfig, optim, "model.optim")
+        self.optimizer_factory = optimizer or DEFAULT_OPTIMIZER
+        self.scheduler_factory = scheduler or DEFAULT_SCHEDULER
+        dummy = [torch.nn.Parameter(torch.zeros(1))]
+        _check_builds(self.optimizer_factory, "model.optimizer", dummy)
+        _check_builds(
+            self.scheduler_factory, "model.scheduler", torch.optim.SGD(dummy, lr=1.0), total_steps=10
+        )
         if ema_decay is not None and not 0.0 < ema_decay < 1.0:
             raise ValueError(f"model.ema_decay must be in (0, 1) or null, got {ema_decay}")
         self.ema_decay = ema_decay
@@ -61,14 +90,11 @@ class VLALitModule(L.LightningModule):
     def setup(self, stage: str) -> None:
         if self.policy is not None:
             return
-        dm = self.trainer.datamodule
-        dm.setup(stage)
-        self.policy = FlowPolicy(self.policy_cfg, dm.spec)
-        if self.policy.encoder is not None:
-            dm.attach_encoder(self.policy.encoder)
-        states, actions = dm.normalization_data()
-        full = dm.train_set.masks.all(dim=1)  # chunks that do not run past the episode end
-        self.policy.fit_normalizers(states, actions, dm.train_set.actions[full])
+        encoder = build_encoder(self.policy_cfg.encoder) if self.policy_cfg.encoder is not None else None
+        inputs = self.trainer.datamodule.model_inputs(encoder)  # the one call that takes from the data
+        self.policy = FlowPolicy(self.policy_cfg, inputs.spec, encoder=encoder)
+        self.policy.fit_normalizers(inputs.states, inputs.actions)
+        self.policy.strategy_metadata = strategy_metadata(inputs.chunks)
         if self.ema_decay is not None:
             from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
@@ -103,19 +129,13 @@ class VLALitModule(L.LightningModule):
         return loss
 
     def configure_optimizers(self):
-        cfg = self.optim_cfg
-        opt = torch.optim.AdamW(
-            self.policy.parameters(), lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay
-        )
+        opt = self.optimizer_factory(self.policy.trainable_parameters())
         total = max(1, int(self.trainer.estimated_stepping_batches))
-        warmup = int(cfg.warmup_ratio * total)
-        sched = torch.optim.lr_scheduler.LambdaLR(
-            opt, lambda step: cosine_with_warmup(step, total, warmup, cfg.min_lr_ratio)
-        )
+        sched = self.scheduler_factory(opt, total_steps=total)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        payload = {**self.policy.export_config(), "optim": asdict(self.optim_cfg)}
+        payload = {**self.policy.export_config(), "strategy_metadata": dict(self.policy.strategy_metadata)}
         if self.policy.encoder is not None:  # to detect a changed local model folder at load time
             payload["encoder_spec"] = self.policy.encoder.spec()
         checkpoint[CHECKPOINT_KEY] = payload

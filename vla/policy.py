@@ -18,6 +18,7 @@ from vla.models.flow_matching import euler_integrate, interpolate, sample_flow_t
 from vla.models.heads import HeadConfig, build_head, head_config
 from vla.models.mlp_head import MLPHeadConfig
 from vla.models.normalizer import Normalizer
+from vla.types import DataSpec
 from vla.utils.config import build_dataclass
 
 
@@ -54,18 +55,6 @@ class PolicyConfig:
             raise ValueError(
                 f"PolicyConfig.norm_mode must be 'min_max' or 'mean_std', got {self.norm_mode!r}"
             )
-
-
-@dataclass
-class DataSpec:
-    """Shapes the data fixes: per-key state dims and the env's action dim."""
-
-    state_dims: dict[str, int]
-    action_dim: int
-
-    @property
-    def state_dim(self) -> int:
-        return sum(self.state_dims.values())
 
 
 @dataclass
@@ -111,7 +100,9 @@ def noise_from_seeds(seeds: Sequence[int], num_samples: int, horizon: int, actio
 
 
 class FlowPolicy(nn.Module):
-    def __init__(self, cfg: PolicyConfig, spec: DataSpec) -> None:
+    def __init__(self, cfg: PolicyConfig, spec: DataSpec, encoder: nn.Module | None = None) -> None:
+        """`encoder`: the frozen encoder built from `cfg.encoder`, when the caller already has it (the
+        training side builds it first, to feed the data module's feature cache)."""
         super().__init__()
         missing = [k for k in cfg.state_keys if k not in spec.state_dims]
         if missing:
@@ -120,14 +111,15 @@ class FlowPolicy(nn.Module):
         self.state_dims = {k: spec.state_dims[k] for k in cfg.state_keys}
         state_dim = sum(self.state_dims.values())
         self.state_normalizer = Normalizer(state_dim, cfg.norm_mode)
-        # AAC's `alpha: auto`, calibrated on the training demonstrations (NaN until then)
-        self.register_buffer("aac_alpha", torch.tensor(float("nan")))
+        # what inference strategies calibrated on the training data (e.g. AAC's alpha), saved beside the
+        # weights in the checkpoint; the policy only carries it
+        self.strategy_metadata: dict[str, float] = {}
         self.action_normalizer = Normalizer(spec.action_dim, cfg.norm_mode)
         self.encoder = None
         if cfg.encoder is not None:
             from vla.models.encoders import build_encoder
 
-            self.encoder = build_encoder(cfg.encoder)
+            self.encoder = encoder if encoder is not None else build_encoder(cfg.encoder)
             # frozen and rebuilt from its config: its weights stay out of checkpoints
             self.encoder._register_state_dict_hook(_drop_own_keys)
             self.encoder._register_load_state_dict_pre_hook(_keep_own_weights, with_module=True)
@@ -142,14 +134,10 @@ class FlowPolicy(nn.Module):
     def action_dim(self) -> int:
         return self.spec.action_dim
 
-    def fit_normalizers(self, states: Tensor, actions: Tensor, action_chunks: Tensor | None = None) -> None:
-        """Statistics of the training data; `action_chunks` [M, H, D] (raw) also calibrate AAC's alpha."""
+    def fit_normalizers(self, states: Tensor, actions: Tensor) -> None:
+        """Statistics of the training data."""
         self.state_normalizer.fit(states)
         self.action_normalizer.fit(actions)
-        if action_chunks is not None and action_chunks.shape[-1] == 7 and len(action_chunks):
-            from vla.inference.aac import calibrate_alpha
-
-            self.aac_alpha.fill_(calibrate_alpha(action_chunks))
 
     def state_vector(self, obs: Mapping[str, Tensor | np.ndarray]) -> Tensor:
         """Concatenate the configured keys of a batched obs dict into [B, state_dim], checking shapes."""

@@ -130,8 +130,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
 
 
 def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds: float) -> None:
-    from callbacks.rollout_eval import RolloutEvalCallback
-    from vla.eval.artifacts import success_table_markdown
+    from vla.callbacks.rollout_eval import RolloutEvalCallback
+    from vla.report.tables import success_table_markdown
 
     print(
         f"\n== {cfg.get('task_name', 'train')} finished in {seconds:.0f} s; outputs in {Path(cfg.paths.output_dir)}"
@@ -144,7 +144,7 @@ def _print_summary(cfg: DictConfig, trainer: L.Trainer, callbacks: list, seconds
             last = cb.history[-1]
             for task, ev in last["tasks"].items():
                 title = f"{task} rollouts after epoch {last['epoch'] + 1} ({cb.num_episodes} paired episodes each)"
-                print(success_table_markdown(ev["summary"], cb.reference, ev["comparisons"], title=title))
+                print(success_table_markdown(ev.summary, cb.reference, ev.comparisons, title=title))
             where = (
                 Path(cb.output_dir or trainer.default_root_dir) / "rollouts" / f"epoch_{last['epoch']:03d}"
             )

@@ -1,5 +1,5 @@
 rollout_eval:
-  _target_: callbacks.rollout_eval.RolloutEvalCallback
+  _target_: vla.callbacks.RolloutEvalCallback
   env: ${env}
   strategies: ${strategies}
   tasks: null             # several tasks: a list (default: env.task)

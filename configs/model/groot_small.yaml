@@ -21,8 +21,14 @@ policy:
     num_embodiments: 1
 seed: ${seed}
 ema_decay: null          # e.g. 0.999: EMA of the weights for validation, rollouts and load_policy
-optim:
+optimizer:               # torch.optim.AdamW(params, ...): GR00T's fine-tuning recipe
+  _target_: torch.optim.AdamW
+  _partial_: true
   lr: 3.0e-4
   weight_decay: 1.0e-5
   betas: [0.95, 0.999]
+scheduler:               # linear warmup, then cosine decay, stepped every batch
+  _target_: vla.lit_module.warmup_cosine_schedule
+  _partial_: true
   warmup_ratio: 0.05
+  min_lr_ratio: 0.0

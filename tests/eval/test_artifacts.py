@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from vla.eval import artifacts
-from vla.eval.report import summarize
-from vla.eval.rollout import EpisodeResult
-from vla.eval.stats import paired_comparison
-from vla.inference.strategies import ReplanRecord
+from vla.eval import records as csvs
+from vla.eval.stats import paired_comparison, summarize, task_evaluation
+from vla.report import artifacts, tables
+from vla.types import EpisodeResult, ReplanRecord
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 H = 8
@@ -52,8 +51,8 @@ def no_temp_files(root) -> bool:
 
 def test_episodes_csv_round_trip(tmp_path):
     original = results()
-    path = artifacts.write_episodes_csv(original, tmp_path / "episodes.csv")
-    assert artifacts.read_episodes_csv(path) == original
+    path = csvs.write_episodes_csv(original, tmp_path / "episodes.csv")
+    assert csvs.read_episodes_csv(path) == original
     assert no_temp_files(tmp_path)
 
 
@@ -61,12 +60,12 @@ def test_read_episodes_csv_rejects_other_columns(tmp_path):
     path = tmp_path / "bad.csv"
     path.write_text("task,strategy\nLift,aac\n")
     with pytest.raises(ValueError, match="expected columns"):
-        artifacts.read_episodes_csv(path)
+        csvs.read_episodes_csv(path)
 
 
 def test_records_csv_columns_and_round_trip(tmp_path):
     original = records()
-    path = artifacts.write_records_csv(original, "Lift", tmp_path / "records.csv")
+    path = csvs.write_records_csv(original, "Lift", tmp_path / "records.csv")
     lines = path.read_text().splitlines()
     assert lines[0].split(",")[:13] == [
         "task",
@@ -87,7 +86,7 @@ def test_records_csv_columns_and_round_trip(tmp_path):
     first = lines[1].split(",")
     assert first[:2] == ["Lift", "aac"] and first[9:12] == ["2", "3", "xi"]
     assert first[12].count(";") == H - 1
-    assert artifacts.read_records_csv(path) == original
+    assert csvs.read_records_csv(path) == original
     assert no_temp_files(tmp_path)
 
 
@@ -96,7 +95,7 @@ def test_success_table_markdown_bold_best_and_p_values():
     summary = summarize(res)
     by = {n: [r for r in res if r.strategy == n] for n in OUTCOMES}
     comparisons = {n: paired_comparison(by[n], by["fixed"]) for n in ("fixed_h4", "aac")}
-    table = artifacts.success_table_markdown(summary, "fixed", comparisons, title="Lift")
+    table = tables.success_table_markdown(summary, "fixed", comparisons, title="Lift")
     lines = table.splitlines()
     header = next(line for line in lines if line.startswith("| strategy"))
     assert "McNemar p" in header and "Holm p" in header and "Δ vs fixed" in header
@@ -112,16 +111,16 @@ def test_success_table_markdown_bold_best_and_p_values():
     assert note in table and "(errored episodes per strategy: fixed: 1)" in table
     assert table.replace(note, "").count("**") == 4  # only the best row is bold
     # without a reference: the plain columns only
-    plain = artifacts.success_table_markdown(summary)
+    plain = tables.success_table_markdown(summary)
     assert "McNemar" not in plain and "**aac**" in plain
     with pytest.raises(ValueError, match="reference"):
-        artifacts.success_table_markdown(summary, "ema")
+        tables.success_table_markdown(summary, "ema")
 
 
 def test_write_evaluation_artifacts(tmp_path):
     out = tmp_path / "eval" / "Lift"
     paths = artifacts.write_evaluation_artifacts(
-        out, "Lift", results(), records(), horizon=H, reference="fixed"
+        out, task_evaluation("Lift", results(), records(), "fixed"), H
     )
     assert set(paths) == {
         "episodes",
@@ -136,7 +135,7 @@ def test_write_evaluation_artifacts(tmp_path):
         assert path.parent == out and path.stat().st_size > 0, key
         if path.suffix == ".png":
             assert path.read_bytes()[:8] == PNG_MAGIC, key
-    assert artifacts.read_episodes_csv(paths["episodes"]) == results()
+    assert csvs.read_episodes_csv(paths["episodes"]) == results()
     assert "McNemar p" in paths["success_table"].read_text()
     assert no_temp_files(tmp_path)
 
@@ -144,11 +143,11 @@ def test_write_evaluation_artifacts(tmp_path):
 def test_write_evaluation_artifacts_rejects_bad_input_before_writing(tmp_path):
     unpaired = [r for r in results() if not (r.strategy == "aac" and r.seed == 11)]
     with pytest.raises(ValueError, match="not paired"):
-        artifacts.write_evaluation_artifacts(
-            tmp_path / "a", "Lift", unpaired, records(), H, reference="fixed"
-        )
+        task_evaluation("Lift", unpaired, records(), "fixed")
     with pytest.raises(ValueError, match="other tasks"):
-        artifacts.write_evaluation_artifacts(tmp_path / "b", "Lift", results("Door"), records(), H)
+        artifacts.write_evaluation_artifacts(
+            tmp_path / "b", task_evaluation("Lift", results("Door"), records(), "fixed"), H
+        )
     with pytest.raises(ValueError, match="reference"):
-        artifacts.write_evaluation_artifacts(tmp_path / "c", "Lift", results(), records(), H, reference="ema")
+        task_evaluation("Lift", results(), records(), "ema")
     assert not list(tmp_path.iterdir())

@@ -6,10 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from vla.eval.artifacts import write_episodes_csv, write_records_csv
+from vla.eval.records import write_episodes_csv, write_records_csv
 from vla.eval.results_report import build_report, load_evaluation
-from vla.eval.rollout import EpisodeResult
-from vla.inference.strategies import ReplanRecord
+from vla.types import EpisodeResult, ReplanRecord
 
 
 def write_eval(root: Path) -> None:

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from vla.eval.rollout import EpisodeResult
 from vla.eval.stats import (
     bootstrap_ci,
     holm_bonferroni,
@@ -16,6 +15,7 @@ from vla.eval.stats import (
     paired_comparison,
     wilson_interval,
 )
+from vla.types import EpisodeResult
 
 
 def _results(strategy: str, outcomes: list[bool], task: str = "Lift", seeds: list[int] | None = None):

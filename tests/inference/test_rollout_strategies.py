@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
+
+import torch
 
 from tests.conftest import fit_briefly
 from vla.data.datamodule import DemoDataModule
@@ -23,7 +26,9 @@ KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-stat
 
 def test_every_strategy_with_two_workers(lift_demos: Path, tmp_path: Path) -> None:
     dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=KEYS, horizon=16, num_demos=4, batch_size=64)
-    module = VLALitModule(policy={"state_keys": KEYS, "head": {"hidden_dim": 64}}, optim={"lr": 1e-3})
+    module = VLALitModule(
+        policy={"state_keys": KEYS, "head": {"hidden_dim": 64}}, optimizer=partial(torch.optim.AdamW, lr=1e-3)
+    )
     fit_briefly(module, dm, tmp_path, 40)
     strategies = {
         "fixed": FixedChunk(16),
@@ -42,11 +47,11 @@ def test_every_strategy_with_two_workers(lift_demos: Path, tmp_path: Path) -> No
     finally:
         evaluator.close()
     for name in strategies:
-        assert ev["summary"][name]["episodes"] == 2
-        assert ev["records"][name], name
-    assert {r.chunk_size for r in ev["records"]["fixed_h4"]} == {4}
-    assert {r.chunk_size for r in ev["records"]["ensemble"]} == {1}
-    aac = ev["records"]["aac"]
+        assert ev.summary[name]["episodes"] == 2
+        assert ev.records[name], name
+    assert {r.chunk_size for r in ev.records["fixed_h4"]} == {4}
+    assert {r.chunk_size for r in ev.records["ensemble"]} == {1}
+    aac = ev.records["aac"]
     sizes = {episode: {r.chunk_size for r in aac if r.episode == episode} for episode in (0, 1)}
     assert any(len(s) > 1 for s in sizes.values()), sizes  # h* changes within an episode
     assert all(2 <= r.chunk_size <= 16 for r in aac)

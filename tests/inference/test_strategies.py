@@ -15,7 +15,8 @@ from vla.inference.strategies import (
     TemporalEnsembling,
 )
 from vla.models.mlp_head import MLPHeadConfig
-from vla.policy import ChunkSamples, DataSpec, FlowPolicy, PolicyConfig
+from vla.policy import ChunkSamples, FlowPolicy, PolicyConfig
+from vla.types import DataSpec
 
 H, D = 8, 7
 
@@ -154,15 +155,16 @@ def test_bad_strategy_parameters_raise() -> None:
 
 def test_aac_alpha_auto_uses_the_calibrated_threshold() -> None:
     from vla.inference.aac import calibrate_alpha
+    from vla.lit_module import strategy_metadata
 
     policy = tiny_policy()
     with pytest.raises(ValueError, match="auto"):
         run(AdaptiveChunking(num_samples=4, alpha="auto"), policy, 1)
     chunks = torch.rand(40, H, D) * 2 - 1
-    policy.fit_normalizers(torch.randn(50, 1), torch.rand(50, D) * 2 - 1, chunks)
-    assert float(policy.aac_alpha) == pytest.approx(calibrate_alpha(chunks))
+    policy.strategy_metadata = strategy_metadata(chunks)  # what training stores in the checkpoint
+    assert policy.strategy_metadata["aac_alpha"] == pytest.approx(calibrate_alpha(chunks))
     strategy = AdaptiveChunking(num_samples=4, alpha="auto")
-    assert strategy.resolve_alpha(policy) == pytest.approx(float(policy.aac_alpha))
+    assert strategy.resolve_alpha(policy) == pytest.approx(policy.strategy_metadata["aac_alpha"])
     run(strategy, policy, 3)
     slow = calibrate_alpha(chunks * 0.1)
     assert slow < calibrate_alpha(chunks)  # smaller demo motions give a smaller threshold

@@ -412,7 +412,8 @@ def test_timm_cnn_flattens_feature_map_and_pads_text() -> None:
 def test_hf_encoders_train_the_head(fixture: str, request, tmp_path: Path) -> None:
     """A dual tower and a single VLM, loaded by local path, through training steps of the GR00T head:
     the head's loss falls and the frozen encoder neither changes nor gets gradients."""
-    from vla.policy import DataSpec, FlowPolicy, PolicyConfig
+    from vla.policy import FlowPolicy, PolicyConfig
+    from vla.types import DataSpec
 
     model_dir = request.getfixturevalue(fixture)
     head = {

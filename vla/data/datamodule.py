@@ -13,7 +13,7 @@ from torch.utils.data import DataLoader
 from vla.data.chunks import ChunkDataset
 from vla.data.collect import CollectConfig, collect_demos
 from vla.data.hdf5 import Episode, count_demos, read_dataset
-from vla.policy import DataSpec
+from vla.types import DataSpec
 from vla.utils.config import build_dataclass
 
 
@@ -63,6 +63,14 @@ class DataConfig:
                     "data.augment needs frames encoded on the fly: set data.feature_cache_dir=null "
                     "(cached features are of unaugmented frames)"
                 )
+
+
+@dataclass
+class ModelInputs:
+    spec: DataSpec
+    states: torch.Tensor  # [M, state_dim] training states, the keys concatenated in order
+    actions: torch.Tensor  # [K, D] training actions (real steps only)
+    chunks: torch.Tensor  # [C, H, D] raw training chunks that do not run past an episode end
 
 
 class DemoDataModule(L.LightningDataModule):
@@ -175,12 +183,20 @@ class DemoDataModule(L.LightningDataModule):
         self.train_set = subset(train_idx, train=True)
         self.val_set = subset(val_idx) if val_idx else None
 
-    def normalization_data(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Training states (the keys concatenated in order) and actions, for the policy's normalizers."""
-        assert self.train_set is not None, "call setup() first"
-        states = torch.cat([self.train_set.obs[k] for k in self.train_set.obs_keys], dim=-1)
-        actions = self.train_set.actions[self.train_set.masks]
-        return states, actions
+    def model_inputs(self, encoder=None) -> ModelInputs:
+        """What a model takes from the data, in one call: the spec and the training statistics. A frozen
+        `encoder` is fed from now on (cached features when a cache dir is set, else raw frames)."""
+        self.setup()
+        if encoder is not None:
+            self.attach_encoder(encoder)
+        train = self.train_set
+        full = train.masks.all(dim=1)  # chunks that do not run past the episode end
+        return ModelInputs(
+            spec=self.spec,
+            states=torch.cat([train.obs[k] for k in train.obs_keys], dim=-1),
+            actions=train.actions[train.masks],
+            chunks=train.actions[full],
+        )
 
     def train_dataloader(self) -> DataLoader:
         sampler = EpochSeededSampler(len(self.train_set), self.cfg.seed)

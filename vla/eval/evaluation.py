@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from vla.envs import EnvConfig
-from vla.eval.report import summarize
-from vla.eval.rollout import EpisodeResult, RolloutRunner, episode_seeds
-from vla.eval.stats import paired_comparison
-from vla.inference.strategies import ReplanRecord, RolloutStrategy
+from vla.eval.rollout import RolloutRunner, episode_seeds
+from vla.eval.stats import task_evaluation
+from vla.inference.strategies import RolloutStrategy
+from vla.types import EpisodeResult, ReplanRecord, TaskEvaluation
 from vla.utils.config import positive_int
 from vla.utils.io import atomic_path
 
@@ -79,8 +79,8 @@ class StrategyEvaluator:
         shard: tuple[int, int] = (0, 1),
         video_episodes: int = 0,
         video_dir: str | Path | None = None,
-    ) -> dict[str, dict]:
-        """{task: {"results", "records", "summary", "comparisons"}} for every task.
+    ) -> dict[str, TaskEvaluation]:
+        """{task: TaskEvaluation} for every task.
 
         `shard=(rank, world_size)` runs episodes rank, rank + world_size, ... only (DDP); gather the
         shards' results and records with `merge_shards`."""
@@ -120,7 +120,7 @@ class StrategyEvaluator:
                         _save_part(part, episodes, recs)
                 results += episodes
                 records[name] = recs
-            out[cfg.task] = evaluation_summary(results, records, self.reference)
+            out[cfg.task] = task_evaluation(cfg.task, results, records, self.reference)
         return out
 
     def close(self) -> None:
@@ -129,41 +129,25 @@ class StrategyEvaluator:
         self._runners.clear()
 
 
-def merge_shards(shards: Sequence[dict[str, dict]], reference: str) -> dict[str, dict]:
+def merge_shards(shards: Sequence[dict[str, TaskEvaluation]], reference: str) -> dict[str, TaskEvaluation]:
     """Combine `run(..., shard=(r, w))` outputs of all ranks into one evaluation."""
     merged = {}
     for task in shards[0]:
-        results = sorted(
-            (r for s in shards for r in s[task]["results"]), key=lambda r: (r.strategy, r.episode)
-        )
-        order = list(dict.fromkeys(r.strategy for s in shards for r in s[task]["results"]))
+        results = sorted((r for s in shards for r in s[task].results), key=lambda r: (r.strategy, r.episode))
+        order = list(dict.fromkeys(r.strategy for s in shards for r in s[task].results))
         results.sort(key=lambda r: order.index(r.strategy))
         records = {
-            name: [rec for s in shards for rec in s[task]["records"][name]]
-            for name in shards[0][task]["records"]
+            name: [rec for s in shards for rec in s[task].records[name]] for name in shards[0][task].records
         }
-        merged[task] = evaluation_summary(results, records, reference)
+        merged[task] = task_evaluation(task, results, records, reference)
     return merged
 
 
-def evaluation_summary(
-    results: list[EpisodeResult], records: dict[str, list[ReplanRecord]], reference: str
-) -> dict:
-    ref = [r for r in results if r.strategy == reference]
-    strategies = list(dict.fromkeys(r.strategy for r in results))
-    comparisons = {
-        n: paired_comparison([r for r in results if r.strategy == n], ref)
-        for n in strategies
-        if n != reference
-    }
-    return {"results": results, "records": records, "summary": summarize(results), "comparisons": comparisons}
-
-
-def flatten_metrics(task: str, ev: dict, prefix: str = "val") -> dict[str, float]:
+def flatten_metrics(ev: TaskEvaluation, prefix: str = "val") -> dict[str, float]:
     """Scalar metrics of one task's evaluation, keyed `<prefix>/<task>/<strategy>/<metric>`."""
     metrics: dict[str, float] = {}
-    for name, row in ev["summary"].items():
-        key = f"{prefix}/{task}/{name}"
+    for name, row in ev.summary.items():
+        key = f"{prefix}/{ev.task}/{name}"
         for metric in (
             "success_rate",
             "success_low",
@@ -174,13 +158,13 @@ def flatten_metrics(task: str, ev: dict, prefix: str = "val") -> dict[str, float
             "dropped_pairs",
         ):
             metrics[f"{key}/{metric}"] = float(row[metric])
-        records = ev["records"].get(name) or []
+        records = ev.records.get(name) or []
         if records:
             metrics[f"{key}/mean_chunk_size"] = float(np.mean([r.chunk_size for r in records]))
             metrics[f"{key}/ms_per_inference"] = float(np.mean([r.ms for r in records]))
-        if name in ev["comparisons"]:
+        if name in ev.comparisons:
             for metric in ("difference", "a_only", "b_only", "p_value"):
-                metrics[f"{key}/vs_reference_{metric}"] = float(ev["comparisons"][name][metric])
+                metrics[f"{key}/vs_reference_{metric}"] = float(ev.comparisons[name][metric])
     return metrics
 
 

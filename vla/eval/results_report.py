@@ -8,11 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vla.eval.artifacts import read_episodes_csv, read_records_csv
-from vla.eval.plots import chunk_size_heatmap, fixed_chunk_size, success_vs_chunk_size
-from vla.eval.report import summarize
-from vla.eval.rollout import EpisodeResult
-from vla.eval.stats import bootstrap_ci, mcnemar_exact
+from vla.eval.records import read_episodes_csv, read_records_csv
+from vla.eval.stats import bootstrap_ci, mcnemar_exact, summarize
+from vla.report.figures import chunk_size_heatmap, fixed_chunk_size, success_vs_chunk_size
+from vla.types import EpisodeResult
 from vla.utils.io import atomic_path
 
 

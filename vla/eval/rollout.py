@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -15,23 +14,10 @@ from tqdm.auto import tqdm
 
 from vla.envs import EnvConfig, get_task
 from vla.envs.vector import make_envs
-from vla.inference.strategies import ReplanRecord, RolloutStrategy
+from vla.inference.strategies import RolloutStrategy
 from vla.policy import FlowPolicy
+from vla.types import EpisodeResult, ReplanRecord
 from vla.utils.seeding import derive_seed
-
-
-@dataclass
-class EpisodeResult:
-    task: str
-    strategy: str
-    episode: int
-    seed: int
-    success: bool
-    length: int
-    num_replans: int
-    num_samples: int
-    error: str | None = None  # an env worker that kept dying: no outcome, the pair is left out of every table
-    perturbations: str = ""  # JSON list of what was perturbed (vla.envs.perturb events)
 
 
 def episode_seeds(task: str, num_episodes: int, seed: int = 0) -> list[int]:

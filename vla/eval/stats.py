@@ -6,12 +6,53 @@ import math
 import numbers
 from collections.abc import Sequence
 from statistics import NormalDist
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from vla.eval.rollout import EpisodeResult
+from vla.types import EpisodeResult, ReplanRecord, TaskEvaluation
+
+
+def summarize(results: Sequence[EpisodeResult]) -> dict[str, dict]:
+    """Per strategy (in first-seen order): success rate with its Wilson 95% interval, lengths, samples.
+
+    An episode whose env worker kept dying has no outcome: its pair is left out for every strategy
+    (`dropped_pairs`), and `errors` counts this strategy's errored episodes."""
+    kept, dropped = usable_pairs(results)
+    out: dict[str, dict] = {}
+    nan = float("nan")
+    for name in dict.fromkeys(r.strategy for r in results):
+        rows = [r for r in kept if r.strategy == name]
+        wins = sum(r.success for r in rows)
+        low, high = wilson_interval(wins, len(rows))
+        out[name] = {
+            "successes": wins,
+            "episodes": len(rows),
+            "success_rate": wins / len(rows) if rows else nan,
+            "success_low": low,
+            "success_high": high,
+            "mean_length": float(np.mean([r.length for r in rows])) if rows else nan,
+            "samples_per_episode": float(np.mean([r.num_samples for r in rows])) if rows else nan,
+            "errors": sum(1 for r in results if r.strategy == name and r.error),
+            "dropped_pairs": dropped,
+        }
+    return out
+
+
+def task_evaluation(
+    task: str, results: list[EpisodeResult], records: dict[str, list[ReplanRecord]], reference: str
+) -> TaskEvaluation:
+    """The summary and every strategy's paired comparison against `reference`, computed once."""
+    if reference not in {r.strategy for r in results}:
+        raise ValueError(
+            f"reference {reference!r} has no results; strategies: {sorted({r.strategy for r in results})}"
+        )
+    ref = [r for r in results if r.strategy == reference]
+    comparisons = {
+        n: paired_comparison([r for r in results if r.strategy == n], ref)
+        for n in dict.fromkeys(r.strategy for r in results)
+        if n != reference
+    }
+    return TaskEvaluation(task, reference, list(results), dict(records), summarize(results), comparisons)
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:

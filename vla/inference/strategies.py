@@ -27,21 +27,8 @@ from vla.inference.aac import aac_diagnostics
 from vla.inference.bid import bid_select
 from vla.inference.ensemble import TemporalEnsembler, ema_blend
 from vla.policy import ChunkSamples, FlowPolicy, Inpainting
+from vla.types import ReplanRecord
 from vla.utils.seeding import derive_seed
-
-
-@dataclass
-class ReplanRecord:
-    """One row per replan, as the strategy contract lists (the chunk-size heatmap reads these)."""
-
-    env: int
-    episode: int
-    inference: int
-    step: int
-    chunk_size: int
-    num_samples: int
-    ms: float
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -306,10 +293,11 @@ class AdaptiveChunking(RolloutStrategy):
         """`alpha: auto` reads the threshold calibrated on the training demos, stored in the checkpoint."""
         if self.alpha != "auto":
             return float(self.alpha)
-        value = float(getattr(policy, "aac_alpha", float("nan")))
+        value = float(getattr(policy, "strategy_metadata", {}).get("aac_alpha", float("nan")))
         if not np.isfinite(value):
             raise ValueError(
-                "aac: alpha='auto' needs a policy trained with this version (no calibrated aac_alpha)"
+                "aac: alpha='auto' needs a policy trained with this version (its checkpoint has no "
+                "calibrated aac_alpha in strategy_metadata)"
             )
         return value
 

@@ -20,9 +20,9 @@ import lightning as L
 import numpy as np
 
 from vla.envs import EnvConfig
-from vla.eval.artifacts import write_evaluation_artifacts
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics, merge_shards
 from vla.inference.strategies import RolloutStrategy
+from vla.report.artifacts import write_evaluation_artifacts
 from vla.utils.config import build_dataclass, positive_int
 
 
@@ -122,12 +122,10 @@ class RolloutEvalCallback(L.Callback):
         else:
             evaluation = self.evaluator.run(policy, progress=self.progress, **videos)
         for task, ev in evaluation.items():
-            for name, value in flatten_metrics(task, ev).items():
+            for name, value in flatten_metrics(ev).items():
                 pl_module.log(name, value, sync_dist=False)
             if self.artifacts and trainer.is_global_zero:
-                paths = write_evaluation_artifacts(
-                    epoch_dir / task, task, ev["results"], ev["records"], policy.horizon, self.reference
-                )
+                paths = write_evaluation_artifacts(epoch_dir / task, ev, policy.horizon)
                 log_images(trainer, {k: v for k, v in paths.items() if v.suffix == ".png"}, task)
                 log_videos(trainer, sorted((epoch_dir / "videos" / task).glob("*.mp4")), task)
         self.history.append({"epoch": trainer.current_epoch, "tasks": evaluation})
@@ -137,7 +135,7 @@ class RolloutEvalCallback(L.Callback):
         if self.checkpoint_strategy is None or trainer.fast_dev_run:
             return
         rate = float(
-            np.mean([ev["summary"][self.checkpoint_strategy]["success_rate"] for ev in evaluation.values()])
+            np.mean([ev.summary[self.checkpoint_strategy]["success_rate"] for ev in evaluation.values()])
         )
         if rate > self.best_success:
             self.best_success = rate

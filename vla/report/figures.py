@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from vla.utils.io import atomic_path
 
 if TYPE_CHECKING:
-    from vla.inference.strategies import ReplanRecord
+    from vla.types import ReplanRecord
 
 _FIXED = re.compile(r"fixed(?:_h(\d+))?")
 

@@ -1,12 +1,12 @@
-"""Figures of vla.eval.plots from hand-made records: valid PNGs, written atomically."""
+"""Figures of vla.report.figures from hand-made records: valid PNGs, written atomically."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from vla.eval import plots
-from vla.inference.strategies import ReplanRecord
+from vla.report import figures as plots
+from vla.types import ReplanRecord
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 H = 8

@@ -1,0 +1,71 @@
+"""What an evaluation leaves on disk: its records (vla.eval.records), a markdown success table with paired
+tests, and the figures. Every file is written to a temporary sibling and renamed (`atomic_path`)."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from vla.eval.records import write_episodes_csv, write_records_csv
+from vla.report.figures import (
+    chunk_size_heatmap,
+    entropy_curves,
+    fixed_chunk_size,
+    success_bars,
+    success_vs_chunk_size,
+)
+from vla.report.tables import success_table_markdown
+from vla.types import TaskEvaluation
+from vla.utils.io import atomic_path
+
+
+# Everything at once --------------------------------------------------------------------------------------
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def write_evaluation_artifacts(
+    out_dir: str | os.PathLike, ev: TaskEvaluation, horizon: int
+) -> dict[str, Path]:
+    """Write one task's evaluation to `out_dir` and return {artifact: path}.
+
+    Always: episodes.csv, records.csv, success.md (with the paired tests against the reference),
+    success_bars.png. success_vs_chunk_size.png when the run has fixed / fixed_h<h> strategies.
+    heatmap_<strategy>.png for each strategy whose chunk size varies (a fixed h is one flat row, nothing
+    to see), and entropy_<strategy>.png for each strategy with AAC entropy records."""
+    task, results, records_by_strategy, summary = ev.task, ev.results, ev.records, ev.summary
+    other = sorted({r.task for r in results} - {task})
+    if other:
+        raise ValueError(f"results hold episodes of other tasks {other}, expected only {task!r}")
+    if not results:
+        raise ValueError(f"no episode results for task {task!r}")
+    table = success_table_markdown(summary, ev.reference, ev.comparisons, title=f"{task}: success rate")
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "episodes": write_episodes_csv(results, out / "episodes.csv"),
+        "records": write_records_csv(records_by_strategy, task, out / "records.csv"),
+    }
+    with atomic_path(out / "success.md") as tmp:
+        tmp.write_text(table)
+    paths["success_table"] = out / "success.md"
+    paths["success_bars"] = success_bars(summary, out / "success_bars.png", f"{task}: success rate")
+    if any(fixed_chunk_size(name, horizon) is not None for name in summary):
+        paths["success_vs_chunk_size"] = success_vs_chunk_size(
+            summary, out / "success_vs_chunk_size.png", horizon, f"{task}: success vs fixed chunk size"
+        )
+    for name, records in records_by_strategy.items():
+        if len({r.chunk_size for r in records}) > 1:
+            paths[f"heatmap_{name}"] = chunk_size_heatmap(
+                records,
+                out / f"heatmap_{_slug(name)}.png",
+                horizon,
+                f"{task} / {name}: distribution of chunk size decisions",
+            )
+        if any(r.extra.get("entropy") for r in records):
+            paths[f"entropy_{name}"] = entropy_curves(
+                records, out / f"entropy_{_slug(name)}.png", f"{task} / {name}: action entropy E(t)"
+            )
+    return paths
