@@ -16,7 +16,7 @@ import hydra
 from omegaconf import DictConfig
 
 from vla.benchmark import benchmark_config, run, run_perf, save_grid
-from vla.eval.benchmark_report import write_report
+from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path
 

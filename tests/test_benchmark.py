@@ -15,10 +15,12 @@ from hydra.core.global_hydra import GlobalHydra
 import vla.benchmark as benchmark
 from tests.conftest import CONFIG_DIR, compose_train
 from vla.benchmark import BenchmarkConfig, GridPart, Job, benchmark_config, eval_seed, plan
-from vla.eval.benchmark_report import BenchmarkReport, load_benchmark, write_report
-from vla.eval.records import write_episodes_csv, write_records_csv
+from vla.eval.records import write_description, write_episodes_csv, write_records_csv
 from vla.eval.rollout import policy_noise_seed
-from vla.eval.stats import cluster_bootstrap_ci, mcnemar_exact
+from vla.eval.stats import cluster_bootstrap_ci, holm_bonferroni, mcnemar_exact
+from vla.report.analysis import Analysis, wall_seconds
+from vla.report.benchmark import write_report
+from vla.report.sources import load_benchmark, load_run
 from vla.train import validate
 from vla.types import EpisodeResult, ReplanRecord
 
@@ -156,6 +158,17 @@ def _write_block(root: Path, part: str, cond: str, t: int, n: int, outcomes: dic
             )
     write_episodes_csv(results, task_dir / "episodes.csv")
     write_records_csv(records, "Lift", task_dir / "records.csv")
+    write_description(task_dir.parent, 16, {s: KINDS[s] for s in outcomes}, "fixed_h16")
+
+
+# what each strategy is comes from the descriptions beside the records, never from the names
+KINDS = {
+    "fixed_h16": {"kind": "fixed", "h": 16, "num_samples": 1},
+    "fixed_h4": {"kind": "fixed", "h": 4, "num_samples": 1},
+    "aac": {"kind": "aac", "num_samples": 20, "alpha": 3.0},
+    "short": {"kind": "fixed", "h": 2, "num_samples": 1},
+    "fixed_h8": {"kind": "ema", "h": 8, "num_samples": 1},
+}
 
 
 def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
@@ -173,7 +186,7 @@ def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
     assert (
         write_report(tmp_path / "docs" / "records", tmp_path / "again_docs") == text
     )  # rebuilt from the copy
-    episodes, records = load_benchmark(tmp_path / "docs" / "records")
+    episodes, _records = load_benchmark(tmp_path / "docs" / "records")
     assert len(episodes) == 4 * 3 * 10 and (tmp_path / "docs" / "records" / "main").is_dir()
     wins = {s: sum(sum(b[s]) for b in truth.values()) for s in ("fixed_h16", "fixed_h4", "aac")}
     aac_row = next(line for line in text.splitlines() if line.startswith("| aac |"))
@@ -186,16 +199,28 @@ def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
     )
     row = next(line for line in text.splitlines() if "aac vs fixed_h16 |" in line)
     assert f"| 40 | {a_only} | {b_only} |" in row and f"{mcnemar_exact(a_only, b_only):.3g}" in row
-    assert "@@holm" not in text
     terms = next(line for line in text.splitlines() if line.startswith("| nominal | Lift | aac | 44 |"))
     assert "| 91% | 9% | 0% |" in terms  # 40 replans of 44 with xi 6 > h_entropy 4
-    report = BenchmarkReport(episodes, records, tmp_path / "again")
-    assert report.pairs("nominal", "aac", "fixed_h16")["n"] == 40
-    assert report.compared_tasks("nominal") == ["Lift"]
+    analysis = Analysis(load_run(tmp_path / "docs" / "records"))
+    assert analysis.pairs("nominal", "aac", "fixed_h16")["n"] == 40
+    assert analysis.compared_tasks("nominal") == ["Lift"]
+    comparisons, _against_best = analysis.aac_comparisons()
+    holm = holm_bonferroni([c.stats["p"] for c in comparisons])
+    for c, p in zip(comparisons, holm, strict=True):  # Holm over the family, as data
+        row = next(line for line in text.splitlines() if f"| {c.first} vs {c.second} |" in line)
+        assert f"| {c.stats['p']:.3g} | {p:.3g} |" in row
+
+
+def test_what_a_strategy_is_comes_from_its_description(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    outcomes = {s: list(rng.random(12) < 0.5) for s in ("short", "fixed_h8", "aac")}
+    _write_block(tmp_path / "run", "main", "nominal", 0, 0, outcomes)
+    analysis = Analysis(load_run(tmp_path / "run"))
+    assert analysis.fixed_strategies() == {"short": 2}  # `fixed_h8` is an EMA blend here
+    assert analysis.aac == "aac" and analysis.horizon == 16
+    assert analysis.best_fixed("nominal") == "short"
 
 
 def test_wall_time_counts_overlapping_invocations_once() -> None:
-    from vla.eval.benchmark_report import wall_seconds
-
     runs = [{"started": 0, "seconds": 100}, {"started": 50, "seconds": 100}, {"started": 300, "seconds": 10}]
     assert wall_seconds(runs) == 160

@@ -64,6 +64,8 @@ class BenchmarkConfig:
     eval_overrides: list[str] = field(default_factory=list)
     jobs: int = 2  # subprocesses at once (each one single-threaded)
     num_envs: int = 4  # envs batched in one evaluation process
+    ablation_groups: list[str] = field(default_factory=lambda: ["aac_ablation"])  # tabled apart in the report
+    reference_grid: str | None = "full"  # configs/grid/<name>.yaml that the report's grid table compares with
 
     def __post_init__(self) -> None:
         if not self.parts:
@@ -241,7 +243,7 @@ def perf_jobs(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
 
 def run_perf(cfg: BenchmarkConfig) -> None:
     """One benchmark at a time, after the rollouts (timings on a busy machine would mislead)."""
-    from vla.eval.benchmark_report import machine_description
+    from vla.utils.machine import machine_description
 
     perf = Path(cfg.root) / "perf"
     perf.mkdir(parents=True, exist_ok=True)
@@ -263,12 +265,32 @@ def run_perf(cfg: BenchmarkConfig) -> None:
             tmp.write_text(last)
 
 
+def describe_grid(cfg: BenchmarkConfig) -> dict:
+    """What the report needs to know beyond the records, read from the configs now: every strategy's kind
+    and parameters with its group and role (main or ablation), and the reference grid's parts."""
+    from omegaconf import OmegaConf
+
+    from vla.inference.base import describe_strategy_config
+
+    strategies = {}
+    for group in dict.fromkeys(g for part in cfg.parts.values() for g in part.strategies):
+        nodes = OmegaConf.to_container(OmegaConf.load(ROOT / "configs" / "strategy" / f"{group}.yaml"))
+        for name, node in nodes.get("strategies", {}).items():
+            role = "ablation" if group in cfg.ablation_groups else "main"
+            strategies[name] = {"group": group, "role": role, **describe_strategy_config(node)}
+    reference = None
+    if cfg.reference_grid:
+        grid = OmegaConf.load(ROOT / "configs" / "grid" / f"{cfg.reference_grid}.yaml")
+        reference = OmegaConf.to_container(grid, resolve=False)["parts"]
+    return {"strategies": strategies, "reference_parts": reference}
+
+
 def save_grid(cfg: BenchmarkConfig) -> Path:
-    """<root>/grid.json: the grid as run, which the report's header describes."""
+    """<root>/grid.json: the grid as run, with `describe_grid`: what the report's header describes."""
     path = Path(cfg.root) / "grid.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
+        tmp.write_text(json.dumps({**dataclasses.asdict(cfg), **describe_grid(cfg)}, indent=1))
     return path
 
 

@@ -13,6 +13,7 @@ from omegaconf import DictConfig, OmegaConf
 from vla.checkpoint import load_policy
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
+from vla.eval.records import write_description
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.train import build  # also registers the config resolvers
@@ -94,9 +95,10 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     finally:
         evaluator.close()
     metrics: dict[str, float] = {}
+    describe = {name: s.describe() for name, s in strategies.items()}
     for task, ev in evaluation.items():
         metrics.update(flatten_metrics(ev, prefix="eval"))
-        write_evaluation_artifacts(out_dir / task, ev, policy.horizon)
+        write_evaluation_artifacts(out_dir / task, ev, policy.horizon, describe)
         print(
             success_table_markdown(
                 ev.summary,
@@ -105,6 +107,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
                 title=f"{task}: {cfg.num_episodes} paired episodes per strategy",
             )
         )
+    write_description(out_dir, policy.horizon, describe, evaluator.reference)
     with atomic_path(out_dir / "metrics.json") as tmp:
         tmp.write_text(json.dumps(metrics, indent=1))
     print(f"evaluated in {time.time() - start:.0f} s; artifacts in {out_dir}")

@@ -9,6 +9,11 @@ from vla.eval.stats import paired_comparison, summarize, task_evaluation
 from vla.report import artifacts, tables
 from vla.types import EpisodeResult, ReplanRecord
 
+DESCRIBE = {
+    "fixed": {"kind": "fixed", "h": 16},
+    "fixed_h4": {"kind": "fixed", "h": 4},
+    "aac": {"kind": "aac"},
+}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 H = 8
 SEEDS = [11, 12, 13, 14, 15, 16, 17, 18]
@@ -120,7 +125,7 @@ def test_success_table_markdown_bold_best_and_p_values():
 def test_write_evaluation_artifacts(tmp_path):
     out = tmp_path / "eval" / "Lift"
     paths = artifacts.write_evaluation_artifacts(
-        out, task_evaluation("Lift", results(), records(), "fixed"), H
+        out, task_evaluation("Lift", results(), records(), "fixed"), H, DESCRIBE
     )
     assert set(paths) == {
         "episodes",
@@ -146,7 +151,7 @@ def test_write_evaluation_artifacts_rejects_bad_input_before_writing(tmp_path):
         task_evaluation("Lift", unpaired, records(), "fixed")
     with pytest.raises(ValueError, match="other tasks"):
         artifacts.write_evaluation_artifacts(
-            tmp_path / "b", task_evaluation("Lift", results("Door"), records(), "fixed"), H
+            tmp_path / "b", task_evaluation("Lift", results("Door"), records(), "fixed"), H, DESCRIBE
         )
     with pytest.raises(ValueError, match="reference"):
         task_evaluation("Lift", results(), records(), "ema")

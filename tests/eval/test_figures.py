@@ -95,13 +95,18 @@ def test_success_vs_chunk_size(tmp_path):
     s = summary(
         fixed=(20, 50), fixed_h2=(25, 50), fixed_h4=(31, 50), fixed_h8=(28, 50), aac=(40, 50), bid=(30, 50)
     )
-    assert_png(plots.success_vs_chunk_size(s, tmp_path / "sweep.png", horizon=16), tmp_path)
-    assert plots.fixed_chunk_size("fixed_h12", 16) == 12
-    assert plots.fixed_chunk_size("fixed", 16) == 16
-    assert plots.fixed_chunk_size("fixed_hx", 16) is None
-    assert plots.fixed_chunk_size("aac", 16) is None
+    described = {
+        "fixed": {"kind": "fixed", "h": 16},
+        "fixed_h2": {"kind": "fixed", "h": 2},
+        "fixed_h4": {"kind": "fixed", "h": 4},
+        "fixed_h8": {"kind": "ema", "h": 8},  # an EMA blend, whatever its name
+        "aac": {"kind": "aac"},
+    }
+    fixed = plots.fixed_chunk_sizes(described)
+    assert fixed == {"fixed": 16, "fixed_h2": 2, "fixed_h4": 4}
+    assert_png(plots.success_vs_chunk_size(s, tmp_path / "sweep.png", fixed), tmp_path)
     with pytest.raises(ValueError, match="fixed"):
-        plots.success_vs_chunk_size(summary(aac=(1, 2)), tmp_path / "none.png")
+        plots.success_vs_chunk_size(summary(aac=(1, 2)), tmp_path / "none.png", fixed)
 
 
 def test_a_failed_plot_leaves_the_old_file(tmp_path, monkeypatch):

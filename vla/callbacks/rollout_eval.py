@@ -21,7 +21,8 @@ import numpy as np
 
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics, merge_shards
-from vla.inference.strategies import RolloutStrategy
+from vla.eval.records import write_description
+from vla.inference.base import RolloutStrategy
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.utils.config import build_dataclass, positive_int
 
@@ -100,6 +101,10 @@ class RolloutEvalCallback(L.Callback):
         last = trainer.max_epochs is not None and epoch >= trainer.max_epochs
         return epoch % self.every_n_epochs == 0 or (self.on_last_epoch and last) or bool(trainer.fast_dev_run)
 
+    @property
+    def descriptions(self) -> dict[str, dict]:
+        return {name: s.describe() for name, s in self.strategies.items()}
+
     def on_validation_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if trainer.sanity_checking or not self._due(trainer):
             return
@@ -125,9 +130,11 @@ class RolloutEvalCallback(L.Callback):
             for name, value in flatten_metrics(ev).items():
                 pl_module.log(name, value, sync_dist=False)
             if self.artifacts and trainer.is_global_zero:
-                paths = write_evaluation_artifacts(epoch_dir / task, ev, policy.horizon)
+                paths = write_evaluation_artifacts(epoch_dir / task, ev, policy.horizon, self.descriptions)
                 log_images(trainer, {k: v for k, v in paths.items() if v.suffix == ".png"}, task)
                 log_videos(trainer, sorted((epoch_dir / "videos" / task).glob("*.mp4")), task)
+        if self.artifacts and trainer.is_global_zero:
+            write_description(epoch_dir, policy.horizon, self.descriptions, self.reference)
         self.history.append({"epoch": trainer.current_epoch, "tasks": evaluation})
         self._maybe_checkpoint(trainer, evaluation)
 

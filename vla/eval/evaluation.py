@@ -14,7 +14,7 @@ import numpy as np
 from vla.envs import EnvConfig
 from vla.eval.rollout import RolloutRunner, episode_seeds
 from vla.eval.stats import task_evaluation
-from vla.inference.strategies import RolloutStrategy
+from vla.inference.base import RolloutStrategy
 from vla.types import EpisodeResult, ReplanRecord, TaskEvaluation
 from vla.utils.config import positive_int
 from vla.utils.io import atomic_path

@@ -153,3 +153,29 @@ def read_episodes_csv(path: str | os.PathLike) -> list[EpisodeResult]:
                 )
             )
     return results
+
+
+# What the records cannot say ------------------------------------------------------------------------------
+DESCRIPTION = "evaluation.json"
+
+
+def write_description(
+    out_dir: str | os.PathLike, horizon: int, strategies: dict[str, dict], reference: str
+) -> Path:
+    """<out_dir>/evaluation.json: the policy horizon and each strategy's `describe()` (kind, h, N, ...), so
+    a report knows what a strategy is from the data, never from its name."""
+    path = Path(out_dir) / DESCRIPTION
+    with atomic_path(path) as tmp:
+        tmp.write_text(
+            json.dumps({"horizon": horizon, "reference": reference, "strategies": strategies}, indent=1)
+        )
+    return path
+
+
+def read_description(path: str | os.PathLike) -> dict:
+    path = Path(path)
+    payload = json.loads(path.read_text())
+    missing = [k for k in ("horizon", "strategies") if k not in payload]
+    if missing:
+        raise ValueError(f"{path}: lacks {missing}; expected the keys horizon, reference, strategies")
+    return payload

@@ -14,7 +14,7 @@ from tqdm.auto import tqdm
 
 from vla.envs import EnvConfig, get_task
 from vla.envs.vector import make_envs
-from vla.inference.strategies import RolloutStrategy
+from vla.inference.base import RolloutStrategy
 from vla.policy import FlowPolicy
 from vla.types import EpisodeResult, ReplanRecord
 from vla.utils.seeding import derive_seed

@@ -1,22 +1,11 @@
-"""Stateful rollout strategies: per-env action queues on top of `policy.sample_chunks`.
-
-Each env in a vector keeps its own queue and replans when it runs out, so AAC can choose a
-different h* per env and a finished env resets alone. Noise is seeded per (episode, replan), so a
-result does not depend on which envs happen to replan together.
-
-Simulated inference delay d (the contract's semantics): the chunk sampled from the observation at
-step t is available at step t + d, so its first d actions are dropped; meanwhile the previous queue
-keeps executing (its last action is held if it runs dry). A strategy therefore replans when d
-actions are left. The first chunk of an episode is waited for (the robot starts once it is ready).
-"""
+"""The rollout strategies: fixed chunks, the EMA blend, BID, AAC, RTC and ACT's temporal ensembling, each
+built on a pure kernel (vla.inference.{aac,bid,ensemble}) and the machinery of vla.inference.base."""
 
 from __future__ import annotations
 
 import time
 import warnings
-from abc import ABC, abstractmethod
 from collections import deque
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,146 +13,38 @@ import torch
 from torch import Tensor
 
 from vla.inference.aac import aac_diagnostics
+from vla.inference.base import (
+    Choice,
+    ChunkQueueStrategy,
+    RolloutStrategy,
+    check_h,
+    group_by_prior,
+    make_choices,
+    take_rows,
+)
 from vla.inference.bid import bid_select
 from vla.inference.ensemble import TemporalEnsembler, ema_blend
 from vla.policy import ChunkSamples, FlowPolicy, Inpainting
 from vla.types import ReplanRecord
-from vla.utils.seeding import derive_seed
+
+__all__ = [
+    "AdaptiveChunking",
+    "BidirectionalDecoding",
+    "Choice",
+    "ChunkQueueStrategy",
+    "EMABlend",
+    "FixedChunk",
+    "InpaintingRTC",
+    "RolloutStrategy",
+    "TemporalEnsembling",
+    "take_rows",
+]
 
 
-@dataclass
-class Choice:
-    """What a strategy decided for one env: the chosen chunk (raw and normalized [H, D]) and its length."""
-
-    raw: np.ndarray
-    normalized: np.ndarray
-    size: int
-    extra: dict = field(default_factory=dict)
-
-
-class RolloutStrategy(ABC):
-    """Owns per-env queues and the previous chunk; subclasses choose what to execute from the samples."""
-
-    name: str = "strategy"
-
-    def __init__(self, num_samples: int = 1, delay: int = 0) -> None:
-        if num_samples < 1:
-            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
-        if delay < 0:
-            raise ValueError(f"delay must be >= 0 control steps, got {delay}")
-        self.num_samples, self.delay = num_samples, delay
-        self.records: list[ReplanRecord] = []
-
-    # episode bookkeeping -------------------------------------------------------------------------
-    def start(self, num_envs: int) -> None:
-        self.queues = [deque() for _ in range(num_envs)]
-        self.episode, self.episode_seed, self.inference = [-1] * num_envs, [0] * num_envs, [0] * num_envs
-        self.last: list[Choice | None] = [None] * num_envs
-        self.last_step = [0] * num_envs
-        self.held = [None] * num_envs
-        self.records = []
-
-    def discard_episode(self, env: int, episode: int) -> None:
-        """Forget an episode's replans (its env died and it is re-run from the start)."""
-        self.records = [r for r in self.records if not (r.env == env and r.episode == episode)]
-
-    def reset_env(self, env: int, episode: int, episode_seed: int) -> None:
-        self.queues[env].clear()
-        self.episode[env], self.episode_seed[env], self.inference[env] = episode, episode_seed, 0
-        self.last[env], self.held[env] = None, None
-
-    def prior(self, env: int, step: int, normalized: bool = False) -> np.ndarray | None:
-        """The previous chunk's not-yet-reached steps, aligned so that index 0 is `step`."""
-        last = self.last[env]
-        if last is None:
-            return None
-        tail = (last.normalized if normalized else last.raw)[step - self.last_step[env] :]
-        return tail if len(tail) else None
-
-    # the step ----------------------------------------------------------------------------------
-    def act(
-        self, policy: FlowPolicy, obs: dict[str, np.ndarray], active: list[int], steps: list[int]
-    ) -> np.ndarray:
-        """Actions [len(active), D] for the active envs; `obs` holds their stacked observations."""
-        due = [j for j, env in enumerate(active) if self._due(env)]
-        if due:
-            self._replan(policy, take_rows(obs, due), [active[j] for j in due], [steps[j] for j in due])
-        return np.stack([self._pop(env) for env in active])
-
-    def _due(self, env: int) -> bool:
-        return self.last[env] is None or len(self.queues[env]) <= self.delay
-
-    def _pop(self, env: int) -> np.ndarray:
-        if self.queues[env]:
-            self.held[env] = self.queues[env].popleft()
-        return self.held[env]
-
-    def _replan(self, policy: FlowPolicy, obs: dict, envs: list[int], steps: list[int]) -> None:
-        seeds = [derive_seed(self.episode_seed[e], "replan", self.inference[e]) for e in envs]
-        start = time.perf_counter()
-        choices = self.choose(policy, obs, envs, steps, seeds)
-        ms = (time.perf_counter() - start) * 1000 / len(envs)
-        for env, step, choice in zip(envs, steps, choices, strict=True):
-            first = self.last[env] is None
-            skip = 0 if first else self.delay  # those steps pass while the chunk is computed
-            queue = self.queues[env]
-            while len(queue) < skip:  # the old queue ran dry: hold its last action
-                queue.append(queue[-1] if queue else self.held[env])
-            size = max(choice.size, skip + 1)
-            queue.extend(choice.raw[skip:size])
-            self.last[env], self.last_step[env] = choice, step
-            self.records.append(
-                ReplanRecord(
-                    env,
-                    self.episode[env],
-                    self.inference[env],
-                    step,
-                    size,
-                    self.samples_per_replan,
-                    ms,
-                    choice.extra,
-                )
-            )
-            self.inference[env] += 1
-
-    @property
-    def samples_per_replan(self) -> int:
-        return self.num_samples
-
-    @abstractmethod
-    def choose(
-        self, policy: FlowPolicy, obs: dict, envs: list[int], steps: list[int], seeds: list[int]
-    ) -> list[Choice]:
-        """One Choice per env in `envs`."""
-
-
-def take_rows(obs: dict, rows: list[int]) -> dict:
-    """The given rows of a batched obs dict (arrays and lists, such as instructions)."""
-    return {
-        k: v[rows] if isinstance(v, np.ndarray | Tensor) else [v[r] for r in rows] for k, v in obs.items()
-    }
-
-
-def _numpy(x: Tensor) -> np.ndarray:
-    return x.detach().to(torch.float64).cpu().numpy()
-
-
-def _choices(samples: ChunkSamples, index: Tensor | list[int], sizes, extras=None) -> list[Choice]:
-    rows = range(samples.raw.shape[0])
-    idx = [int(i) for i in index]
-    raw, norm = _numpy(samples.raw), _numpy(samples.normalized)
-    return [
-        Choice(raw[b, idx[b]], norm[b, idx[b]], int(sizes[b]), (extras or [{}] * len(idx))[b]) for b in rows
-    ]
-
-
-def _check_h(name: str, h: int, horizon: int) -> None:
-    if not 1 <= h <= horizon:
-        raise ValueError(f"{name}: h={h} must lie in [1, policy horizon {horizon}]")
-
-
-class FixedChunk(RolloutStrategy):
+class FixedChunk(ChunkQueueStrategy):
     """Execute the first h actions of one sampled chunk, then replan (h = H is GR00T's default)."""
+
+    kind = "fixed"
 
     def __init__(self, h: int = 16, delay: int = 0, name: str | None = None) -> None:
         super().__init__(1, delay)
@@ -174,12 +55,14 @@ class FixedChunk(RolloutStrategy):
 
     def choose(self, policy, obs, envs, steps, seeds):
         samples = policy.sample_chunks(obs, 1, seeds=seeds)
-        _check_h(self.name, self.h, samples.raw.shape[2])
-        return _choices(samples, [0] * len(envs), [self.h] * len(envs))
+        check_h(self.name, self.h, samples.raw.shape[2])
+        return make_choices(samples, [0] * len(envs), [self.h] * len(envs))
 
 
-class EMABlend(RolloutStrategy):
+class EMABlend(ChunkQueueStrategy):
     """BID's EMA baseline: blend the new chunk with the previous chunk's remaining steps, execute h."""
+
+    kind = "ema"
 
     def __init__(self, h: int = 8, beta: float = 0.5, delay: int = 0, name: str = "ema") -> None:
         super().__init__(1, delay)
@@ -189,28 +72,21 @@ class EMABlend(RolloutStrategy):
 
     def choose(self, policy, obs, envs, steps, seeds):
         samples = policy.sample_chunks(obs, 1, seeds=seeds)
-        _check_h(self.name, self.h, samples.raw.shape[2])
+        check_h(self.name, self.h, samples.raw.shape[2])
         raw = samples.raw[:, 0]
         blended = raw.clone()
-        for rows in _group_by_prior(self, envs, steps):  # envs with the same prior length in one call
+        for rows in group_by_prior(self, envs, steps):  # envs with the same prior length in one call
             prior = [self.prior(envs[r], steps[r]) for r in rows]
             prior_t = None if prior[0] is None else torch.as_tensor(np.stack(prior), dtype=raw.dtype)
             blended[rows] = ema_blend(raw[rows], prior_t, beta=self.beta)
         out = ChunkSamples(samples.normalized, blended[:, None])
-        return _choices(out, [0] * len(envs), [self.h] * len(envs))
+        return make_choices(out, [0] * len(envs), [self.h] * len(envs))
 
 
-def _group_by_prior(strategy: RolloutStrategy, envs: list[int], steps: list[int]) -> list[list[int]]:
-    """Row groups sharing a prior length (0 = no prior): kernels take one prior shape per call."""
-    groups: dict[int, list[int]] = {}
-    for row, (env, step) in enumerate(zip(envs, steps, strict=True)):
-        prior = strategy.prior(env, step)
-        groups.setdefault(0 if prior is None else len(prior), []).append(row)
-    return list(groups.values())
-
-
-class BidirectionalDecoding(RolloutStrategy):
+class BidirectionalDecoding(ChunkQueueStrategy):
     """BID: N strong (and N weak) samples; backward coherence with the previous chunk, forward contrast."""
+
+    kind = "bid"
 
     def __init__(
         self,
@@ -247,12 +123,12 @@ class BidirectionalDecoding(RolloutStrategy):
 
     def choose(self, policy, obs, envs, steps, seeds):
         strong = policy.sample_chunks(obs, self.num_samples, seeds=seeds)
-        _check_h(self.name, self.h, strong.raw.shape[2])
+        check_h(self.name, self.h, strong.raw.shape[2])
         weak = None
         if self.weak_policy is not None:
             weak = self.weak_policy.sample_chunks(obs, self.num_samples, seeds=[s + 1 for s in seeds]).raw
         index = torch.zeros(len(envs), dtype=torch.long)
-        for rows in _group_by_prior(self, envs, steps):
+        for rows in group_by_prior(self, envs, steps):
             prior = [self.prior(envs[r], steps[r]) for r in rows]
             prior_t = None if prior[0] is None else torch.as_tensor(np.stack(prior), dtype=strong.raw.dtype)
             index[rows] = bid_select(
@@ -263,11 +139,13 @@ class BidirectionalDecoding(RolloutStrategy):
                 num_mode=self.num_mode,
             )
         extra = {"forward_contrast": weak is not None}
-        return _choices(strong, index, [self.h] * len(envs), [dict(extra) for _ in envs])
+        return make_choices(strong, index, [self.h] * len(envs), [dict(extra) for _ in envs])
 
 
-class AdaptiveChunking(RolloutStrategy):
+class AdaptiveChunking(ChunkQueueStrategy):
     """AAC: N samples; h* from the action entropy and the motion bound; execute the chosen sample's first h*."""
+
+    kind = "aac"
 
     EXECUTE = ("first", "mean", "bid")
 
@@ -326,12 +204,14 @@ class AdaptiveChunking(RolloutStrategy):
             }
             for b in range(len(envs))
         ]
-        return _choices(samples, index, diag.chunk_size.tolist(), extras)
+        return make_choices(samples, index, diag.chunk_size.tolist(), extras)
 
 
-class InpaintingRTC(RolloutStrategy):
+class InpaintingRTC(ChunkQueueStrategy):
     """Real-time chunking by inpainting: the new chunk starts from the previous chunk's tail (frozen for
     the delay, then ramped to the policy over the overlap), so consecutive chunks join smoothly."""
+
+    kind = "rtc"
 
     def __init__(
         self, h: int = 8, overlap: int = 4, rho: float = 6.0, delay: int = 0, name: str = "rtc"
@@ -364,8 +244,10 @@ class InpaintingRTC(RolloutStrategy):
                 prefix = np.stack([self.prior(envs[r], steps[r], normalized=True)[:overlap] for r in rows])
                 inpaint = Inpainting(torch.as_tensor(prefix, dtype=torch.float32), self.ramp(overlap))
             samples = policy.sample_chunks(sub_obs, 1, seeds=[seeds[r] for r in rows], inpaint=inpaint)
-            _check_h(self.name, self.h, samples.raw.shape[2])
-            for r, choice in zip(rows, _choices(samples, [0] * len(rows), [self.h] * len(rows)), strict=True):
+            check_h(self.name, self.h, samples.raw.shape[2])
+            for r, choice in zip(
+                rows, make_choices(samples, [0] * len(rows), [self.h] * len(rows)), strict=True
+            ):
                 choice.extra = {"overlap": overlap}
                 choices[r] = choice
         return choices
@@ -377,6 +259,8 @@ class TemporalEnsembling(RolloutStrategy):
     With a delay d, the chunk sampled at step t joins the ensemble at step t + d, its first d actions
     dropped; until the first delayed chunk arrives the episode's first chunk is executed as is.
     """
+
+    kind = "ensemble"
 
     def __init__(self, coeff: float = 0.01, delay: int = 0, name: str = "ensemble") -> None:
         super().__init__(1, delay)
@@ -393,10 +277,10 @@ class TemporalEnsembling(RolloutStrategy):
         self.pending[env].clear()
         self.first[env] = None
         if self.ensembler is not None:
-            self.ensembler.reset(torch.arange(len(self.queues)) == env)
+            self.ensembler.reset(torch.arange(self.num_envs) == env)
 
     def act(self, policy, obs, active, steps):
-        seeds = [derive_seed(self.episode_seed[e], "replan", self.inference[e]) for e in active]
+        seeds = self.replan_seeds(active)
         start = time.perf_counter()
         samples = policy.sample_chunks(obs, 1, seeds=seeds).raw[:, 0].to(torch.float64)  # [A, H, D]
         horizon, dim = samples.shape[1:]
@@ -405,8 +289,8 @@ class TemporalEnsembling(RolloutStrategy):
         if self.ensembler is None:
             self.ensembler = TemporalEnsembler(horizon - self.delay, self.coeff)
         ms = (time.perf_counter() - start) * 1000 / len(active)
-        chunk = torch.zeros(len(self.queues), horizon - self.delay, dim, dtype=torch.float64)
-        ready = torch.zeros(len(self.queues), dtype=torch.bool)
+        chunk = torch.zeros(self.num_envs, horizon - self.delay, dim, dtype=torch.float64)
+        ready = torch.zeros(self.num_envs, dtype=torch.bool)
         for j, env in enumerate(active):
             if self.first[env] is None:
                 self.first[env] = samples[j]
@@ -423,6 +307,3 @@ class TemporalEnsembling(RolloutStrategy):
                 for j, env in enumerate(active)
             ]
         )
-
-    def choose(self, policy, obs, envs, steps, seeds):  # pragma: no cover - act() is overridden
-        raise NotImplementedError("temporal ensembling samples every step in act()")

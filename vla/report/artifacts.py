@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Mapping
 from pathlib import Path
 
 from vla.eval.records import write_episodes_csv, write_records_csv
 from vla.report.figures import (
     chunk_size_heatmap,
     entropy_curves,
-    fixed_chunk_size,
+    fixed_chunk_sizes,
     success_bars,
     success_vs_chunk_size,
 )
@@ -26,14 +27,15 @@ def _slug(name: str) -> str:
 
 
 def write_evaluation_artifacts(
-    out_dir: str | os.PathLike, ev: TaskEvaluation, horizon: int
+    out_dir: str | os.PathLike, ev: TaskEvaluation, horizon: int, strategies: Mapping[str, Mapping]
 ) -> dict[str, Path]:
     """Write one task's evaluation to `out_dir` and return {artifact: path}.
 
     Always: episodes.csv, records.csv, success.md (with the paired tests against the reference),
     success_bars.png. success_vs_chunk_size.png when the run has fixed / fixed_h<h> strategies.
     heatmap_<strategy>.png for each strategy whose chunk size varies (a fixed h is one flat row, nothing
-    to see), and entropy_<strategy>.png for each strategy with AAC entropy records."""
+    to see), and entropy_<strategy>.png for each strategy with AAC entropy records. `strategies`: each
+    strategy's `describe()`, which says which ones are fixed (and their h)."""
     task, results, records_by_strategy, summary = ev.task, ev.results, ev.records, ev.summary
     other = sorted({r.task for r in results} - {task})
     if other:
@@ -52,9 +54,10 @@ def write_evaluation_artifacts(
         tmp.write_text(table)
     paths["success_table"] = out / "success.md"
     paths["success_bars"] = success_bars(summary, out / "success_bars.png", f"{task}: success rate")
-    if any(fixed_chunk_size(name, horizon) is not None for name in summary):
+    fixed = {n: h for n, h in fixed_chunk_sizes(strategies).items() if n in summary}
+    if fixed:
         paths["success_vs_chunk_size"] = success_vs_chunk_size(
-            summary, out / "success_vs_chunk_size.png", horizon, f"{task}: success vs fixed chunk size"
+            summary, out / "success_vs_chunk_size.png", fixed, f"{task}: success vs fixed chunk size"
         )
     for name, records in records_by_strategy.items():
         if len({r.chunk_size for r in records}) > 1:

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 import os
-import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,8 +21,6 @@ from vla.utils.io import atomic_path
 
 if TYPE_CHECKING:
     from vla.types import ReplanRecord
-
-_FIXED = re.compile(r"fixed(?:_h(\d+))?")
 
 
 def _new_figure(width: float = 7.0, height: float = 4.0) -> Figure:
@@ -179,23 +176,19 @@ def success_bars(summary: dict[str, dict], path: str | os.PathLike, title: str =
     return _save(fig, path)
 
 
-def fixed_chunk_size(name: str, horizon: int) -> int | None:
-    """h of a fixed-chunk strategy from its name (`fixed_h4` -> 4, `fixed` -> horizon), else None."""
-    match = _FIXED.fullmatch(name)
-    if match is None:
-        return None
-    return int(match.group(1)) if match.group(1) else horizon
+def fixed_chunk_sizes(strategies: Mapping[str, Mapping]) -> dict[str, int]:
+    """{name: h} of the fixed-chunk strategies among `RolloutStrategy.describe()` descriptions."""
+    return {name: int(d["h"]) for name, d in strategies.items() if d.get("kind") == "fixed"}
 
 
 def success_vs_chunk_size(
-    summary: dict[str, dict], path: str | os.PathLike, horizon: int = 16, title: str = ""
+    summary: dict[str, dict], path: str | os.PathLike, fixed_h: Mapping[str, int], title: str = ""
 ) -> Path:
     """Success of the fixed-chunk sweep against h (the paper's motivation: no single h is best), with the
-    other strategies as horizontal reference lines. Strategies named `fixed_h<h>` give x = h; `fixed`
-    executes the whole chunk, x = horizon."""
-    fixed = sorted((h, name) for name in summary if (h := fixed_chunk_size(name, horizon)) is not None)
+    other strategies as horizontal reference lines. `fixed_h`: the fixed strategies' h (x)."""
+    fixed = sorted((h, name) for name, h in fixed_h.items() if name in summary)
     if not fixed:
-        raise ValueError(f"success_vs_chunk_size needs fixed / fixed_h<h> strategies, got {list(summary)}")
+        raise ValueError(f"success_vs_chunk_size needs fixed-chunk strategies, got {list(summary)}")
     hs = np.array([h for h, _ in fixed], dtype=float)
     rates = np.array([summary[n]["success_rate"] for _, n in fixed], dtype=float)
     low = np.array([summary[n]["success_low"] for _, n in fixed], dtype=float)

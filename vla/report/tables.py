@@ -3,7 +3,14 @@ vla.report.analysis). Nothing here computes a statistic."""
 
 from __future__ import annotations
 
-from vla.eval.stats import holm_bonferroni
+from collections import defaultdict
+from collections.abc import Sequence
+
+import numpy as np
+
+from vla.eval.stats import holm_bonferroni, wilson_interval
+from vla.report.analysis import SATURATION, Analysis, Comparison, bound_shares
+from vla.report.sources import Episode
 
 
 # The success table of one evaluation -------------------------------------------------------------------------------------------
@@ -78,3 +85,288 @@ def success_table_markdown(
             f"succeeded; McNemar: exact two-sided; Holm: adjusted over the {len(holm)} comparisons.",
         ]
     return "\n".join(lines) + "\n"
+
+
+# The benchmark's tables -----------------------------------------------------------------------------------
+def _cell(rows: Sequence[Episode]) -> str:
+    wins, n = sum(e.result.success for e in rows), len(rows)
+    low, high = wilson_interval(wins, n)
+    return f"{100 * wins / n:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
+
+
+def success_table(a: Analysis, condition: str) -> list[str]:
+    tasks, strategies = a.tasks(condition), a.strategies()
+    compared = a.compared_tasks(condition)
+    averages = {s: avg for s in strategies if (avg := a.average(condition, s, compared or tasks)) is not None}
+    best = {
+        t: max((r for s in strategies if (r := a.rate(condition, t, s)) is not None), default=None)
+        for t in tasks
+    }
+    best_avg = max(v[0] for v in averages.values()) if averages else None
+    heads = []
+    for t in tasks:
+        counts = sorted({len(a.by[(condition, t, s)]) for s in strategies} - {0})
+        n = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+        heads.append(f"{t} (n = {n})")
+    avg_head = "average of " + (", ".join(compared) if compared and compared != tasks else "all tasks")
+    lines = ["| strategy | " + " | ".join(heads) + f" | {avg_head} |", "|---" * (len(tasks) + 2) + "|"]
+    for s in strategies:
+        cells = []
+        for t in tasks:
+            rows = a.by[(condition, t, s)]
+            text = _cell(rows) if rows else "—"
+            cells.append(f"**{text}**" if rows and a.rate(condition, t, s) == best[t] else text)
+        if s in averages:
+            mean, low, high = averages[s]
+            text = f"{100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
+            cells.append(f"**{text}**" if mean == best_avg else text)
+        else:
+            cells.append("—")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    saturated = [t for t in tasks if t not in compared]
+    lines.append("")
+    if saturated:
+        lines.append(
+            f"Saturated (every strategy below {100 * SATURATION:.0f}% or every one above "
+            f"{100 - 100 * SATURATION:.0f}%): {', '.join(saturated)}; no comparison is made there."
+        )
+    return [*lines, ""]
+
+
+def comparison_table(comparisons: Sequence[Comparison], holm: Sequence[float]) -> list[str]:
+    lines = [
+        "| condition | comparison | pairs | first only | second only | difference, pp [95% CI] "
+        "| exact McNemar p | Holm p | MDD (pp) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for comparison, adjusted in zip(comparisons, holm, strict=True):
+        c = comparison.stats
+        mdd = "—" if c["mdd"] is None else f"{100 * c['mdd']:.1f}"
+        lines.append(
+            f"| {comparison.condition} | {comparison.first} vs {comparison.second} | {c['n']} | {c['a_only']} | "
+            f"{c['b_only']} | {100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | "
+            f"{c['p']:.3g} | {adjusted:.3g} | {mdd} |"
+        )
+    return [*lines, ""]
+
+
+def verdict(comparison: Comparison, tasks: Sequence[str]) -> str:
+    """One sentence, from the numbers: did AAC beat the best fixed h, relative to the interval?"""
+    condition, best, c = comparison.condition, comparison.second, comparison.stats
+    if not c["n"]:
+        return f"- `{condition}`: AAC and {best} share no paired episodes; no verdict."
+    diff, low, high = (100 * c[k] for k in ("difference", "low", "high"))
+    if low > 0:
+        outcome = "AAC beat it: the interval lies above 0"
+    elif high < 0:
+        outcome = "AAC lost to it: the interval lies below 0"
+    else:
+        outcome = "no difference is resolved: the interval contains 0"
+    return (
+        f"- `{condition}` ({', '.join(tasks)}; {c['n']} pairs): AAC minus the best fixed h ({best}) = "
+        f"{diff:+.1f} pp, 95% CI [{low:+.1f}, {high:+.1f}], exact McNemar p = {c['p']:.3g}; {outcome}"
+        + ("." if c["mdd"] is None else f" (the design detects about {100 * c['mdd']:.0f} pp here).")
+    )
+
+
+def aac_terms(a: Analysis) -> list[str]:
+    """Which term set AAC's h*: the entropy rule (h_entropy) or the motion bound (xi)."""
+    lines = [
+        "h* = max(h_entropy, xi): the entropy elbow or the motion lower bound, whichever is longer; a tie "
+        "means both gave the same h*.",
+        "",
+        "| condition | task | strategy | replans | mean h* | mean h_entropy | mean xi | set by xi | by entropy "
+        "| tie |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (condition, task, strategy), pairs in a.records.items():
+        recs = [r for _, r in pairs]
+        if not recs or "h_entropy" not in recs[0].extra:
+            continue
+        xi, entropy, tie = bound_shares(recs)
+        lines.append(
+            f"| {condition} | {task} | {strategy} | {len(recs)} | {np.mean([r.chunk_size for r in recs]):.1f} | "
+            f"{np.mean([r.extra['h_entropy'] for r in recs]):.1f} | {np.mean([r.extra['xi'] for r in recs]):.1f} | "
+            f"{100 * xi:.0f}% | {100 * entropy:.0f}% | {100 * tie:.0f}% |"
+        )
+    return [*lines, ""]
+
+
+def cost_table(a: Analysis) -> list[str]:
+    lines = [
+        "| strategy | samples per replan | ms per replan (mean / median) | replans per episode "
+        "| samples per episode | mean executed chunk |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in a.strategies() + a.strategies(ablation=True):
+        recs = [r for (_, _, name), pairs in a.records.items() if name == s for _, r in pairs]
+        eps = [e.result for e in a.episodes if e.result.strategy == s]
+        if not recs:
+            continue
+        ms = [r.ms for r in recs]
+        lines.append(
+            f"| {s} | {np.mean([r.num_samples for r in recs]):.1f} | {np.mean(ms):.1f} / {np.median(ms):.1f} | "
+            f"{np.mean([r.num_replans for r in eps]):.1f} | {np.mean([r.num_samples for r in eps]):.1f} | "
+            f"{np.mean([r.chunk_size for r in recs]):.1f} |"
+        )
+    return [*lines, ""]
+
+
+def equal_compute(a: Analysis) -> list[str]:
+    """Success against samples drawn per episode: what each strategy bought with its inference budget."""
+    lines = ["| condition | strategy | samples per episode | success [95% CI] |", "|---|---|---|---|"]
+    for condition in a.conditions():
+        tasks = a.compared_tasks(condition)
+        rows = []
+        for s in a.strategies() + a.strategies(ablation=True):
+            eps = [e.result for t in tasks for e in a.by[(condition, t, s)]]
+            avg = a.average(condition, s, tasks) if eps else None
+            if avg:
+                rows.append((np.mean([r.num_samples for r in eps]), s, avg))
+        for samples, s, (mean, low, high) in sorted(rows):
+            lines.append(
+                f"| {condition} | {s} | {samples:.0f} | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] |"
+            )
+    return [*lines, ""]
+
+
+def seed_spread(a: Analysis) -> list[str]:
+    """Success per (training seed, noise seed) block on the compared tasks: what the seeds alone move."""
+    blocks = sorted({e.block.seeds for e in a.episodes})
+    header = " | ".join(f"T{t}/N{n}" for t, n in blocks)
+    lines = [f"| condition | task | strategy | {header} | max - min (pp) |", "|---" * (len(blocks) + 4) + "|"]
+    for condition in a.conditions():
+        for t in a.compared_tasks(condition):
+            for s in a.strategies():
+                rates = []
+                for block in blocks:
+                    rows = [e.result.success for e in a.by[(condition, t, s)] if e.block.seeds == block]
+                    rates.append(100 * np.mean(rows) if rows else float("nan"))
+                if all(np.isnan(rates)):
+                    continue
+                cells = " | ".join("—" if np.isnan(r) else f"{r:.0f}" for r in rates)
+                spread = np.nanmax(rates) - np.nanmin(rates)
+                lines.append(f"| {condition} | {t} | {s} | {cells} | {spread:.0f} |")
+    return [*lines, ""]
+
+
+def ablation_table(a: Analysis, names: Sequence[str]) -> list[str]:
+    """AAC variants on the blocks the ablation ran, with the main AAC on the same blocks."""
+    lines = []
+    variants = [n for n in names if n != a.aac]
+    for condition in a.conditions():
+        tasks = [t for t in a.tasks(condition) if any(a.by[(condition, t, v)] for v in variants)]
+        if not tasks:
+            continue
+        blocks = {e.block.seeds for v in variants for t in tasks for e in a.by[(condition, t, v)]}
+        lines += [
+            f"Condition `{condition}`, blocks (training seed, noise seed) {sorted(blocks)}:",
+            "",
+            "| variant | " + " | ".join(tasks) + " | average [95% CI] | ms per replan | samples per episode "
+            "| mean h* | h* set by xi alone |",
+            "|---" * (len(tasks) + 6) + "|",
+        ]
+        for name in names:
+            rows = {t: [e for e in a.by[(condition, t, name)] if e.block.seeds in blocks] for t in tasks}
+            present = [r for r in rows.values() if r]
+            if not present:
+                continue
+            mean, low, high = a.average(condition, name, tasks, blocks)
+            recs = [r for t in tasks for b, r in a.records[(condition, t, name)] if b.seeds in blocks]
+            samples = np.mean([e.result.num_samples for r in present for e in r])
+            xi = bound_shares(recs)[0] if recs else float("nan")
+            ms = np.mean([r.ms for r in recs]) if recs else float("nan")
+            size = np.mean([r.chunk_size for r in recs]) if recs else float("nan")
+            cells = [_cell(r) if r else "—" for r in rows.values()]
+            lines.append(
+                f"| {name} | "
+                + " | ".join(cells)
+                + f" | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] | "
+                f"{ms:.1f} | {samples:.0f} | {size:.1f} | {100 * xi:.0f}% |"
+            )
+        lines.append("")
+    return lines
+
+
+def performance_tables(perf: dict) -> list[str]:
+    """The benchmark's measurements (`sources.read_performance`) as tables."""
+    if not perf:
+        return []
+    lines = ["## Performance", ""]
+    if "machine" in perf:
+        lines += [f"Measured on: {perf['machine']}, after the rollouts, one benchmark at a time.", ""]
+    if "bench_envs" in perf:
+        data = perf["bench_envs"]
+        lines += [
+            f"Env steps per second ({data['task']}, random actions):",
+            "",
+            "| setting | steps/s |",
+            "|---|---|",
+        ]
+        for row in data["rows"]:
+            name = row.get("setting") or ", ".join(f"{k}={v}" for k, v in row.items() if k != "steps_per_s")
+            lines.append(f"| {name} | {row.get('steps_per_s', float('nan')):.1f} |")
+        lines.append("")
+    if "bench_train" in perf:
+        lines += ["Training throughput (scripts/bench_train.py):", "", "| measure | value |", "|---|---|"]
+        lines += [f"| {k} | {v} |" for k, v in perf["bench_train"].items()]
+        lines.append("")
+    if "bench_inference" in perf:
+        data = perf["bench_inference"]
+        lines += [
+            f"ms per replan of the benchmark policy against N (device {data['device']}, batch of one env):",
+            "",
+            "| N | " + " | ".join(map(str, data["samples"])) + " |",
+            "|---" * (len(data["samples"]) + 1) + "|",
+            "| ms | " + " | ".join(f"{t:.2f}" for t in data["ms_per_replan"]) + " |",
+            "",
+        ]
+    return lines
+
+
+def grid_table(grid: dict, actual: dict | None = None) -> list[str]:
+    """What this run evaluated per (condition, task) cell, against the reference grid (grid.json's
+    `reference_parts`): what it left out. `grid`: the run's grid.json."""
+    lines = [
+        "## The grid",
+        "",
+        f"Policy: `experiment={grid['experiment']}`, trained once per training seed.",
+        "",
+    ]
+    for name, p in grid["parts"].items():
+        lines.append(
+            f"- part `{name}`: {', '.join(p['strategies'])} on {', '.join(p['tasks'])} under "
+            f"{', '.join(p['conditions'])}; training seeds {p['train_seeds']} x noise seeds {p['noise_seeds']} "
+            f"x {p['episodes']} initial states"
+        )
+    lines.append("")
+    ablation_groups = set(grid.get("ablation_groups", []))
+
+    def cells(parts) -> dict:
+        out = defaultdict(lambda: [0, set()])
+        for p in parts:
+            if all(g in ablation_groups for g in p["strategies"]):
+                continue  # the ablations are tabled on their own
+            for c in p["conditions"]:
+                for t in p["tasks"]:
+                    out[(c, t)][0] += len(p["train_seeds"]) * len(p["noise_seeds"]) * p["episodes"]
+                    out[(c, t)][1] |= set(p["strategies"])
+        return out
+
+    here = cells(grid["parts"].values())
+    reference = grid.get("reference_parts")
+    wanted = cells(reference.values()) if reference else {}
+    lines += [
+        "| condition | task | paired episodes per strategy: planned | run | in the full grid "
+        "| strategy groups left out |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c, t in sorted(set(here) | set(wanted)):
+        n, groups = here.get((c, t), (0, set()))
+        ran = (actual or {}).get((c, t), 0)
+        m, full_groups = wanted.get((c, t), (0, set()))
+        missing = sorted(g for g in full_groups if g not in groups)
+        lines.append(
+            f"| {c} | {t} | {n or '— (not run)'} | {ran or '—'} | {m or '—'} | {', '.join(missing) or '—'} |"
+        )
+    return [*lines, ""]

@@ -1,0 +1,246 @@
+"""The statistics of a report, computed once from a `Run`: which cells exist, rates, task averages with
+seed-block bootstrap intervals, paired comparisons, the best fixed h, and the family of tests that Holm's
+correction runs over. What a strategy is (fixed and its h, AAC, an ablation variant) comes from the run's
+descriptions, never from its name. Nothing here writes or formats."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vla.eval.stats import cluster_bootstrap_ci, holm_bonferroni, mcnemar_exact, minimum_detectable_difference
+from vla.report.figures import fixed_chunk_sizes
+from vla.report.sources import Episode, Run
+from vla.types import ReplanRecord
+
+SATURATION = 0.10  # a task is compared unless every strategy is below 10% or every one above 90%
+
+
+def ordered(values) -> list:
+    return list(dict.fromkeys(values))
+
+
+def bound_shares(records: Sequence[ReplanRecord]) -> tuple[float, float, float]:
+    """Fractions of AAC replans whose h* the motion bound set alone (xi > h_entropy), the entropy elbow set
+    alone (h_entropy > xi), and both (equal)."""
+    xi = np.array([r.extra["xi"] for r in records])
+    he = np.array([r.extra["h_entropy"] for r in records])
+    return float(np.mean(xi > he)), float(np.mean(he > xi)), float(np.mean(xi == he))
+
+
+def wall_seconds(invocations: Sequence[dict]) -> float:
+    """Length of the union of the invocations' [started, started + seconds] intervals: two invocations
+    running side by side on one root take the wall time of one."""
+    spans = sorted((i["started"], i["started"] + i["seconds"]) for i in invocations)
+    total, end = 0.0, float("-inf")
+    for start, stop in spans:
+        total += max(0.0, stop - max(start, end))
+        end = max(end, stop)
+    return total
+
+
+@dataclass
+class Comparison:
+    """`first` against `second` under `condition`, pooled over the compared tasks (`Analysis.pairs`)."""
+
+    condition: str
+    first: str
+    second: str
+    stats: dict
+
+
+class Analysis:
+    """Cells per condition, pooling every part of the grid that ran that condition (parts only split the
+    work: a (condition, training seed, noise seed) block is evaluated in exactly one part)."""
+
+    def __init__(self, run: Run) -> None:
+        self.run, self.episodes, self.horizon = run, list(run.episodes), run.horizon
+        self.by = defaultdict(list)  # (condition, task, strategy) -> episodes
+        for e in self.episodes:
+            self.by[(e.block.condition, e.result.task, e.result.strategy)].append(e)
+        self.records = defaultdict(list)  # (condition, task, strategy) -> [(block, record)]
+        for (block, task, strategy), recs in run.records.items():
+            self.records[(block.condition, task, strategy)] += [(block, r) for r in recs]
+
+    # what the strategies are ------------------------------------------------------------------------
+    def describe(self, strategy: str) -> dict:
+        return self.run.strategies.get(strategy, {})
+
+    def is_ablation(self, strategy: str) -> bool:
+        return self.describe(strategy).get("role") == "ablation"
+
+    def strategies(self, ablation: bool = False) -> list[str]:
+        return [
+            s for s in ordered(e.result.strategy for e in self.episodes) if self.is_ablation(s) == ablation
+        ]
+
+    def fixed_strategies(self) -> dict[str, int]:
+        """Fixed-chunk strategies and their h."""
+        return fixed_chunk_sizes({s: self.describe(s) for s in self.strategies()})
+
+    @property
+    def aac(self) -> str | None:
+        """The main AAC strategy (the paper's settings), against which everything is compared."""
+        return next((s for s in self.strategies() if self.describe(s).get("kind") == "aac"), None)
+
+    def ablation_series(self, parameter: str) -> list[str]:
+        """The main AAC and the ablation variants that differ from it in `parameter` only (num_samples or
+        alpha), ordered by that parameter ('auto' last)."""
+        main = self.describe(self.aac) if self.aac else {}
+        other = {"num_samples": "alpha", "alpha": "num_samples"}[parameter]
+        names = [self.aac] if self.aac else []
+        for s in self.strategies(ablation=True):
+            d = self.describe(s)
+            if (
+                d.get("kind") == "aac"
+                and d.get(other) == main.get(other)
+                and d.get(parameter) != main.get(parameter)
+            ):
+                names.append(s)
+
+        def order(name: str) -> tuple:
+            value = self.describe(name).get(parameter)
+            return (1, 0.0) if isinstance(value, str) else (0, float(value))
+
+        return sorted(names, key=order)
+
+    # selections -------------------------------------------------------------------------------------
+    def conditions(self) -> list[str]:
+        order = {"nominal": 0}
+        found = ordered(e.block.condition for e in self.episodes)
+        return sorted(found, key=lambda c: (order.get(c, 1), found.index(c)))
+
+    def tasks(self, condition: str) -> list[str]:
+        """Tasks of a condition, the most-evaluated first."""
+        count = defaultdict(int)
+        for e in self.episodes:
+            if e.block.condition == condition and not self.is_ablation(e.result.strategy):
+                count[e.result.task] += 1
+        return sorted(count, key=lambda t: -count[t])
+
+    @staticmethod
+    def blocks(rows: Sequence[Episode]) -> list[list[float]]:
+        grouped = defaultdict(list)
+        for e in rows:
+            grouped[e.block.seeds].append(float(e.result.success))
+        return [grouped[k] for k in sorted(grouped)]
+
+    def cell_sizes(self) -> dict[tuple[str, str], int]:
+        """(condition, task) -> the fewest episodes any main strategy has there (what the run delivered)."""
+        out: dict[tuple[str, str], int] = {}
+        for (condition, task, strategy), rows in self.by.items():
+            if not self.is_ablation(strategy):
+                out[(condition, task)] = min(out.get((condition, task), len(rows)), len(rows))
+        return out
+
+    def rate(self, condition: str, task: str, strategy: str) -> float | None:
+        rows = self.by[(condition, task, strategy)]
+        return float(np.mean([e.result.success for e in rows])) if rows else None
+
+    def compared_tasks(self, condition: str) -> list[str]:
+        """Tasks whose success is not saturated (SATURATION): where a comparison is made."""
+        out = []
+        for t in self.tasks(condition):
+            rates = [r for s in self.strategies() if (r := self.rate(condition, t, s)) is not None]
+            if rates and not (all(r < SATURATION for r in rates) or all(r > 1 - SATURATION for r in rates)):
+                out.append(t)
+        return out
+
+    # statistics -------------------------------------------------------------------------------------
+    def average(
+        self, condition: str, strategy: str, tasks: Sequence[str] | None = None, blocks=None
+    ) -> tuple[float, float, float] | None:
+        """Task-averaged success with its seed-block bootstrap interval (optionally on some blocks only)."""
+        rows = []
+        for t in tasks or self.tasks(condition):
+            r = [e for e in self.by[(condition, t, strategy)] if blocks is None or e.block.seeds in blocks]
+            if r:
+                rows.append(r)
+        if not rows:
+            return None
+        mean = self.task_mean(rows)
+        keys = [sorted({e.block.seeds for e in r}) for r in rows]
+        shared = all(k == keys[0] for k in keys)
+        low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows], shared_blocks=shared)
+        return mean, low, high
+
+    @staticmethod
+    def task_mean(rows_by_task: Sequence[Sequence[Episode]]) -> float:
+        return float(np.mean([np.mean([e.result.success for e in r]) for r in rows_by_task]))
+
+    def pairs(self, condition: str, a: str, b: str, tasks: Sequence[str] | None = None) -> dict:
+        """Paired outcomes of strategies a and b, pooled over tasks: counts, difference, intervals, p."""
+        diffs_by_task, block_keys, n, a_only, b_only = [], [], 0, 0, 0
+        for t in tasks or self.tasks(condition):
+            ra = {e.key: e for e in self.by[(condition, t, a)]}
+            rb = {e.key: e for e in self.by[(condition, t, b)]}
+            keys = sorted(set(ra) & set(rb))
+            if not keys:
+                continue
+            grouped = defaultdict(list)
+            for k in keys:
+                d = float(ra[k].result.success) - float(rb[k].result.success)
+                grouped[(k[1], k[2])].append(d)
+                a_only += d > 0
+                b_only += d < 0
+            n += len(keys)
+            diffs_by_task.append([grouped[g] for g in sorted(grouped)])
+            block_keys.append(sorted(grouped))
+        if not n:
+            return {"n": 0}
+        mean = float(np.mean([np.mean(np.concatenate(blocks)) for blocks in diffs_by_task]))
+        shared = all(k == block_keys[0] for k in block_keys)
+        low, high = cluster_bootstrap_ci(diffs_by_task, shared_blocks=shared)
+        return {
+            "n": n,
+            "a_only": a_only,
+            "b_only": b_only,
+            "difference": mean,
+            "low": low,
+            "high": high,
+            "p": mcnemar_exact(a_only, b_only),
+            # at the observed discordant rate; undefined when the two never disagreed
+            "mdd": minimum_detectable_difference(n, (a_only + b_only) / n) if a_only + b_only else None,
+        }
+
+    def best_fixed(self, condition: str) -> str | None:
+        compared = self.compared_tasks(condition)
+        means = {}
+        for s in self.fixed_strategies():  # the ranking needs the means only, not their intervals
+            rows = [r for t in compared if (r := self.by[(condition, t, s)])]
+            if rows:
+                means[s] = self.task_mean(rows)
+        return max(means, key=means.get) if means and compared else None
+
+    def aac_comparisons(self) -> tuple[list[Comparison], dict[str, Comparison]]:
+        """AAC against every other strategy per condition (the best fixed h first, then h = H, then the
+        rest), and per condition the comparison with the best fixed h that its verdict rests on."""
+        rows, against_best = [], {}
+        aac, fixed = self.aac, self.fixed_strategies()
+        for condition in self.conditions():
+            best = self.best_fixed(condition)
+            if (
+                aac is None
+                or best is None
+                or not any(self.by[(condition, t, aac)] for t in self.tasks(condition))
+            ):
+                continue
+            full = next((s for s, h in fixed.items() if h == self.horizon), None)
+            others = [best] + [s for s in [full] if s and s != best]
+            others += [s for s in self.strategies() if s not in (*others, aac)]
+            tasks = self.compared_tasks(condition)
+            for other in others:
+                c = Comparison(condition, aac, other, self.pairs(condition, aac, other, tasks))
+                if other == best:
+                    against_best[condition] = c
+                if c.stats["n"]:
+                    rows.append(c)
+        return rows, against_best
+
+
+def holm_adjusted(comparisons: Sequence[Comparison]) -> list[float]:
+    """Holm-adjusted p over a family of comparisons (the order is kept)."""
+    return holm_bonferroni([c.stats["p"] for c in comparisons]) if comparisons else []

@@ -1,0 +1,143 @@
+"""results.md: the sections of a report, from a benchmark root, the copy of its records beside a report, or
+a single evaluation (a benchmark of one block). Every number is computed from the records (vla.report.
+analysis); this module orders the sections, draws the figures and writes the file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from vla.eval.stats import summarize
+from vla.report.analysis import Analysis, holm_adjusted, wall_seconds
+from vla.report.figures import chunk_size_heatmap, success_vs_chunk_size
+from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
+from vla.report.tables import (
+    aac_terms,
+    ablation_table,
+    comparison_table,
+    cost_table,
+    equal_compute,
+    grid_table,
+    performance_tables,
+    seed_spread,
+    success_table,
+    verdict,
+)
+from vla.utils.io import atomic_path
+
+SUCCESS_NOTE = (
+    "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
+    "the tasks where a comparison is made, with a 95% bootstrap interval that resamples seed "
+    "blocks (training seed x noise seed) and then episodes within them (one draw of blocks for all tasks "
+    "when they share them). "
+    "Best per column in bold."
+)
+COMPARISON_NOTE = (
+    "Pooled over the tasks where a comparison is made. First the best fixed h of that condition "
+    "(chosen on these same episodes, which favours it), then h = 16, then the rest. Difference = "
+    "first minus second, task-averaged, with the seed-block bootstrap interval. Holm's correction "
+    "runs over every test in this table. MDD: the smallest difference this many pairs detects "
+    "(alpha 0.05, power 0.8) at the observed discordant rate. The counts, McNemar p and MDD pool the "
+    "pairs of all compared tasks, the difference averages over tasks (the same when one task is "
+    "compared). McNemar treats pairs as independent given the policy; pairs of one training seed "
+    "share its weights, so p speaks for these trained policies, the interval (over seed blocks) a "
+    "little more widely."
+)
+SEED_NOTE = (
+    "Each block has its own initial states, so a column differs from another by the policy's noise, "
+    "the states and (across T) the trained weights."
+)
+
+
+def run_header(run: Run, command: str = "", actual: dict | None = None) -> list[str]:
+    """How to reproduce the run and how long it took (invocations.json), and its grid (grid.json)."""
+    invocations = run.invocations
+    command = command or next((i["command"] for i in reversed(invocations) if i.get("command")), "")
+    lines = []
+    if command:
+        lines.append(f"Reproduce with `{command}` (resumable: rerun it after an interruption).")
+    if invocations:
+        hours = wall_seconds(invocations) / 3600
+        notes = "; ".join(
+            f"{i['seconds'] / 60:.0f} min{': ' + i['note'] if i.get('note') else ''}" for i in invocations
+        )
+        lines.append(
+            f"Wall time of the run: {hours:.2f} h from the first start to the last end, over "
+            f"{len(invocations)} invocation(s), overlapping ones counted once ({notes})."
+        )
+    lines.append("")
+    if run.grid is not None:
+        lines += grid_table(run.grid, actual)
+    return lines
+
+
+def figure_lines(a: Analysis, figures: Path) -> list[str]:
+    lines = []
+    fixed = a.fixed_strategies()
+    for condition in a.conditions():
+        for t in a.compared_tasks(condition):
+            summary = summarize([e.result for s in a.strategies() for e in a.by[(condition, t, s)]])
+            if fixed and any(s in summary for s in fixed):
+                path = success_vs_chunk_size(
+                    summary,
+                    figures / f"success_vs_h_{condition}_{t}.png",
+                    {s: h for s, h in fixed.items() if s in summary},
+                    f"{t} ({condition}): success vs fixed h",
+                )
+                lines.append(f"![{t} {condition} success vs h](figures/{path.name})")
+            recs = [r for _, r in a.records[(condition, t, a.aac)]] if a.aac else []
+            if len({r.chunk_size for r in recs}) > 1:
+                path = chunk_size_heatmap(
+                    recs,
+                    figures / f"heatmap_{condition}_{t}_aac.png",
+                    a.horizon,
+                    f"{t} ({condition}) / aac: chunk sizes over the episode",
+                )
+                lines.append(f"![{t} {condition} aac heatmap](figures/{path.name})")
+    return [*lines, ""]
+
+
+def build(a: Analysis, out_dir: Path, header: list[str], performance: list[str]) -> str:
+    lines: list[str] = ["# Results", "", *header]
+    for condition in a.conditions():
+        if not a.tasks(condition):
+            continue  # only ablation variants ran there
+        lines += [f"## Success rate: `{condition}`", "", SUCCESS_NOTE, "", *success_table(a, condition)]
+    lines += ["## Paired comparisons: AAC against every other strategy", "", COMPARISON_NOTE, ""]
+    comparisons, against_best = a.aac_comparisons()
+    lines += comparison_table(comparisons, holm_adjusted(comparisons))  # Holm over this table's tests
+    if against_best:
+        verdicts = [verdict(c, a.compared_tasks(c.condition)) for c in against_best.values()]
+        lines += ["Verdict, computed from the rows above:", "", *verdicts, ""]
+    lines += ["## Success at equal compute (samples drawn per episode)", "", *equal_compute(a)]
+    lines += [
+        "## Seed blocks: success per training seed T and noise seed N",
+        "",
+        SEED_NOTE,
+        "",
+        *seed_spread(a),
+    ]
+    lines += ["## Which term set AAC's chunk size", "", *aac_terms(a)]
+    by_n, by_alpha = a.ablation_series("num_samples"), a.ablation_series("alpha")
+    if len(by_n) > 1:
+        lines += ["## Ablation: number of samples N (alpha = 3)", "", *ablation_table(a, by_n)]
+    if len(by_alpha) > 1:
+        lines += ["## Ablation: alpha (N = 20)", "", *ablation_table(a, by_alpha)]
+    lines += ["## Inference cost (measured inside the rollouts, two evaluations sharing 2 cores)", ""]
+    lines += [*cost_table(a), *performance, "## Figures", "", *figure_lines(a, out_dir / "figures")]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy: bool = True) -> str:
+    """results.md (and figures/, and for a benchmark records/ with its perf/) in `out_dir` from `root`."""
+    root, out_dir = Path(root), Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
+    if copy and not in_place and is_benchmark_root(root):
+        root = copy_records(root, out_dir)
+    run = load_run(root)
+    analysis = Analysis(run)
+    perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
+    text = build(analysis, out_dir, run_header(run, command, analysis.cell_sizes()), performance_tables(perf))
+    with atomic_path(out_dir / "results.md") as tmp:
+        tmp.write_text(text)
+    return text

@@ -1,0 +1,205 @@
+"""Where a report's numbers come from: the per-episode and per-replan CSVs of a run, and the descriptions
+written beside them (grid.json of a benchmark, evaluation.json of an evaluation), loaded into plain data.
+
+A benchmark root holds <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv; a single evaluation
+(scripts/evaluate.py's output dir, or a training run's rollouts/epoch_NNN/) holds <task>/episodes.csv and
+is read as a benchmark of one block. Episodes are paired on (condition, training seed, noise seed, task,
+initial-state seed): within such a key every strategy started from the same state and perturbation.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import shutil
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vla.eval.records import DESCRIPTION, read_description, read_episodes_csv, read_records_csv
+from vla.types import EpisodeResult, ReplanRecord
+from vla.utils.io import atomic_path
+
+BLOCK_GLOB = "*/*/seed*/noise*/*/episodes.csv*"
+
+
+@dataclass(frozen=True)
+class Block:
+    part: str
+    condition: str
+    train_seed: int
+    noise_seed: int
+
+    @property
+    def seeds(self) -> tuple[int, int]:
+        return (self.train_seed, self.noise_seed)
+
+
+@dataclass
+class Episode:
+    block: Block
+    result: EpisodeResult
+
+    @property
+    def key(self) -> tuple:
+        return (self.block.condition, *self.block.seeds, self.result.task, self.result.seed)
+
+
+RecordsByCell = dict[tuple[Block, str, str], list[ReplanRecord]]  # (block, task, strategy) -> replans
+
+
+@dataclass
+class Run:
+    """Everything a report reads: the episodes and replans, what each strategy is, and the run's notes."""
+
+    episodes: list[Episode]
+    records: RecordsByCell
+    strategies: dict[str, dict]  # name -> {kind, h, num_samples, ..., role: main | ablation}
+    horizon: int
+    meta_dir: Path | None = None  # where grid.json, invocations.json and perf/ are, if anywhere
+    grid: dict | None = None
+    invocations: list[dict] = field(default_factory=list)
+
+
+def is_benchmark_root(root: str | Path) -> bool:
+    return any(Path(root).glob(BLOCK_GLOB))
+
+
+def load_benchmark(
+    root: str | Path, parts: Sequence[str] | None = None
+) -> tuple[list[Episode], RecordsByCell]:
+    """Every <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv under `root` (records.csv beside it),
+    of the named parts only when `parts` is given (default: those of <root>/grid.json, if any). An episode
+    found twice (two parts covering one block) is an error: it would be counted twice."""
+    root = Path(root)
+    if parts is None and (root / "grid.json").exists():
+        parts = list(json.loads((root / "grid.json").read_text())["parts"])
+    files = sorted(root.glob(BLOCK_GLOB))
+    if parts is not None:
+        files = [f for f in files if f.relative_to(root).parts[0] in parts]
+    if not files:
+        raise FileNotFoundError(
+            f"no <part>/<condition>/seed<T>/noise<N>/<task>/episodes.csv under {root}: "
+            "point at a benchmark root (scripts/benchmark.py writes one)"
+        )
+    episodes: list[Episode] = []
+    records: RecordsByCell = {}
+    seen: dict[tuple, Path] = {}
+    for path in files:
+        task_dir, noise_dir, seed_dir, cond_dir, part_dir = path.parents[0:5]
+        block = Block(part_dir.name, cond_dir.name, int(seed_dir.name[4:]), int(noise_dir.name[5:]))
+        for r in read_episodes_csv(path):
+            episode = Episode(block, r)
+            if (episode.key, r.strategy) in seen:
+                raise ValueError(
+                    f"{path}: episode {episode.key} of {r.strategy} is also in {seen[(episode.key, r.strategy)]}: "
+                    "two parts of the grid cover the same block"
+                )
+            seen[(episode.key, r.strategy)] = path
+            episodes.append(episode)
+        rec = task_dir / path.name.replace("episodes", "records")
+        if rec.exists():
+            for strategy, recs in read_records_csv(rec).items():
+                records[(block, task_dir.name, strategy)] = recs
+    return episodes, records
+
+
+def load_evaluation(root: str | Path) -> Run:
+    """One evaluation (<task>/episodes.csv and evaluation.json under `root`) as a benchmark of one block."""
+    root = Path(root)
+    files = sorted(root.glob("*/episodes.csv"))
+    if not files:
+        raise FileNotFoundError(f"no <task>/episodes.csv under {root}: point at an evaluation directory")
+    description = _description(root / DESCRIPTION)
+    block = Block("evaluation", "nominal", 0, 0)
+    episodes, records = [], {}
+    for path in files:
+        episodes += [Episode(block, r) for r in read_episodes_csv(path)]
+        rec = path.parent / "records.csv"
+        if rec.exists():
+            for strategy, recs in read_records_csv(rec).items():
+                records[(block, path.parent.name, strategy)] = recs
+    strategies = {n: {"role": "main", **d} for n, d in description["strategies"].items()}
+    return Run(episodes, records, strategies, int(description["horizon"]))
+
+
+def load_run(root: str | Path) -> Run:
+    """A benchmark root (or the copy of its records beside a report), or a single evaluation."""
+    root = Path(root)
+    if not is_benchmark_root(root):
+        return load_evaluation(root)
+    meta = root if (root / "grid.json").exists() or (root / "perf").exists() else root / "records"
+    episodes, records = load_benchmark(root)
+    grid = json.loads((meta / "grid.json").read_text()) if (meta / "grid.json").exists() else None
+    log = meta / "invocations.json"
+    invocations = json.loads(log.read_text()) if log.exists() else []
+    strategies, horizon = dict((grid or {}).get("strategies") or {}), (grid or {}).get("horizon")
+    for found in sorted(root.glob(f"*/*/seed*/noise*/{DESCRIPTION}")):  # what each evaluation job wrote
+        description = read_description(found)
+        horizon = horizon or description["horizon"]
+        for name, desc in description["strategies"].items():
+            strategies.setdefault(name, {"role": "main", **desc})
+    if horizon is None or not strategies:
+        raise ValueError(
+            f"{root}: no strategy descriptions or policy horizon (grid.json 'strategies'/'horizon', or "
+            f"<block>/{DESCRIPTION}); a report needs them to know what each strategy is"
+        )
+    return Run(episodes, records, strategies, int(horizon), meta, grid, invocations)
+
+
+def _description(path: Path) -> dict:
+    if not path.exists():
+        raise FileNotFoundError(
+            f"{path} does not exist: scripts/evaluate.py and the rollout callback write it beside the records "
+            f"(the policy horizon and what each strategy is); rerun the evaluation to get it"
+        )
+    return read_description(path)
+
+
+def read_performance(perf_dir: Path | None) -> dict[str, dict | str]:
+    """perf/*.json of the benchmark's measurements (scripts/bench_*.py) and perf/machine.txt."""
+    if perf_dir is None or not perf_dir.is_dir():
+        return {}
+    out: dict[str, dict | str] = {}
+    if (perf_dir / "machine.txt").exists():
+        out["machine"] = (perf_dir / "machine.txt").read_text().strip()
+    for name in ("bench_envs", "bench_train", "bench_inference"):
+        if (perf_dir / f"{name}.json").exists():
+            out[name] = json.loads((perf_dir / f"{name}.json").read_text())
+    return out
+
+
+def copy_records(root: str | Path, out_dir: str | Path) -> Path:
+    """The CSVs the report reads, gzip-compressed under <out_dir>/records with the same layout, so the
+    report can be rebuilt from them (`scripts/report.py <out_dir>/records --out <out_dir>`)."""
+    root, dest = Path(root), Path(out_dir) / "records"
+    if dest.exists():  # a previous copy may hold parts this run no longer has
+        shutil.rmtree(dest)
+    grid = root / "grid.json"
+    parts = set(json.loads(grid.read_text())["parts"]) if grid.exists() else None
+    for path in sorted(root.glob("*/*/seed*/noise*/*/*.csv*")) + sorted(
+        root.glob(f"*/*/seed*/noise*/{DESCRIPTION}")
+    ):
+        if path.name.split(".")[0] not in ("episodes", "records", DESCRIPTION.split(".")[0]):
+            continue
+        if parts is not None and path.relative_to(root).parts[0] not in parts:
+            continue
+        target = dest / path.relative_to(root)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if path.name == DESCRIPTION:
+            shutil.copyfile(path, target)
+            continue
+        target = target if target.name.endswith(".gz") else target.with_name(target.name + ".gz")
+        with atomic_path(target) as tmp:
+            if path.name.endswith(".gz"):
+                shutil.copyfile(path, tmp)
+            else:
+                with open(path, "rb") as src, gzip.GzipFile(tmp, "wb", mtime=0) as out:
+                    shutil.copyfileobj(src, out)
+    for name in ("perf", "grid.json", "invocations.json"):  # what the header and Performance section read
+        src = root / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, dirs_exist_ok=True)
+        elif src.exists():
+            shutil.copyfile(src, dest / name)
+    return dest
