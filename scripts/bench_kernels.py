@@ -11,29 +11,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import time
-from collections.abc import Callable
 
 import torch
 
+from vla.eval.bench import median_ms
 from vla.inference.aac import select_chunk_size
 from vla.inference.bid import bid_select
-
-
-def median_ms(fn: Callable[[], object], repeats: int, device: torch.device, warmup: int = 20) -> float:
-    """Median wall time of one call in ms, after warm-up (CUDA calls are synchronized)."""
-    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
-    for _ in range(warmup):
-        fn()
-    sync()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        sync()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
 
 
 def main() -> None:
@@ -51,6 +34,7 @@ def main() -> None:
     # The kernels are many small ops: beyond a few threads, OpenMP fork/join costs more than it saves.
     torch.set_num_threads(args.threads or min(4, os.cpu_count() or 1))
     device = torch.device(args.device)
+    cuda = device.type == "cuda"
     b, n, h, d = args.batch, args.samples, args.horizon, 7
     gen = torch.Generator().manual_seed(0)
     strong = (0.3 * torch.randn(b, n, h, d, generator=gen)).to(device)
@@ -58,9 +42,9 @@ def main() -> None:
     prior = (0.3 * torch.randn(b, h // 2, d, generator=gen)).to(device)
 
     results = {
-        "aac_ms": median_ms(lambda: select_chunk_size(strong), args.repeats, device),
-        "bid_ms": median_ms(lambda: bid_select(strong, None, None), args.repeats, device),
-        "bid_weak_prior_ms": median_ms(lambda: bid_select(strong, weak, prior), args.repeats, device),
+        "aac_ms": median_ms(lambda: select_chunk_size(strong), args.repeats, warmup=20, sync=cuda),
+        "bid_ms": median_ms(lambda: bid_select(strong, None, None), args.repeats, warmup=20, sync=cuda),
+        "bid_weak_prior_ms": median_ms(lambda: bid_select(strong, weak, prior), args.repeats, warmup=20, sync=cuda),
     }
     print(f"device={device} threads={torch.get_num_threads()} B={b} N={n} H={h} D={d} repeats={args.repeats}")
     print(f"{'kernel':<22}{'median ms':>10}")

@@ -77,13 +77,13 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         env_cfgs,
         strategies,
         cfg.num_episodes,
-        cfg.seed,
-        cfg.num_envs,
-        cfg.subprocess,
-        cfg.torch_threads,
-        cfg.get("reference"),
-        perturbation_of(cfg),
-        cfg.get("noise_seed", 0),
+        seed=cfg.seed,
+        num_envs=cfg.num_envs,
+        subprocess=cfg.subprocess,
+        torch_threads=cfg.torch_threads,
+        reference=cfg.get("reference"),
+        perturbation=perturbation_of(cfg),
+        noise_seed=cfg.get("noise_seed", 0),
     )
     out_dir = Path(cfg.output_dir)
     key = evaluation_key(cfg)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vla.envs import EnvConfig, RobosuiteEnv
-from vla.envs.perturb import PerturbationConfig, Perturber, restore_init_ranges
+from vla.envs.perturb import PerturbationConfig, Perturber, set_init_range_scale
 
 LIFT_HALF_RANGE = 0.03  # robosuite Lift: cube x, y uniform in table centre +- 0.03
 
@@ -58,7 +58,7 @@ def test_init_range_scale_spreads_initial_positions(lift_env: RobosuiteEnv) -> N
     # and scale 1 restores the task's ranges
     np.testing.assert_allclose(_cube_offsets(lift_env, 1.0), nominal, atol=1e-12)
     assert lift_env.env.placement_initializer.x_range == [-LIFT_HALF_RANGE, LIFT_HALF_RANGE]
-    restore_init_ranges(lift_env.env)
+    set_init_range_scale(lift_env.env, 1.0)
 
 
 def test_displacement_moves_the_cube_by_the_drawn_offset(lift_env: RobosuiteEnv) -> None:

@@ -82,12 +82,12 @@ class RolloutEvalCallback(L.Callback):
             self.env_cfgs,
             self.strategies,
             num_episodes,
-            seed,
-            num_envs,
-            subprocess,
-            torch_threads,
-            self.reference,
-            perturbation,
+            seed=seed,
+            num_envs=num_envs,
+            subprocess=subprocess,
+            torch_threads=torch_threads,
+            reference=self.reference,
+            perturbation=perturbation,
         )
         self.best_success = -1.0
         self.history: list[dict] = []  # per evaluation: epoch, per-task summaries and comparisons

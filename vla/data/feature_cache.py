@@ -209,16 +209,6 @@ class FeatureCache:
     def _key(identity: dict[str, Any]) -> str:
         return _sha({k: v for k, v in identity.items() if k != "dataset_path"})
 
-    def cache_key(
-        self,
-        encoder: FrozenEncoder,
-        dataset_path: str | os.PathLike | None = None,
-        instructions: str | Sequence[str] = "",
-        *,
-        episodes: Sequence[Episode] | None = None,
-    ) -> str:
-        return self._key(self._identity(encoder, dataset_path, episodes, instructions))
-
     def entry_path(self, encoder: FrozenEncoder, key: str) -> Path:
         return self.cache_dir / f"{encoder.kind}-{key[:24]}"
 

@@ -247,10 +247,6 @@ def set_init_range_scale(raw_env, scale: float) -> list[str]:
     return names
 
 
-def restore_init_ranges(raw_env) -> list[str]:
-    return set_init_range_scale(raw_env, 1.0)
-
-
 def _scaled(lo: float, hi: float, scale: float) -> list[float]:
     if scale == 1.0:
         return [lo, hi]

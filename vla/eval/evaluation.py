@@ -26,6 +26,7 @@ class StrategyEvaluator:
         env_cfgs: Sequence[EnvConfig],
         strategies: Mapping[str, RolloutStrategy],
         num_episodes: int,
+        *,
         seed: int = 0,
         num_envs: int = 1,
         subprocess: bool = False,

@@ -17,7 +17,6 @@ Conventions shared by every encoder (and by the feature cache built on them):
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -232,9 +231,6 @@ class FrozenEncoder(nn.Module):
             **self._spec_extra(),
         }
         return json.loads(json.dumps(out))  # fail here, not in the cache, if something is not JSON-able
-
-    def config_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self.cfg)
 
     # --- forward -------------------------------------------------------------------------------
     def check_inputs(
