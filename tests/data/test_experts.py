@@ -6,6 +6,10 @@ import numpy as np
 import pytest
 
 from vla.data.collect import run_expert_episode
+from vla.data.experts import EXPERTS, ExpertNoise, make_expert
+from vla.data.experts.base import CLOSE, OPEN
+from vla.data.experts.geometry import nearest_yaw, top_down
+from vla.data.experts.phases import PhasedExpert
 from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
 
 TASKS = ["Stack", "PickPlaceCan", "Door", "NutAssemblyRound"]
@@ -44,3 +48,38 @@ def test_expert_randomness_is_seeded(env: RobosuiteEnv) -> None:
     # gap of ~0.06; other waypoints, speeds and pauses give 0.12-0.3 (measured).
     steps = min(len(first), len(other))
     assert np.abs(first[:steps, :3] - other[:steps, :3]).mean() > 0.08
+
+
+def test_every_task_has_an_expert() -> None:
+    assert {"Lift", "Stack", "PickPlaceCan", "PickPlaceBread", "Door", "NutAssemblyRound"} <= set(EXPERTS)
+    with pytest.raises(ValueError, match="no scripted expert"):
+        make_expert("NoSuchTask", np.random.default_rng(0))
+
+
+def test_geometry_turns_the_short_way() -> None:
+    assert nearest_yaw(0.1, np.pi + 0.2, np.pi) == pytest.approx(0.2)  # a two-finger grip: half a turn
+    assert nearest_yaw(3.0, -3.0, 2 * np.pi) == pytest.approx(2 * np.pi - 3.0)  # across the wrap
+    rot = top_down(0.3)
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(rot) == pytest.approx(1.0) and rot[2, 2] == -1.0  # a rotation, fingers down
+
+
+class _CloseThenRetreat(PhasedExpert):
+    """The smallest phase sequence: hold the fingers closed for 3 steps, then back off open-handed."""
+
+    def plan(self, env, obs: dict) -> None:
+        self.begin("close")
+
+    def step(self, env, obs: dict) -> np.ndarray:
+        if self.phase == "close":
+            return self.hold(obs["eef"], CLOSE, None, 3, then="retreat")
+        return self.retreat(obs["eef"], None)
+
+
+def test_hold_lasts_its_steps_then_advances() -> None:
+    expert = _CloseThenRetreat(np.random.default_rng(0), ExpertNoise(action_std=0.0))
+    expert.reset(None, {})
+    obs = {"eef": np.zeros(3)}
+    grips = [expert.act(None, obs)[6] for _ in range(5)]
+    assert grips == [CLOSE, CLOSE, CLOSE, OPEN, OPEN]
+    assert expert.phase == "retreat" and expert.steps_in_phase == 2

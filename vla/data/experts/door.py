@@ -10,8 +10,9 @@ from __future__ import annotations
 import numpy as np
 from robosuite.utils import transform_utils as T
 
-from vla.data.experts.base import CLOSE, OPEN, ScriptedExpert, register_expert
-from vla.data.experts.stack import eef_rotation, rotate_towards
+from vla.data.experts.base import CLOSE, OPEN, register_expert
+from vla.data.experts.geometry import eef_rotation, rotate_towards, within
+from vla.data.experts.phases import PhasedExpert
 
 
 def joint_frame(env, joint: str) -> tuple[np.ndarray, np.ndarray]:
@@ -36,7 +37,7 @@ def facing(approach: np.ndarray) -> np.ndarray:
 
 
 @register_expert("Door")
-class DoorExpert(ScriptedExpert):
+class DoorExpert(PhasedExpert):
     """clear -> front -> reach -> close -> turn (the lever up, on its arc) -> pull (the door, on its arc).
 
     The fingers come at the lever horizontally and pinch it top and bottom: from above, the Panda
@@ -47,7 +48,7 @@ class DoorExpert(ScriptedExpert):
     """
 
     def plan(self, env, obs: dict) -> None:
-        self.phase, self.counter = "clear", 0
+        self.begin("clear")
         self.latch_joint, self.hinge_joint = env.door.joints[1], env.door.joints[0]
         _, axis = joint_frame(env, self.latch_joint)  # points from the handle into the door
         self.grasp_frac = float(self.rng.uniform(0.7, 1.05))  # of the site's radius; the tip is at 1.2
@@ -69,7 +70,11 @@ class DoorExpert(ScriptedExpert):
         radial = handle - anchor - axis * (axis @ (handle - anchor))  # latch axis -> handle site
         return anchor + axis * (axis @ (handle - anchor) + self.grasp_depth) + radial * self.grasp_frac
 
-    def act(self, env, obs: dict) -> np.ndarray:
+    def facing_error(self, env) -> float:
+        """How far the wrist is turned from facing the lever, in OSC rotation units (0.5 rad), capped at 10."""
+        return float(np.linalg.norm(rotate_towards(env, facing(self.approach), 10.0)))
+
+    def step(self, env, obs: dict) -> np.ndarray:
         eef = obs["robot0_eef_pos"]
         qpos = float(np.ravel(obs["handle_qpos"])[0])
         if self.phase in ("clear", "front", "reach", "close"):
@@ -77,31 +82,24 @@ class DoorExpert(ScriptedExpert):
             rot = rotate_towards(env, facing(self.approach), self.speed)
             if self.phase == "clear":  # turn the wrist well away from the lever: the fingers sweep 10 cm
                 target = grasp - self.approach * (self.standoff + 0.1) + self.offset
-                aligned = np.linalg.norm(rotate_towards(env, facing(self.approach), 10.0)) < 0.3
-                if np.linalg.norm(target - eef) < 0.04 and aligned:
-                    self.phase = "front"
-                return self.move_towards(eef, target, OPEN, rot)
+                ready = within(eef, target, 0.04) and self.facing_error(env) < 0.3
+                return self.go(eef, target, OPEN, rot, until=ready, then="front")
             if self.phase == "front":
                 target = grasp - self.approach * self.standoff + self.offset * 0.5
-                aligned = np.linalg.norm(rotate_towards(env, facing(self.approach), 10.0)) < 0.1
-                if np.linalg.norm(target - eef) < 0.015 and aligned:
-                    self.phase, self.counter = "reach", 0
-                return self.move_towards(eef, target, OPEN, rot)
-            if self.phase == "reach":
-                self.counter += 1
-                if np.linalg.norm(grasp - eef) < 0.008:
-                    self.phase, self.counter = "close", 0
-                elif self.counter > 40:  # a finger caught on the lever: back off and come again
-                    self.plan(env, obs)
-                return self.move_towards(eef, grasp, OPEN, rot)
-            self.counter += 1
-            if self.counter >= self.close_steps:
-                self.phase = "turn"
+                ready = within(eef, target, 0.015) and self.facing_error(env) < 0.1
+                return self.go(eef, target, OPEN, rot, until=ready, then="reach")
+            if self.phase == "reach":  # a finger caught on the lever times out: back off and come again
+                arrived = within(eef, grasp, 0.008)
+                return self.reach_or_retry(
+                    env, obs, eef, grasp, rot, arrived=arrived, then="close", timeout=40
+                )
+            action = self.hold(eef, CLOSE, rot, self.close_steps, then="turn")
+            if self.phase == "turn":  # just closed: the grip turns with the lever from here on
                 anchor, _ = joint_frame(env, self.latch_joint)
-                self.held_rot = eef_rotation(env)  # the grip, turned with the lever from here on
+                self.held_rot = eef_rotation(env)
                 self.held_arm = eef - anchor
                 self.held_qpos = qpos
-            return self.move_towards(eef, eef, CLOSE, rot)
+            return action
         if self.phase == "turn":
             anchor, axis = joint_frame(env, self.latch_joint)
             angle = max(qpos - self.turn_rate, -self.turn_to - 0.1) - self.held_qpos

@@ -4,37 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from vla.data.experts.base import CLOSE, OPEN, ScriptedExpert, register_expert
+from vla.data.experts.base import register_expert
+from vla.data.experts.phases import GRASP_PHASES, PhasedExpert
 
 
 @register_expert("Lift")
-class LiftExpert(ScriptedExpert):
+class LiftExpert(PhasedExpert):
+    """hover -> descend -> close -> lift; no rotation input, the wrist keeps its starting yaw."""
+
+    hover_tolerance = 0.015
+    descend_timeout = None  # a lone cube on the table: nothing for a finger to catch on
+
     def plan(self, env, obs: dict) -> None:
-        self.phase = "hover"
+        self.begin("hover")
         self.hover_height = float(self.rng.uniform(0.05, 0.12))
         self.hover_offset = self.jitter()
         self.hover_offset[2] = 0.0
         self.grasp_depth = float(self.rng.uniform(-0.01, 0.005))
         self.close_steps = 8 + self.pause()
         self.lift_height = float(self.rng.uniform(0.15, 0.22))
-        self.counter = 0
 
-    def act(self, env, obs: dict) -> np.ndarray:
+    def step(self, env, obs: dict) -> np.ndarray:
         eef, cube = obs["robot0_eef_pos"], obs["cube_pos"]
-        if self.phase == "hover":
-            target = cube + self.hover_offset + np.array([0.0, 0.0, self.hover_height])
-            if np.linalg.norm(target - eef) < 0.015:
-                self.phase = "descend"
-            return self.move_towards(eef, target, OPEN)
-        if self.phase == "descend":
-            target = cube + np.array([0.0, 0.0, self.grasp_depth])
-            if np.linalg.norm(target - eef) < 0.01:
-                self.phase, self.counter = "close", 0
-            return self.move_towards(eef, target, OPEN)
-        if self.phase == "close":
-            self.counter += 1
-            if self.counter >= self.close_steps:
-                self.phase = "lift"
-            return self.move_towards(eef, eef, CLOSE)
-        target = np.array([eef[0], eef[1], cube[2] + self.lift_height])
-        return self.move_towards(eef, target, CLOSE)
+        if self.phase in GRASP_PHASES:
+            grasp = cube + np.array([0.0, 0.0, self.grasp_depth])
+            return self.grasp_step(env, obs, eef, cube, grasp, None)
+        return self.rise(eef, cube[2] + self.lift_height, None)

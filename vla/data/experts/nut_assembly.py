@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from vla.data.experts.base import CLOSE, OPEN, ScriptedExpert, register_expert
-from vla.data.experts.stack import gripper_yaw, nearest_yaw, quat_yaw, rotate_towards, top_down
+from vla.data.experts.base import CLOSE, register_expert
+from vla.data.experts.geometry import gripper_yaw, nearest_yaw, quat_yaw, rotate_towards, top_down, within
+from vla.data.experts.phases import GRASP_PHASES, PhasedExpert
 
 PEG_TOP_Z = 0.95  # the round peg: a 2 cm radius cylinder from below the table up to here
 NUT_HALF = 0.01  # half height of the nut's ring and handle
 
 
 @register_expert("NutAssemblyRound")
-class NutAssemblyRoundExpert(ScriptedExpert):
+class NutAssemblyRoundExpert(PhasedExpert):
     """hover -> descend -> close -> lift -> carry -> align -> lower -> release -> retreat.
 
     Random per episode: where along the handle the fingers close, hover height and offset, wrist angle
@@ -26,8 +27,11 @@ class NutAssemblyRoundExpert(ScriptedExpert):
     grasp, or a nut dropped beside the peg, restarts from the hover phase.
     """
 
+    hover_tolerance = 0.015
+    grasp_tolerance = 0.007
+
     def plan(self, env, obs: dict) -> None:
-        self.phase, self.counter = "hover", 0
+        self.begin("hover")
         nut = env.nuts[env.nut_id]
         self.handle_site = env.sim.model.site_name2id(nut.important_sites["handle"])
         self.peg = np.array(env.sim.data.body_xpos[env.peg2_body_id][:2])  # peg2 is the round one
@@ -74,64 +78,42 @@ class NutAssemblyRoundExpert(ScriptedExpert):
         _, _, grasp, turn = min(options)
         return grasp, turn
 
-    def act(self, env, obs: dict) -> np.ndarray:
+    def wrist_ready(self, env) -> bool:
+        return abs(self.yaw - self.wrist_yaw) < 0.06
+
+    def grasped(self) -> None:
+        self.yaw += self.turn  # point the handle back at the base for the carry
+
+    def step(self, env, obs: dict) -> np.ndarray:
         eef, nut = obs["robot0_eef_pos"], obs["RoundNut_pos"]
         self.wrist_yaw = nearest_yaw(self.wrist_yaw, gripper_yaw(env), 2 * np.pi)
         # lead the wrist by at most 1 rad, so the shortest rotation to the target is the planned one
         lead = self.wrist_yaw + float(np.clip(self.yaw - self.wrist_yaw, -1.0, 1.0))
         rot = rotate_towards(env, top_down(lead), self.speed)
-        aligned = abs(self.yaw - self.wrist_yaw) < 0.06
-        if self.phase in ("hover", "descend", "close"):
+        if self.phase in GRASP_PHASES:
             grasp = env.sim.data.site_xpos[self.handle_site] + self.handle_dir * self.along
             grasp = grasp + np.array([0.0, 0.0, self.grasp_depth])
-            if self.phase == "hover":
-                target = grasp + self.hover_offset + np.array([0.0, 0.0, self.hover_height])
-                if np.linalg.norm(target - eef) < 0.015 and aligned:
-                    self.phase, self.counter = "descend", 0
-                return self.move_towards(eef, target, OPEN, rot)
-            if self.phase == "descend":
-                self.counter += 1
-                if np.linalg.norm(grasp - eef) < 0.007:
-                    self.phase, self.counter = "close", 0
-                elif self.counter > 40:
-                    self.plan(env, obs)
-                return self.move_towards(eef, grasp, OPEN, rot)
-            self.counter += 1
-            if self.counter >= self.close_steps:
-                self.phase = "lift"
-                self.yaw += self.turn
-            return self.move_towards(eef, eef, CLOSE, rot)
+            return self.grasp_step(env, obs, eef, grasp, grasp, rot)
         hold = eef - nut  # the eef, seen from the ring's centre
         on_table = nut[2] < env.table_offset[2] + NUT_HALF + 0.01
         if self.phase in ("lift", "carry", "align", "lower") and on_table and eef[2] > nut[2] + 0.04:
-            self.plan(env, obs)  # slipped out of the fingers: start over
-            return self.move_towards(eef, eef + np.array([0.0, 0.0, 0.05]), OPEN, rot)
+            return self.start_over(env, obs, eef, rot)  # slipped out of the fingers
         carry_z = PEG_TOP_Z + NUT_HALF + self.carry_height + hold[2]
         above = np.append(self.peg + self.ring_offset + hold[:2], carry_z)
         if self.phase == "lift":
-            if eef[2] > carry_z - 0.02:
-                self.phase = "carry"
-            return self.move_towards(eef, np.array([eef[0], eef[1], carry_z]), CLOSE, rot)
+            return self.rise(eef, carry_z, rot, margin=0.02, then="carry")
         if self.phase == "carry":
-            if np.linalg.norm(above - eef) < 0.02 and aligned:
-                self.phase, self.counter = "align", 0
-            return self.move_towards(eef, above, CLOSE, rot)
+            there = within(eef, above, 0.02) and self.wrist_ready(env)
+            return self.go(eef, above, CLOSE, rot, until=there, then="align")
         if self.phase == "align":  # settle the swinging ring right over the peg
-            self.counter += 1
-            if np.linalg.norm(nut[:2] - self.peg - self.ring_offset) < 0.004 or self.counter > 40:
-                self.phase = "lower"
-            return self.move_towards(eef, above, CLOSE, rot)
+            settled = np.linalg.norm(nut[:2] - self.peg - self.ring_offset) < 0.004
+            return self.go(eef, above, CLOSE, rot, until=settled or self.steps_in_phase > 40, then="lower")
         if self.phase == "lower":
             target = above.copy()
             target[2] = PEG_TOP_Z - self.release_depth + hold[2]
-            if nut[2] < PEG_TOP_Z - self.release_depth + 0.003:
-                self.phase, self.counter = "release", 0
-            return self.move_towards(eef, target, CLOSE, rot)
-        if self.phase == "release":
-            self.counter += 1
-            if self.counter >= self.release_steps:
-                self.phase = "retreat"
-            return self.move_towards(eef, eef, OPEN, rot)
-        if on_table and np.linalg.norm(nut[:2] - self.peg) > 0.03 and eef[2] > nut[2] + 0.06:
-            self.plan(env, obs)  # it fell beside the peg: pick it up again
-        return self.move_towards(eef, eef + np.array([0.0, 0.0, 0.05]), OPEN, rot)
+            down = nut[2] < PEG_TOP_Z - self.release_depth + 0.003
+            return self.go(eef, target, CLOSE, rot, until=down, then="release")
+        fell_beside = on_table and np.linalg.norm(nut[:2] - self.peg) > 0.03 and eef[2] > nut[2] + 0.06
+        if self.phase == "retreat" and fell_beside:  # pick it up again
+            return self.start_over(env, obs, eef, rot)
+        return self.release_step(eef, rot)

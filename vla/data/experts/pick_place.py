@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from vla.data.experts.base import CLOSE, OPEN, ScriptedExpert, register_expert
-from vla.data.experts.stack import gripper_yaw, nearest_yaw, rotate_towards, top_down
+from vla.data.experts.base import CLOSE, register_expert
+from vla.data.experts.geometry import gripper_yaw, nearest_yaw, rotate_towards, top_down, within, yaw_error
+from vla.data.experts.phases import GRASP_PHASES, PhasedExpert
 
 BIN_FLOOR_Z = 0.82  # top of both bins' floors
 WALL_TOP_Z = 0.90  # top of the bins' walls and dividers
@@ -17,7 +18,7 @@ WALL_HALF = 0.01  # half thickness of the walls and dividers
 MAX_REACH = 0.80  # m, horizontal from the Panda's base, with the fingers pointing down
 
 
-class PickPlaceExpert(ScriptedExpert):
+class PickPlaceExpert(PhasedExpert):
     """hover -> descend -> close -> lift -> via -> over the cell -> lower -> release -> retreat.
 
     Random per episode: hover height and offset, wrist yaw, grasp depth, carry clearance, a via point
@@ -30,9 +31,10 @@ class PickPlaceExpert(ScriptedExpert):
     radius = 0.035  # horizontal, for keeping clear of the walls
     yaw_period: float | None = None  # symmetry of a good grasp about z; None: any yaw (round objects)
     yaw_spread = 0.5  # rad: how far from the object's (or the wrist's) yaw the fingers may close
+    descend_timeout = 50
 
     def plan(self, env, obs: dict) -> None:
-        self.phase, self.counter = "hover", 0
+        self.begin("hover")
         self.hover_height = float(self.rng.uniform(0.06, 0.14))
         self.hover_offset = self.jitter() * np.array([1.0, 1.0, 0.0])
         self.grasp_depth = float(self.rng.uniform(-0.01, 0.01))
@@ -66,69 +68,45 @@ class PickPlaceExpert(ScriptedExpert):
         corners = centre + half * np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]])
         return corners[np.argmin(np.linalg.norm(corners - base, axis=1))]
 
-    def act(self, env, obs: dict) -> np.ndarray:
+    def wrist_ready(self, env) -> bool:
+        return yaw_error(env, self.yaw) < 0.1
+
+    def grasp_reached(self, obs: dict, eef: np.ndarray, grasp: np.ndarray) -> bool:
+        """At the edge of its reach the arm may stop short of the grasp point: close if the fingers surround it."""
+        obj = obs[f"{self.name}_pos"]
+        low_enough = self.steps_in_phase > 20 and eef[2] < obj[2] + 0.025
+        return within(eef, grasp, 0.012) or (low_enough and np.linalg.norm((grasp - eef)[:2]) < 0.015)
+
+    def step(self, env, obs: dict) -> np.ndarray:
         eef, obj = obs["robot0_eef_pos"], obs[f"{self.name}_pos"]
         rot = rotate_towards(env, top_down(self.yaw), self.speed)
-        if self.phase == "hover":
-            target = obj + self.hover_offset + np.array([0.0, 0.0, self.hover_height])
-            aligned = abs(nearest_yaw(gripper_yaw(env), self.yaw, np.pi) - gripper_yaw(env)) < 0.1
-            if np.linalg.norm(target - eef) < 0.02 and aligned:
-                self.phase, self.counter = "descend", 0
-            return self.move_towards(eef, target, OPEN, rot)
-        if self.phase == "descend":
-            target = obj + np.array([0.0, 0.0, self.grasp_depth])
-            self.counter += 1
-            # at the edge of its reach the arm may stop short of the target: close if the fingers surround it
-            low_enough = self.counter > 20 and eef[2] < obj[2] + 0.025
-            if np.linalg.norm(target - eef) < 0.012 or (
-                low_enough and np.linalg.norm((target - eef)[:2]) < 0.015
-            ):
-                self.phase, self.counter = "close", 0
-            elif self.counter > 50:
-                self.plan(env, obs)
-            return self.move_towards(eef, target, OPEN, rot)
-        if self.phase == "close":
-            self.counter += 1
-            if self.counter >= self.close_steps:
-                self.phase = "lift"
-            return self.move_towards(eef, eef, CLOSE, rot)
+        if self.phase in GRASP_PHASES:
+            return self.grasp_step(env, obs, eef, obj, obj + np.array([0.0, 0.0, self.grasp_depth]), rot)
         hold = eef - obj  # where the eef sits relative to the object it carries
         lifted = obj[2] > BIN_FLOOR_Z + self.half_height + 0.015
         if self.phase in ("lift", "via", "over", "lower") and not lifted and eef[2] > obj[2] + 0.05:
-            self.plan(env, obs)  # the object slipped out: start over from wherever it lies
-            return self.move_towards(eef, eef + np.array([0.0, 0.0, 0.05]), OPEN, rot)
+            return self.start_over(env, obs, eef, rot)  # the object slipped out: start from where it lies
         carry_z = WALL_TOP_Z + self.half_height + self.clearance + hold[2]
         over = np.append(self.goal + hold[:2], carry_z)
         if self.phase == "lift":
-            if eef[2] > carry_z - 0.03:
+            action = self.rise(eef, carry_z, rot, margin=0.03, then="via")
+            if self.phase == "via":  # the via point lies on the way from here
                 self.start = eef.copy()
-                self.phase = "via"
-            return self.move_towards(eef, np.array([eef[0], eef[1], carry_z]), CLOSE, rot)
+            return action
         if self.phase == "via":
             via = self.start + self.via_frac * (over - self.start)
             via[:2] += self.via_shift
-            if np.linalg.norm(via - eef) < 0.04:
-                self.phase, self.counter = "over", 0
-            return self.move_towards(eef, via, CLOSE, rot)
+            return self.go(eef, via, CLOSE, rot, until=within(eef, via, 0.04), then="over")
         if self.phase == "over":
-            self.counter += 1
-            if np.linalg.norm(over - eef) < 0.02 or (self.counter > 30 and np.linalg.norm(over - eef) < 0.04):
-                self.phase, self.counter = "lower", 0
-            return self.move_towards(eef, over, CLOSE, rot)
+            there = within(eef, over, 0.02) or (self.steps_in_phase > 30 and within(eef, over, 0.04))
+            return self.go(eef, over, CLOSE, rot, until=there, then="lower")
         if self.phase == "lower":
             target = np.append(over[:2], BIN_FLOOR_Z + self.half_height + self.release_gap + hold[2])
-            self.counter += 1
             near_floor = obj[2] < BIN_FLOOR_Z + self.half_height + self.release_gap + 0.005
             # let go anyway when stuck (on a divider's edge, at the reach limit): it is over the cell
-            if np.linalg.norm(target - eef) < 0.01 or (near_floor and self.counter > 10) or self.counter > 50:
-                self.phase, self.counter = "release", 0
-            return self.move_towards(eef, target, CLOSE, rot)
-        if self.phase == "release":
-            self.counter += 1
-            if self.counter >= self.release_steps:
-                self.phase = "retreat"
-            return self.move_towards(eef, eef, OPEN, rot)
-        return self.move_towards(eef, eef + np.array([0.0, 0.0, 0.05]), OPEN, rot)
+            stuck = (near_floor and self.steps_in_phase > 10) or self.steps_in_phase > 50
+            return self.go(eef, target, CLOSE, rot, until=within(eef, target, 0.01) or stuck, then="release")
+        return self.release_step(eef, rot)
 
 
 @register_expert("PickPlaceCan")
