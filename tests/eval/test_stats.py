@@ -146,3 +146,53 @@ def test_minimum_detectable_difference_matches_exact_power_roughly():
         minimum_detectable_difference(0)
     with pytest.raises(ValueError):
         minimum_detectable_difference(50, discordant_rate=0.0)
+
+
+def _sign_flip_by_enumeration(tasks: list[list[int]]) -> float:
+    """Every assignment of signs to the nonzero differences, the task-averaged statistic in exact fractions."""
+    import itertools
+    from fractions import Fraction
+
+    nonzero = [(t, i) for t, d in enumerate(tasks) for i, x in enumerate(d) if x]
+
+    def statistic(signs) -> Fraction:
+        return sum(
+            Fraction(sum(s for (tt, _), s in zip(nonzero, signs, strict=True) if tt == t), len(d))
+            for t, d in enumerate(tasks)
+        )
+
+    observed = abs(statistic([tasks[t][i] for t, i in nonzero]))
+    flips = list(itertools.product((-1, 1), repeat=len(nonzero)))
+    return sum(abs(statistic(s)) >= observed for s in flips) / len(flips)
+
+
+@pytest.mark.parametrize(
+    "tasks",
+    [
+        [[1, 0, -1, 1, 1], [1, 1, 0], [-1, 1, 1, 1]],  # unequal task sizes: weights 1/n_t
+        [[1, 1, 1, 0, 0, 0, -1]],
+        [[1, -1], [0, 0, 1, 1, 1, 1, -1]],
+        [[0, 0], [1, 1, 1]],
+    ],
+)
+def test_stratified_sign_flip_matches_brute_force(tasks) -> None:
+    from vla.eval.stats import stratified_sign_flip
+
+    expected = _sign_flip_by_enumeration(tasks)
+    assert stratified_sign_flip(tasks) == pytest.approx(expected, rel=1e-12)
+    assert stratified_sign_flip(tasks, max_support=1, num_resamples=50_000) == pytest.approx(
+        expected, abs=0.01
+    )
+
+
+def test_stratified_sign_flip_is_pooled_mcnemar_at_equal_sizes_and_keeps_tasks_apart() -> None:
+    from vla.eval.stats import mcnemar_exact, stratified_sign_flip
+
+    lift, door = [1] * 7 + [-1] * 2 + [0] * 11, [1] * 3 + [-1] * 5 + [0] * 12
+    assert stratified_sign_flip([lift, door]) == pytest.approx(mcnemar_exact(10, 7), rel=1e-12)
+    # opposite effects in tasks of different sizes: weighted per task, not pooled
+    small, large = [1] * 6 + [0] * 4, [-1] * 6 + [0] * 94
+    assert stratified_sign_flip([small, large]) < mcnemar_exact(6, 6) == 1.0
+    with pytest.raises(ValueError, match="-1, 0 or 1"):
+        stratified_sign_flip([[0.5, 1]])
+    assert stratified_sign_flip([[0, 0, 0]]) == 1.0

@@ -282,3 +282,54 @@ def minimum_detectable_difference(
     n = float(n_pairs)
     root = math.sqrt(max(0.0, n + z_b * z_b - z_a * z_a))
     return math.sqrt(discordant_rate) * (z_a * math.sqrt(n) + z_b * root) / (n + z_b * z_b)
+
+
+def stratified_sign_flip(
+    diffs_by_task: Sequence[Sequence[float]],
+    max_support: int = 2_000_000,
+    num_resamples: int = 200_000,
+    seed: int = 0,
+) -> float:
+    """Two-sided p-value of the task-averaged paired difference T = mean over tasks of mean_i d[t][i].
+
+    d[t][i] in {-1, 0, 1} is one pair's success difference in task t. Under H0 the two outcomes of a pair
+    are exchangeable, so every nonzero difference flips sign independently, within its own task: a
+    permutation test stratified by task, which never mixes tasks the way a pooled 2x2 table does. With
+    w_t = lcm(n) / n_t, T * lcm(n) * len(tasks) = sum_t w_t * S_t with S_t = 2 B_t - k_t and
+    B_t ~ Binomial(k_t, 1/2) over task t's k_t discordant pairs: the exact null distribution is the
+    convolution of those scaled binomials, used when its support has at most `max_support` points;
+    otherwise a seeded Monte Carlo over sign flips estimates p. With equal n per task it is exact
+    McNemar on the pooled discordant pairs."""
+    tasks = [np.asarray(d, dtype=np.float64) for d in diffs_by_task]
+    if not tasks or any(t.ndim != 1 or t.size == 0 for t in tasks):
+        raise ValueError("stratified_sign_flip needs at least one task, each a non-empty flat sequence")
+    for i, t in enumerate(tasks):
+        if not np.all(np.isin(t, (-1.0, 0.0, 1.0))):
+            raise ValueError(f"task {i}: paired differences must be -1, 0 or 1")
+    lcm = math.lcm(*(t.size for t in tasks))
+    weights = [lcm // t.size for t in tasks]
+    flips = [int(np.count_nonzero(t)) for t in tasks]
+    observed = abs(sum(w * int(t.sum()) for w, t in zip(weights, tasks, strict=True)))
+    if sum(flips) == 0:
+        return 1.0
+    span = sum(w * k for w, k in zip(weights, flips, strict=True))
+    if 2 * span + 1 <= max_support:
+        dist = np.ones(1)  # index j: value j - (current span)
+        for w, k in zip(weights, flips, strict=True):
+            pmf = np.exp([_log_binom_half(k, b) for b in range(k + 1)])
+            step = np.zeros(2 * w * k + 1)
+            step[:: 2 * w] = pmf  # value w * (2b - k) at index w * 2b
+            dist = np.convolve(dist, step)
+        values = np.arange(dist.size) - span
+        return float(min(1.0, dist[np.abs(values) >= observed].sum()))
+    rng = np.random.default_rng(seed)
+    total = np.zeros(num_resamples)
+    for w, k in zip(weights, flips, strict=True):
+        if k:
+            total += w * (2 * rng.binomial(k, 0.5, size=num_resamples) - k)
+    return float((1 + np.sum(np.abs(total) >= observed)) / (1 + num_resamples))
+
+
+def _log_binom_half(k: int, b: int) -> float:
+    """log of C(k, b) / 2^k."""
+    return math.lgamma(k + 1) - math.lgamma(b + 1) - math.lgamma(k - b + 1) - k * math.log(2.0)
