@@ -19,6 +19,11 @@ train_overrides: []               # extra scripts/train.py overrides, e.g. [trai
 eval_overrides: []                # extra scripts/evaluate.py overrides
 report_dir: ${root}/report        # results.md, its figures and a copy of the records
 report_only: false                # true: rewrite the report from the records on disk, run nothing
+primary: []                       # the registered primary tests, [{name: P1, comparison: aac - fixed_h16}]
+choices: {}                       # values chosen on pilot states (best fixed h per task, checkpoints, alpha)
+registration: null                # e.g. docs/preregistration.md: a run whose design differs is refused
+register: false                   # true: write `registration` from this grid and run nothing
+allow_deviations: false           # true: run a grid that deviates from its registration, listing each deviation
 command: ""                       # the command quoted in the report (default: this invocation)
 conditions:                       # vla.envs.perturb.PerturbationConfig fields; null = nominal
   nominal: null

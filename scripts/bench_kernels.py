@@ -44,7 +44,9 @@ def main() -> None:
     results = {
         "aac_ms": median_ms(lambda: select_chunk_size(strong), args.repeats, warmup=20, sync=cuda),
         "bid_ms": median_ms(lambda: bid_select(strong, None, None), args.repeats, warmup=20, sync=cuda),
-        "bid_weak_prior_ms": median_ms(lambda: bid_select(strong, weak, prior), args.repeats, warmup=20, sync=cuda),
+        "bid_weak_prior_ms": median_ms(
+            lambda: bid_select(strong, weak, prior), args.repeats, warmup=20, sync=cuda
+        ),
     }
     print(f"device={device} threads={torch.get_num_threads()} B={b} N={n} H={h} D={d} repeats={args.repeats}")
     print(f"{'kernel':<22}{'median ms':>10}")

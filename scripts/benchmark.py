@@ -6,6 +6,7 @@ Trains configs/experiment/<experiment>.yaml once per training seed, evaluates ev
 after an interruption; `report_only=true` only rewrites the report from what is on disk.
 """
 
+import dataclasses
 import json
 import shlex
 import sys
@@ -15,7 +16,8 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from vla.benchmark import benchmark_config, run, run_perf, save_grid
+from vla.benchmark import benchmark_config, grid_record, run, run_perf, save_grid
+from vla.protocol import write_registration
 from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path
@@ -24,11 +26,21 @@ from vla.utils.io import atomic_path
 @hydra.main(version_base="1.3", config_path="../configs", config_name="benchmark")
 def main(cfg: DictConfig) -> None:
     bench = benchmark_config(cfg)
+    if cfg.get("register"):  # the design, written before the main run; nothing runs
+        if not bench.registration:
+            raise ValueError(
+                "register=true needs registration=<path>, e.g. registration=docs/preregistration.md"
+            )
+        path = write_registration(
+            grid_record(dataclasses.replace(bench, registration=None)), bench.registration
+        )
+        print(f"registered the design in {path}: commit it before the main run")
+        return
     start = time.time()
     command = (cfg.command or shlex.join(["python", "scripts/benchmark.py", *sys.argv[1:]])).strip()
     if not cfg.report_only:
         try:
-            run(bench)
+            run(bench, allow_deviations=bool(cfg.get("allow_deviations")))
             run_perf(bench)
         finally:  # the report's wall time sums these, failed or interrupted invocations included
             log = Path(bench.root) / "invocations.json"
@@ -37,7 +49,7 @@ def main(cfg: DictConfig) -> None:
             with atomic_path(log) as tmp:
                 tmp.write_text(json.dumps(invocations, indent=1))
     elif not (Path(bench.root) / "grid.json").exists():
-        save_grid(bench)
+        save_grid(bench, allow_deviations=True)
     print(write_report(bench.root, cfg.report_dir, command=cfg.command))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 

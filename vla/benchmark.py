@@ -29,6 +29,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from vla.protocol import block_seed, deviations, read_registration
 from vla.utils.io import atomic_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,6 +45,7 @@ class GridPart:
     train_seeds: list[int]
     noise_seeds: list[int]
     episodes: int  # per (task, strategy, training seed, noise seed) block
+    seed_set: str | None = None  # pilot | main | confirm (vla.protocol.SEED_ROOTS); None: the legacy seeds
 
     def __post_init__(self) -> None:
         for name in ("strategies", "tasks", "conditions", "train_seeds", "noise_seeds"):
@@ -51,6 +53,8 @@ class GridPart:
                 raise ValueError(f"benchmark grid: `{name}` must list at least one entry")
         if self.episodes < 1:
             raise ValueError(f"benchmark grid: episodes must be >= 1, got {self.episodes}")
+        if self.seed_set is not None:
+            block_seed(self.seed_set, 0, 0)  # a clear error for an unknown set
 
 
 @dataclass
@@ -65,6 +69,11 @@ class BenchmarkConfig:
     jobs: int = 2  # subprocesses at once (each one single-threaded)
     num_envs: int = 4  # envs batched in one evaluation process
     ablation_groups: list[str] = field(default_factory=lambda: ["aac_ablation"])  # tabled apart in the report
+    primary: list[dict] = field(
+        default_factory=list
+    )  # the registered primary tests: {name, comparison, test}
+    choices: dict = field(default_factory=dict)  # values chosen on pilot states (best h, checkpoints, alpha)
+    registration: str | None = None  # docs/preregistration.md: main parts must match it
     reference_grid: str | None = "full"  # configs/grid/<name>.yaml that the report's grid table compares with
 
     def __post_init__(self) -> None:
@@ -108,9 +117,10 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     from vla.utils.config import build_dataclass
 
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
+    optional = ("primary", "choices", "registration")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
-        for k in keys
+        for k in (*keys, *(k for k in optional if cfg.get(k) is not None))
     }
     return build_dataclass(
         BenchmarkConfig, {**plain, "jobs": cfg.jobs, "num_envs": cfg.num_envs}, "benchmark"
@@ -125,8 +135,12 @@ class Job:
     after: list[str] = field(default_factory=list)  # jobs that must finish first
 
 
-def eval_seed(train_seed: int, noise_seed: int) -> int:
-    """The initial-state seed of a (training seed, noise seed) block: distinct blocks, distinct states."""
+def eval_seed(train_seed: int, noise_seed: int, seed_set: str | None = None) -> int:
+    """The initial-state seed of a (training seed, noise seed) block: distinct blocks, distinct states, and
+    disjoint pilot / main / confirmatory sets (`vla.protocol.block_seed`). No set: the seeds of the grids
+    run before seed sets existed."""
+    if seed_set is not None:
+        return block_seed(seed_set, train_seed, noise_seed)
     return 1000 * (train_seed + 1) + noise_seed
 
 
@@ -168,7 +182,7 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
                         f"strategy={_hydra_value(part.strategies)}",
                         f"tasks={_hydra_value(part.tasks)}",
                         f"num_episodes={part.episodes}",
-                        f"seed={eval_seed(seed, noise)}",
+                        f"seed={eval_seed(seed, noise, part.seed_set)}",
                         f"noise_seed={noise}",
                         f"num_envs={cfg.num_envs}",
                         f"perturbation={_hydra_value(cfg.conditions[condition])}",
@@ -285,19 +299,41 @@ def describe_grid(cfg: BenchmarkConfig) -> dict:
     return {"strategies": strategies, "reference_parts": reference}
 
 
-def save_grid(cfg: BenchmarkConfig) -> Path:
-    """<root>/grid.json: the grid as run, with `describe_grid`: what the report's header describes."""
+def grid_record(cfg: BenchmarkConfig) -> dict:
+    """The grid as run (what grid.json holds), with `describe_grid` and, when a registration is named, the
+    deviations from it."""
+    record = {**dataclasses.asdict(cfg), **describe_grid(cfg)}
+    if cfg.registration:
+        path = Path(cfg.registration)
+        if not path.exists():
+            raise FileNotFoundError(f"registration={path} does not exist: write it with register=true first")
+        record["deviations"] = deviations(read_registration(path), record)
+    return record
+
+
+def save_grid(cfg: BenchmarkConfig, allow_deviations: bool = False) -> Path:
+    """<root>/grid.json: `grid_record`. A run that deviates from its registration is refused unless
+    `allow_deviations` (then the report lists each deviation): the protocol starts such a main run again
+    on fresh seeds instead."""
+    record = grid_record(cfg)
+    if record.get("deviations") and not allow_deviations:
+        raise ValueError(
+            f"the grid deviates from its registration {cfg.registration}:\n  "
+            + "\n  ".join(record["deviations"])
+            + "\nrestore the registered design, or start the main run again on a fresh seed set and register "
+            "it anew (allow_deviations=true runs it anyway and reports every deviation)"
+        )
     path = Path(cfg.root) / "grid.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps({**dataclasses.asdict(cfg), **describe_grid(cfg)}, indent=1))
+        tmp.write_text(json.dumps(record, indent=1))
     return path
 
 
-def run(cfg: BenchmarkConfig) -> dict[str, float]:
+def run(cfg: BenchmarkConfig, allow_deviations: bool = False) -> dict[str, float]:
     """Run every job not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of those run."""
     jobs = plan(cfg)
-    save_grid(cfg)
+    save_grid(cfg, allow_deviations)
     log_dir = Path(cfg.root) / "logs"
     todo = [j for j in jobs if not is_done(j)]
     done = {j.name for j in jobs if is_done(j)}

@@ -65,6 +65,14 @@ def run_header(run: Run, command: str = "", actual: dict | None = None) -> list[
             f"{len(invocations)} invocation(s), overlapping ones counted once ({notes})."
         )
     lines.append("")
+    if run.grid is not None and "deviations" in run.grid:  # a run that named its registration
+        found = run.grid["deviations"]
+        lines += [
+            f"Registration: `{run.grid['registration']}`. "
+            + ("No deviation from the registration." if not found else f"{len(found)} deviation(s) from it:"),
+            *[f"- {d}" for d in found],
+            "",
+        ]
     if run.grid is not None:
         lines += grid_table(run.grid, actual)
     return lines

@@ -1,0 +1,139 @@
+"""The benchmark protocol as code: disjoint seed sets, the registration check, the cap check, and choices
+made from pilot records only."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from vla.benchmark import BenchmarkConfig, GridPart, eval_seed, grid_record, plan, save_grid
+from vla.protocol import (
+    best_fixed_h,
+    block_seed,
+    check_caps,
+    check_disjoint,
+    choose_on_pilot,
+    read_registration,
+    select_checkpoints,
+    write_registration,
+)
+from vla.report.sources import Block, Episode
+from vla.types import EpisodeResult
+
+
+def grid(root: Path, **changes) -> BenchmarkConfig:
+    part = {
+        "strategies": ["fixed_sweep", "aac"],
+        "tasks": ["Lift", "Door"],
+        "conditions": ["nominal"],
+        "train_seeds": [0],
+        "noise_seeds": [0, 1],
+        "episodes": 80,
+        "seed_set": "main",
+    }
+    cfg = BenchmarkConfig(
+        root=str(root),
+        experiment="robosuite_benchmark",
+        parts={"main": GridPart(**part)},
+        conditions={"nominal": None},
+        horizons={"Lift": 100, "Door": 200},
+        primary=[{"name": "P1", "comparison": "aac - fixed_h16"}],
+        choices={"best_fixed_h": {"Lift": "fixed_h4", "Door": "fixed_h16"}},
+    )
+    return dataclasses.replace(cfg, **changes)
+
+
+def test_seed_sets_are_disjoint_and_reach_the_jobs(tmp_path: Path) -> None:
+    counts = check_disjoint(["Lift", "Door"], 160, train_seeds=[0, 1], noise_seeds=[0, 1, 2])
+    assert counts == {"pilot": 2 * 6 * 160, "main": 2 * 6 * 160, "confirm": 2 * 6 * 160}
+    assert len({block_seed(s, 0, 0) for s in ("pilot", "main", "confirm")}) == 3
+    with pytest.raises(ValueError, match="seed_set"):
+        block_seed("test", 0, 0)
+    cfg = grid(tmp_path)
+    evals = [j for j in plan(cfg, python="python") if j.name.startswith("main_")]
+    assert {f"seed={eval_seed(0, n, 'main')}" for n in (0, 1)} == {
+        a for j in evals for a in j.argv if a.startswith("seed=")
+    }
+    assert eval_seed(0, 0) == 1000  # grids without a seed set keep their seeds (and their finished jobs)
+
+
+def test_the_registration_catches_a_changed_grid(tmp_path: Path) -> None:
+    registered = grid(tmp_path / "run")
+    path = write_registration(grid_record(registered), tmp_path / "preregistration.md")
+    text = path.read_text()
+    assert "**P1**: aac - fixed_h16" in text and "seed_set" in text
+    assert read_registration(path)["parts"]["main"]["episodes"] == 80
+
+    same = dataclasses.replace(registered, registration=str(path))
+    assert grid_record(same)["deviations"] == []
+    save_grid(same)
+    assert json.loads((tmp_path / "run" / "grid.json").read_text())["deviations"] == []
+
+    part = dataclasses.replace(registered.parts["main"], episodes=60, tasks=["Lift"])
+    changed = dataclasses.replace(same, parts={"main": part}, horizons={"Lift": 120, "Door": 200})
+    found = grid_record(changed)["deviations"]
+    assert any(d.startswith("parts.main.episodes: registered 80, ran 60") for d in found)
+    assert any(d.startswith("parts.main.tasks:") for d in found)
+    assert any(d.startswith("horizons.Lift: registered 100, ran 120") for d in found)
+    with pytest.raises(ValueError, match="deviates from its registration"):
+        save_grid(changed)
+    save_grid(changed, allow_deviations=True)  # run anyway: every deviation goes to grid.json and the report
+    assert json.loads((tmp_path / "run" / "grid.json").read_text())["deviations"] == found
+
+
+def episodes(task: str, strategy: str, outcomes: list[tuple[bool, int]], error_at: int | None = None):
+    return [
+        EpisodeResult(task, strategy, i, 100 + i, ok, length, 1, 1, "died" if i == error_at else None)
+        for i, (ok, length) in enumerate(outcomes)
+    ]
+
+
+def test_caps_must_fit_the_pilot_successes() -> None:
+    pilot = episodes("Lift", "fixed_h16", [(True, 40), (True, 50), (False, 100), (True, 60)])
+    pilot += episodes("Door", "fixed_h16", [(True, 150), (True, 190), (False, 200)])
+    report = check_caps(pilot, {"Lift": 100, "Door": 400})
+    assert report["Lift"] == {"cap": 100, "median_success_length": 50, "longest_success": 60}
+    with pytest.raises(ValueError, match=r"Door: cap 200 is below 2 x .* median successful length 170"):
+        check_caps(pilot, {"Lift": 100, "Door": 200})
+    with pytest.raises(ValueError, match=r"Lift: cap 60 .* not above their longest success 60"):
+        check_caps(pilot, {"Lift": 60, "Door": 400}, factor=1.0)
+    with pytest.raises(ValueError, match="Door: no rollout cap"):
+        check_caps(pilot, {"Lift": 100})
+
+
+def test_choices_come_from_pilot_records_only() -> None:
+    fixed = {"fixed_h4": 4, "fixed_h8": 8, "fixed_h16": 16}
+    pilot = (
+        episodes("Lift", "fixed_h4", [(True, 30)] * 7 + [(False, 100)] * 3)
+        + episodes("Lift", "fixed_h8", [(True, 30)] * 7 + [(False, 100)] * 3)
+        + episodes("Lift", "fixed_h16", [(True, 30)] * 5 + [(False, 100)] * 5)
+        + episodes("Door", "fixed_h4", [(True, 150)] * 2 + [(False, 200)] * 8)
+        + episodes("Door", "fixed_h16", [(True, 150)] * 9 + [(False, 200)] * 1, error_at=9)
+    )
+    chosen = best_fixed_h(pilot, fixed)
+    assert chosen == {"Lift": "fixed_h8", "Door": "fixed_h16"}  # a tie goes to the longer h
+    # from a whole benchmark: whatever the main run's records say, the choice is the pilot's
+    parts = {"pilot": {"seed_set": "pilot"}, "main": {"seed_set": "main"}}
+    pilot_block, main_block = Block("pilot", "nominal", 0, 0), Block("main", "nominal", 0, 0)
+    main_a = episodes("Lift", "fixed_h16", [(True, 30)] * 10) + episodes("Door", "fixed_h4", [(True, 9)] * 10)
+    main_b = episodes("Lift", "fixed_h4", [(False, 100)] * 10) + episodes(
+        "Door", "fixed_h16", [(False, 9)] * 10
+    )
+    assert best_fixed_h(main_a, fixed) != chosen  # what a choice on the main states would have made
+    for main in (main_a, main_b, []):
+        run = [Episode(pilot_block, r) for r in pilot] + [Episode(main_block, r) for r in main]
+        assert choose_on_pilot(run, parts, fixed) == chosen
+
+    by_checkpoint = {
+        "epoch_20": episodes("Lift", "fixed_h16", [(True, 30)] * 4 + [(False, 100)] * 6),
+        "epoch_40": episodes("Lift", "fixed_h16", [(True, 30)] * 7 + [(False, 100)] * 3),
+        "epoch_60": episodes("Lift", "fixed_h16", [(True, 30)] * 10),
+    }
+    assert select_checkpoints(by_checkpoint, "fixed_h16") == {
+        "Lift": {"checkpoint": "epoch_40", "pilot_success": 0.7}  # 100% is saturated, 40% too weak
+    }
+    dropped = select_checkpoints({"epoch_20": by_checkpoint["epoch_20"]}, "fixed_h16")["Lift"]
+    assert dropped["checkpoint"] is None and "dropped" in dropped["reason"]
