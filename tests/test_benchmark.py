@@ -224,3 +224,60 @@ def test_what_a_strategy_is_comes_from_its_description(tmp_path: Path) -> None:
 def test_wall_time_counts_overlapping_invocations_once() -> None:
     runs = [{"started": 0, "seconds": 100}, {"started": 50, "seconds": 100}, {"started": 300, "seconds": 10}]
     assert wall_seconds(runs) == 160
+
+
+def test_registered_primary_tests_and_results_json(tmp_path: Path) -> None:
+    """P1 (aac - fixed_h16) and P2 (aac - the fixed h chosen on pilot states) on the main part's cells only:
+    the numbers in results.json come from the records, the test is the stratified sign-flip."""
+    from vla.eval.stats import stratified_sign_flip
+
+    rng = np.random.default_rng(3)
+    root = tmp_path / "run"
+    main = {s: list(rng.random(30) < p) for s, p in (("fixed_h16", 0.5), ("fixed_h4", 0.6), ("aac", 0.7))}
+    _write_block(root, "main", "nominal", 0, 0, main)
+    # pilot states come from another seed set: other initial-state seeds; never part of P1/P2
+    _write_block(root, "pilot", "nominal", 0, 1, {s: [True] * 5 for s in main})
+    grid = {
+        "experiment": "x",
+        "parts": {
+            "main": {
+                "strategies": ["g"],
+                "tasks": ["Lift"],
+                "conditions": ["nominal"],
+                "train_seeds": [0],
+                "noise_seeds": [0],
+                "episodes": 30,
+                "seed_set": "main",
+            },
+            "pilot": {
+                "strategies": ["g"],
+                "tasks": ["Lift"],
+                "conditions": ["nominal"],
+                "train_seeds": [0],
+                "noise_seeds": [0],
+                "episodes": 5,
+                "seed_set": "pilot",
+            },
+        },
+        "primary": [
+            {"name": "P1", "comparison": "aac - fixed_h16"},
+            {"name": "P2", "comparison": "aac - best_fixed_pilot"},
+        ],
+        "choices": {"best_fixed_h": {"Lift": "fixed_h4"}},
+        "registration": "docs/preregistration.md",
+        "deviations": [],
+    }
+    (root / "grid.json").write_text(json.dumps(grid))
+    text = write_report(root, tmp_path / "docs")
+    assert "Registration: `docs/preregistration.md`. No deviation from the registration." in text
+    results = json.loads((tmp_path / "docs" / "results.json").read_text())
+    p1, p2 = results["primary"]
+    for entry, second in ((p1, "fixed_h16"), (p2, "fixed_h4")):
+        diffs = [float(a) - float(b) for a, b in zip(main["aac"], main[second], strict=True)]
+        assert entry["pairs"] == 30 and entry["cells"][0]["second"] == second
+        assert entry["difference_pp"] == pytest.approx(100 * np.mean(diffs), abs=0.01)
+        assert entry["p"] == pytest.approx(stratified_sign_flip([diffs]))
+        assert entry["ci95_pp"][0] <= entry["difference_pp"] <= entry["ci95_pp"][1]
+        assert f"| **{entry['name']}** | {entry['comparison']} | task-averaged | 30 |" in text
+    assert results["preregistration"] == "docs/preregistration.md" and results["deviations"] == []
+    assert {c["task"] for c in results["cells"]} == {"Lift"} and results["secondary"]

@@ -244,3 +244,97 @@ class Analysis:
 def holm_adjusted(comparisons: Sequence[Comparison]) -> list[float]:
     """Holm-adjusted p over a family of comparisons (the order is kept)."""
     return holm_bonferroni([c.stats["p"] for c in comparisons]) if comparisons else []
+
+
+@dataclass
+class PrimaryResult:
+    """A registered comparison `first - second` over the main cells: per cell and task-averaged."""
+
+    name: str
+    comparison: str
+    cells: list[dict]  # {task, condition, second, pairs, difference, low, high, p}
+    pairs: int
+    difference: float
+    low: float
+    high: float
+    p: float
+    test: str = "stratified sign-flip"
+
+
+def resolve_second(second: str, task: str, choices: dict) -> str | None:
+    """`best_fixed_pilot` is the fixed h chosen per task on the pilot states (grid.json's choices)."""
+    if second == "best_fixed_pilot":
+        return (choices.get("best_fixed_h") or {}).get(task)
+    return second
+
+
+def primary_results(a: Analysis) -> list[PrimaryResult]:
+    """The registered primary tests (grid.json's `primary`), on the cells of the main seed set's parts:
+    per-cell paired differences with seed-block intervals and exact McNemar, the task-averaged difference
+    with its within-task bootstrap interval and the stratified sign-flip test."""
+    from vla.eval.stats import bootstrap_ci, stratified_sign_flip
+
+    grid = a.run.grid or {}
+    parts = grid.get("parts") or {}
+    main_parts = {n for n, p in parts.items() if p.get("seed_set") == "main"} or set(parts)
+    out = []
+    for spec in grid.get("primary") or []:
+        first, _, second = (s.strip() for s in spec["comparison"].partition(" - "))
+        cells, diffs = [], []
+        for condition in a.conditions():
+            for task in a.tasks(condition):
+                other = resolve_second(second, task, grid.get("choices") or {})
+                rows_a = {e.key: e for e in a.by[(condition, task, first)] if e.block.part in main_parts}
+                rows_b = {e.key: e for e in a.by[(condition, task, other)] if e.block.part in main_parts}
+                keys = sorted(set(rows_a) & set(rows_b))
+                if not keys:
+                    continue
+                d = [float(rows_a[k].result.success) - float(rows_b[k].result.success) for k in keys]
+                c = a.pairs(condition, first, other, [task])
+                cells.append(
+                    {
+                        "task": task,
+                        "condition": condition,
+                        "second": other,
+                        "pairs": len(keys),
+                        "difference": float(np.mean(d)),
+                        "low": c["low"],
+                        "high": c["high"],
+                        "p": c["p"],
+                    }
+                )
+                diffs.append(d)
+        if not diffs:
+            continue
+        low, high = bootstrap_ci(diffs)  # resamples pairs within each cell, cells held fixed
+        out.append(
+            PrimaryResult(
+                spec["name"],
+                spec["comparison"],
+                cells,
+                sum(map(len, diffs)),
+                float(np.mean([np.mean(d) for d in diffs])),
+                low,
+                high,
+                stratified_sign_flip(diffs),
+            )
+        )
+    return out
+
+
+def base_success(a: Analysis) -> list[dict]:
+    """Per (task, condition) cell: pairs and the base policy's success at h = H (what the regime is)."""
+    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
+    out = []
+    for condition in a.conditions():
+        for task in a.tasks(condition):
+            out.append(
+                {
+                    "task": task,
+                    "condition": condition,
+                    "head": (a.run.grid or {}).get("head"),
+                    "pairs": a.cell_sizes().get((condition, task), 0),
+                    "base_success_h16": a.rate(condition, task, full) if full else None,
+                }
+            )
+    return out

@@ -4,10 +4,11 @@ analysis); this module orders the sections, draws the figures and writes the fil
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from vla.eval.stats import summarize
-from vla.report.analysis import Analysis, holm_adjusted, wall_seconds
+from vla.report.analysis import Analysis, base_success, holm_adjusted, primary_results, wall_seconds
 from vla.report.figures import chunk_size_heatmap, success_vs_chunk_size
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.tables import (
@@ -18,6 +19,7 @@ from vla.report.tables import (
     equal_compute,
     grid_table,
     performance_tables,
+    primary_table,
     seed_spread,
     success_table,
     verdict,
@@ -41,6 +43,12 @@ COMPARISON_NOTE = (
     "compared). McNemar treats pairs as independent given the policy; pairs of one training seed "
     "share its weights, so p speaks for these trained policies, the interval (over seed blocks) a "
     "little more widely."
+)
+PRIMARY_NOTE = (
+    "The tests named before the main run (docs/preregistration.md), on the main seed set's cells only. "
+    "Task-averaged: the mean over cells of each cell's paired difference, a bootstrap interval that "
+    "resamples pairs within cells, and the stratified sign-flip test (signs flipped within each cell). "
+    "Per cell: the seed-block bootstrap interval and exact McNemar."
 )
 SEED_NOTE = (
     "Each block has its own initial states, so a column differs from another by the policy's noise, "
@@ -106,6 +114,9 @@ def figure_lines(a: Analysis, figures: Path) -> list[str]:
 
 def build(a: Analysis, out_dir: Path, header: list[str], performance: list[str]) -> str:
     lines: list[str] = ["# Results", "", *header]
+    primaries = primary_results(a)
+    if primaries:
+        lines += ["## Primary tests (registered)", "", PRIMARY_NOTE, "", *primary_table(primaries)]
     for condition in a.conditions():
         if not a.tasks(condition):
             continue  # only ablation variants ran there
@@ -135,8 +146,58 @@ def build(a: Analysis, out_dir: Path, header: list[str], performance: list[str])
     return "\n".join(lines) + "\n"
 
 
+def results_json(a: Analysis) -> dict:
+    """docs/results.json (../shared/docs/benchmark-protocol.md): the registration and its deviations, the
+    cells, the primary tests, and the secondary comparisons (Holm within that family)."""
+    grid = a.run.grid or {}
+    comparisons, _ = a.aac_comparisons()
+
+    def entry(
+        name: str, comparison: str, pairs: int, diff: float, low: float, high: float, p: float, test: str
+    ):
+        return {
+            "name": name,
+            "comparison": comparison,
+            "pairs": pairs,
+            "difference_pp": round(100 * diff, 2),
+            "ci95_pp": [round(100 * low, 2), round(100 * high, 2)],
+            "p": p,
+            "test": test,
+        }
+
+    primary = [
+        {**entry(r.name, r.comparison, r.pairs, r.difference, r.low, r.high, r.p, r.test), "cells": r.cells}
+        for r in primary_results(a)
+    ]
+    secondary = [
+        {
+            **entry(
+                f"{c.condition}: {c.first} - {c.second}",
+                f"{c.first} - {c.second}",
+                c.stats["n"],
+                c.stats["difference"],
+                c.stats["low"],
+                c.stats["high"],
+                c.stats["p"],
+                "exact McNemar, pooled over the compared tasks",
+            ),
+            "condition": c.condition,
+            "p_holm": holm,
+        }
+        for c, holm in zip(comparisons, holm_adjusted(comparisons), strict=True)
+    ]
+    return {
+        "preregistration": grid.get("registration"),
+        "deviations": grid.get("deviations", []),
+        "cells": base_success(a),
+        "primary": primary,
+        "secondary": secondary,
+    }
+
+
 def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy: bool = True) -> str:
-    """results.md (and figures/, and for a benchmark records/ with its perf/) in `out_dir` from `root`."""
+    """results.md and results.json (and figures/, and for a benchmark records/ with its perf/) in
+    `out_dir` from `root`."""
     root, out_dir = Path(root), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
@@ -148,4 +209,6 @@ def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy:
     text = build(analysis, out_dir, run_header(run, command, analysis.cell_sizes()), performance_tables(perf))
     with atomic_path(out_dir / "results.md") as tmp:
         tmp.write_text(text)
+    with atomic_path(out_dir / "results.json") as tmp:
+        tmp.write_text(json.dumps(results_json(analysis), indent=1) + "\n")
     return text

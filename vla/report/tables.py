@@ -87,6 +87,25 @@ def success_table_markdown(
     return "\n".join(lines) + "\n"
 
 
+def primary_table(results) -> list[str]:
+    """The registered primary tests (`analysis.primary_results`): task-averaged, then per cell."""
+    lines = [
+        "| test | comparison | cell | pairs | difference, pp [95% CI] | p |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lines.append(
+            f"| **{r.name}** | {r.comparison} | task-averaged | {r.pairs} | {100 * r.difference:+.1f} "
+            f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) |"
+        )
+        for c in r.cells:
+            lines.append(
+                f"| {r.name} | vs {c['second']} | {c['task']} / {c['condition']} | {c['pairs']} | "
+                f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | {c['p']:.3g} (exact McNemar) |"
+            )
+    return [*lines, ""]
+
+
 # The benchmark's tables -----------------------------------------------------------------------------------
 def _cell(rows: Sequence[Episode]) -> str:
     wins, n = sum(e.result.success for e in rows), len(rows)
