@@ -24,6 +24,8 @@ choices: {}                       # values chosen on pilot states (best fixed h 
 registration: null                # e.g. docs/preregistration.md: a run whose design differs is refused
 register: false                   # true: write `registration` from this grid and run nothing
 allow_deviations: false           # true: run a grid that deviates from its registration, listing each deviation
+launcher: local                   # local: subprocesses here, `jobs` at a time; slurm: each job a SLURM job (submitit)
+slurm: {}                         # submitit parameters for launcher=slurm, e.g. {timeout_min: 240, slurm_partition: gpu}
 command: ""                       # the command quoted in the report (default: this invocation)
 conditions:                       # vla.envs.perturb.PerturbationConfig fields; null = nominal
   nominal: null

@@ -89,7 +89,20 @@ def _fake(name: str, tmp: Path, code: str = "", after: list[str] | None = None) 
     return Job(name, [sys.executable, "-c", body], done, after or [])
 
 
-def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch) -> None:
+def executor_for(kind: str, root: Path):
+    """None: the local thread pool; submitit-local: submitit's LocalExecutor, what launcher=slurm uses
+    with SLURM behind it (each job in a process of its own, its result sent back)."""
+    if kind == "threads":
+        return None
+    import submitit
+
+    executor = submitit.LocalExecutor(folder=root / "submitit")
+    executor.update_parameters(timeout_min=10)
+    return executor
+
+
+@pytest.mark.parametrize("kind", ["threads", "submitit-local"])
+def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch, kind: str) -> None:
     jobs = [
         _fake("train_seed0", tmp_path),
         _fake("train_seed1", tmp_path, code="raise SystemExit(3)"),
@@ -101,21 +114,21 @@ def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch) ->
         str(tmp_path), "e", {"p": GridPart(["aac"], ["Lift"], ["nominal"], [0], [0], 1)}, {"nominal": None}
     )
     with pytest.raises(
-        RuntimeError, match=r"train_seed1: benchmark job train_seed1 failed \(exit 3\)"
+        RuntimeError, match=r"(?s)train_seed1: .*benchmark job train_seed1 failed \(exit 3\)"
     ) as err:
-        benchmark.run(bench)
+        benchmark.run(bench, executor=executor_for(kind, tmp_path))
     assert "eval_b: a job it depends on failed" in str(err.value)
     assert (tmp_path / "eval_a.done").exists() and not (tmp_path / "eval_b.done").exists()
     assert (tmp_path / "logs" / "train_seed1.log").read_text().startswith("$ ")
     jobs[1] = _fake("train_seed1", tmp_path)  # fixed: a rerun only runs what is not done
     jobs.append(_fake("eval_c", tmp_path, code="raise SystemExit(1)"))
     jobs[-1].done.write_text("finished by another invocation")  # must be skipped, not rerun
-    timings = benchmark.run(bench)
+    timings = benchmark.run(bench, executor=executor_for(kind, tmp_path))
     assert set(timings) == {"train_seed1", "eval_b"}
     assert json.loads((tmp_path / "grid.json").read_text())["parts"]["p"]["tasks"] == ["Lift"]
     jobs[2] = _fake("eval_a", tmp_path, after=["train_seed0"])
     jobs[2].argv.append("--changed")  # its settings changed since it ran: it runs again
-    assert set(benchmark.run(bench)) == {"eval_a"}
+    assert set(benchmark.run(bench, executor=executor_for(kind, tmp_path))) == {"eval_a"}
     assert set(json.loads((tmp_path / "timings.json").read_text())) == {
         "train_seed0",
         "train_seed1",

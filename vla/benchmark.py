@@ -16,6 +16,7 @@ different initial states (`eval_seed`), so all pairs of a cell are independent.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import json
@@ -23,7 +24,7 @@ import shlex
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -74,6 +75,10 @@ class BenchmarkConfig:
     )  # the registered primary tests: {name, comparison, test}
     choices: dict = field(default_factory=dict)  # values chosen on pilot states (best h, checkpoints, alpha)
     registration: str | None = None  # docs/preregistration.md: main parts must match it
+    launcher: str = (
+        "local"  # local: subprocesses here, `jobs` at a time; slurm: one SLURM job each (submitit)
+    )
+    slurm: dict = field(default_factory=dict)  # submitit executor parameters, e.g. {timeout_min: 240}
     reference_grid: str | None = "full"  # configs/grid/<name>.yaml that the report's grid table compares with
 
     def __post_init__(self) -> None:
@@ -102,6 +107,8 @@ class BenchmarkConfig:
                         f"training seed, noise seed, strategies) = {cell}"
                     )
                 owner[cell] = name
+        if self.launcher not in ("local", "slurm"):
+            raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
         if self.jobs < 1 or self.num_envs < 1:
             raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
 
@@ -117,7 +124,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     from vla.utils.config import build_dataclass
 
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
-    optional = ("primary", "choices", "registration")
+    optional = ("primary", "choices", "registration", "launcher", "slurm")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
         for k in (*keys, *(k for k in optional if cfg.get(k) is not None))
@@ -279,6 +286,15 @@ def run_perf(cfg: BenchmarkConfig) -> None:
             tmp.write_text(last)
 
 
+def _first_done(running: dict, poll_s: float = 0.5):
+    """The first finished of thread futures or submitit jobs (both have done())."""
+    while True:
+        for handle in running:
+            if handle.done():
+                return handle
+        time.sleep(poll_s)
+
+
 def describe_grid(cfg: BenchmarkConfig) -> dict:
     """What the report needs to know beyond the records, read from the configs now: every strategy's kind
     and parameters with its group and role (main or ablation), and the reference grid's parts."""
@@ -330,8 +346,24 @@ def save_grid(cfg: BenchmarkConfig, allow_deviations: bool = False) -> Path:
     return path
 
 
-def run(cfg: BenchmarkConfig, allow_deviations: bool = False) -> dict[str, float]:
-    """Run every job not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of those run."""
+def make_executor(cfg: BenchmarkConfig):
+    """What runs the jobs: threads that each start a subprocess here, or submitit (`launcher=slurm`, from
+    the `cluster` extra) that sends each job to SLURM. Both return handles with done() and result()."""
+    if cfg.launcher == "local":
+        return ThreadPoolExecutor(max_workers=cfg.jobs)
+    try:
+        import submitit
+    except ImportError as err:
+        raise ImportError("launcher=slurm needs submitit: pip install -e '.[cluster]'") from err
+    executor = submitit.AutoExecutor(folder=Path(cfg.root) / "submitit")
+    executor.update_parameters(**{"timeout_min": 240, "cpus_per_task": 1, **cfg.slurm})
+    return executor
+
+
+def run(cfg: BenchmarkConfig, allow_deviations: bool = False, executor=None) -> dict[str, float]:
+    """Run every job not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of those run.
+    The skip and resume rules are the jobs' own (`is_done`, resumed trainings and evaluations), whatever
+    `executor` (default `make_executor(cfg)`) runs them."""
     jobs = plan(cfg)
     save_grid(cfg, allow_deviations)
     log_dir = Path(cfg.root) / "logs"
@@ -341,7 +373,10 @@ def run(cfg: BenchmarkConfig, allow_deviations: bool = False) -> dict[str, float
     timings: dict[str, float] = {}
     failed: dict[str, str] = {}
     bar = tqdm(total=len(todo), desc="benchmark jobs")
-    with ThreadPoolExecutor(max_workers=cfg.jobs) as pool:
+    pool = executor if executor is not None else make_executor(cfg)
+    with contextlib.ExitStack() as stack:
+        if isinstance(pool, ThreadPoolExecutor):
+            stack.enter_context(pool)
         running: dict = {}
         while todo or running:
             ready = [j for j in todo if all(a in done for a in j.after)]
@@ -361,7 +396,7 @@ def run(cfg: BenchmarkConfig, allow_deviations: bool = False) -> dict[str, float
                 if any(all(a in done for a in j.after) for j in todo):
                     continue  # some were skipped as done meanwhile: launch the next ones
                 break
-            finished = next(as_completed(running))
+            finished = _first_done(running)
             job = running.pop(finished)
             try:
                 timings[job.name] = finished.result()
