@@ -17,7 +17,7 @@ import hydra
 from omegaconf import DictConfig
 
 from vla.benchmark import benchmark_config, grid_record, run, run_perf, save_grid
-from vla.protocol import write_registration
+from vla.protocol import check_pilot_caps, write_registration
 from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path
@@ -31,9 +31,11 @@ def main(cfg: DictConfig) -> None:
             raise ValueError(
                 "register=true needs registration=<path>, e.g. registration=docs/preregistration.md"
             )
-        path = write_registration(
-            grid_record(dataclasses.replace(bench, registration=None)), bench.registration
-        )
+        record = grid_record(dataclasses.replace(bench, registration=None))
+        record["cap_check"] = check_pilot_caps(
+            bench.root, record["parts"], bench.horizons
+        )  # raises on a misfit
+        path = write_registration(record, bench.registration)
         print(f"registered the design in {path}: commit it before the main run")
         return
     start = time.time()

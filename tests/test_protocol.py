@@ -15,6 +15,7 @@ from vla.protocol import (
     block_seed,
     check_caps,
     check_disjoint,
+    check_pilot_caps,
     choose_on_pilot,
     read_registration,
     select_checkpoints,
@@ -102,6 +103,23 @@ def test_caps_must_fit_the_pilot_successes() -> None:
         check_caps(pilot, {"Lift": 60, "Door": 400}, factor=1.0)
     with pytest.raises(ValueError, match="Door: no rollout cap"):
         check_caps(pilot, {"Lift": 100})
+
+
+def test_registration_checks_the_caps_on_the_pilot_records(tmp_path: Path) -> None:
+    from vla.eval.records import write_episodes_csv
+
+    parts = {"pilot": {"seed_set": "pilot"}, "main": {"seed_set": "main"}}
+    with pytest.raises(ValueError, match="no pilot records"):
+        check_pilot_caps(tmp_path, parts, {"Lift": 100})
+    pilot = episodes("Lift", "fixed_h16", [(True, 40), (True, 70), (False, 100)])
+    write_episodes_csv(pilot, tmp_path / "pilot" / "nominal" / "seed0" / "noise0" / "Lift" / "episodes.csv")
+    main = episodes("Lift", "fixed_h16", [(True, 99)] * 3)  # main records never set a cap
+    write_episodes_csv(main, tmp_path / "main" / "nominal" / "seed0" / "noise1" / "Lift" / "episodes.csv")
+    assert check_pilot_caps(tmp_path, parts, {"Lift": 120})["Lift"]["longest_success"] == 70
+    with pytest.raises(ValueError, match=r"Lift: cap 100 is below 2 x"):
+        check_pilot_caps(tmp_path, parts, {"Lift": 100})
+    with pytest.raises(ValueError, match="pilot seed set"):
+        check_pilot_caps(tmp_path, {"main": {"seed_set": "main"}}, {"Lift": 120})
 
 
 def test_choices_come_from_pilot_records_only() -> None:

@@ -22,7 +22,7 @@ from vla.utils.io import atomic_path
 from vla.utils.seeding import derive_seed
 
 SEED_ROOTS = {"pilot": 101, "main": 202, "confirm": 303}
-REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "seed_set", "primary", "choices")
+REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "primary", "choices")
 BASE_SUCCESS_BAND = (0.5, 0.9)  # where a paired difference carries information
 
 
@@ -82,14 +82,14 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
             for p in d["primary"] or []
         ],
         "",
-        f"## Design (seed set `{d['seed_set']}`, policy `experiment={d['experiment']}`)",
+        f"## Design (policy `experiment={d['experiment']}`)",
         "",
     ]
     for name, part in (d["parts"] or {}).items():
         lines.append(
             f"- part `{name}`: {', '.join(part['strategies'])} on {', '.join(part['tasks'])} under "
             f"{', '.join(part['conditions'])}; training seeds {part['train_seeds']} x noise seeds "
-            f"{part['noise_seeds']} x {part['episodes']} initial states"
+            f"{part['noise_seeds']} x {part['episodes']} initial states, seed set {part.get('seed_set')}"
         )
     lines += ["", "```json", json.dumps(d, indent=1, sort_keys=True), "```", ""]
     path = Path(path)
@@ -199,6 +199,24 @@ def pilot_results(episodes: Sequence, parts: Mapping[str, Mapping]) -> list[Epis
     """The results of the blocks whose grid part ran on the pilot seed set (`report.sources.Episode`s
     and grid.json's `parts`): what every choice above may look at."""
     return [e.result for e in episodes if (parts.get(e.block.part) or {}).get("seed_set") == "pilot"]
+
+
+def check_pilot_caps(root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int]) -> dict:
+    """`check_caps` on the pilot parts' records under a benchmark root; refuses when there are none."""
+    from vla.report.sources import load_benchmark
+
+    pilot_parts = [n for n, p in parts.items() if (p or {}).get("seed_set") == "pilot"]
+    if not pilot_parts:
+        raise ValueError(
+            "no grid part runs on the pilot seed set (seed_set: pilot): caps need pilot episodes"
+        )
+    try:
+        episodes, _ = load_benchmark(root, pilot_parts)
+    except FileNotFoundError:
+        raise ValueError(
+            f"no pilot records under {root} for parts {pilot_parts}: run the pilot first"
+        ) from None
+    return check_caps(pilot_results(episodes, parts), caps)
 
 
 def choose_on_pilot(episodes: Sequence, parts: Mapping[str, Mapping], fixed: Mapping[str, int]) -> dict:
