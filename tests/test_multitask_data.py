@@ -51,7 +51,7 @@ def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
         ev = evaluator.run(module.policy.eval(), progress=False)
     finally:
         evaluator.close()
-    assert {task: ev[task]["summary"]["fixed"]["mean_length"] for task in ev} == {"Lift": 5.0, "Stack": 5.0}
+    assert {task: ev[task].summary["fixed"]["mean_length"] for task in ev} == {"Lift": 5.0, "Stack": 5.0}
 
 
 def test_language_only_encoder_conditions_a_low_dim_policy(tmp_path: Path) -> None:

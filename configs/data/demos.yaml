@@ -20,3 +20,6 @@ collect:
     speed_range: [0.5, 1.0]
     pause_range: [0, 6]
     waypoint_jitter: 0.01
+    path_std: 0.0          # human-like wobble: a smooth (OU) offset of the path in metres, fading near contact
+    path_tau: 15.0         # its correlation time in control steps
+    contact_distance: 0.05 # metres from a target where the wobble has faded out

@@ -83,3 +83,31 @@ def test_hold_lasts_its_steps_then_advances() -> None:
     grips = [expert.act(None, obs)[6] for _ in range(5)]
     assert grips == [CLOSE, CLOSE, CLOSE, OPEN, OPEN]
     assert expert.phase == "retreat" and expert.steps_in_phase == 2
+
+
+def test_the_path_wobble_is_smooth_and_fades_at_contact() -> None:
+    """path_std > 0: every target moves by an Ornstein-Uhlenbeck offset, correlated over path_tau steps,
+    full in free space and gone at the target; path_std = 0 draws nothing (the default demos unchanged)."""
+    from vla.data.experts.base import POS_SCALE
+    from vla.data.experts.lift import LiftExpert
+
+    noise = ExpertNoise(
+        action_std=0.0, speed_range=(1.0, 1.0), path_std=0.01, path_tau=20.0, contact_distance=0.05
+    )
+    expert = LiftExpert(np.random.default_rng(3), noise)
+    expert.speed, expert.path_offset = 1.0, np.zeros(3)
+    eef, target = np.zeros(3), np.array([0.02, 0.0, 0.0])  # 2 cm away: within the 5 cm fade
+    far = np.array([0.5, 0.0, 0.0])  # 50 cm away: free space, no fade (x is clipped, y is not)
+    y = np.array([expert.move_towards(eef, far, -1.0)[1] * POS_SCALE for _ in range(400)])
+    lag1 = np.corrcoef(y[:-1], y[1:])[0, 1]
+    assert lag1 > 0.9 and 0.003 < y.std() < 0.03  # smooth, about path_std
+    at_target = expert.move_towards(target, target, 1.0)
+    assert np.allclose(at_target[:3], 0.0)  # at the target (contact): no offset at all
+    near = expert.move_towards(eef, target, -1.0)[:3] * POS_SCALE - target
+    assert np.linalg.norm(near) <= 0.4 * np.linalg.norm(expert.path_offset) + 1e-9  # faded to 2/5 at 2 cm
+    with pytest.raises(ValueError, match="path_tau"):
+        ExpertNoise(path_tau=0.0)
+    plain, rng = LiftExpert(np.random.default_rng(3), ExpertNoise()), np.random.default_rng(3)
+    plain.move_towards(eef, target, -1.0)
+    rng.normal(0.0, 0.05, 3)  # the one draw of the i.i.d. action noise
+    assert not hasattr(plain, "path_offset") and plain.rng.random() == rng.random()  # off: nothing else drawn

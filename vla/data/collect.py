@@ -55,8 +55,13 @@ class CollectConfig:
             raise ValueError(f"CollectConfig.workers must be >= 1, got {self.workers}")
 
     def manifest(self) -> dict:
-        """What must match for existing shards to be reused."""
-        return {"env": asdict(self.env), "seed": self.seed, "noise": asdict(self.noise)}
+        """What must match for existing shards to be reused (the path wobble only when it is on, so shards
+        collected before it existed still match)."""
+        noise = asdict(self.noise)
+        if not noise["path_std"]:
+            for key in ("path_std", "path_tau", "contact_distance"):
+                noise.pop(key)
+        return {"env": asdict(self.env), "seed": self.seed, "noise": noise}
 
 
 @dataclass

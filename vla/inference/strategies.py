@@ -142,6 +142,14 @@ class BidirectionalDecoding(ChunkQueueStrategy):
         return make_choices(strong, index, [self.h] * len(envs), [dict(extra) for _ in envs])
 
 
+def gripper_phase(chunk: Tensor) -> str:
+    """What the executed chunk [H, 7] does with the gripper (g > 0 closes): `approach` (open throughout),
+    `contact` (it opens or closes within the chunk) or `transport` (closed throughout). A task-free proxy
+    for the phase, so entropy profiles can be read near contact."""
+    closed = chunk[:, 6] > 0
+    return "transport" if bool(closed.all()) else "approach" if not bool(closed.any()) else "contact"
+
+
 class AdaptiveChunking(ChunkQueueStrategy):
     """AAC: N samples; h* from the action entropy and the motion bound; execute the chosen sample's first h*."""
 
@@ -201,6 +209,7 @@ class AdaptiveChunking(ChunkQueueStrategy):
                 "xi": int(diag.xi[b]),
                 "bound": "xi" if diag.xi[b] >= diag.h_entropy[b] else "entropy",
                 "entropy": [round(float(e), 4) for e in diag.entropy[b]],
+                **({"phase": gripper_phase(samples.raw[b, index[b]])} if samples.raw.shape[-1] == 7 else {}),
             }
             for b in range(len(envs))
         ]

@@ -338,3 +338,38 @@ def base_success(a: Analysis) -> list[dict]:
                 }
             )
     return out
+
+
+PHASES = ("approach", "contact", "transport")
+
+
+def entropy_profiles(a: Analysis) -> list[dict]:
+    """The main AAC's mean action entropy E(t), t = 0..H-1, per (condition, task) and per gripper phase of
+    the executed chunk (all replans first): the premise of AAC is an entropy that rises along the chunk
+    and near contact. `rises`: the share of replans with E(H-1) > E(0); `slope`: the least-squares
+    slope of the mean curve per step."""
+    out = []
+    if a.aac is None:
+        return out
+    for condition in a.conditions():
+        for task in a.tasks(condition):
+            recs = [r for _, r in a.records[(condition, task, a.aac)] if r.extra.get("entropy")]
+            groups = [("all", recs)] + [(p, [r for r in recs if r.extra.get("phase") == p]) for p in PHASES]
+            for phase, rows in groups:
+                if not rows:
+                    continue
+                curves = np.array([r.extra["entropy"] for r in rows], dtype=float)
+                mean = curves.mean(axis=0)
+                slope = float(np.polyfit(np.arange(len(mean)), mean, 1)[0]) if len(mean) > 1 else 0.0
+                out.append(
+                    {
+                        "condition": condition,
+                        "task": task,
+                        "phase": phase,
+                        "replans": len(rows),
+                        "mean_entropy": [round(float(e), 3) for e in mean],
+                        "slope": slope,
+                        "rises": float(np.mean(curves[:, -1] > curves[:, 0])),
+                    }
+                )
+    return out

@@ -8,18 +8,25 @@ import json
 from pathlib import Path
 
 from vla.eval.stats import summarize
-from vla.report.analysis import Analysis, base_success, holm_adjusted, primary_results, wall_seconds
-from vla.report.figures import chunk_size_heatmap, success_vs_chunk_size
+from vla.report.analysis import (
+    Analysis,
+    base_success,
+    entropy_profiles,
+    holm_adjusted,
+    primary_results,
+    wall_seconds,
+)
+from vla.report.context import grid_table, performance_tables, primary_table
+from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.tables import (
     aac_terms,
     ablation_table,
     comparison_table,
     cost_table,
+    entropy_profile_table,
+    entropy_verdict,
     equal_compute,
-    grid_table,
-    performance_tables,
-    primary_table,
     seed_spread,
     success_table,
     verdict,
@@ -49,6 +56,12 @@ PRIMARY_NOTE = (
     "Task-averaged: the mean over cells of each cell's paired difference, a bootstrap interval that "
     "resamples pairs within cells, and the stratified sign-flip test (signs flipped within each cell). "
     "Per cell: the seed-block bootstrap interval and exact McNemar."
+)
+ENTROPY_NOTE = (
+    "AAC's per-step action entropy E(t) of its N samples (normalized actions), averaged over replans, at "
+    "t = 0..H-1, for all replans and by what the executed chunk does with the gripper: approach (open "
+    "throughout), contact (it opens or closes) and transport (closed throughout). Records from before the "
+    "phase label have the `all` row only. Slope: least squares per step of the mean curve."
 )
 SEED_NOTE = (
     "Each block has its own initial states, so a column differs from another by the policy's noise, "
@@ -112,6 +125,17 @@ def figure_lines(a: Analysis, figures: Path) -> list[str]:
     return [*lines, ""]
 
 
+def entropy_figures(profiles: list[dict], figures: Path) -> list[str]:
+    lines = []
+    for condition, task in dict.fromkeys((p["condition"], p["task"]) for p in profiles):
+        rows = [p for p in profiles if (p["condition"], p["task"]) == (condition, task)]
+        path = entropy_profile(
+            rows, figures / f"entropy_profile_{condition}_{task}.png", f"{task} ({condition})"
+        )
+        lines.append(f"![{task} {condition} entropy profile](figures/{path.name})")
+    return [*lines, ""]
+
+
 def build(a: Analysis, out_dir: Path, header: list[str], performance: list[str]) -> str:
     lines: list[str] = ["# Results", "", *header]
     primaries = primary_results(a)
@@ -136,6 +160,10 @@ def build(a: Analysis, out_dir: Path, header: list[str], performance: list[str])
         *seed_spread(a),
     ]
     lines += ["## Which term set AAC's chunk size", "", *aac_terms(a)]
+    profiles = entropy_profiles(a)
+    if profiles:
+        lines += ["## Action entropy along the chunk", "", ENTROPY_NOTE, "", entropy_verdict(profiles), ""]
+        lines += [*entropy_profile_table(profiles), *entropy_figures(profiles, out_dir / "figures")]
     by_n, by_alpha = a.ablation_series("num_samples"), a.ablation_series("alpha")
     if len(by_n) > 1:
         lines += ["## Ablation: number of samples N (alpha = 3)", "", *ablation_table(a, by_n)]

@@ -212,3 +212,34 @@ def success_vs_chunk_size(
     ax.set_title(title or "Success rate vs fixed chunk size")
     ax.legend(loc="best", fontsize="small")
     return _save(fig, path)
+
+
+def entropy_profile(profiles: Sequence[Mapping], path: str | os.PathLike, title: str = "") -> Path:
+    """Mean E(t) along the chunk, one line per gripper phase of the executed chunk (`analysis.entropy_profiles`
+    rows of one cell): does the entropy rise along the chunk, and near contact?"""
+    if not profiles:
+        raise ValueError("entropy_profile needs at least one profile row, got none")
+    styles = {
+        "all": ("black", "-", 2.2),
+        "approach": ("tab:blue", "--", 1.4),
+        "contact": ("tab:red", "-", 1.6),
+        "transport": ("tab:green", ":", 1.6),
+    }
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    for p in profiles:
+        colour, style, width = styles.get(p["phase"], ("tab:gray", "-", 1.0))
+        t = np.arange(len(p["mean_entropy"]))
+        ax.plot(
+            t,
+            p["mean_entropy"],
+            color=colour,
+            ls=style,
+            lw=width,
+            label=f"{p['phase']} ({p['replans']} replans)",
+        )
+    ax.set_xlabel("t (action index in the chunk, 0 = executed first)")
+    ax.set_ylabel("mean E(t)")
+    ax.set_title(title or "AAC action entropy along the chunk")
+    ax.legend(loc="best", fontsize="small")
+    return _save(fig, path)

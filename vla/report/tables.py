@@ -3,7 +3,6 @@ vla.report.analysis). Nothing here computes a statistic."""
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Sequence
 
 import numpy as np
@@ -85,25 +84,6 @@ def success_table_markdown(
             f"succeeded; McNemar: exact two-sided; Holm: adjusted over the {len(holm)} comparisons.",
         ]
     return "\n".join(lines) + "\n"
-
-
-def primary_table(results) -> list[str]:
-    """The registered primary tests (`analysis.primary_results`): task-averaged, then per cell."""
-    lines = [
-        "| test | comparison | cell | pairs | difference, pp [95% CI] | p |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in results:
-        lines.append(
-            f"| **{r.name}** | {r.comparison} | task-averaged | {r.pairs} | {100 * r.difference:+.1f} "
-            f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) |"
-        )
-        for c in r.cells:
-            lines.append(
-                f"| {r.name} | vs {c['second']} | {c['task']} / {c['condition']} | {c['pairs']} | "
-                f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | {c['p']:.3g} (exact McNemar) |"
-            )
-    return [*lines, ""]
 
 
 # The benchmark's tables -----------------------------------------------------------------------------------
@@ -307,85 +287,43 @@ def ablation_table(a: Analysis, names: Sequence[str]) -> list[str]:
     return lines
 
 
-def performance_tables(perf: dict) -> list[str]:
-    """The benchmark's measurements (`sources.read_performance`) as tables."""
-    if not perf:
+def entropy_profile_table(profiles: Sequence[dict]) -> list[str]:
+    """`analysis.entropy_profiles`: mean E(t) at every t, the slope along the chunk, the share rising."""
+    if not profiles:
         return []
-    lines = ["## Performance", ""]
-    if "machine" in perf:
-        lines += [f"Measured on: {perf['machine']}, after the rollouts, one benchmark at a time.", ""]
-    if "bench_envs" in perf:
-        data = perf["bench_envs"]
-        lines += [
-            f"Env steps per second ({data['task']}, random actions):",
-            "",
-            "| setting | steps/s |",
-            "|---|---|",
-        ]
-        for row in data["rows"]:
-            name = row.get("setting") or ", ".join(f"{k}={v}" for k, v in row.items() if k != "steps_per_s")
-            lines.append(f"| {name} | {row.get('steps_per_s', float('nan')):.1f} |")
-        lines.append("")
-    if "bench_train" in perf:
-        lines += ["Training throughput (scripts/bench_train.py):", "", "| measure | value |", "|---|---|"]
-        lines += [f"| {k} | {v} |" for k, v in perf["bench_train"].items()]
-        lines.append("")
-    if "bench_inference" in perf:
-        data = perf["bench_inference"]
-        lines += [
-            f"ms per replan of the benchmark policy against N (device {data['device']}, batch of one env):",
-            "",
-            "| N | " + " | ".join(map(str, data["samples"])) + " |",
-            "|---" * (len(data["samples"]) + 1) + "|",
-            "| ms | " + " | ".join(f"{t:.2f}" for t in data["ms_per_replan"]) + " |",
-            "",
-        ]
-    return lines
-
-
-def grid_table(grid: dict, actual: dict | None = None) -> list[str]:
-    """What this run evaluated per (condition, task) cell, against the reference grid (grid.json's
-    `reference_parts`): what it left out. `grid`: the run's grid.json."""
+    horizon = len(profiles[0]["mean_entropy"])
+    head = " | ".join(f"E({t})" for t in range(horizon))
     lines = [
-        "## The grid",
-        "",
-        f"Policy: `experiment={grid['experiment']}`, trained once per training seed.",
-        "",
+        f"| condition | task | phase | replans | {head} | slope per step | E(H-1) > E(0) |",
+        "|---" * (horizon + 6) + "|",
     ]
-    for name, p in grid["parts"].items():
+    for p in profiles:
+        cells = " | ".join(f"{e:.2f}" for e in p["mean_entropy"])
         lines.append(
-            f"- part `{name}`: {', '.join(p['strategies'])} on {', '.join(p['tasks'])} under "
-            f"{', '.join(p['conditions'])}; training seeds {p['train_seeds']} x noise seeds {p['noise_seeds']} "
-            f"x {p['episodes']} initial states"
-        )
-    lines.append("")
-    ablation_groups = set(grid.get("ablation_groups", []))
-
-    def cells(parts) -> dict:
-        out = defaultdict(lambda: [0, set()])
-        for p in parts:
-            if all(g in ablation_groups for g in p["strategies"]):
-                continue  # the ablations are tabled on their own
-            for c in p["conditions"]:
-                for t in p["tasks"]:
-                    out[(c, t)][0] += len(p["train_seeds"]) * len(p["noise_seeds"]) * p["episodes"]
-                    out[(c, t)][1] |= set(p["strategies"])
-        return out
-
-    here = cells(grid["parts"].values())
-    reference = grid.get("reference_parts")
-    wanted = cells(reference.values()) if reference else {}
-    lines += [
-        "| condition | task | paired episodes per strategy: planned | run | in the full grid "
-        "| strategy groups left out |",
-        "|---|---|---|---|---|---|",
-    ]
-    for c, t in sorted(set(here) | set(wanted)):
-        n, groups = here.get((c, t), (0, set()))
-        ran = (actual or {}).get((c, t), 0)
-        m, full_groups = wanted.get((c, t), (0, set()))
-        missing = sorted(g for g in full_groups if g not in groups)
-        lines.append(
-            f"| {c} | {t} | {n or '— (not run)'} | {ran or '—'} | {m or '—'} | {', '.join(missing) or '—'} |"
+            f"| {p['condition']} | {p['task']} | {p['phase']} | {p['replans']} | {cells} | "
+            f"{p['slope']:+.3f} | {100 * p['rises']:.0f}% |"
         )
     return [*lines, ""]
+
+
+def entropy_verdict(profiles: Sequence[dict]) -> str:
+    """One sentence from the numbers: does the entropy rise along the chunk, and near contact?"""
+    overall = [p for p in profiles if p["phase"] == "all"]
+    if not overall:
+        return "No AAC entropy records: nothing to say about the entropy profile."
+    rising = [f"{p['task']} ({p['condition']})" for p in overall if p["slope"] > 0]
+    falling = [f"{p['task']} ({p['condition']})" for p in overall if p["slope"] <= 0]
+    contact = {(p["condition"], p["task"]): p for p in profiles if p["phase"] == "contact"}
+    higher = [
+        f"{p['task']} ({p['condition']})"
+        for p in overall
+        if (c := contact.get((p["condition"], p["task"])))
+        and np.mean(c["mean_entropy"]) > np.mean(p["mean_entropy"])
+    ]
+    return (
+        f"Mean E(t) rises along the chunk in {len(rising)} of {len(overall)} cells"
+        + (f" ({', '.join(rising)})" if rising else "")
+        + (f" and falls in {', '.join(falling)}" if falling else "")
+        + f"; it is higher in contact chunks than overall in {len(higher)} of {len(contact)} cells with contact "
+        "chunks. AAC's premise needs it to rise where the policy is unsure, e.g. near contact."
+    )

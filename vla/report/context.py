@@ -1,0 +1,109 @@
+"""What a run was, beside what it found: its registered primary tests, its grid against the reference
+grid, and the machine measurements. Renderers only, like vla.report.tables."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+
+def primary_table(results) -> list[str]:
+    """The registered primary tests (`analysis.primary_results`): task-averaged, then per cell."""
+    lines = [
+        "| test | comparison | cell | pairs | difference, pp [95% CI] | p |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        lines.append(
+            f"| **{r.name}** | {r.comparison} | task-averaged | {r.pairs} | {100 * r.difference:+.1f} "
+            f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) |"
+        )
+        for c in r.cells:
+            lines.append(
+                f"| {r.name} | vs {c['second']} | {c['task']} / {c['condition']} | {c['pairs']} | "
+                f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | {c['p']:.3g} (exact McNemar) |"
+            )
+    return [*lines, ""]
+
+
+def performance_tables(perf: dict) -> list[str]:
+    """The benchmark's measurements (`sources.read_performance`) as tables."""
+    if not perf:
+        return []
+    lines = ["## Performance", ""]
+    if "machine" in perf:
+        lines += [f"Measured on: {perf['machine']}, after the rollouts, one benchmark at a time.", ""]
+    if "bench_envs" in perf:
+        data = perf["bench_envs"]
+        lines += [
+            f"Env steps per second ({data['task']}, random actions):",
+            "",
+            "| setting | steps/s |",
+            "|---|---|",
+        ]
+        for row in data["rows"]:
+            name = row.get("setting") or ", ".join(f"{k}={v}" for k, v in row.items() if k != "steps_per_s")
+            lines.append(f"| {name} | {row.get('steps_per_s', float('nan')):.1f} |")
+        lines.append("")
+    if "bench_train" in perf:
+        lines += ["Training throughput (scripts/bench_train.py):", "", "| measure | value |", "|---|---|"]
+        lines += [f"| {k} | {v} |" for k, v in perf["bench_train"].items()]
+        lines.append("")
+    if "bench_inference" in perf:
+        data = perf["bench_inference"]
+        lines += [
+            f"ms per replan of the benchmark policy against N (device {data['device']}, batch of one env):",
+            "",
+            "| N | " + " | ".join(map(str, data["samples"])) + " |",
+            "|---" * (len(data["samples"]) + 1) + "|",
+            "| ms | " + " | ".join(f"{t:.2f}" for t in data["ms_per_replan"]) + " |",
+            "",
+        ]
+    return lines
+
+
+def grid_table(grid: dict, actual: dict | None = None) -> list[str]:
+    """What this run evaluated per (condition, task) cell, against the reference grid (grid.json's
+    `reference_parts`): what it left out. `grid`: the run's grid.json."""
+    lines = [
+        "## The grid",
+        "",
+        f"Policy: `experiment={grid['experiment']}`, trained once per training seed.",
+        "",
+    ]
+    for name, p in grid["parts"].items():
+        lines.append(
+            f"- part `{name}`: {', '.join(p['strategies'])} on {', '.join(p['tasks'])} under "
+            f"{', '.join(p['conditions'])}; training seeds {p['train_seeds']} x noise seeds {p['noise_seeds']} "
+            f"x {p['episodes']} initial states"
+        )
+    lines.append("")
+    ablation_groups = set(grid.get("ablation_groups", []))
+
+    def cells(parts) -> dict:
+        out = defaultdict(lambda: [0, set()])
+        for p in parts:
+            if all(g in ablation_groups for g in p["strategies"]):
+                continue  # the ablations are tabled on their own
+            for c in p["conditions"]:
+                for t in p["tasks"]:
+                    out[(c, t)][0] += len(p["train_seeds"]) * len(p["noise_seeds"]) * p["episodes"]
+                    out[(c, t)][1] |= set(p["strategies"])
+        return out
+
+    here = cells(grid["parts"].values())
+    reference = grid.get("reference_parts")
+    wanted = cells(reference.values()) if reference else {}
+    lines += [
+        "| condition | task | paired episodes per strategy: planned | run | in the full grid "
+        "| strategy groups left out |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c, t in sorted(set(here) | set(wanted)):
+        n, groups = here.get((c, t), (0, set()))
+        ran = (actual or {}).get((c, t), 0)
+        m, full_groups = wanted.get((c, t), (0, set()))
+        missing = sorted(g for g in full_groups if g not in groups)
+        lines.append(
+            f"| {c} | {t} | {n or '— (not run)'} | {ran or '—'} | {m or '—'} | {', '.join(missing) or '—'} |"
+        )
+    return [*lines, ""]
