@@ -46,11 +46,12 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         raise CheckpointError(
             f"{path} is not a readable torch checkpoint ({reason[0] if reason else type(err).__name__})"
         ) from None
-    except (
-        Exception
-    ) as err:  # not a torch file: garbage trips the unpickler anywhere (KeyError, EOF, zip, ...)
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise CheckpointError(f"{path} is not a readable torch checkpoint ({first})") from None
+    except Exception as err:  # not a torch file: garbage trips the unpickler anywhere (KeyError, EOF, zip)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        raise CheckpointError(
+            f"{path} is not a readable torch checkpoint ({type(err).__name__}{': ' + first if first else ''}); "
+            f"expected a file written by torch.save, e.g. a training run's checkpoints/last.ckpt"
+        ) from None
     if not isinstance(ckpt, dict) or CHECKPOINT_KEY not in ckpt or "state_dict" not in ckpt:
         raise CheckpointError(
             f"{path} is not a vla checkpoint (expected a dict with '{CHECKPOINT_KEY}' and 'state_dict' entries)"
