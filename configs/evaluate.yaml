@@ -25,6 +25,7 @@ reference: null          # paired comparisons against this strategy; null = the 
 perturbation: null       # vla.envs.perturb.PerturbationConfig fields, e.g. {displace_prob: 1.0}
 strategies: {}
 weak_checkpoint: ${dirname:${ckpt_path}}/weak.ckpt   # BID's weak policy, next to the checkpoint
+metrics_file: metrics.json   # the scalar metrics, in output_dir (the benchmark names one per task)
 
 hydra:
   run:

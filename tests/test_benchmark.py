@@ -44,8 +44,11 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
     jobs = plan(bench)
     trains = [j for j in jobs if j.name.startswith("train_")]
     evals = [j for j in jobs if not j.name.startswith("train_")]
-    assert len(trains) == len(bench.train_seeds)
-    expected = sum(len(p.conditions) * len(p.train_seeds) * len(p.noise_seeds) for p in bench.parts.values())
+    assert len(trains) == len(bench.train_seeds) * max(1, len(bench.policies))  # per task when it has policies
+    expected = sum(
+        len(p.conditions) * len(p.train_seeds) * len(p.noise_seeds) * (len(p.tasks) if bench.policies else 1)
+        for p in bench.parts.values()
+    )
     assert len(evals) == expected and len({j.name for j in jobs}) == len(jobs)
     cfg = compose_train(overrides_of(trains[0]), tmp_path)  # the training job is a valid train.py call
     validate(cfg)
@@ -55,7 +58,8 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
         for job in evals[:: max(1, len(evals) // 4)]:  # and evaluations are valid evaluate.py calls
             ev = compose("evaluate", overrides=overrides_of(job))
             assert ev.strategies and set(ev.horizons) == set(ev.tasks)
-            assert ev.seed == eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed)
+            part = bench.parts[next(n for n in bench.parts if job.name.startswith(f"{n}_"))]
+            assert ev.seed == eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed, part.seed_set)
 
 
 def test_blocks_draw_distinct_initial_states() -> None:

@@ -16,24 +16,21 @@ different initial states (`eval_seed`), so all pairs of a cell are independent.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import itertools
 import json
-import shlex
 import subprocess
 import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm.auto import tqdm
 
 from vla.protocol import block_seed, deviations, read_registration
+from vla.scheduler import Job, make_executor, run_jobs
 from vla.utils.io import atomic_path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]  # the repository: scripts/ and configs/
 
 
 @dataclass
@@ -70,14 +67,15 @@ class BenchmarkConfig:
     jobs: int = 2  # subprocesses at once (each one single-threaded)
     num_envs: int = 4  # envs batched in one evaluation process
     ablation_groups: list[str] = field(default_factory=lambda: ["aac_ablation"])  # tabled apart in the report
-    primary: list[dict] = field(
-        default_factory=list
-    )  # the registered primary tests: {name, comparison, test}
-    choices: dict = field(default_factory=dict)  # values chosen on pilot states (best h, checkpoints, alpha)
-    registration: str | None = None  # docs/preregistration.md: main parts must match it
-    launcher: str = (
-        "local"  # local: subprocesses here, `jobs` at a time; slurm: one SLURM job each (submitit)
-    )
+    # the registered primary tests, {name, comparison, test}, and the values chosen on pilot states
+    primary: list[dict] = field(default_factory=list)
+    choices: dict = field(default_factory=dict)  # best fixed h per task, checkpoints per task, alpha
+    registration: str | None = None  # docs/preregistration.md: the main parts must match it
+    # one policy per task: {task: its scripts/train.py overrides}, each trained with env.task=<task> under
+    # train/<task>/seed<T>/ and evaluated on that task only; empty: one `experiment` policy for every task
+    policies: dict[str, list[str]] = field(default_factory=dict)
+    # local: subprocesses here, `jobs` at a time; slurm: one SLURM job per grid job through submitit
+    launcher: str = "local"
     slurm: dict = field(default_factory=dict)  # submitit executor parameters, e.g. {timeout_min: 240}
     reference_grid: str | None = "full"  # configs/grid/<name>.yaml that the report's grid table compares with
 
@@ -99,14 +97,22 @@ class BenchmarkConfig:
         owner: dict[tuple, str] = {}
         for name, part in self.parts.items():  # a block evaluated twice would be counted twice
             for cell in itertools.product(
-                part.conditions, part.tasks, part.train_seeds, part.noise_seeds, part.strategies
+                part.conditions,
+                part.tasks,
+                part.train_seeds,
+                part.noise_seeds,
+                part.strategies,
+                [part.seed_set],
             ):
                 if cell in owner:
                     raise ValueError(
                         f"benchmark parts.{name} and parts.{owner[cell]} both evaluate (condition, task, "
-                        f"training seed, noise seed, strategies) = {cell}"
+                        f"training seed, noise seed, strategies, seed set) = {cell}"
                     )
                 owner[cell] = name
+        missing = sorted({t for p in self.parts.values() for t in p.tasks} - set(self.policies))
+        if self.policies and missing:
+            raise ValueError(f"benchmark policies: tasks {missing} are evaluated but have no policy")
         if self.launcher not in ("local", "slurm"):
             raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
         if self.jobs < 1 or self.num_envs < 1:
@@ -124,7 +130,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     from vla.utils.config import build_dataclass
 
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
-    optional = ("primary", "choices", "registration", "launcher", "slurm")
+    optional = ("primary", "choices", "registration", "launcher", "slurm", "policies")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
         for k in (*keys, *(k for k in optional if cfg.get(k) is not None))
@@ -132,14 +138,6 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     return build_dataclass(
         BenchmarkConfig, {**plain, "jobs": cfg.jobs, "num_envs": cfg.num_envs}, "benchmark"
     )
-
-
-@dataclass
-class Job:
-    name: str
-    argv: list[str]
-    done: Path  # exists once the job has finished
-    after: list[str] = field(default_factory=list)  # jobs that must finish first
 
 
 def eval_seed(train_seed: int, noise_seed: int, seed_set: str | None = None) -> int:
@@ -151,8 +149,27 @@ def eval_seed(train_seed: int, noise_seed: int, seed_set: str | None = None) -> 
     return 1000 * (train_seed + 1) + noise_seed
 
 
-def checkpoint_dir(root: Path, train_seed: int) -> Path:
-    return root / "train" / f"seed{train_seed}"
+def checkpoint_dir(root: Path, train_seed: int, task: str | None = None) -> Path:
+    return root / "train" / (f"{task}/seed{train_seed}" if task else f"seed{train_seed}")
+
+
+def _training_jobs(cfg: BenchmarkConfig, python: str) -> list[Job]:
+    """One training per seed (a shared policy) or per (task, seed) (`policies`)."""
+    root, jobs = Path(cfg.root), []
+    for task, extra in cfg.policies.items() if cfg.policies else [(None, [])]:
+        for seed in cfg.train_seeds:
+            out = checkpoint_dir(root, seed, task)
+            argv = [python, str(ROOT / "scripts/train.py"), f"experiment={cfg.experiment}", f"seed={seed}"]
+            argv += [f"hydra.run.dir={out}", *([f"env.task={task}"] if task else []), *cfg.train_overrides]
+            name = f"train_{task}_seed{seed}" if task else f"train_seed{seed}"
+            jobs.append(Job(name, [*argv, *extra], out / "done.json"))
+    return jobs
+
+
+def _checkpoint(cfg: BenchmarkConfig, seed: int, task: str | None) -> Path:
+    """The checkpoint a block evaluates: the pilot-chosen one (choices.checkpoints[task]) or last.ckpt."""
+    chosen = (cfg.choices.get("checkpoints") or {}).get(task) if task else None
+    return checkpoint_dir(Path(cfg.root), seed, task) / "checkpoints" / (chosen or "last.ckpt")
 
 
 def _hydra_value(value) -> str:
@@ -167,91 +184,52 @@ def _hydra_value(value) -> str:
 
 
 def plan(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
-    """Every job of the grid, trainings first, then the parts' evaluations in their config order."""
+    """Every job of the grid, trainings first, then the parts' evaluations in their config order. With
+    one policy per task, a block's tasks are separate evaluations, each with its own done marker."""
     root = Path(cfg.root)
-    jobs: list[Job] = []
-    for seed in cfg.train_seeds:
-        out = checkpoint_dir(root, seed)
-        argv = [python, str(ROOT / "scripts/train.py"), f"experiment={cfg.experiment}", f"seed={seed}"]
-        argv += [f"hydra.run.dir={out}", *cfg.train_overrides]
-        jobs.append(Job(f"train_seed{seed}", argv, out / "done.json"))
+    jobs = _training_jobs(cfg, python)
     for kind, part in cfg.parts.items():
-        for condition in part.conditions:
-            for seed in part.train_seeds:
-                for noise in part.noise_seeds:
-                    out = root / kind / condition / f"seed{seed}" / f"noise{noise}"
-                    ckpt = checkpoint_dir(root, seed) / "checkpoints" / "last.ckpt"
-                    argv = [
-                        python,
-                        str(ROOT / "scripts/evaluate.py"),
-                        f"ckpt_path={ckpt}",
-                        f"output_dir={out}",
-                        f"strategy={_hydra_value(part.strategies)}",
-                        f"tasks={_hydra_value(part.tasks)}",
-                        f"num_episodes={part.episodes}",
-                        f"seed={eval_seed(seed, noise, part.seed_set)}",
-                        f"noise_seed={noise}",
-                        f"num_envs={cfg.num_envs}",
-                        f"perturbation={_hydra_value(cfg.conditions[condition])}",
-                        "torch_threads=1",
-                        "progress=false",
-                    ]
-                    caps = {t: h for t, h in cfg.horizons.items() if t in part.tasks}
-                    if caps:
-                        argv.append(f"horizons={_hydra_value(caps)}")
-                    argv += cfg.eval_overrides
-                    name = f"{kind}_{condition}_seed{seed}_noise{noise}"
-                    jobs.append(Job(name, argv, out / "metrics.json", after=[f"train_seed{seed}"]))
+        groups = [[t] for t in part.tasks] if cfg.policies else [part.tasks]
+        for condition, seed, noise, tasks in itertools.product(
+            part.conditions, part.train_seeds, part.noise_seeds, groups
+        ):
+            out = root / kind / condition / f"seed{seed}" / f"noise{noise}"
+            task = tasks[0] if cfg.policies else None
+            argv = [
+                python,
+                str(ROOT / "scripts/evaluate.py"),
+                f"ckpt_path={_checkpoint(cfg, seed, task)}",
+                f"output_dir={out}",
+                f"strategy={_hydra_value(part.strategies)}",
+                f"tasks={_hydra_value(tasks)}",
+                f"num_episodes={part.episodes}",
+                f"seed={eval_seed(seed, noise, part.seed_set)}",
+                f"noise_seed={noise}",
+                f"num_envs={cfg.num_envs}",
+                f"perturbation={_hydra_value(cfg.conditions[condition])}",
+                "torch_threads=1",
+                "progress=false",
+            ]
+            caps = {t: h for t, h in cfg.horizons.items() if t in tasks}
+            if caps:
+                argv.append(f"horizons={_hydra_value(caps)}")
+            argv += cfg.eval_overrides
+            name, metrics, after = (
+                f"{kind}_{condition}_seed{seed}_noise{noise}",
+                "metrics.json",
+                f"train_seed{seed}",
+            )
+            if task:
+                name, metrics, after = f"{name}_{task}", f"metrics_{task}.json", f"train_{task}_seed{seed}"
+                argv.append(f"metrics_file={metrics}")
+            jobs.append(Job(name, argv, out / metrics, after=[after]))
     return jobs
-
-
-def _job_file(job: Job) -> Path:
-    return job.done.parent / f"{job.done.stem}.job.json"
-
-
-def is_done(job: Job) -> bool:
-    """Finished, with the same command line: a job whose settings changed since is run again (evaluations
-    then resume their unchanged (task, strategy) parts by key)."""
-    if not job.done.exists():
-        return False
-    recorded = _job_file(job)
-    if not recorded.exists():  # finished before job files were kept
-        return True
-    return json.loads(recorded.read_text())["argv"][1:] == job.argv[1:]  # the interpreter may differ
-
-
-def _resume_training(job: Job) -> list[str]:
-    last = job.done.parent / "checkpoints" / "last.ckpt"
-    return [*job.argv, f"ckpt_path={last}"] if last.exists() else job.argv
-
-
-def run_job(job: Job, log_dir: Path) -> float:
-    """Run one job to completion (its log in `log_dir/<name>.log`); seconds taken. Raises on failure."""
-    argv = _resume_training(job) if job.name.startswith("train_") else job.argv
-    log_dir.mkdir(parents=True, exist_ok=True)
-    log = log_dir / f"{job.name}.log"
-    start = time.time()
-    with open(log, "a") as f:
-        f.write(f"$ {shlex.join(argv)}\n")
-        f.flush()
-        rc = subprocess.call(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
-    seconds = time.time() - start
-    if rc != 0:
-        raise RuntimeError(f"benchmark job {job.name} failed (exit {rc}); see {log}")
-    if job.name.startswith("train_"):
-        with atomic_path(job.done) as tmp:
-            tmp.write_text(json.dumps({"seconds": seconds}))
-    if not job.done.exists():
-        raise RuntimeError(f"benchmark job {job.name} exited 0 but left no {job.done}; see {log}")
-    with atomic_path(_job_file(job)) as tmp:
-        tmp.write_text(json.dumps({"argv": job.argv, "seconds": round(seconds)}))
-    return seconds
 
 
 def perf_jobs(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
     """The Performance section's measurements (scripts/bench_*.py; each prints a JSON last line)."""
     perf = Path(cfg.root) / "perf"
-    ckpt = checkpoint_dir(Path(cfg.root), cfg.train_seeds[0]) / "checkpoints" / "last.ckpt"
+    ckpt = _checkpoint(cfg, cfg.train_seeds[0], next(iter(cfg.policies), None))
     scripts = {
         "bench_envs": ["scripts/bench_envs.py", "--task", "Lift", "--steps", "200"],
         "bench_inference": ["scripts/bench_inference.py", "--ckpt", str(ckpt), "--threads", "1"],
@@ -284,15 +262,6 @@ def run_perf(cfg: BenchmarkConfig) -> None:
             continue
         with atomic_path(job.done) as tmp:
             tmp.write_text(last)
-
-
-def _first_done(running: dict, poll_s: float = 0.5):
-    """The first finished of thread futures or submitit jobs (both have done())."""
-    while True:
-        for handle in running:
-            if handle.done():
-                return handle
-        time.sleep(poll_s)
 
 
 def describe_grid(cfg: BenchmarkConfig) -> dict:
@@ -346,71 +315,13 @@ def save_grid(cfg: BenchmarkConfig, allow_deviations: bool = False) -> Path:
     return path
 
 
-def make_executor(cfg: BenchmarkConfig):
-    """What runs the jobs: threads that each start a subprocess here, or submitit (`launcher=slurm`, from
-    the `cluster` extra) that sends each job to SLURM. Both return handles with done() and result()."""
-    if cfg.launcher == "local":
-        return ThreadPoolExecutor(max_workers=cfg.jobs)
-    try:
-        import submitit
-    except ImportError as err:
-        raise ImportError("launcher=slurm needs submitit: pip install -e '.[cluster]'") from err
-    executor = submitit.AutoExecutor(folder=Path(cfg.root) / "submitit")
-    executor.update_parameters(**{"timeout_min": 240, "cpus_per_task": 1, **cfg.slurm})
-    return executor
-
-
 def run(cfg: BenchmarkConfig, allow_deviations: bool = False, executor=None) -> dict[str, float]:
-    """Run every job not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of those run.
-    The skip and resume rules are the jobs' own (`is_done`, resumed trainings and evaluations), whatever
-    `executor` (default `make_executor(cfg)`) runs them."""
+    """Run every job of the grid not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of
+    those run. The skip and resume rules are the jobs' own (`vla.scheduler.is_done`, resumed trainings and
+    evaluations), whatever `executor` (default: the grid's launcher) runs them."""
     jobs = plan(cfg)
     save_grid(cfg, allow_deviations)
-    log_dir = Path(cfg.root) / "logs"
-    todo = [j for j in jobs if not is_done(j)]
-    done = {j.name for j in jobs if is_done(j)}
-    print(f"benchmark: {len(jobs)} jobs, {len(done)} already done, {len(todo)} to run; logs in {log_dir}")
-    timings: dict[str, float] = {}
-    failed: dict[str, str] = {}
-    bar = tqdm(total=len(todo), desc="benchmark jobs")
-    pool = executor if executor is not None else make_executor(cfg)
-    with contextlib.ExitStack() as stack:
-        if isinstance(pool, ThreadPoolExecutor):
-            stack.enter_context(pool)
-        running: dict = {}
-        while todo or running:
-            ready = [j for j in todo if all(a in done for a in j.after)]
-            blocked = [j for j in todo if any(a in failed for a in j.after)]
-            for j in blocked:
-                todo.remove(j)
-                failed[j.name] = "a job it depends on failed"
-                bar.update(1)
-            for j in ready[: cfg.jobs - len(running)]:
-                todo.remove(j)
-                if is_done(j):  # finished meanwhile (another invocation on the same root)
-                    done.add(j.name)
-                    bar.update(1)
-                    continue
-                running[pool.submit(run_job, j, log_dir)] = j
-            if not running:
-                if any(all(a in done for a in j.after) for j in todo):
-                    continue  # some were skipped as done meanwhile: launch the next ones
-                break
-            finished = _first_done(running)
-            job = running.pop(finished)
-            try:
-                timings[job.name] = finished.result()
-                done.add(job.name)
-                tqdm.write(f"done {job.name} in {timings[job.name]:.0f} s")
-            except Exception as err:  # one failed job does not stop the independent ones
-                failed[job.name] = str(err)
-                tqdm.write(f"FAILED {job.name}: {err}")
-            bar.update(1)
-    bar.close()
-    timing_file = Path(cfg.root) / "timings.json"
-    previous = json.loads(timing_file.read_text()) if timing_file.exists() else {}
-    with atomic_path(timing_file) as tmp:
-        tmp.write_text(json.dumps({**previous, **timings}, indent=1))
-    if failed:
-        raise RuntimeError("benchmark jobs failed:\n" + "\n".join(f"  {k}: {v}" for k, v in failed.items()))
-    return timings
+    pool = (
+        executor if executor is not None else make_executor(cfg.launcher, cfg.jobs, Path(cfg.root), cfg.slurm)
+    )
+    return run_jobs(jobs, Path(cfg.root), cfg.jobs, pool)

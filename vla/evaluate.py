@@ -108,7 +108,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
             )
         )
     write_description(out_dir, policy.horizon, describe, evaluator.reference)
-    with atomic_path(out_dir / "metrics.json") as tmp:
+    with atomic_path(out_dir / cfg.get("metrics_file", "metrics.json")) as tmp:
         tmp.write_text(json.dumps(metrics, indent=1))
     print(f"evaluated in {time.time() - start:.0f} s; artifacts in {out_dir}")
     return metrics

@@ -1,0 +1,145 @@
+"""Jobs as subprocesses, run a few at a time with dependencies, skipped when done and resumed when not:
+the machinery behind scripts/benchmark.py, on this machine (threads) or on SLURM (submitit)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shlex
+import subprocess
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tqdm.auto import tqdm
+
+from vla.utils.io import atomic_path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class Job:
+    name: str
+    argv: list[str]
+    done: Path  # exists once the job has finished
+    after: list[str] = field(default_factory=list)  # jobs that must finish first
+
+
+def _job_file(job: Job) -> Path:
+    return job.done.parent / f"{job.done.stem}.job.json"
+
+
+def is_done(job: Job) -> bool:
+    """Finished, with the same command line: a job whose settings changed since is run again (evaluations
+    then resume their unchanged (task, strategy) parts by key)."""
+    if not job.done.exists():
+        return False
+    recorded = _job_file(job)
+    if not recorded.exists():  # finished before job files were kept
+        return True
+    return json.loads(recorded.read_text())["argv"][1:] == job.argv[1:]  # the interpreter may differ
+
+
+def _resume_training(job: Job) -> list[str]:
+    last = job.done.parent / "checkpoints" / "last.ckpt"
+    return [*job.argv, f"ckpt_path={last}"] if last.exists() else job.argv
+
+
+def run_job(job: Job, log_dir: Path) -> float:
+    """Run one job to completion (its log in `log_dir/<name>.log`); seconds taken. Raises on failure."""
+    argv = _resume_training(job) if job.name.startswith("train_") else job.argv
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log = log_dir / f"{job.name}.log"
+    start = time.time()
+    with open(log, "a") as f:
+        f.write(f"$ {shlex.join(argv)}\n")
+        f.flush()
+        rc = subprocess.call(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
+    seconds = time.time() - start
+    if rc != 0:
+        raise RuntimeError(f"benchmark job {job.name} failed (exit {rc}); see {log}")
+    if job.name.startswith("train_"):
+        with atomic_path(job.done) as tmp:
+            tmp.write_text(json.dumps({"seconds": seconds}))
+    if not job.done.exists():
+        raise RuntimeError(f"benchmark job {job.name} exited 0 but left no {job.done}; see {log}")
+    with atomic_path(_job_file(job)) as tmp:
+        tmp.write_text(json.dumps({"argv": job.argv, "seconds": round(seconds)}))
+    return seconds
+
+
+def _first_done(running: dict, poll_s: float = 0.5):
+    """The first finished of thread futures or submitit jobs (both have done())."""
+    while True:
+        for handle in running:
+            if handle.done():
+                return handle
+        time.sleep(poll_s)
+
+
+def make_executor(launcher: str, jobs: int, root: Path, slurm: dict | None = None):
+    """What runs the jobs: threads that each start a subprocess here, or submitit (`launcher=slurm`, from
+    the `cluster` extra) that sends each job to SLURM. Both return handles with done() and result()."""
+    if launcher == "local":
+        return ThreadPoolExecutor(max_workers=jobs)
+    try:
+        import submitit
+    except ImportError as err:
+        raise ImportError("launcher=slurm needs submitit: pip install -e '.[cluster]'") from err
+    executor = submitit.AutoExecutor(folder=root / "submitit")
+    executor.update_parameters(**{"timeout_min": 240, "cpus_per_task": 1, **(slurm or {})})
+    return executor
+
+
+def run_jobs(jobs: list[Job], root: Path, max_running: int, pool) -> dict[str, float]:
+    """Every job not yet done, at most `max_running` at once, each after those it depends on; one failed
+    job stops only those that depend on it. {job: seconds} of those run; raises at the end on failures."""
+    log_dir = root / "logs"
+    todo = [j for j in jobs if not is_done(j)]
+    done = {j.name for j in jobs if is_done(j)}
+    print(f"benchmark: {len(jobs)} jobs, {len(done)} already done, {len(todo)} to run; logs in {log_dir}")
+    timings: dict[str, float] = {}
+    failed: dict[str, str] = {}
+    bar = tqdm(total=len(todo), desc="benchmark jobs")
+    with contextlib.ExitStack() as stack:
+        if isinstance(pool, ThreadPoolExecutor):
+            stack.enter_context(pool)
+        running: dict = {}
+        while todo or running:
+            ready = [j for j in todo if all(a in done for a in j.after)]
+            blocked = [j for j in todo if any(a in failed for a in j.after)]
+            for j in blocked:
+                todo.remove(j)
+                failed[j.name] = "a job it depends on failed"
+                bar.update(1)
+            for j in ready[: max_running - len(running)]:
+                todo.remove(j)
+                if is_done(j):  # finished meanwhile (another invocation on the same root)
+                    done.add(j.name)
+                    bar.update(1)
+                    continue
+                running[pool.submit(run_job, j, log_dir)] = j
+            if not running:
+                if any(all(a in done for a in j.after) for j in todo):
+                    continue  # some were skipped as done meanwhile: launch the next ones
+                break
+            finished = _first_done(running)
+            job = running.pop(finished)
+            try:
+                timings[job.name] = finished.result()
+                done.add(job.name)
+                tqdm.write(f"done {job.name} in {timings[job.name]:.0f} s")
+            except Exception as err:  # one failed job does not stop the independent ones
+                failed[job.name] = str(err)
+                tqdm.write(f"FAILED {job.name}: {err}")
+            bar.update(1)
+    bar.close()
+    timing_file = root / "timings.json"
+    previous = json.loads(timing_file.read_text()) if timing_file.exists() else {}
+    with atomic_path(timing_file) as tmp:
+        tmp.write_text(json.dumps({**previous, **timings}, indent=1))
+    if failed:
+        raise RuntimeError("benchmark jobs failed:\n" + "\n".join(f"  {k}: {v}" for k, v in failed.items()))
+    return timings
