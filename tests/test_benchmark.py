@@ -44,7 +44,9 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
     jobs = plan(bench)
     trains = [j for j in jobs if j.name.startswith("train_")]
     evals = [j for j in jobs if not j.name.startswith("train_")]
-    assert len(trains) == len(bench.train_seeds) * max(1, len(bench.policies))  # per task when it has policies
+    assert len(trains) == len(bench.train_seeds) * max(
+        1, len(bench.policies)
+    )  # per task when it has policies
     expected = sum(
         len(p.conditions) * len(p.train_seeds) * len(p.noise_seeds) * (len(p.tasks) if bench.policies else 1)
         for p in bench.parts.values()
