@@ -19,6 +19,7 @@ train_overrides: []               # extra scripts/train.py overrides, e.g. [trai
 eval_overrides: []                # extra scripts/evaluate.py overrides
 report_dir: ${root}/report        # results.md, its figures and a copy of the records
 report_only: false                # true: rewrite the report from the records on disk, run nothing
+perf: true                        # false: skip the Performance measurements (e.g. for a pilot)
 primary: []                       # the registered primary tests, [{name: P1, comparison: aac - fixed_h16}]
 choices: {}                       # values chosen on pilot states (best fixed h per task, checkpoints, alpha)
 registration: null                # e.g. docs/preregistration.md: a run whose design differs is refused

@@ -43,7 +43,8 @@ def main(cfg: DictConfig) -> None:
     if not cfg.report_only:
         try:
             run(bench, allow_deviations=bool(cfg.get("allow_deviations")))
-            run_perf(bench)
+            if cfg.get("perf", True):
+                run_perf(bench)
         finally:  # the report's wall time sums these, failed or interrupted invocations included
             log = Path(bench.root) / "invocations.json"
             invocations = json.loads(log.read_text()) if log.exists() else []
