@@ -31,8 +31,8 @@ parts:
     noise_seeds: [0]
     episodes: 20
     seed_set: pilot
-  main:
-    strategies: [fixed_main, ensemble, ema, bid, aac]
+  main:                   # aac_pilot: the secondary arm with alpha / execute chosen on the pilot
+    strategies: [fixed_main, ensemble, ema, bid, aac, aac_pilot]
     tasks: [Lift, Door, Stack, PickPlaceCan, NutAssemblyRound]
     conditions: [nominal]
     train_seeds: [0]
@@ -46,6 +46,14 @@ parts:
     train_seeds: [0]
     noise_seeds: [0, 1, 2, 3]
     episodes: 40
+    seed_set: main
+  ablation:               # secondary: N in {1, 5, 10, 20, 40} and alpha, 100 pairs per variant on Lift
+    strategies: [aac_ablation]
+    tasks: [Lift]
+    conditions: [nominal]
+    train_seeds: [0]
+    noise_seeds: [0, 1, 2, 3]
+    episodes: 25
     seed_set: main
 primary:
   - {name: P1, comparison: aac - fixed_h16}
