@@ -155,3 +155,24 @@ def test_choices_come_from_pilot_records_only() -> None:
     }
     dropped = select_checkpoints({"epoch_20": by_checkpoint["epoch_20"]}, "fixed_h16")["Lift"]
     assert dropped["checkpoint"] is None and "dropped" in dropped["reason"]
+
+
+def test_one_policy_per_task_plans_per_task_trainings_and_evaluations(tmp_path: Path) -> None:
+    cfg = grid(
+        tmp_path,
+        policies={"Lift": [], "Door": ["data.num_demos=200"]},
+        choices={"checkpoints": {"Door": "epoch_039.ckpt"}},
+    )
+    jobs = {j.name: j for j in plan(cfg, python="python")}
+    assert {n for n in jobs if n.startswith("train_")} == {"train_Lift_seed0", "train_Door_seed0"}
+    door = jobs["train_Door_seed0"].argv
+    assert "env.task=Door" in door and door[-1] == "data.num_demos=200"
+    lift_eval, door_eval = jobs["main_nominal_seed0_noise1_Lift"], jobs["main_nominal_seed0_noise1_Door"]
+    assert lift_eval.after == ["train_Lift_seed0"] and "tasks=[Lift]" in lift_eval.argv
+    assert lift_eval.done.name == "metrics_Lift.json" and "metrics_file=metrics_Lift.json" in lift_eval.argv
+    assert (
+        f"ckpt_path={tmp_path}/train/Door/seed0/checkpoints/epoch_039.ckpt" in door_eval.argv
+    )  # pilot-chosen
+    assert f"ckpt_path={tmp_path}/train/Lift/seed0/checkpoints/last.ckpt" in lift_eval.argv
+    with pytest.raises(ValueError, match=r"tasks \['Door'\] are evaluated but have no policy"):
+        grid(tmp_path, policies={"Lift": []})
