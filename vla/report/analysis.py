@@ -276,7 +276,9 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
 
     grid = a.run.grid or {}
     parts = grid.get("parts") or {}
-    main_parts = {n for n, p in parts.items() if p.get("seed_set") == "main"} or set(parts)
+    main_parts = {n for n, p in parts.items() if p.get("seed_set") == "main"}
+    if not main_parts:  # a pilot (or a grid without seed sets) tests nothing it registered
+        return []
     out = []
     for spec in grid.get("primary") or []:
         first, _, second = (s.strip() for s in spec["comparison"].partition(" - "))
