@@ -196,3 +196,17 @@ def test_stratified_sign_flip_is_pooled_mcnemar_at_equal_sizes_and_keeps_tasks_a
     with pytest.raises(ValueError, match="-1, 0 or 1"):
         stratified_sign_flip([[0.5, 1]])
     assert stratified_sign_flip([[0, 0, 0]]) == 1.0
+
+
+def test_a_pair_errored_in_any_strategy_leaves_every_comparison() -> None:
+    from vla.eval.stats import task_evaluation
+    from vla.types import EpisodeResult
+
+    results = [
+        EpisodeResult("Lift", s, i, 10 + i, ok, 5, 1, 1, "died" if (s, i) == ("c", 1) else None)
+        for s, wins in (("a", [1, 1, 0]), ("b", [0, 0, 0]), ("c", [1, 0, 1]))
+        for i, ok in enumerate(map(bool, wins))
+    ]
+    ev = task_evaluation("Lift", results, {}, "a")
+    assert ev.comparisons["b"]["n_pairs"] == 2 and ev.comparisons["b"]["a_only"] == 0  # seed 11 left out
+    assert all(row["episodes"] == 2 and row["dropped_pairs"] == 1 for row in ev.summary.values())

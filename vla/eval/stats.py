@@ -46,9 +46,10 @@ def task_evaluation(
         raise ValueError(
             f"reference {reference!r} has no results; strategies: {sorted({r.strategy for r in results})}"
         )
-    ref = [r for r in results if r.strategy == reference]
+    kept, _ = usable_pairs(results)  # a pair errored in any strategy leaves every comparison, as every row
+    ref = [r for r in kept if r.strategy == reference]
     comparisons = {
-        n: paired_comparison([r for r in results if r.strategy == n], ref)
+        n: paired_comparison([r for r in kept if r.strategy == n], ref)
         for n in dict.fromkeys(r.strategy for r in results)
         if n != reference
     }

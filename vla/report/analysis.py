@@ -247,6 +247,21 @@ def holm_adjusted(comparisons: Sequence[Comparison]) -> list[float]:
 
 
 @dataclass
+class Tests:
+    """Every test a report states, computed once for results.md and results.json alike."""
+
+    comparisons: list[Comparison]  # the secondary family: AAC against every other strategy
+    holm: list[float]  # Holm-adjusted p over that family, in its order
+    against_best: dict[str, Comparison]  # per condition, the comparison a verdict rests on
+    primary: list  # PrimaryResult of the registered primary tests
+
+
+def run_tests(a: Analysis) -> Tests:
+    comparisons, against_best = a.aac_comparisons()
+    return Tests(comparisons, holm_adjusted(comparisons), against_best, primary_results(a))
+
+
+@dataclass
 class PrimaryResult:
     """A registered comparison `first - second` over the main cells: per cell and task-averaged."""
 

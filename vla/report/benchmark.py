@@ -10,10 +10,10 @@ from pathlib import Path
 from vla.eval.stats import summarize
 from vla.report.analysis import (
     Analysis,
+    Tests,
     base_success,
     entropy_profiles,
-    holm_adjusted,
-    primary_results,
+    run_tests,
     wall_seconds,
 )
 from vla.report.context import grid_table, performance_tables, primary_table
@@ -136,20 +136,18 @@ def entropy_figures(profiles: list[dict], figures: Path) -> list[str]:
     return [*lines, ""]
 
 
-def build(a: Analysis, out_dir: Path, header: list[str], performance: list[str]) -> str:
+def build(a: Analysis, tests: Tests, out_dir: Path, header: list[str], performance: list[str]) -> str:
     lines: list[str] = ["# Results", "", *header]
-    primaries = primary_results(a)
-    if primaries:
-        lines += ["## Primary tests (registered)", "", PRIMARY_NOTE, "", *primary_table(primaries)]
+    if tests.primary:
+        lines += ["## Primary tests (registered)", "", PRIMARY_NOTE, "", *primary_table(tests.primary)]
     for condition in a.conditions():
         if not a.tasks(condition):
             continue  # only ablation variants ran there
         lines += [f"## Success rate: `{condition}`", "", SUCCESS_NOTE, "", *success_table(a, condition)]
     lines += ["## Paired comparisons: AAC against every other strategy", "", COMPARISON_NOTE, ""]
-    comparisons, against_best = a.aac_comparisons()
-    lines += comparison_table(comparisons, holm_adjusted(comparisons))  # Holm over this table's tests
-    if against_best:
-        verdicts = [verdict(c, a.compared_tasks(c.condition)) for c in against_best.values()]
+    lines += comparison_table(tests.comparisons, tests.holm)  # Holm over this table's tests
+    if tests.against_best:
+        verdicts = [verdict(c, a.compared_tasks(c.condition)) for c in tests.against_best.values()]
         lines += ["Verdict, computed from the rows above:", "", *verdicts, ""]
     lines += ["## Success at equal compute (samples drawn per episode)", "", *equal_compute(a)]
     lines += [
@@ -174,11 +172,10 @@ def build(a: Analysis, out_dir: Path, header: list[str], performance: list[str])
     return "\n".join(lines) + "\n"
 
 
-def results_json(a: Analysis) -> dict:
+def results_json(a: Analysis, tests: Tests) -> dict:
     """docs/results.json (../shared/docs/benchmark-protocol.md): the registration and its deviations, the
     cells, the primary tests, and the secondary comparisons (Holm within that family)."""
     grid = a.run.grid or {}
-    comparisons, _ = a.aac_comparisons()
 
     def entry(
         name: str, comparison: str, pairs: int, diff: float, low: float, high: float, p: float, test: str
@@ -195,7 +192,7 @@ def results_json(a: Analysis) -> dict:
 
     primary = [
         {**entry(r.name, r.comparison, r.pairs, r.difference, r.low, r.high, r.p, r.test), "cells": r.cells}
-        for r in primary_results(a)
+        for r in tests.primary
     ]
     secondary = [
         {
@@ -212,7 +209,7 @@ def results_json(a: Analysis) -> dict:
             "condition": c.condition,
             "p_holm": holm,
         }
-        for c, holm in zip(comparisons, holm_adjusted(comparisons), strict=True)
+        for c, holm in zip(tests.comparisons, tests.holm, strict=True)
     ]
     return {
         "preregistration": grid.get("registration"),
@@ -234,9 +231,11 @@ def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy:
     run = load_run(root)
     analysis = Analysis(run)
     perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
-    text = build(analysis, out_dir, run_header(run, command, analysis.cell_sizes()), performance_tables(perf))
+    tests = run_tests(analysis)
+    header = run_header(run, command, analysis.cell_sizes())
+    text = build(analysis, tests, out_dir, header, performance_tables(perf))
     with atomic_path(out_dir / "results.md") as tmp:
         tmp.write_text(text)
     with atomic_path(out_dir / "results.json") as tmp:
-        tmp.write_text(json.dumps(results_json(analysis), indent=1) + "\n")
+        tmp.write_text(json.dumps(results_json(analysis, tests), indent=1) + "\n")
     return text
