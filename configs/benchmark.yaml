@@ -24,9 +24,13 @@ primary: []                       # the registered primary tests, [{name: P1, co
 choices: {}                       # values chosen on pilot states (best fixed h per task, checkpoints, alpha)
 registration: null                # e.g. docs/preregistration.md: a run whose design differs is refused
 register: false                   # true: write `registration` from this grid and run nothing
+choose: false                     # true: print the choices the pilot records give (for the grid's `choices`)
+only: []                          # run only these parts now, e.g. [pilot] (default: every part)
+report_seed_set: null             # the seed set the report tables (default: main once it has records)
 allow_deviations: false           # true: run a grid that deviates from its registration, listing each deviation
 launcher: local                   # local: subprocesses here, `jobs` at a time; slurm: each job a SLURM job (submitit)
 slurm: {}                         # submitit parameters for launcher=slurm, e.g. {timeout_min: 240, slurm_partition: gpu}
+reference_grid: full              # configs/grid/<name>.yaml the report's grid table compares with (null: none)
 command: ""                       # the command quoted in the report (default: this invocation)
 conditions:                       # vla.envs.perturb.PerturbationConfig fields; null = nominal
   nominal: null

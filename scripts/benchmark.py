@@ -14,10 +14,11 @@ import time
 from pathlib import Path
 
 import hydra
+import yaml
 from omegaconf import DictConfig
 
 from vla.benchmark import benchmark_config, grid_record, run, run_perf, save_grid
-from vla.protocol import check_pilot_caps, write_registration
+from vla.protocol import CHOSEN, check_choices, check_pilot_caps, pilot_choices, write_registration
 from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path
@@ -26,6 +27,12 @@ from vla.utils.io import atomic_path
 @hydra.main(version_base="1.3", config_path="../configs", config_name="benchmark")
 def main(cfg: DictConfig) -> None:
     bench = benchmark_config(cfg)
+    if cfg.get("choose"):  # what the pilot records give, to put in the grid's `choices`; nothing runs
+        record = grid_record(dataclasses.replace(bench, registration=None))
+        chosen = pilot_choices(bench.root, record)
+        print(yaml.safe_dump({"choices": {k: chosen[k] for k in CHOSEN}}, sort_keys=False), end="")
+        print(f"# from: {json.dumps(chosen['evidence'], sort_keys=True)}")
+        return
     if cfg.get("register"):  # the design, written before the main run; nothing runs
         if not bench.registration:
             raise ValueError(
@@ -35,6 +42,7 @@ def main(cfg: DictConfig) -> None:
         record["cap_check"] = check_pilot_caps(
             bench.root, record["parts"], bench.horizons
         )  # raises on a misfit
+        check_choices(bench.root, record)  # the choices are the pilot's, or it raises
         path = write_registration(record, bench.registration)
         print(f"registered the design in {path}: commit it before the main run")
         return
@@ -42,7 +50,8 @@ def main(cfg: DictConfig) -> None:
     command = (cfg.command or shlex.join(["python", "scripts/benchmark.py", *sys.argv[1:]])).strip()
     if not cfg.report_only:
         try:
-            run(bench, allow_deviations=bool(cfg.get("allow_deviations")))
+            only = list(cfg.only) if cfg.get("only") else None
+            run(bench, allow_deviations=bool(cfg.get("allow_deviations")), only=only)
             if cfg.get("perf", True):
                 run_perf(bench)
         finally:  # the report's wall time sums these, failed or interrupted invocations included
@@ -53,7 +62,7 @@ def main(cfg: DictConfig) -> None:
                 tmp.write_text(json.dumps(invocations, indent=1))
     elif not (Path(bench.root) / "grid.json").exists():
         save_grid(bench, allow_deviations=True)
-    print(write_report(bench.root, cfg.report_dir, command=cfg.command))
+    print(write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=cfg.get("report_seed_set")))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 
 

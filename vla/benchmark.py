@@ -44,6 +44,9 @@ class GridPart:
     noise_seeds: list[int]
     episodes: int  # per (task, strategy, training seed, noise seed) block
     seed_set: str | None = None  # pilot | main | confirm (vla.protocol.SEED_ROOTS); None: the legacy seeds
+    # a checkpoint file name (e.g. epoch_019.ckpt) this part evaluates instead of the chosen one: the pilot's
+    # checkpoint sweep, one part per checkpoint, read by vla.protocol.pilot_choices
+    checkpoint: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("strategies", "tasks", "conditions", "train_seeds", "noise_seeds"):
@@ -103,11 +106,12 @@ class BenchmarkConfig:
                 part.noise_seeds,
                 part.strategies,
                 [part.seed_set],
+                [part.checkpoint],
             ):
                 if cell in owner:
                     raise ValueError(
                         f"benchmark parts.{name} and parts.{owner[cell]} both evaluate (condition, task, "
-                        f"training seed, noise seed, strategies, seed set) = {cell}"
+                        f"training seed, noise seed, strategies, seed set, checkpoint) = {cell}"
                     )
                 owner[cell] = name
         missing = sorted({t for p in self.parts.values() for t in p.tasks} - set(self.policies))
@@ -130,6 +134,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     from vla.utils.config import build_dataclass
 
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
+    keys += ("reference_grid",)
     optional = ("primary", "choices", "registration", "launcher", "slurm", "policies")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
@@ -166,10 +171,30 @@ def _training_jobs(cfg: BenchmarkConfig, python: str) -> list[Job]:
     return jobs
 
 
-def _checkpoint(cfg: BenchmarkConfig, seed: int, task: str | None) -> Path:
-    """The checkpoint a block evaluates: the pilot-chosen one (choices.checkpoints[task]) or last.ckpt."""
+def _checkpoint(cfg: BenchmarkConfig, seed: int, task: str | None, part: GridPart | None = None) -> Path:
+    """The checkpoint a block evaluates: the part's own (a checkpoint sweep), the pilot-chosen one
+    (choices.checkpoints[task]) or last.ckpt."""
     chosen = (cfg.choices.get("checkpoints") or {}).get(task) if task else None
-    return checkpoint_dir(Path(cfg.root), seed, task) / "checkpoints" / (chosen or "last.ckpt")
+    name = (part.checkpoint if part else None) or chosen or "last.ckpt"
+    return checkpoint_dir(Path(cfg.root), seed, task) / "checkpoints" / name
+
+
+def group_strategies(group: str) -> dict[str, dict]:
+    """The strategies a configs/strategy/<group>.yaml defines: {name: its config node}."""
+    from omegaconf import OmegaConf
+
+    path = ROOT / "configs" / "strategy" / f"{group}.yaml"
+    if not path.exists():
+        raise FileNotFoundError(f"benchmark: strategy group {group!r} has no {path}")
+    return OmegaConf.to_container(OmegaConf.load(path)).get("strategies", {})
+
+
+def chosen_params(cfg: BenchmarkConfig, groups: list[str]) -> dict[str, dict]:
+    """choices.strategy_params for the strategies these groups define: the values chosen on pilot states
+    (e.g. aac_pilot's alpha and execute) that override the group's defaults."""
+    params = cfg.choices.get("strategy_params") or {}
+    names = {n for g in groups for n in group_strategies(g)}
+    return {name: values for name, values in params.items() if name in names}
 
 
 def _hydra_value(value) -> str:
@@ -183,12 +208,18 @@ def _hydra_value(value) -> str:
     return str(value)
 
 
-def plan(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
-    """Every job of the grid, trainings first, then the parts' evaluations in their config order. With
-    one policy per task, a block's tasks are separate evaluations, each with its own done marker."""
+def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | None = None) -> list[Job]:
+    """Every job of the grid, trainings first, then the parts' evaluations in their config order (of the
+    parts in `only`, when given). With one policy per task, a block's tasks are separate evaluations,
+    each with its own done marker."""
     root = Path(cfg.root)
+    unknown = sorted(set(only or []) - set(cfg.parts))
+    if unknown:
+        raise ValueError(f"benchmark only={unknown}: not among the grid's parts {list(cfg.parts)}")
     jobs = _training_jobs(cfg, python)
     for kind, part in cfg.parts.items():
+        if only and kind not in only:
+            continue
         groups = [[t] for t in part.tasks] if cfg.policies else [part.tasks]
         for condition, seed, noise, tasks in itertools.product(
             part.conditions, part.train_seeds, part.noise_seeds, groups
@@ -198,7 +229,7 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
             argv = [
                 python,
                 str(ROOT / "scripts/evaluate.py"),
-                f"ckpt_path={_checkpoint(cfg, seed, task)}",
+                f"ckpt_path={_checkpoint(cfg, seed, task, part)}",
                 f"output_dir={out}",
                 f"strategy={_hydra_value(part.strategies)}",
                 f"tasks={_hydra_value(tasks)}",
@@ -213,6 +244,8 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
             caps = {t: h for t, h in cfg.horizons.items() if t in tasks}
             if caps:
                 argv.append(f"horizons={_hydra_value(caps)}")
+            for name, values in chosen_params(cfg, part.strategies).items():
+                argv += [f"strategies.{name}.{k}={_hydra_value(v)}" for k, v in values.items()]
             argv += cfg.eval_overrides
             name, metrics, after = (
                 f"{kind}_{condition}_seed{seed}_noise{noise}",
@@ -272,10 +305,11 @@ def describe_grid(cfg: BenchmarkConfig) -> dict:
     from vla.inference.base import describe_strategy_config
 
     strategies = {}
+    params = cfg.choices.get("strategy_params") or {}
     for group in dict.fromkeys(g for part in cfg.parts.values() for g in part.strategies):
-        nodes = OmegaConf.to_container(OmegaConf.load(ROOT / "configs" / "strategy" / f"{group}.yaml"))
-        for name, node in nodes.get("strategies", {}).items():
+        for name, node in group_strategies(group).items():
             role = "ablation" if group in cfg.ablation_groups else "main"
+            node = {**node, **params.get(name, {})}
             strategies[name] = {"group": group, "role": role, **describe_strategy_config(node)}
     reference = None
     if cfg.reference_grid:
@@ -315,11 +349,14 @@ def save_grid(cfg: BenchmarkConfig, allow_deviations: bool = False) -> Path:
     return path
 
 
-def run(cfg: BenchmarkConfig, allow_deviations: bool = False, executor=None) -> dict[str, float]:
-    """Run every job of the grid not yet done, `cfg.jobs` at a time, dependencies first; {job: seconds} of
-    those run. The skip and resume rules are the jobs' own (`vla.scheduler.is_done`, resumed trainings and
-    evaluations), whatever `executor` (default: the grid's launcher) runs them."""
-    jobs = plan(cfg)
+def run(
+    cfg: BenchmarkConfig, allow_deviations: bool = False, executor=None, only: list[str] | None = None
+) -> dict[str, float]:
+    """Run every job of the grid (of the parts in `only`, when given) not yet done, `cfg.jobs` at a time,
+    dependencies first; {job: seconds} of those run. The skip and resume rules are the jobs' own
+    (`vla.scheduler.is_done`, resumed trainings and evaluations), whatever `executor` (default: the grid's
+    launcher) runs them."""
+    jobs = plan(cfg, only=only)
     save_grid(cfg, allow_deviations)
     pool = (
         executor if executor is not None else make_executor(cfg.launcher, cfg.jobs, Path(cfg.root), cfg.slurm)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from vla.types import EpisodeResult
 from vla.utils.io import atomic_path
-from vla.utils.seeding import derive_seed
+from vla.utils.seeding import derive_seed, episode_seeds
 
 SEED_ROOTS = {"pilot": 101, "main": 202, "confirm": 303}
 REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "primary", "choices")
@@ -39,8 +39,6 @@ def check_disjoint(
 ) -> dict[str, int]:
     """The episode seeds (vla.eval.rollout.episode_seeds) of every seed set for this grid; raises if two
     sets share one. Returns how many distinct seeds each set uses."""
-    from vla.eval.rollout import episode_seeds
-
     used: dict[str, set[tuple[str, int]]] = {}
     for name in SEED_ROOTS:
         used[name] = {
@@ -202,24 +200,146 @@ def pilot_results(episodes: Sequence, parts: Mapping[str, Mapping]) -> list[Epis
 
 
 def check_pilot_caps(root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int]) -> dict:
-    """`check_caps` on the pilot parts' records under a benchmark root; refuses when there are none."""
-    from vla.report.sources import load_benchmark
-
+    """`check_caps` on every pilot part's records under a benchmark root (the checkpoint sweep's too: a
+    cap must not truncate any pilot success); refuses when there are none."""
     pilot_parts = [n for n, p in parts.items() if (p or {}).get("seed_set") == "pilot"]
     if not pilot_parts:
         raise ValueError(
             "no grid part runs on the pilot seed set (seed_set: pilot): caps need pilot episodes"
         )
-    try:
-        episodes, _ = load_benchmark(root, pilot_parts)
-    except FileNotFoundError:
-        raise ValueError(
-            f"no pilot records under {root} for parts {pilot_parts}: run the pilot first"
-        ) from None
-    return check_caps(pilot_results(episodes, parts), caps)
+    results = [e.result for name in pilot_parts for e in _records_of(root, name)]  # parts share states
+    if not results:
+        raise ValueError(f"no pilot records under {root} for parts {pilot_parts}: run the pilot first")
+    return check_caps(results, caps)
 
 
 def choose_on_pilot(episodes: Sequence, parts: Mapping[str, Mapping], fixed: Mapping[str, int]) -> dict:
     """The best fixed h per task from a whole benchmark's episodes, main runs included: only the pilot
     part's episodes are read, so the choice cannot depend on the states it is then compared on."""
     return best_fixed_h(pilot_results(episodes, parts), fixed)
+
+
+# The pilot as a whole: every choice the main run needs, from the pilot parts' records ---------------------
+def sweep_parts(parts: Mapping[str, Mapping]) -> dict[str, str]:
+    """The pilot's checkpoint sweep: {part: its checkpoint} of the pilot parts that name one."""
+    return {
+        n: p["checkpoint"] for n, p in parts.items() if p.get("seed_set") == "pilot" and p.get("checkpoint")
+    }
+
+
+def choose_variant(
+    results: Sequence[EpisodeResult], variants: Mapping[str, Mapping], keys: Sequence[str], prefer: str
+) -> dict:
+    """The variant (of one strategy kind) with the highest task-averaged pilot success, ties to `prefer`
+    (the paper's settings) and then by name; {chosen, params: its `keys`, rates}."""
+    rates = success_rates(results)
+    tasks = sorted({t for t, _ in rates})
+    means = {
+        s: sum(rates[(t, s)] for t in tasks) / len(tasks)
+        for s in variants
+        if tasks and all((t, s) in rates for t in tasks)
+    }
+    if not means:
+        return {}
+    chosen = max(sorted(means), key=lambda s: (means[s], s == prefer))
+    return {
+        "chosen": chosen,
+        "params": {k: variants[chosen][k] for k in keys if k in variants[chosen]},
+        "rates": means,
+    }
+
+
+def pilot_choices(
+    root: str | Path,
+    grid: Mapping,
+    base: str = "fixed_h16",
+    tuned: str = "aac_pilot",
+    tuned_keys: Sequence[str] = ("alpha", "execute"),
+) -> dict:
+    """What the main run takes from the pilot, computed from the pilot parts' records only (a grid.json
+    record: `parts`, `strategies`):
+    - `checkpoints`: per task, from the checkpoint sweep (`select_checkpoints` at `base`); `dropped`: the
+      tasks no checkpoint brings into the band, with the reason;
+    - `best_fixed_h`: per kept task, from the pilot part (the chosen checkpoints, every strategy);
+    - `strategy_params`: `tuned`'s `tuned_keys` from the main AAC variants the pilot part ran.
+    `evidence` holds the rates each choice rests on, for the report."""
+    parts, strategies = grid["parts"], grid.get("strategies") or {}
+    by_checkpoint: dict[str, list[EpisodeResult]] = {}
+    for name, checkpoint in sweep_parts(parts).items():
+        by_checkpoint.setdefault(checkpoint, []).extend(e.result for e in _records_of(root, name))
+    selected = select_checkpoints(by_checkpoint, base) if by_checkpoint else {}
+    out: dict = {
+        "checkpoints": {t: s["checkpoint"] for t, s in selected.items() if s["checkpoint"]},
+        "dropped": {t: s["reason"] for t, s in selected.items() if not s["checkpoint"]},
+    }
+    pilot = [n for n, p in parts.items() if p.get("seed_set") == "pilot" and not p.get("checkpoint")]
+    results = [
+        e.result for name in pilot for e in _records_of(root, name) if e.result.task not in out["dropped"]
+    ]
+    fixed = {s: d["h"] for s, d in strategies.items() if d.get("kind") == "fixed" and d.get("role") == "main"}
+    out["best_fixed_h"] = best_fixed_h(results, fixed)
+    variants = {
+        s: d
+        for s, d in strategies.items()
+        if d.get("kind") == "aac" and d.get("role") == "main" and s != tuned
+    }
+    variant = choose_variant(results, variants, tuned_keys, prefer="aac")
+    out["strategy_params"] = {tuned: variant["params"]} if variant else {}
+    out["evidence"] = {
+        "checkpoint_rates": {
+            c: {t: r for (t, s), r in success_rates(v).items() if s == base} for c, v in by_checkpoint.items()
+        },
+        "pilot_rates": {f"{t}/{s}": r for (t, s), r in success_rates(results).items()},
+        "variant": variant,
+    }
+    return out
+
+
+def _records_of(root: str | Path, part: str) -> list:
+    """One part's episodes (`report.sources.Episode`), none when it has not run yet."""
+    from vla.report.sources import load_benchmark
+
+    try:
+        return load_benchmark(root, [part])[0]
+    except FileNotFoundError:
+        return []
+
+
+CHOSEN = ("checkpoints", "dropped", "best_fixed_h", "strategy_params")
+
+
+def check_choices(root: str | Path, grid: Mapping) -> dict:
+    """Refuse a registration whose `choices` are not what the pilot records give (`pilot_choices`), whose
+    pilot part did not evaluate the chosen checkpoints, or whose main parts keep a dropped task. Returns
+    the computed choices."""
+    computed = pilot_choices(root, grid)
+    given = grid.get("choices") or {}
+    problems = [
+        f"choices.{k}: the grid has {json.dumps(given.get(k) or {}, sort_keys=True)}, the pilot records give "
+        f"{json.dumps(computed[k], sort_keys=True)}"
+        for k in CHOSEN
+        if (given.get(k) or {}) != computed[k]
+    ]
+    parts = grid["parts"]
+    for name, part in parts.items():
+        if part.get("seed_set") in ("main", "confirm"):
+            kept = sorted(set(part["tasks"]) & set(computed["dropped"]))
+            if kept:
+                problems.append(f"parts.{name} evaluates {kept}, which the pilot dropped")
+        if part.get("seed_set") != "pilot" or part.get("checkpoint"):
+            continue
+        for job in sorted(Path(root, name).glob("*/seed*/noise*/metrics_*.job.json")):
+            task = job.name[len("metrics_") : -len(".job.json")]
+            ckpt = next((a for a in json.loads(job.read_text())["argv"] if a.startswith("ckpt_path=")), "")
+            want = computed["checkpoints"].get(task)
+            if want and not ckpt.endswith(f"/{want}"):
+                problems.append(
+                    f"{job}: the pilot evaluated {ckpt}, not the chosen {want}: rerun the pilot part"
+                )
+    if problems:
+        raise ValueError(
+            "the grid's choices do not follow from the pilot records:\n  "
+            + "\n  ".join(problems)
+            + "\n`python scripts/benchmark.py grid=<name> choose=true` prints the choices to put in the grid"
+        )
+    return computed

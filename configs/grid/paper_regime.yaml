@@ -1,31 +1,56 @@
 # @package _global_
 # The benchmark in the paper's regime (../shared/docs/benchmark-protocol.md): one single-task policy per
-# task, pilot states to choose checkpoints (50-90% at h = 16), caps and the best fixed h, then a registered
-# main run on disjoint seeds: 160 paired initial states per (task, condition) cell. The order of work:
-#   1. python scripts/benchmark.py grid=paper_regime '~parts.main' '~parts.main_displaced'   # train + pilot
-#   2. set `choices` (checkpoints, best_fixed_h) and `horizons` from the pilot report, then write
-#      docs/preregistration.md: python scripts/benchmark.py grid=paper_regime register=true \
-#          registration=docs/preregistration.md
-#   3. commit it, then the main run, checked against it:
+# task, pilot states to choose checkpoints (50-90% at h = 16), caps, the best fixed h and the tuned AAC arm,
+# then a registered main run on disjoint seeds: 160 paired initial states per (task, condition) cell. The
+# order of work (each step resumable; the pilot never sees a main state):
+#   1. train, and sweep the checkpoints at h = 16 on the pilot states:
+#      python scripts/benchmark.py grid=paper_regime only=[pilot_e09,pilot_e19,pilot_e29,pilot_e39,pilot_e49,pilot_e59] perf=false
+#   2. put the sweep's `checkpoints` (and `dropped`) from `choose=true` into `choices`, then every strategy on
+#      the pilot states at those checkpoints: ... only=[pilot] perf=false
+#   3. the rest of `choices` from `choose=true` (best fixed h, aac_pilot's alpha / execute), then write the
+#      registration (refused unless caps and choices follow from the pilot records):
+#      python scripts/benchmark.py grid=paper_regime register=true registration=docs/preregistration.md
+#   4. commit it, then the main run, checked against it:
 #      python scripts/benchmark.py grid=paper_regime registration=docs/preregistration.md
 grid_name: paper_regime
 experiment: robosuite_benchmark_single
+reference_grid: null      # nothing to compare the grid table with: this grid is its own design
 policies:                 # task -> its extra scripts/train.py overrides (tuned on pilot states only)
   Lift: []
   Door: []
   Stack: []
   PickPlaceCan: []
   NutAssemblyRound: []
+horizons:                 # caps far above the first pilot's successes (Stack 284 of 300, PickPlaceCan 372 of 400)
+  Lift: 200
+  Door: 400
+  Stack: 600
+  PickPlaceCan: 700
+  NutAssemblyRound: 700
 conditions:
   displaced_free:         # the object moved 3-6 cm once, steps 10-40, only while it is free (before the grasp)
     displace_prob: 1.0
     displace_distance: [0.03, 0.06]
     displace_window: [10, 40]
     displace_only_if_free: true
+pilot_sweep: &sweep       # the checkpoint sweep: base success at h = 16, one part per checkpoint
+  strategies: [fixed_h16]
+  tasks: [Lift, Door, Stack, PickPlaceCan]
+  conditions: [nominal]
+  train_seeds: [0]
+  noise_seeds: [0]
+  episodes: 20
+  seed_set: pilot
 parts:
-  pilot:
-    strategies: [fixed_main, ensemble, ema, bid, aac]
-    tasks: [Lift, Door, Stack, PickPlaceCan, NutAssemblyRound]
+  pilot_e09: {<<: *sweep, tasks: [Lift], checkpoint: epoch_009.ckpt}
+  pilot_e19: {<<: *sweep, checkpoint: epoch_019.ckpt}
+  pilot_e29: {<<: *sweep, tasks: [Lift], checkpoint: epoch_029.ckpt}
+  pilot_e39: {<<: *sweep, tasks: [Lift, Door, Stack, PickPlaceCan, NutAssemblyRound], checkpoint: epoch_039.ckpt}
+  pilot_e49: {<<: *sweep, tasks: [Lift], checkpoint: epoch_049.ckpt}
+  pilot_e59: {<<: *sweep, tasks: [Lift, Door, Stack, PickPlaceCan, NutAssemblyRound], checkpoint: epoch_059.ckpt}
+  pilot:                  # every strategy at the chosen checkpoints, and the candidates of the tuned AAC arm
+    strategies: [fixed_main, ensemble, ema, bid, aac, aac_tune]
+    tasks: [Lift, Door, Stack, PickPlaceCan]
     conditions: [nominal]
     train_seeds: [0]
     noise_seeds: [0]
@@ -33,7 +58,7 @@ parts:
     seed_set: pilot
   main:                   # aac_pilot: the secondary arm with alpha / execute chosen on the pilot
     strategies: [fixed_main, ensemble, ema, bid, aac, aac_pilot]
-    tasks: [Lift, Door, Stack, PickPlaceCan, NutAssemblyRound]
+    tasks: [Lift, Door, Stack, PickPlaceCan]
     conditions: [nominal]
     train_seeds: [0]
     noise_seeds: [0, 1, 2, 3]
@@ -55,7 +80,7 @@ parts:
     noise_seeds: [0, 1, 2, 3]
     episodes: 25
     seed_set: main
-primary:
+primary:                  # over the main seed set's cells (nominal and displaced_free)
   - {name: P1, comparison: aac - fixed_h16}
   - {name: P2, comparison: aac - best_fixed_pilot}
-choices: {}               # filled from the pilot: {checkpoints: {task: epoch_NNN.ckpt}, best_fixed_h: {task: fixed_hN}}
+choices: {}               # from `choose=true`: checkpoints, dropped, best_fixed_h, strategy_params

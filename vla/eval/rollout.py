@@ -17,17 +17,7 @@ from vla.envs.vector import make_envs
 from vla.inference.base import RolloutStrategy
 from vla.policy import FlowPolicy
 from vla.types import EpisodeResult, ReplanRecord
-from vla.utils.seeding import derive_seed
-
-
-def episode_seeds(task: str, num_episodes: int, seed: int = 0) -> list[int]:
-    """The initial-state seeds of an evaluation: a function of (task, index, seed) only."""
-    return [derive_seed("eval", task, seed, i) for i in range(num_episodes)]
-
-
-def policy_noise_seed(episode_seed: int, noise_seed: int = 0) -> int:
-    """The seed a strategy draws an episode's sampling noise from; noise seed 0 keeps the episode seed."""
-    return episode_seed if noise_seed == 0 else derive_seed(episode_seed, "noise", noise_seed)
+from vla.utils.seeding import episode_seeds, policy_noise_seed  # noqa: F401 (re-exported)
 
 
 class RolloutRunner:

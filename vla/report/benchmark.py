@@ -16,7 +16,7 @@ from vla.report.analysis import (
     run_tests,
     wall_seconds,
 )
-from vla.report.context import grid_table, performance_tables, primary_table
+from vla.report.context import grid_table, performance_tables, pilot_tables, primary_table
 from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.tables import (
@@ -62,6 +62,11 @@ ENTROPY_NOTE = (
     "t = 0..H-1, for all replans and by what the executed chunk does with the gripper: approach (open "
     "throughout), contact (it opens or closes) and transport (closed throughout). Records from before the "
     "phase label have the `all` row only. Slope: least squares per step of the mean curve."
+)
+PILOT_NOTE = (
+    "Computed from the pilot seed set's records only (`vla.protocol.pilot_choices`; "
+    "`scripts/benchmark.py choose=true` prints them and `register=true` refuses a grid whose choices "
+    "differ). The tables below are on the states of `report_seed_set` and never include the pilot."
 )
 SEED_NOTE = (
     "Each block has its own initial states, so a column differs from another by the policy's noise, "
@@ -136,8 +141,32 @@ def entropy_figures(profiles: list[dict], figures: Path) -> list[str]:
     return [*lines, ""]
 
 
-def build(a: Analysis, tests: Tests, out_dir: Path, header: list[str], performance: list[str]) -> str:
-    lines: list[str] = ["# Results", "", *header]
+def pilot_section(root: Path, run) -> tuple[list[str], dict | None]:
+    """For a grid with pilot parts: the section on every choice the main run took from the pilot, and
+    those choices (`vla.protocol.pilot_choices`)."""
+    from vla.protocol import CHOSEN, check_pilot_caps, pilot_choices
+
+    parts = (run.grid or {}).get("parts") or {}
+    if not any(p.get("seed_set") == "pilot" for p in parts.values()):
+        return [], None
+    chosen = pilot_choices(root, run.grid)
+    try:
+        caps = check_pilot_caps(root, parts, run.grid.get("horizons") or {})
+    except ValueError as err:
+        caps = str(err).replace("\n", " ")
+    lines = ["## Pilot: what the main run took from it", "", PILOT_NOTE, "", *pilot_tables(chosen, caps)]
+    return lines, {k: chosen[k] for k in CHOSEN}
+
+
+def build(
+    a: Analysis,
+    tests: Tests,
+    out_dir: Path,
+    header: list[str],
+    performance: list[str],
+    pilot: list[str] = (),
+) -> str:
+    lines: list[str] = ["# Results", "", *header, *pilot]
     if tests.primary:
         lines += ["## Primary tests (registered)", "", PRIMARY_NOTE, "", *primary_table(tests.primary)]
     for condition in a.conditions():
@@ -220,22 +249,29 @@ def results_json(a: Analysis, tests: Tests) -> dict:
     }
 
 
-def write_report(root: str | Path, out_dir: str | Path, command: str = "", copy: bool = True) -> str:
+def write_report(
+    root: str | Path, out_dir: str | Path, command: str = "", copy: bool = True, seed_set: str | None = None
+) -> str:
     """results.md and results.json (and figures/, and for a benchmark records/ with its perf/) in
-    `out_dir` from `root`."""
+    `out_dir` from `root`; of a grid with seed sets, the tables cover `seed_set` (default: main once it
+    has records, `sources.report_parts`)."""
     root, out_dir = Path(root), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
     if copy and not in_place and is_benchmark_root(root):
         root = copy_records(root, out_dir)
-    run = load_run(root)
+    run = load_run(root, seed_set)
     analysis = Analysis(run)
     perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
     tests = run_tests(analysis)
     header = run_header(run, command, analysis.cell_sizes())
-    text = build(analysis, tests, out_dir, header, performance_tables(perf))
+    pilot, chosen = pilot_section(root, run) if is_benchmark_root(root) else ([], None)
+    text = build(analysis, tests, out_dir, header, performance_tables(perf), pilot)
     with atomic_path(out_dir / "results.md") as tmp:
         tmp.write_text(text)
     with atomic_path(out_dir / "results.json") as tmp:
-        tmp.write_text(json.dumps(results_json(analysis, tests), indent=1) + "\n")
+        summary = results_json(analysis, tests)
+        if chosen is not None:
+            summary["pilot"] = chosen
+        tmp.write_text(json.dumps(summary, indent=1) + "\n")
     return text

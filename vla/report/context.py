@@ -107,3 +107,68 @@ def grid_table(grid: dict, actual: dict | None = None) -> list[str]:
             f"| {c} | {t} | {n or '— (not run)'} | {ran or '—'} | {m or '—'} | {', '.join(missing) or '—'} |"
         )
     return [*lines, ""]
+
+
+def pilot_tables(chosen: dict, caps: dict | str | None = None) -> list[str]:
+    """What the main run took from the pilot (`vla.protocol.pilot_choices`): the checkpoint sweep at
+    h = 16, the best fixed h per kept task, the AAC variant for the tuned arm, and the caps check."""
+    evidence = chosen["evidence"]
+    lines = []
+    sweep = evidence["checkpoint_rates"]
+    if sweep:
+        checkpoints = sorted(sweep)
+        tasks = sorted({t for rates in sweep.values() for t in rates})
+        lines += [
+            "Checkpoint sweep, success at fixed h = 16 on the pilot states (chosen: the highest within "
+            "50-90%, in bold):",
+            "",
+            "| task | " + " | ".join(c.removesuffix(".ckpt") for c in checkpoints) + " | chosen |",
+            "|---" * (len(checkpoints) + 2) + "|",
+        ]
+        for t in tasks:
+            pick = chosen["checkpoints"].get(t)
+            cells = []
+            for c in checkpoints:
+                r = sweep[c].get(t)
+                text = "—" if r is None else f"{100 * r:.0f}"
+                cells.append(f"**{text}**" if c == pick else text)
+            lines.append(f"| {t} | " + " | ".join(cells) + f" | {pick or 'dropped'} |")
+        lines.append("")
+        lines += [f"- {t} dropped: {reason}" for t, reason in sorted(chosen["dropped"].items())]
+        lines.append("")
+    rates = evidence["pilot_rates"]
+    if rates:
+        strategies = list(dict.fromkeys(k.split("/", 1)[1] for k in rates))
+        tasks = sorted({k.split("/", 1)[0] for k in rates})
+        lines += [
+            "Pilot part (the chosen checkpoints, every strategy), success %; the best fixed h per task in bold:",
+            "",
+            "| task | " + " | ".join(strategies) + " |",
+            "|---" * (len(strategies) + 1) + "|",
+        ]
+        for t in tasks:
+            best = chosen["best_fixed_h"].get(t)
+            row = []
+            for s in strategies:
+                r = rates.get(f"{t}/{s}")
+                text = "—" if r is None else f"{100 * r:.0f}"
+                row.append(f"**{text}**" if s == best else text)
+            lines.append(f"| {t} | " + " | ".join(row) + " |")
+        lines.append("")
+    variant = evidence.get("variant")
+    if variant:
+        means = ", ".join(f"{s} {100 * r:.1f}%" for s, r in sorted(variant["rates"].items()))
+        params = ", ".join(f"{k} = {v}" for k, v in variant["params"].items())
+        lines += [
+            f"AAC variants, task-averaged pilot success: {means}. The tuned arm takes {variant['chosen']}'s "
+            f"{params}.",
+            "",
+        ]
+    if isinstance(caps, dict):
+        lines += ["| task | cap | median pilot success length | longest pilot success |", "|---|---|---|---|"]
+        for t, c in sorted(caps.items()):
+            lines.append(f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} |")
+        lines.append("")
+    elif caps:
+        lines += [f"Caps check: {caps}", ""]
+    return lines

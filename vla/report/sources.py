@@ -123,14 +123,32 @@ def load_evaluation(root: str | Path) -> Run:
     return Run(episodes, records, strategies, int(description["horizon"]))
 
 
-def load_run(root: str | Path) -> Run:
-    """A benchmark root (or the copy of its records beside a report), or a single evaluation."""
+def report_parts(root: str | Path, parts: dict, seed_set: str | None = None) -> list[str]:
+    """The parts whose episodes a report tables: those of `seed_set`, by default the main seed set's once
+    any has records, else every part. The pilot's checkpoint sweep (parts naming a `checkpoint`) never:
+    it evaluates other policies on the same states, and has a section of its own."""
+    own = {n: p for n, p in parts.items() if not p.get("checkpoint")}
+    if seed_set is not None:
+        chosen = [n for n, p in own.items() if p.get("seed_set") == seed_set]
+        if not chosen:
+            raise ValueError(f"report_seed_set={seed_set}: no part of the grid runs on that seed set")
+        return chosen
+    main = [
+        n for n, p in own.items() if p.get("seed_set") == "main" and any(Path(root, n).glob(BLOCK_GLOB[2:]))
+    ]
+    return main or list(own)
+
+
+def load_run(root: str | Path, seed_set: str | None = None) -> Run:
+    """A benchmark root (or the copy of its records beside a report), or a single evaluation; of a grid
+    with seed sets, the parts `report_parts` names."""
     root = Path(root)
     if not is_benchmark_root(root):
         return load_evaluation(root)
     meta = root if (root / "grid.json").exists() or (root / "perf").exists() else root / "records"
-    episodes, records = load_benchmark(root)
     grid = json.loads((meta / "grid.json").read_text()) if (meta / "grid.json").exists() else None
+    parts = report_parts(root, grid["parts"], seed_set) if grid else None
+    episodes, records = load_benchmark(root, parts)
     log = meta / "invocations.json"
     invocations = json.loads(log.read_text()) if log.exists() else []
     strategies, horizon = dict((grid or {}).get("strategies") or {}), (grid or {}).get("horizon")

@@ -1,0 +1,172 @@
+"""Everything the main run takes from the pilot: the checkpoint sweep, dropped tasks, the best fixed h, the
+tuned AAC arm's parameters, computed from pilot records only and enforced at registration."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from vla.benchmark import BenchmarkConfig, GridPart, describe_grid, plan
+from vla.eval.records import write_episodes_csv
+from vla.protocol import check_choices, pilot_choices
+from vla.report.sources import report_parts
+from vla.types import EpisodeResult
+
+STRATEGIES = {
+    "fixed_h4": {"kind": "fixed", "h": 4, "role": "main"},
+    "fixed_h16": {"kind": "fixed", "h": 16, "role": "main"},
+    "aac": {"kind": "aac", "alpha": 3.0, "execute": "first", "num_samples": 20, "role": "main"},
+    "aac_tune_a1p5_mean": {"kind": "aac", "alpha": 1.5, "execute": "mean", "num_samples": 20, "role": "main"},
+    "aac_pilot": {"kind": "aac", "alpha": 3.0, "execute": "first", "num_samples": 20, "role": "main"},
+    "aac_n5": {"kind": "aac", "alpha": 3.0, "execute": "first", "num_samples": 5, "role": "ablation"},
+}
+
+
+def outcomes(task: str, strategy: str, successes: int, n: int = 10) -> list[EpisodeResult]:
+    return [
+        EpisodeResult(task, strategy, i, 500 + i, i < successes, 40 if i < successes else 100, 1, 1, None)
+        for i in range(n)
+    ]
+
+
+def write(root: Path, part: str, task: str, rows: list[EpisodeResult], noise: int = 0) -> None:
+    write_episodes_csv(rows, root / part / "nominal" / "seed0" / f"noise{noise}" / task / "episodes.csv")
+
+
+def pilot_root(root: Path, main_success: int) -> dict:
+    """A benchmark root whose pilot says: Lift at epoch_040 (epoch_060 saturates), Door at epoch_060,
+    Nut dropped; Lift best at h4, Door at h16; the tuned AAC candidate beats the paper's settings."""
+    sweep = {
+        "epoch_020": {"Lift": 4, "Door": 6, "Nut": 1},
+        "epoch_040": {"Lift": 7, "Door": 7, "Nut": 2},
+        "epoch_060": {"Lift": 10, "Door": 8, "Nut": 3},
+    }
+    parts = {}
+    for checkpoint, rates in sweep.items():
+        name = f"pilot_{checkpoint}"
+        parts[name] = {"seed_set": "pilot", "checkpoint": f"{checkpoint}.ckpt", "tasks": list(rates)}
+        for task, k in rates.items():
+            write(root, name, task, outcomes(task, "fixed_h16", k))
+    pilot = {
+        "Lift": {"fixed_h4": 8, "fixed_h16": 7, "aac": 5, "aac_tune_a1p5_mean": 8},
+        "Door": {"fixed_h4": 3, "fixed_h16": 8, "aac": 7, "aac_tune_a1p5_mean": 8},
+        "Nut": {"fixed_h4": 9, "fixed_h16": 1, "aac": 1, "aac_tune_a1p5_mean": 1},  # dropped: never counts
+    }
+    parts["pilot"] = {"seed_set": "pilot", "tasks": list(pilot)}
+    for task, rates in pilot.items():
+        write(root, "pilot", task, [r for s, k in rates.items() for r in outcomes(task, s, k)])
+    parts["main"] = {"seed_set": "main", "tasks": ["Lift", "Door"]}
+    for task in ("Lift", "Door"):  # whatever the main states say, no choice may move
+        rows = [r for s in STRATEGIES for r in outcomes(task, s, main_success if s != "fixed_h16" else 0)]
+        write(root, "main", task, rows, noise=1)
+    return {"parts": parts, "strategies": STRATEGIES}
+
+
+def test_pilot_choices_follow_from_pilot_records_only(tmp_path: Path) -> None:
+    found = []
+    for main_success in (0, 10):
+        grid = pilot_root(tmp_path / f"run{main_success}", main_success)
+        found.append(pilot_choices(tmp_path / f"run{main_success}", grid))
+    a, b = found
+    assert {k: a[k] for k in ("checkpoints", "best_fixed_h", "strategy_params")} == {
+        k: b[k] for k in ("checkpoints", "best_fixed_h", "strategy_params")
+    }
+    assert a["checkpoints"] == {"Lift": "epoch_040.ckpt", "Door": "epoch_060.ckpt"}
+    assert list(a["dropped"]) == ["Nut"] and "30%" in a["dropped"]["Nut"]
+    assert a["best_fixed_h"] == {"Lift": "fixed_h4", "Door": "fixed_h16"}  # Nut's h4 win is not counted
+    assert a["strategy_params"] == {"aac_pilot": {"alpha": 1.5, "execute": "mean"}}
+    assert a["evidence"]["checkpoint_rates"]["epoch_060.ckpt"]["Lift"] == 1.0
+
+
+def test_a_tie_between_aac_variants_keeps_the_papers_settings(tmp_path: Path) -> None:
+    grid = pilot_root(tmp_path, 5)
+    for task, k in (("Lift", 5), ("Door", 7)):  # the candidate now only ties with aac
+        rows = [r for r in outcomes(task, "aac_tune_a1p5_mean", k)] + outcomes(task, "aac", k)
+        write(tmp_path, "pilot", task, rows + outcomes(task, "fixed_h16", 7) + outcomes(task, "fixed_h4", 3))
+    chosen = pilot_choices(tmp_path, grid)
+    assert chosen["strategy_params"] == {"aac_pilot": {"alpha": 3.0, "execute": "first"}}
+
+
+def test_registration_refuses_choices_the_pilot_did_not_make(tmp_path: Path) -> None:
+    grid = pilot_root(tmp_path, 5)
+    computed = pilot_choices(tmp_path, grid)
+    choices = {k: computed[k] for k in ("checkpoints", "dropped", "best_fixed_h", "strategy_params")}
+    assert check_choices(tmp_path, {**grid, "choices": choices})["checkpoints"] == computed["checkpoints"]
+
+    edited = {**choices, "best_fixed_h": {"Lift": "fixed_h16", "Door": "fixed_h16"}}
+    with pytest.raises(ValueError, match=r"choices.best_fixed_h: the grid has .*fixed_h16.*the pilot"):
+        check_choices(tmp_path, {**grid, "choices": edited})
+
+    keeps_nut = {**grid["parts"], "main": {"seed_set": "main", "tasks": ["Lift", "Nut"]}}
+    with pytest.raises(ValueError, match=r"parts.main evaluates \['Nut'\], which the pilot dropped"):
+        check_choices(tmp_path, {**grid, "parts": keeps_nut, "choices": choices})
+
+    job = tmp_path / "pilot" / "nominal" / "seed0" / "noise0" / "metrics_Lift.job.json"
+    job.write_text(json.dumps({"argv": ["python", "evaluate.py", "ckpt_path=/r/train/Lift/seed0/last.ckpt"]}))
+    with pytest.raises(ValueError, match=r"not the chosen epoch_040\.ckpt: rerun the pilot part"):
+        check_choices(tmp_path, {**grid, "choices": choices})
+
+
+def benchmark(root: Path, **choices) -> BenchmarkConfig:
+    base = {"tasks": ["Lift"], "conditions": ["nominal"], "train_seeds": [0], "noise_seeds": [0]}
+    parts = {
+        "pilot_e19": GridPart(
+            ["fixed_h16"], **base, episodes=20, seed_set="pilot", checkpoint="epoch_019.ckpt"
+        ),
+        "pilot_e39": GridPart(
+            ["fixed_h16"], **base, episodes=20, seed_set="pilot", checkpoint="epoch_039.ckpt"
+        ),
+        "main": GridPart(["aac", "aac_pilot"], **base, episodes=40, seed_set="main"),
+    }
+    return BenchmarkConfig(
+        root=str(root),
+        experiment="robosuite_benchmark_single",
+        parts=parts,
+        conditions={"nominal": None},
+        policies={"Lift": []},
+        choices=choices,
+    )
+
+
+def test_the_sweep_evaluates_its_checkpoints_and_the_main_run_takes_the_chosen_params(tmp_path: Path) -> None:
+    cfg = benchmark(
+        tmp_path,
+        checkpoints={"Lift": "epoch_039.ckpt"},
+        strategy_params={"aac_pilot": {"alpha": 1.5, "execute": "mean"}},
+    )
+    jobs = {j.name: j.argv for j in plan(cfg, python="python")}
+    ckpt = f"ckpt_path={tmp_path}/train/Lift/seed0/checkpoints"
+    assert f"{ckpt}/epoch_019.ckpt" in jobs["pilot_e19_nominal_seed0_noise0_Lift"]
+    assert f"{ckpt}/epoch_039.ckpt" in jobs["main_nominal_seed0_noise0_Lift"]  # the chosen one
+    main = jobs["main_nominal_seed0_noise0_Lift"]
+    assert "strategies.aac_pilot.alpha=1.5" in main and "strategies.aac_pilot.execute=mean" in main
+    assert not any(a.startswith("strategies.") for a in jobs["pilot_e19_nominal_seed0_noise0_Lift"])
+    described = describe_grid(cfg)["strategies"]
+    assert described["aac_pilot"]["alpha"] == 1.5 and described["aac"]["alpha"] == 3.0
+
+    only = [j.name for j in plan(cfg, python="python", only=["pilot_e39"])]
+    assert only == ["train_Lift_seed0", "pilot_e39_nominal_seed0_noise0_Lift"]
+    with pytest.raises(ValueError, match=r"only=\['pilot'\]: not among the grid's parts"):
+        plan(cfg, only=["pilot"])
+    twice = {
+        **cfg.parts,
+        "again": GridPart(["fixed_h16"], ["Lift"], ["nominal"], [0], [0], 20, "pilot", "epoch_019.ckpt"),
+    }
+    with pytest.raises(ValueError, match="both evaluate"):
+        BenchmarkConfig(str(tmp_path), "x", twice, {"nominal": None}, policies={"Lift": []})
+
+
+def test_the_report_tables_the_main_seed_set_once_it_has_records(tmp_path: Path) -> None:
+    parts = {
+        "pilot_e19": {"seed_set": "pilot", "checkpoint": "epoch_019.ckpt"},
+        "pilot": {"seed_set": "pilot"},
+        "main": {"seed_set": "main"},
+    }
+    assert report_parts(tmp_path, parts) == ["pilot", "main"]  # nothing of main yet: the pilot report
+    write(tmp_path, "main", "Lift", outcomes("Lift", "aac", 5))
+    assert report_parts(tmp_path, parts) == ["main"]
+    assert report_parts(tmp_path, parts, "pilot") == ["pilot"]  # the sweep never joins the tables
+    with pytest.raises(ValueError, match="report_seed_set=confirm"):
+        report_parts(tmp_path, parts, "confirm")
