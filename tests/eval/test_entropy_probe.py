@@ -1,0 +1,71 @@
+"""The entropy probe on inputs whose answer is known: the states it draws, the summary's slopes, and the
+invariance that rules min-max normalization out as a cause of a sloped profile."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vla.data.hdf5 import Episode
+from vla.eval.entropy_probe import entropy_terms, probe_states, summarize_terms
+from vla.models.mlp_head import MLPHeadConfig
+from vla.policy import FlowPolicy, PolicyConfig
+from vla.report.probe import probe_table
+from vla.types import DataSpec
+
+
+def episode(length: int, close_at: int) -> Episode:
+    actions = np.zeros((length, 7), np.float32)
+    actions[:, 0] = np.linspace(1.0, 0.1, length)  # the arm slows down toward its target
+    actions[:, 6] = np.where(np.arange(length) >= close_at, 1.0, -1.0)
+    obs = {"a": np.random.default_rng(length).normal(size=(length, 3)).astype(np.float32)}
+    zeros = np.zeros(length)
+    return Episode(obs, actions, zeros, zeros, np.zeros((length, 2)))
+
+
+def test_probe_states_have_a_full_chunk_ahead_and_the_demos_phase() -> None:
+    episodes = [episode(20, close_at=10), episode(6, close_at=3)]  # the second is shorter than H: unused
+    states = probe_states(episodes, ["a"], horizon=8, num_states=100, seed=0)
+    assert len(states.phases) == 13  # steps 0..12 of the first demo, all of them (fewer than asked)
+    assert states.demo_chunks.shape == (13, 8, 7)
+    assert (
+        states.phases[0] == "approach" and states.phases[5] == "contact" and states.phases[-1] == "transport"
+    )
+    np.testing.assert_array_equal(states.obs["a"], episodes[0].obs["a"][:13])
+    with pytest.raises(ValueError, match="at least 30 steps"):
+        probe_states(episodes, ["a"], horizon=30, num_states=4)
+
+
+def test_summary_slopes_and_changes_of_known_curves() -> None:
+    t = np.arange(8, dtype=float)
+    terms = {
+        "entropy": np.stack([-0.5 * t, -0.5 * t + 1.0]),  # falls 0.5 per step
+        "entropy_pos": np.stack([np.log(8 - t), np.log(8 - t)]),
+        "mean_motion": np.stack([8 - t, 8 - t]),
+    }
+    rows = summarize_terms(terms, ["approach", "transport"])
+    assert [r["phase"] for r in rows] == ["all", "approach", "transport"]
+    assert rows[0]["entropy"]["slope"] == pytest.approx(-0.5) and rows[0]["entropy"][
+        "change"
+    ] == pytest.approx(-3.5)
+    assert rows[1]["states"] == 1 and rows[1]["entropy"]["mean"][0] == 0.0
+    assert rows[0]["r_entropy_pos_log_motion"] == pytest.approx(1.0, abs=1e-4)  # entropy tracks the motion
+
+
+def test_normalization_shifts_the_entropy_but_not_its_slope() -> None:
+    torch.manual_seed(0)
+    spec = DataSpec({"a": 3}, action_dim=7)
+    policy = FlowPolicy(PolicyConfig(state_keys=["a"], horizon=8, head=MLPHeadConfig(hidden_dim=32)), spec)
+    policy.fit_normalizers(torch.randn(100, 3), torch.rand(100, 7) * 4 - 1)
+    policy.eval()
+    states = probe_states([episode(30, close_at=15)], ["a"], horizon=8, num_states=10)
+    terms = entropy_terms(policy, states, num_samples=8, flow_steps=2)
+    assert terms["entropy"].shape == (10, 8)
+    offset = terms["entropy_raw"] - terms["entropy"]  # a per-dimension affine map: a constant shift
+    np.testing.assert_allclose(offset, offset[0, 0], atol=1e-4)  # up to AAC's eps = 1e-6 regularizer
+    assert policy.cfg.num_inference_steps == 4  # the probe's flow steps do not leak into the policy
+    rows = summarize_terms(terms, states.phases)
+    assert rows[0]["entropy"]["slope"] == pytest.approx(rows[0]["entropy_raw"]["slope"], abs=1e-5)
+    table = probe_table({"rows": [{"checkpoint": "tiny", "flow_steps": 2, **rows[0]}]})
+    assert table[2].startswith("| tiny | 2 | all | 10 |")
