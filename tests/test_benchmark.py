@@ -115,7 +115,7 @@ def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch, ki
         _fake("eval_a", tmp_path, after=["train_seed0"]),
         _fake("eval_b", tmp_path, after=["train_seed1"]),
     ]
-    monkeypatch.setattr(benchmark, "plan", lambda cfg: jobs)
+    monkeypatch.setattr(benchmark, "plan", lambda cfg, only=None: jobs)
     bench = BenchmarkConfig(
         str(tmp_path), "e", {"p": GridPart(["aac"], ["Lift"], ["nominal"], [0], [0], 1)}, {"nominal": None}
     )
@@ -300,3 +300,23 @@ def test_registered_primary_tests_and_results_json(tmp_path: Path) -> None:
         assert f"| **{entry['name']}** | {entry['comparison']} | task-averaged | 30 |" in text
     assert results["preregistration"] == "docs/preregistration.md" and results["deviations"] == []
     assert {c["task"] for c in results["cells"]} == {"Lift"} and results["secondary"]
+
+
+def test_a_retrained_checkpoint_reruns_its_evaluations(tmp_path: Path) -> None:
+    import os
+    import sys
+
+    from vla.scheduler import Job, is_done, run_job
+
+    ckpt = tmp_path / "last.ckpt"
+    ckpt.write_text("weights v1")
+    done = tmp_path / "metrics.json"
+    job = Job("eval", [sys.executable, "-c", f"open({str(done)!r}, 'w').write('{{}}')"], done, inputs=[ckpt])
+    assert not is_done(job)
+    run_job(job, tmp_path / "logs")
+    assert is_done(job)
+    stat = ckpt.stat()
+    os.utime(ckpt, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))  # trained again
+    assert not is_done(job)
+    ckpt.unlink()
+    assert not is_done(job)

@@ -145,6 +145,9 @@ def test_the_sweep_evaluates_its_checkpoints_and_the_main_run_takes_the_chosen_p
     assert not any(a.startswith("strategies.") for a in jobs["pilot_e19_nominal_seed0_noise0_Lift"])
     described = describe_grid(cfg)["strategies"]
     assert described["aac_pilot"]["alpha"] == 1.5 and described["aac"]["alpha"] == 3.0
+    assert describe_grid(cfg)["heads"] == {"Lift": "mlp"}
+    cfg.policies["Lift"] = ["model=groot_small"]
+    assert describe_grid(cfg)["heads"] == {"Lift": "groot"}  # the report says which head each cell used
 
     only = [j.name for j in plan(cfg, python="python", only=["pilot_e39"])]
     assert only == ["train_Lift_seed0", "pilot_e39_nominal_seed0_noise0_Lift"]

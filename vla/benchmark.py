@@ -255,7 +255,8 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
             if task:
                 name, metrics, after = f"{name}_{task}", f"metrics_{task}.json", f"train_{task}_seed{seed}"
                 argv.append(f"metrics_file={metrics}")
-            jobs.append(Job(name, argv, out / metrics, after=[after]))
+            ckpt = _checkpoint(cfg, seed, task, part)
+            jobs.append(Job(name, argv, out / metrics, after=[after], inputs=[ckpt]))
     return jobs
 
 
@@ -297,6 +298,44 @@ def run_perf(cfg: BenchmarkConfig) -> None:
             tmp.write_text(last)
 
 
+def _experiment_model(experiment: str) -> str | None:
+    """The model config group an experiment selects (`override /model: <name>`), through its parents."""
+    from omegaconf import OmegaConf
+
+    path = ROOT / "configs" / "experiment" / f"{experiment}.yaml"
+    if not path.exists():
+        return None
+    node = OmegaConf.to_container(OmegaConf.load(path))
+    model = None
+    for entry in node.get("defaults") or []:
+        if isinstance(entry, str) and entry != "_self_":
+            model = _experiment_model(entry) or model
+        elif isinstance(entry, dict):
+            model = entry.get("override /model", model)
+    return model
+
+
+def policy_heads(cfg: BenchmarkConfig) -> dict[str, str | None]:
+    """The head each policy trains with ({task: kind}, or {"all": kind} for one shared policy): its last
+    `model.policy.head.kind=` or `model=` override, else the experiment's model config."""
+    from omegaconf import OmegaConf
+
+    out = {}
+    for task, extra in (cfg.policies or {"all": []}).items():
+        kind, model = None, _experiment_model(cfg.experiment)
+        for arg in [*cfg.train_overrides, *extra]:
+            key, _, value = arg.partition("=")
+            if key.lstrip("+") == "model":
+                model = value
+            elif key.lstrip("+") == "model.policy.head.kind":
+                kind = value
+        path = ROOT / "configs" / "model" / f"{model}.yaml"
+        if kind is None and path.exists():
+            kind = str(OmegaConf.select(OmegaConf.load(path), "policy.head.kind", default="mlp"))
+        out[task] = kind  # None: an experiment this checkout does not have
+    return out
+
+
 def describe_grid(cfg: BenchmarkConfig) -> dict:
     """What the report needs to know beyond the records, read from the configs now: every strategy's kind
     and parameters with its group and role (main or ablation), and the reference grid's parts."""
@@ -315,7 +354,7 @@ def describe_grid(cfg: BenchmarkConfig) -> dict:
     if cfg.reference_grid:
         grid = OmegaConf.load(ROOT / "configs" / "grid" / f"{cfg.reference_grid}.yaml")
         reference = OmegaConf.to_container(grid, resolve=False)["parts"]
-    return {"strategies": strategies, "reference_parts": reference}
+    return {"strategies": strategies, "reference_parts": reference, "heads": policy_heads(cfg)}
 
 
 def grid_record(cfg: BenchmarkConfig) -> dict:

@@ -25,21 +25,30 @@ class Job:
     argv: list[str]
     done: Path  # exists once the job has finished
     after: list[str] = field(default_factory=list)  # jobs that must finish first
+    inputs: list[Path] = field(default_factory=list)  # files it reads (a checkpoint): rewritten -> run again
 
 
 def _job_file(job: Job) -> Path:
     return job.done.parent / f"{job.done.stem}.job.json"
 
 
+def _mtimes(paths: list[Path]) -> dict[str, int]:
+    return {str(p): p.stat().st_mtime_ns for p in paths if p.exists()}
+
+
 def is_done(job: Job) -> bool:
-    """Finished, with the same command line: a job whose settings changed since is run again (evaluations
-    then resume their unchanged (task, strategy) parts by key)."""
+    """Finished, with the same command line and the same input files: a job whose settings changed, or
+    whose checkpoint was trained again, is run again (evaluations then resume their unchanged (task,
+    strategy) parts by key)."""
     if not job.done.exists():
         return False
     recorded = _job_file(job)
     if not recorded.exists():  # finished before job files were kept
         return True
-    return json.loads(recorded.read_text())["argv"][1:] == job.argv[1:]  # the interpreter may differ
+    info = json.loads(recorded.read_text())
+    if info["argv"][1:] != job.argv[1:]:  # the interpreter may differ
+        return False
+    return "inputs" not in info or info["inputs"] == _mtimes([Path(p) for p in info["inputs"]])
 
 
 def _resume_training(job: Job) -> list[str]:
@@ -66,7 +75,9 @@ def run_job(job: Job, log_dir: Path) -> float:
     if not job.done.exists():
         raise RuntimeError(f"benchmark job {job.name} exited 0 but left no {job.done}; see {log}")
     with atomic_path(_job_file(job)) as tmp:
-        tmp.write_text(json.dumps({"argv": job.argv, "seconds": round(seconds)}))
+        tmp.write_text(
+            json.dumps({"argv": job.argv, "seconds": round(seconds), "inputs": _mtimes(job.inputs)})
+        )
     return seconds
 
 

@@ -19,7 +19,7 @@ policies:                 # task -> its extra scripts/train.py overrides (tuned 
   Lift: []
   Door: []
   Stack: []
-  PickPlaceCan: []
+  PickPlaceCan: [trainer.max_epochs=120]   # 45% at h = 16 after 60 epochs, still rising: trained twice as long
   NutAssemblyRound: []
 horizons:                 # caps far above the first pilot's successes (Stack 284 of 300, PickPlaceCan 372 of 400)
   Lift: 200
@@ -43,11 +43,14 @@ pilot_sweep: &sweep       # the checkpoint sweep: base success at h = 16, one pa
   seed_set: pilot
 parts:
   pilot_e09: {<<: *sweep, tasks: [Lift], checkpoint: epoch_009.ckpt}
-  pilot_e19: {<<: *sweep, checkpoint: epoch_019.ckpt}
+  pilot_e19: {<<: *sweep, tasks: [Lift, Door, Stack], checkpoint: epoch_019.ckpt}
   pilot_e29: {<<: *sweep, tasks: [Lift], checkpoint: epoch_029.ckpt}
   pilot_e39: {<<: *sweep, tasks: [Lift, Door, Stack, PickPlaceCan, NutAssemblyRound], checkpoint: epoch_039.ckpt}
   pilot_e49: {<<: *sweep, tasks: [Lift], checkpoint: epoch_049.ckpt}
   pilot_e59: {<<: *sweep, tasks: [Lift, Door, Stack, PickPlaceCan, NutAssemblyRound], checkpoint: epoch_059.ckpt}
+  pilot_e79: {<<: *sweep, tasks: [PickPlaceCan], checkpoint: epoch_079.ckpt}
+  pilot_e99: {<<: *sweep, tasks: [PickPlaceCan], checkpoint: epoch_099.ckpt}
+  pilot_e119: {<<: *sweep, tasks: [PickPlaceCan], checkpoint: epoch_119.ckpt}
   pilot:                  # every strategy at the chosen checkpoints, and the candidates of the tuned AAC arm
     strategies: [fixed_main, ensemble, ema, bid, aac, aac_tune]
     tasks: [Lift, Door, Stack, PickPlaceCan]
@@ -83,4 +86,8 @@ parts:
 primary:                  # over the main seed set's cells (nominal and displaced_free)
   - {name: P1, comparison: aac - fixed_h16}
   - {name: P2, comparison: aac - best_fixed_pilot}
-choices: {}               # from `choose=true`: checkpoints, dropped, best_fixed_h, strategy_params
+choices:                  # from `choose=true`: checkpoints, dropped, best_fixed_h, strategy_params
+  checkpoints:
+    Door: epoch_039.ckpt
+    Lift: epoch_029.ckpt
+    Stack: epoch_059.ckpt

@@ -339,6 +339,11 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
     return out
 
 
+def head_of(heads: dict, task: str) -> str | None:
+    """The head kind of the policy evaluated on `task` (grid.json's `heads`: per task, or `all`)."""
+    return heads.get(task, heads.get("all"))
+
+
 def base_success(a: Analysis) -> list[dict]:
     """Per (task, condition) cell: pairs and the base policy's success at h = H (what the regime is)."""
     full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
@@ -349,7 +354,7 @@ def base_success(a: Analysis) -> list[dict]:
                 {
                     "task": task,
                     "condition": condition,
-                    "head": (a.run.grid or {}).get("head"),
+                    "head": head_of((a.run.grid or {}).get("heads") or {}, task),
                     "pairs": a.cell_sizes().get((condition, task), 0),
                     "base_success_h16": a.rate(condition, task, full) if full else None,
                 }

@@ -16,7 +16,7 @@ from vla.report.analysis import (
     run_tests,
     wall_seconds,
 )
-from vla.report.context import grid_table, performance_tables, pilot_tables, primary_table
+from vla.report.context import cells_table, grid_table, performance_tables, pilot_tables, primary_table
 from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.tables import (
@@ -62,6 +62,10 @@ ENTROPY_NOTE = (
     "t = 0..H-1, for all replans and by what the executed chunk does with the gripper: approach (open "
     "throughout), contact (it opens or closes) and transport (closed throughout). Records from before the "
     "phase label have the `all` row only. Slope: least squares per step of the mean curve."
+)
+CELLS_NOTE = (
+    "Success at fixed h = 16 of the policy each cell evaluates, on the tabled states; the protocol wants "
+    "every primary cell between 50% and 90%, where a paired difference carries information."
 )
 PILOT_NOTE = (
     "Computed from the pilot seed set's records only (`vla.protocol.pilot_choices`; "
@@ -169,6 +173,7 @@ def build(
     lines: list[str] = ["# Results", "", *header, *pilot]
     if tests.primary:
         lines += ["## Primary tests (registered)", "", PRIMARY_NOTE, "", *primary_table(tests.primary)]
+        lines += ["## Cells: the base policy's regime", "", CELLS_NOTE, "", *cells_table(base_success(a))]
     for condition in a.conditions():
         if not a.tasks(condition):
             continue  # only ablation variants ran there

@@ -25,6 +25,23 @@ def primary_table(results) -> list[str]:
     return [*lines, ""]
 
 
+def cells_table(cells: list[dict], band: tuple[float, float] = (0.5, 0.9)) -> list[str]:
+    """Per (task, condition) cell: its head, pairs and base success at h = 16, and whether that lies in
+    the band (`analysis.base_success`)."""
+    lines = [
+        "| task | condition | head | pairs | success at h = 16 | in 50-90% |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in cells:
+        rate = c["base_success_h16"]
+        inside = "—" if rate is None else ("yes" if band[0] <= rate <= band[1] else "**no**")
+        shown = "—" if rate is None else f"{100 * rate:.1f}%"
+        lines.append(
+            f"| {c['task']} | {c['condition']} | {c['head'] or '—'} | {c['pairs']} | {shown} | {inside} |"
+        )
+    return [*lines, ""]
+
+
 def performance_tables(perf: dict) -> list[str]:
     """The benchmark's measurements (`sources.read_performance`) as tables."""
     if not perf:
