@@ -69,3 +69,22 @@ def test_normalization_shifts_the_entropy_but_not_its_slope() -> None:
     assert rows[0]["entropy"]["slope"] == pytest.approx(rows[0]["entropy_raw"]["slope"], abs=1e-5)
     table = probe_table({"rows": [{"checkpoint": "tiny", "flow_steps": 2, **rows[0]}]})
     assert table[2].startswith("| tiny | 2 | all | 10 |")
+
+
+def test_study_variants_train_with_the_benchmark_recipe_and_their_own_demos(tmp_path) -> None:
+    from vla.eval.entropy_probe import study_jobs
+
+    jobs = study_jobs(
+        tmp_path,
+        "Lift",
+        "robosuite_benchmark_single",
+        {"smooth_path": ["data.collect.noise.path_std=0.02"], "dit_head": ["model=groot_small"]},
+        "data/demos/Lift.hdf5",
+        python="python",
+    )
+    smooth, dit = (j.argv for j in jobs)
+    assert [j.name for j in jobs] == ["train_smooth_path", "train_dit_head"]
+    assert f"data.dataset_path={tmp_path}/demos/smooth_path.hdf5" in smooth  # new demos: a file of its own
+    assert "data.dataset_path=data/demos/Lift.hdf5" in dit and dit[-1] == "model=groot_small"
+    assert "experiment=robosuite_benchmark_single" in dit and "env.task=Lift" in dit
+    assert jobs[0].done == tmp_path / "train" / "smooth_path" / "done.json"

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -153,3 +154,31 @@ def run_probe(
         "phases": {p: states.phases.count(p) for p in PHASES[1:]},
         "rows": rows,
     }
+
+
+def study_jobs(
+    root: str | Path,
+    task: str,
+    experiment: str,
+    variants: Mapping[str, Sequence[str]],
+    default_dataset: str,
+    seed: int = 0,
+    python: str | None = None,
+) -> list:
+    """One training per variant (`vla.scheduler.Job`s, skipped when done, resumed when interrupted): the
+    benchmark's recipe plus the variant's overrides; a variant that changes the demonstrations
+    (`data.collect.*`) collects its own."""
+    import sys
+
+    from vla.scheduler import ROOT, Job
+
+    root, jobs = Path(root), []
+    for name, overrides in variants.items():
+        out = root / "train" / name
+        own_demos = any(o.lstrip("+").startswith("data.collect.") for o in overrides)
+        dataset = root / "demos" / f"{name}.hdf5" if own_demos else Path(default_dataset)
+        argv = [python or sys.executable, str(ROOT / "scripts" / "train.py"), f"experiment={experiment}"]
+        argv += [f"env.task={task}", f"seed={seed}", f"hydra.run.dir={out}", f"data.dataset_path={dataset}"]
+        argv += ["data.collect.workers=1", *overrides]
+        jobs.append(Job(f"train_{name}", argv, out / "done.json"))
+    return jobs
