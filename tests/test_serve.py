@@ -1,0 +1,158 @@
+"""The policy server through openpi's own client (openpi-client from PyPI), its strategies per
+connection, and the requests it refuses while it keeps serving the others."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from vla.deploy.server import PolicyServer, ServeConfig
+from vla.deploy.session import Session
+from vla.deploy.wire import packb, unpackb
+from vla.inference.strategies import AdaptiveChunking, FixedChunk, TemporalEnsembling
+from vla.models.mlp_head import MLPHeadConfig
+from vla.policy import FlowPolicy, PolicyConfig
+from vla.types import DataSpec
+
+openpi_client = pytest.importorskip("openpi_client.websocket_client_policy")
+sync_client = pytest.importorskip("websockets.sync.client")
+
+
+def tiny_policy() -> FlowPolicy:
+    torch.manual_seed(0)
+    spec = DataSpec({"a": 3, "b": 2}, action_dim=7)
+    policy = FlowPolicy(
+        PolicyConfig(state_keys=["a", "b"], horizon=8, head=MLPHeadConfig(hidden_dim=32)), spec
+    )
+    policy.fit_normalizers(torch.randn(100, 5), torch.rand(100, 7) * 2 - 1)
+    return policy.eval()
+
+
+def obs(i: int = 0) -> dict:
+    rng = np.random.default_rng(i)
+    return {"a": rng.normal(size=3).astype(np.float32), "b": rng.normal(size=2).astype(np.float32)}
+
+
+@pytest.fixture
+def server():
+    started = []
+
+    def start(mode="strategy", make_strategy=lambda: FixedChunk(h=4), **cfg):
+        s = PolicyServer(
+            tiny_policy(), ServeConfig(port=0, mode=mode, **cfg), make_strategy
+        ).start_in_thread()
+        started.append(s)
+        return s
+
+    yield start
+    for s in started:
+        s.stop()
+
+
+def client(s: PolicyServer, **kw):
+    return openpi_client.WebsocketClientPolicy(host="127.0.0.1", port=s.port, **kw)
+
+
+def test_openpi_client_gets_metadata_chunks_and_strategy_actions(server) -> None:
+    chunk = client(server(mode="chunk"))
+    meta = chunk.get_server_metadata()
+    assert meta["mode"] == "chunk" and meta["horizon"] == 8 and meta["state_keys"] == {"a": 3, "b": 2}
+    out = chunk.infer(obs())
+    assert out["actions"].shape == (8, 7) and out["actions"].dtype == np.float32
+
+    fixed = client(server())
+    first, second = fixed.infer(obs(1)), fixed.infer(obs(2))
+    assert first["actions"].shape == (4, 7) and first["record"]["chunk_size"] == 4
+    assert (first["step"], second["step"], second["record"]["replan"]) == (4, 8, 1)
+
+    aac = client(server(make_strategy=lambda: AdaptiveChunking(num_samples=5, alpha=0.5)))
+    reply = aac.infer(obs(3))
+    assert len(reply["actions"]) == reply["record"]["chunk_size"] and reply["record"]["samples"] == 5
+    assert len(reply["record"]["entropy"]) == 8
+
+    ensemble = client(server(make_strategy=lambda: TemporalEnsembling()))
+    assert ensemble.infer(obs(4))["actions"].shape == (1, 7)  # it replans every step
+
+
+def test_the_server_replies_as_the_in_process_strategy_acts() -> None:
+    policy = tiny_policy()
+    session = Session(policy, "strategy", lambda: FixedChunk(h=4))
+    strategy = FixedChunk(h=4)
+    strategy.start(1)
+    strategy.reset_env(0, 0, 0)
+    o = {k: v[None] for k, v in obs(5).items()}
+    expected = np.stack([strategy.act(policy, o, [0], [t])[0] for t in range(4)])
+    np.testing.assert_array_equal(session.handle(obs(5))["actions"], expected.astype(np.float32))
+
+
+BAD = [
+    ({"a": np.zeros(3, np.float32)}, "missing \\['b'\\]"),
+    ({**obs(), "c": np.zeros(1)}, "unexpected \\['c'\\]"),
+    ({**obs(), "a": np.zeros(4, np.float32)}, "'a': shape \\[4\\], expected \\[3\\]"),
+    ({**obs(), "a": np.array([1.0, np.nan, 0.0])}, "'a': holds NaN"),
+    ({**obs(), "a": "text"}, "'a': expected a numeric array"),
+    ({**obs(), "delay": 99}, "delay must be an integer in \\[0, 8\\)"),
+]
+
+
+@pytest.mark.parametrize(("request_", "message"), BAD)
+def test_a_bad_request_gets_an_error_frame_and_the_connection_keeps_serving(
+    server, request_, message
+) -> None:
+    s = server()
+    policy = client(s)
+    with pytest.raises(RuntimeError, match=f"bad request: .*{message}"):
+        policy.infer(request_)
+    assert policy.infer(obs())["actions"].shape == (4, 7)
+
+
+def test_garbage_text_oversized_frames_and_vanishing_clients(server) -> None:
+    s = server(max_request_bytes=2048)
+    other = client(s)
+    with sync_client.connect(f"ws://127.0.0.1:{s.port}", max_size=None) as ws:
+        unpackb(ws.recv())  # the metadata
+        for frame, message in [
+            (b"\xc1\xff garbage", "not a msgpack message"),
+            ("hello", "expected a binary msgpack frame"),
+            (b"\x00" * 4096, "4096 bytes, at most 2048"),
+            (packb({"a": {b"__ndarray__": True, b"data": b"", b"dtype": "|O", b"shape": [1]}}), "numeric"),
+        ]:
+            ws.send(frame)
+            reply = ws.recv()
+            assert isinstance(reply, str) and message in reply, reply
+        ws.send(packb(obs()))
+        assert unpackb(ws.recv())["actions"].shape == (4, 7)
+    ws = sync_client.connect(f"ws://127.0.0.1:{s.port}")
+    ws.recv()
+    ws.send(packb(obs()))
+    ws.close()  # gone before its reply
+    deadline = time.time() + 10
+    while len(s.sessions) > 1 and time.time() < deadline:
+        time.sleep(0.05)
+    assert len(s.sessions) == 1  # only `other` is left
+    assert other.infer(obs())["actions"].shape == (4, 7)
+
+
+def test_an_api_key_refuses_clients_without_it(server) -> None:
+    from websockets.exceptions import InvalidStatus
+
+    s = server(api_key="secret")
+    with pytest.raises(InvalidStatus, match="401"):
+        client(s)
+    with pytest.raises(InvalidStatus, match="401"):
+        client(s, api_key="wrong")
+    assert client(s, api_key="secret").infer(obs())["actions"].shape == (4, 7)
+
+
+def test_sessions_are_bounded_and_keep_no_history(server) -> None:
+    s = server(max_sessions=1)
+    first = client(s)
+    with sync_client.connect(f"ws://127.0.0.1:{s.port}") as ws, pytest.raises(Exception, match="server busy"):
+        ws.recv()
+    for i in range(300):
+        first.infer(obs(i))
+    (session,) = s.sessions
+    assert session.requests == 300 and session.strategy.records == []

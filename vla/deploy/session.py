@@ -1,0 +1,135 @@
+"""One client's state on the server: its strategy (queues, previous chunk, replan count) and control step,
+and the checks an observation passes before it meets the policy. No networking here: the server feeds
+requests in and sends replies out, so every rule is testable on plain dicts.
+
+A request is one observation (the policy's state keys, each [dim] or [1, dim], finite numbers), plus
+optional controls: `reset` (a new episode; `episode_seed` seeds its sampling noise), `delay` (control
+steps the robot measured during the last inference, for RTC and AAC's delay-aware queue) and
+`prompt` (an instruction, for language-conditioned policies).
+
+- mode `chunk`: the reply's `actions` [H, D] are the model's chunk (one sample).
+- mode `strategy`: `actions` [h, D] are what the configured strategy chose to execute from this
+  observation until it wants the next one (h = 1 for temporal ensembling, h* for AAC), with its replan
+  record. Its N samples are drawn server-side in one batch.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from vla.inference.base import ChunkQueueStrategy, RolloutStrategy
+from vla.policy import FlowPolicy
+
+CONTROLS = ("reset", "episode_seed", "delay", "prompt")
+MODES = ("chunk", "strategy")
+
+
+class RequestError(ValueError):
+    """A request the server refuses; its message goes back to the client as a text frame."""
+
+
+class Session:
+    def __init__(
+        self,
+        policy: FlowPolicy,
+        mode: str = "strategy",
+        make_strategy: Callable[[], RolloutStrategy] | None = None,
+    ) -> None:
+        if mode not in MODES:
+            raise ValueError(f"serve: mode must be one of {MODES}, got {mode!r}")
+        if mode == "strategy" and make_strategy is None:
+            raise ValueError("serve: mode=strategy needs a strategy")
+        self.policy, self.mode = policy, mode
+        self.strategy = make_strategy() if make_strategy else None
+        self.requests = 0
+        self._new_episode(0)
+
+    def _new_episode(self, seed: int) -> None:
+        self.step, self.episode_seed = 0, int(seed)
+        if self.strategy is not None:
+            self.strategy.start(1)
+            self.strategy.reset_env(0, 0, self.episode_seed)
+
+    # checks ------------------------------------------------------------------------------------------
+    def observation(self, request: Mapping) -> dict[str, np.ndarray]:
+        """The state arrays as a batch of one, or a RequestError naming the key and what was expected."""
+        if not isinstance(request, Mapping):
+            raise RequestError(f"a request must be a map of observation keys, got {type(request).__name__}")
+        expected = self.policy.state_dims
+        missing = sorted(k for k in expected if k not in request)
+        extra = sorted(str(k) for k in request if k not in expected and k not in CONTROLS)
+        if missing or extra:
+            raise RequestError(
+                f"observation keys: missing {missing}, unexpected {extra}; expected {sorted(expected)} "
+                f"and optionally {list(CONTROLS)}"
+            )
+        obs = {}
+        for key, dim in expected.items():
+            value = request[key]
+            if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu":
+                raise RequestError(f"observation {key!r}: expected a numeric array of shape [{dim}]")
+            value = value.reshape(-1) if value.ndim == 2 and value.shape[0] == 1 else value
+            if value.ndim != 1 or not 1 <= value.shape[0] <= dim:
+                raise RequestError(f"observation {key!r}: shape {list(value.shape)}, expected [{dim}]")
+            if not np.all(np.isfinite(value)):
+                raise RequestError(f"observation {key!r}: holds NaN or infinity")
+            obs[key] = value.astype(np.float32)[None]
+        return obs
+
+    def _controls(self, request: Mapping) -> None:
+        if request.get("reset"):
+            seed = request.get("episode_seed", 0)
+            if not isinstance(seed, int | np.integer):
+                raise RequestError(f"episode_seed must be an integer, got {seed!r}")
+            self._new_episode(int(seed))
+        if "delay" in request:
+            delay = request["delay"]
+            if not isinstance(delay, int | np.integer) or not 0 <= delay < self.policy.horizon:
+                raise RequestError(f"delay must be an integer in [0, {self.policy.horizon}), got {delay!r}")
+            if self.strategy is not None:
+                self.strategy.delay = int(delay)
+
+    # the reply -----------------------------------------------------------------------------------------
+    def handle(self, request: Mapping) -> dict:
+        obs = self.observation(request)
+        self._controls(request)
+        start = time.perf_counter()
+        if self.mode == "chunk":
+            seed = [self.episode_seed * 1_000_003 + self.requests]
+            actions = self.policy.sample_chunks(obs, 1, seeds=seed).raw[0, 0].numpy()
+            record = None
+        else:
+            actions, record = self._execute(obs)
+        self.requests += 1
+        return {
+            "actions": np.asarray(actions, dtype=np.float32),
+            "step": self.step,
+            "record": record,
+            "server_timing": {"infer_ms": (time.perf_counter() - start) * 1000},
+        }
+
+    def _execute(self, obs: dict) -> tuple[np.ndarray, dict]:
+        """Step the strategy from this observation until it is due to replan again."""
+        strategy = self.strategy
+        actions = [strategy.act(self.policy, obs, [0], [self.step])[0]]
+        self.step += 1
+        queued = isinstance(strategy, ChunkQueueStrategy)
+        while queued and not strategy._due(0) and len(actions) < self.policy.horizon:
+            actions.append(strategy.act(self.policy, obs, [0], [self.step])[0])
+            self.step += 1
+        last = strategy.records[-1] if strategy.records else None
+        strategy.records.clear()  # one record per reply: memory stays bounded over any number of requests
+        record = None
+        if last is not None:
+            record = {
+                "replan": last.inference,
+                "step": last.step,
+                "chunk_size": last.chunk_size,
+                "samples": last.num_samples,
+                "ms": last.ms,
+                **{k: v for k, v in last.extra.items() if isinstance(v, int | float | str | list)},
+            }
+        return np.stack(actions), record
