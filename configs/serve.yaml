@@ -1,0 +1,27 @@
+# Serve a policy over a websocket in openpi's protocol (vla.deploy.server):
+#   python scripts/serve.py ckpt_path=<last.ckpt or pretrained dir> [port=8000] [api_key=...] [strategy=fixed]
+# then, from any client: openpi_client.websocket_client_policy.WebsocketClientPolicy(host, port).infer(obs)
+defaults:
+  - _self_
+  - paths: default
+  - strategy: aac        # the strategy group each connection runs in mode=strategy
+  - hydra: default
+
+task_name: serve
+ckpt_path: ???           # a vla .ckpt (read with weights_only=True) or a pretrained directory
+host: 127.0.0.1          # 0.0.0.0 exposes it to the network: set api_key then
+port: 8000
+api_key: null            # clients must send `Authorization: Api-Key <key>`
+mode: strategy           # strategy: the actions the strategy executes; chunk: the model's chunk [H, D]
+strategy_name: null      # which of `strategies` (default: the group's first)
+max_sessions: 16
+max_request_bytes: 1048576
+workers: 1               # inference threads shared by the sessions
+device: cpu
+torch_threads: 1
+strategies: {}
+weak_checkpoint: ${dirname:${ckpt_path}}/weak.ckpt   # BID's weak policy, next to the checkpoint
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/serve

@@ -1,0 +1,41 @@
+"""Serve a checkpoint to robots and other clients in openpi's websocket protocol:
+
+    python scripts/serve.py ckpt_path=<.ckpt or pretrained dir> port=8000 [api_key=...] [strategy=fixed] [mode=chunk]
+
+Each connection gets its own strategy state (configs/serve.yaml; vla.deploy.server).
+"""
+
+import hydra
+import torch
+from omegaconf import DictConfig
+
+from vla.deploy.server import PolicyServer, ServeConfig
+from vla.pretrained import load_any
+from vla.train import build  # also registers the config resolvers
+from vla.utils.cli import run_cli
+
+
+@hydra.main(version_base="1.3", config_path="../configs", config_name="serve")
+def main(cfg: DictConfig) -> None:
+    torch.set_num_threads(int(cfg.torch_threads))
+    policy = load_any(cfg.ckpt_path).to(cfg.device)
+    names = list(cfg.strategies)
+    name = cfg.strategy_name or (names[0] if names else None)
+    if cfg.mode == "strategy" and name not in cfg.strategies:
+        raise ValueError(f"strategy_name={name!r}: not among the strategies {names} of the chosen group")
+    node = cfg.strategies[name] if name else None
+
+    def make_strategy():
+        return build(node, f"strategies.{name}")
+
+    serve = ServeConfig(
+        cfg.host, cfg.port, cfg.api_key, cfg.mode, cfg.max_sessions, cfg.max_request_bytes, cfg.workers
+    )
+    metadata = {"checkpoint": str(cfg.ckpt_path)}
+    if node is not None:
+        metadata["strategy"] = {"name": name, **make_strategy().describe()}
+    PolicyServer(policy, serve, make_strategy if node is not None else None, metadata).serve_forever()
+
+
+if __name__ == "__main__":
+    run_cli(main)
