@@ -1,0 +1,33 @@
+"""The gymnasium face of the robosuite tasks: gymnasium's own checker, and seeded resets equal to the
+benchmark env's."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+
+def test_vla_lift_passes_gymnasiums_env_checker_and_resets_like_our_env() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+
+    env = gymnasium.make("vla.envs.gym:vla/Lift-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=123)
+    ours = RobosuiteEnv(EnvConfig(task="Lift")).reset(123)
+    for key, value in obs.items():
+        np.testing.assert_allclose(value, np.asarray(ours[key], np.float32), err_msg=key)
+    assert info["seed"] == 123 and "lift" in info["instruction"].lower()
+    obs, _reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs) and not terminated and not truncated
+    env.close()
+
+
+def test_every_task_is_registered() -> None:
+    import vla.envs.gym  # noqa: F401
+    from vla.envs.tasks import TASKS
+
+    assert {f"vla/{t}-v0" for t in TASKS} <= set(gymnasium.registry)

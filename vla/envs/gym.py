@@ -1,0 +1,97 @@
+"""The robosuite tasks as gymnasium envs: `gymnasium.make("vla/Lift-v0")` once this module is imported,
+or `gymnasium.make("vla.envs.gym:vla/Lift-v0")` from anywhere (gymnasium imports the module first).
+
+Observations are a Dict of float32 state arrays (and uint8 camera images when `cameras` are given), actions
+the 7-D OSC delta in [-1, 1]. `reset(seed=s)` is `RobosuiteEnv.reset(s)`: the same initial state the
+benchmark's episodes start from; without a seed one is drawn from the env's own generator.
+`terminated` is task success, `truncated` the rollout cap.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+from vla.envs.tasks import TASKS
+
+STATE_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state")
+
+
+class VLAEnv(gymnasium.Env):
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        task: str = "Lift",
+        state_keys: tuple[str, ...] = STATE_KEYS,
+        cameras: tuple[str, ...] = (),
+        image_size: int = 84,
+        horizon: int | None = None,
+        render_mode: str | None = None,
+        render_camera: str = "agentview",
+        render_size: int = 128,
+    ) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        cfg = EnvConfig(
+            task=task,
+            cameras=list(cameras),
+            image_size=image_size,
+            horizon=horizon,
+            video_camera=render_camera if render_mode else None,
+            video_size=render_size,
+        )
+        self.env = RobosuiteEnv(cfg)
+        self.state_keys, self.cameras = tuple(state_keys), tuple(f"{c}_image" for c in cameras)
+        first = self.env.reset(0)
+        missing = [k for k in (*self.state_keys, *self.cameras) if k not in first]
+        if missing:
+            raise ValueError(f"vla/{task}: the env has no observation {missing} (it has {sorted(first)})")
+        boxes: dict[str, spaces.Space] = {
+            k: spaces.Box(-np.inf, np.inf, shape=np.shape(first[k]), dtype=np.float32)
+            for k in self.state_keys
+        }
+        boxes |= {k: spaces.Box(0, 255, shape=np.shape(first[k]), dtype=np.uint8) for k in self.cameras}
+        self.observation_space = spaces.Dict(boxes)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.env.action_dim,), dtype=np.float32)
+
+    def _observe(self, raw: dict) -> dict[str, np.ndarray]:
+        out = {k: np.asarray(raw[k], dtype=np.float32) for k in self.state_keys}
+        out |= {k: np.asarray(raw[k], dtype=np.uint8) for k in self.cameras}
+        return out
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        obs = self._observe(self.env.reset(episode_seed))
+        return obs, {"seed": episode_seed, "instruction": self.env.instruction}
+
+    def step(self, action) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        raw, reward, _, info = self.env.step(np.asarray(action, dtype=np.float64))
+        success = bool(info["success"])
+        return self._observe(raw), reward, success, bool(info["truncated"]) and not success, info
+
+    def render(self) -> np.ndarray | None:
+        return self.env.render_frame() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def register_all() -> list[str]:
+    """Register vla/<Task>-v0 for every task this package knows (idempotent)."""
+    ids = []
+    for task in TASKS:
+        env_id = f"vla/{task}-v0"
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point=VLAEnv, kwargs={"task": task})
+        ids.append(env_id)
+    return ids
+
+
+register_all()
