@@ -85,10 +85,15 @@ class DemoDataModule(L.LightningDataModule):
 
     @property
     def dataset_paths(self) -> list[tuple[str | None, str]]:
-        """(task, path) of every dataset: one, or one per task of `data.tasks`."""
+        """(task, path) of every dataset: one, or one per task of `data.tasks`. A LeRobotDataset folder
+        stands for the HDF5 file it converts to (vla.data.lerobot.as_hdf5, once)."""
+        from vla.data.lerobot import as_hdf5, is_lerobot_dir
+
         if self.cfg.tasks is None:
-            return [(None, self.cfg.dataset_path)]
-        return [(task, self.cfg.dataset_path.format(task=task)) for task in self.cfg.tasks]
+            pairs = [(None, self.cfg.dataset_path)]
+        else:
+            pairs = [(task, self.cfg.dataset_path.format(task=task)) for task in self.cfg.tasks]
+        return [(task, str(as_hdf5(p)) if is_lerobot_dir(p) else p) for task, p in pairs]
 
     def prepare_data(self) -> None:
         cfg = self.cfg

@@ -1,0 +1,41 @@
+"""Our robomimic-layout HDF5 demonstrations to and from LeRobotDataset v3.0 folders:
+
+    python scripts/lerobot_dataset.py export data/demos/Lift.hdf5 data/lerobot/Lift [--fps 20]
+    python scripts/lerobot_dataset.py import data/lerobot/Lift data/demos/Lift_from_lerobot.hdf5
+
+A LeRobot folder also trains directly: `python scripts/train.py data.dataset_path=data/lerobot/Lift`.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from vla.data.datamodule import episode_instruction
+from vla.data.hdf5 import read_dataset, read_env_args, write_dataset
+from vla.data.lerobot import export_lerobot, import_lerobot
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    out = sub.add_parser("export", help="HDF5 -> LeRobotDataset v3.0")
+    out.add_argument("hdf5")
+    out.add_argument("folder")
+    out.add_argument("--fps", type=int, default=20)
+    back = sub.add_parser("import", help="LeRobotDataset v3.0 -> HDF5")
+    back.add_argument("folder")
+    back.add_argument("hdf5")
+    args = parser.parse_args()
+    if args.command == "export":
+        episodes = read_dataset(args.hdf5)
+        task = episode_instruction(args.hdf5, episodes[0])
+        root = export_lerobot(episodes, args.folder, task, args.fps, env_args=read_env_args(args.hdf5))
+        print(f"wrote {len(episodes)} episodes to {root}")
+    else:
+        episodes, env_args = import_lerobot(args.folder)
+        write_dataset(args.hdf5, episodes, env_args or {"env_name": ""})
+        print(f"wrote {len(episodes)} episodes to {args.hdf5}")
+
+
+if __name__ == "__main__":
+    main()

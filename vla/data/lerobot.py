@@ -1,0 +1,361 @@
+"""LeRobotDataset v3.0, written and read natively (pyarrow for parquet, imageio-ffmpeg for mp4), so our
+robomimic-layout demonstrations can feed LeRobot, openpi or GR00T training and theirs can feed ours. The
+`lerobot` package itself needs Python >= 3.12 and numpy >= 2, which this project's pins exclude.
+
+    meta/info.json                                   codebase_version v3.0, fps, features, path templates
+    meta/stats.json                                  per feature: min, max, mean, std, count
+    meta/tasks.parquet                               task strings (the index) -> task_index
+    meta/episodes/chunk-000/file-000.parquet         one row per episode: length, row range, video spans
+    data/chunk-000/file-000.parquet                  one row per frame
+    videos/observation.images.<cam>/chunk-000/file-000.mp4   every episode of a camera, back to back
+
+Our state keys travel as one `observation.state` vector whose `names` are `<key>.<i>`, so an import
+splits it back; the MuJoCo state as `observation.sim_state` (float64, for exact replays). Every file is
+written under a temporary directory that is renamed when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from vla.data.hdf5 import DatasetError, Episode
+
+CODEBASE_VERSION = "v3.0"
+DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
+IMAGE_SUFFIX = "_image"
+
+
+def _camera_feature(key: str) -> str:
+    return f"observation.images.{key.removesuffix(IMAGE_SUFFIX)}"
+
+
+def _stats(values: np.ndarray) -> dict:
+    flat = values.reshape(len(values), -1).astype(np.float64)
+    return {
+        "min": flat.min(0).tolist(),
+        "max": flat.max(0).tolist(),
+        "mean": flat.mean(0).tolist(),
+        "std": flat.std(0).tolist(),
+        "count": [len(values)],
+    }
+
+
+def _image_stats(frames: np.ndarray) -> dict:
+    """Per channel, in [0, 1], shaped [3, 1, 1] as LeRobot keeps image statistics."""
+    x = frames.reshape(-1, 3).astype(np.float64) / 255.0
+    per = {"min": x.min(0), "max": x.max(0), "mean": x.mean(0), "std": x.std(0)}
+    return {k: v.reshape(3, 1, 1).tolist() for k, v in per.items()} | {"count": [len(frames)]}
+
+
+def _tasks_table(tasks: list[str]):
+    """tasks.parquet with the task strings as a pandas index named `task`, as LeRobot reads it."""
+    import pyarrow as pa
+
+    pandas_meta = {
+        "index_columns": ["task"],
+        "column_indexes": [],
+        "columns": [
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
+            {
+                "name": "task",
+                "field_name": "task",
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": None,
+            },
+        ],
+        "creator": {"library": "vla"},
+        "pandas_version": "2.2.0",
+    }
+    schema = pa.schema([("task_index", pa.int64()), ("task", pa.string())]).with_metadata(
+        {"pandas": json.dumps(pandas_meta)}
+    )
+    return pa.table({"task_index": list(range(len(tasks))), "task": tasks}, schema=schema)
+
+
+def export_lerobot(
+    episodes: Sequence[Episode],
+    out_dir: str | Path,
+    task: str,
+    fps: int = 20,
+    state_keys: Sequence[str] | None = None,
+    robot_type: str = "panda",
+    env_args: dict | None = None,
+) -> Path:
+    """Write `episodes` as a LeRobotDataset v3.0 at `out_dir` (replacing it once the new one is complete)."""
+    import imageio.v2 as imageio
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if not episodes:
+        raise DatasetError("export_lerobot: no episodes to write")
+    first = episodes[0]
+    cameras = [k for k, v in first.obs.items() if v.ndim == 4 and v.dtype == np.uint8]
+    keys = list(state_keys or [k for k, v in first.obs.items() if k not in cameras and v.ndim == 2])
+    names = [f"{k}.{i}" for k in keys for i in range(first.obs[k].shape[1])]
+    final = Path(out_dir)
+    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        columns: dict[str, list] = {
+            c: [] for c in ("state", "action", "sim", "reward", "done", "frame", "episode")
+        }
+        rows, start = [], 0
+        for e, ep in enumerate(episodes):
+            t = len(ep)
+            columns["state"].append(np.concatenate([ep.obs[k] for k in keys], axis=1).astype(np.float32))
+            columns["action"].append(ep.actions.astype(np.float32))
+            columns["sim"].append(ep.states.astype(np.float64))
+            columns["reward"].append(ep.rewards.astype(np.float32))
+            columns["done"].append(ep.dones.astype(bool))
+            columns["frame"].append(np.arange(t))
+            columns["episode"].append(np.full(t, e))
+            row = {
+                "episode_index": e,
+                "tasks": [task],
+                "length": t,
+                "data/chunk_index": 0,
+                "data/file_index": 0,
+                "dataset_from_index": start,
+                "dataset_to_index": start + t,
+                "meta/episodes/chunk_index": 0,
+                "meta/episodes/file_index": 0,
+            }
+            for cam in cameras:
+                feature = _camera_feature(cam)
+                row |= {
+                    f"videos/{feature}/chunk_index": 0,
+                    f"videos/{feature}/file_index": 0,
+                    f"videos/{feature}/from_timestamp": start / fps,
+                    f"videos/{feature}/to_timestamp": (start + t) / fps,
+                }
+            rows.append(row)
+            start += t
+        state, action, sim = (np.concatenate(columns[k]) for k in ("state", "action", "sim"))
+        frame = np.concatenate(columns["frame"])
+
+        def fixed(values: np.ndarray, kind):
+            return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1), kind), values.shape[1])
+
+        data = pa.table(
+            {
+                "observation.state": fixed(state, pa.float32()),
+                "observation.sim_state": fixed(sim, pa.float64()),
+                "action": fixed(action, pa.float32()),
+                "next.reward": np.concatenate(columns["reward"]),
+                "next.done": np.concatenate(columns["done"]),
+                "timestamp": (frame / fps).astype(np.float32),
+                "frame_index": frame.astype(np.int64),
+                "episode_index": np.concatenate(columns["episode"]).astype(np.int64),
+                "index": np.arange(len(frame), dtype=np.int64),
+                "task_index": np.zeros(len(frame), dtype=np.int64),
+            }
+        )
+        (tmp / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
+        (tmp / "data" / "chunk-000").mkdir(parents=True)
+        pq.write_table(data, tmp / DATA_PATH.format(chunk_index=0, file_index=0))
+        pq.write_table(pa.Table.from_pylist(rows), tmp / EPISODES_PATH)
+        pq.write_table(_tasks_table([task]), tmp / "meta" / "tasks.parquet")
+
+        features = {
+            "observation.state": {"dtype": "float32", "shape": [len(names)], "names": names},
+            "observation.sim_state": {"dtype": "float64", "shape": [sim.shape[1]], "names": None},
+            "action": {
+                "dtype": "float32",
+                "shape": [action.shape[1]],
+                "names": ["dx", "dy", "dz", "rx", "ry", "rz", "gripper"][: action.shape[1]],
+            },
+            "next.reward": {"dtype": "float32", "shape": [1], "names": None},
+            "next.done": {"dtype": "bool", "shape": [1], "names": None},
+            **{
+                k: {"dtype": "int64" if k != "timestamp" else "float32", "shape": [1], "names": None}
+                for k in ("timestamp", "frame_index", "episode_index", "index", "task_index")
+            },
+        }
+        stats = {"observation.state": _stats(state), "action": _stats(action)}
+        for cam in cameras:
+            feature = _camera_feature(cam)
+            frames = np.concatenate([ep.obs[cam] for ep in episodes])
+            path = tmp / VIDEO_PATH.format(video_key=feature, chunk_index=0, file_index=0)
+            path.parent.mkdir(parents=True)
+            with imageio.get_writer(
+                path, fps=fps, codec="libx264", quality=9, macro_block_size=1, pixelformat="yuv444p"
+            ) as w:
+                for f in frames:
+                    w.append_data(f)
+            h, w_, c = frames.shape[1:]
+            features[feature] = {
+                "dtype": "video",
+                "shape": [h, w_, c],
+                "names": ["height", "width", "channels"],
+                "info": {
+                    "video.fps": fps,
+                    "video.codec": "h264",
+                    "video.pix_fmt": "yuv444p",
+                    "video.height": h,
+                    "video.width": w_,
+                },
+            }
+            stats[feature] = _image_stats(frames)
+        info = {
+            "codebase_version": CODEBASE_VERSION,
+            "robot_type": robot_type,
+            "total_episodes": len(episodes),
+            "total_frames": len(frame),
+            "total_tasks": 1,
+            "chunks_size": 1000,
+            "data_files_size_in_mb": 100,
+            "video_files_size_in_mb": 500,
+            "fps": fps,
+            "splits": {"train": f"0:{len(episodes)}"},
+            "data_path": DATA_PATH,
+            "video_path": VIDEO_PATH if cameras else None,
+            "features": features,
+            "vla": {"state_keys": keys, "cameras": cameras, "env_args": env_args or {}},
+        }
+        (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2) + "\n")
+        (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return final
+
+
+def is_lerobot_dir(path: str | Path) -> bool:
+    return (Path(path) / "meta" / "info.json").exists()
+
+
+def read_info(root: str | Path) -> dict:
+    path = Path(root) / "meta" / "info.json"
+    if not path.exists():
+        raise DatasetError(f"{root}: no meta/info.json, not a LeRobotDataset folder")
+    info = json.loads(path.read_text())
+    if not str(info.get("codebase_version", "")).startswith("v3"):
+        raise DatasetError(f"{path}: codebase_version {info.get('codebase_version')!r}, expected v3.x")
+    for key in ("observation.state", "action"):
+        if key not in info.get("features", {}):
+            raise DatasetError(f"{path}: features has no {key!r} (it has {sorted(info.get('features', {}))})")
+    return info
+
+
+def import_lerobot(root: str | Path, limit: int | None = None) -> tuple[list[Episode], dict]:
+    """Episodes (our layout) and the env args stored at export (empty for foreign datasets)."""
+    import imageio.v3 as iio
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+    info = read_info(root)
+    fps = info["fps"]
+    files = sorted((root / "data").glob("chunk-*/file-*.parquet"))
+    if not files:
+        raise DatasetError(f"{root}: no data/chunk-*/file-*.parquet")
+    table = pq.read_table(files).combine_chunks() if len(files) == 1 else _concat(files)
+    episodes_meta = sorted(
+        pq.read_table(sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))).to_pylist(),
+        key=lambda r: r["episode_index"],
+    )[:limit]
+    names = info["features"]["observation.state"].get("names") or []
+    keys = (info.get("vla") or {}).get("state_keys")
+    splits = _state_splits(names, keys)
+    cameras = [k for k, f in info["features"].items() if f.get("dtype") == "video"]
+    columns = {
+        c: np.asarray(table.column(c).to_pylist())
+        for c in table.column_names
+        if c in ("observation.state", "action", "observation.sim_state", "next.reward", "next.done", "index")
+    }
+    order = np.argsort(columns["index"])
+    columns = {k: v[order] for k, v in columns.items()}
+    videos = {}
+    for cam in cameras:
+        path = root / info["video_path"].format(video_key=cam, chunk_index=0, file_index=0)
+        videos[cam] = iio.imread(path, plugin="pyav") if _has_pyav() else iio.imread(path)
+    out = []
+    for row in episodes_meta:
+        lo, hi = row["dataset_from_index"], row["dataset_to_index"]
+        state = columns["observation.state"][lo:hi].astype(np.float32)
+        obs = {key: state[:, a:b] for key, (a, b) in splits.items()}
+        for cam in cameras:
+            a = round(row[f"videos/{cam}/from_timestamp"] * fps)
+            obs[f"{cam.removeprefix('observation.images.')}{IMAGE_SUFFIX}"] = videos[cam][a : a + hi - lo]
+        n = hi - lo
+        out.append(
+            Episode(
+                obs,
+                columns["action"][lo:hi].astype(np.float32),
+                columns.get("next.reward", np.zeros(len(order)))[lo:hi].astype(np.float64),
+                columns.get("next.done", np.zeros(len(order)))[lo:hi].astype(np.int64),
+                columns["observation.sim_state"][lo:hi]
+                if "observation.sim_state" in columns
+                else np.zeros((n, 1)),
+                {"instruction": (row.get("tasks") or [""])[0]},
+            )
+        )
+    return out, (info.get("vla") or {}).get("env_args") or {}
+
+
+def _concat(files):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    return pa.concat_tables([pq.read_table(f) for f in files])
+
+
+def _has_pyav() -> bool:
+    try:
+        import av  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _state_splits(names: list[str], keys: list[str] | None) -> dict[str, tuple[int, int]]:
+    """Column ranges of each state key from names `<key>.<i>`; one `state` key when names say nothing."""
+    if not names or not all("." in n for n in names):
+        return {"state": (0, len(names) or 0)} if names else {"state": (0, None)}
+    out: dict[str, list[int]] = {}
+    for i, n in enumerate(names):
+        out.setdefault(n.rsplit(".", 1)[0], []).append(i)
+    if keys and list(out) != list(keys):
+        raise DatasetError(
+            f"observation.state names give keys {list(out)}, info.json's vla.state_keys {keys}"
+        )
+    return {k: (v[0], v[-1] + 1) for k, v in out.items()}
+
+
+def as_hdf5(root: str | Path, cache_dir: str | Path | None = None) -> Path:
+    """A LeRobot folder as one of our HDF5 files, converted once and found again by a key of its files'
+    names, sizes and mtimes (a changed dataset converts anew): what lets the data module train from it."""
+    import hashlib
+
+    from vla.data.hdf5 import write_dataset
+
+    root = Path(root)
+    read_info(root)  # a clear error before anything is written
+    stamp = sorted(
+        (str(p.relative_to(root)), p.stat().st_size, p.stat().st_mtime_ns)
+        for sub in ("meta", "data", "videos")
+        for p in (root / sub).rglob("*")
+        if p.is_file()
+    )
+    key = hashlib.sha256(json.dumps(stamp).encode()).hexdigest()[:12]
+    out = Path(cache_dir or root.parent / ".vla_cache") / f"{root.name}-{key}.hdf5"
+    if not out.exists():
+        episodes, env_args = import_lerobot(root)
+        write_dataset(out, episodes, env_args or {"env_name": root.name})
+    return out
