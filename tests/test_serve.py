@@ -156,3 +156,27 @@ def test_sessions_are_bounded_and_keep_no_history(server) -> None:
         first.infer(obs(i))
     (session,) = s.sessions
     assert session.requests == 300 and session.strategy.records == []
+
+
+@pytest.mark.parametrize("delay", [0, 2, 3])
+def test_replies_executed_back_to_back_are_the_in_process_rollout(delay: int) -> None:
+    """A robot that executes every reply in order and sends its next observation when it reaches the
+    overlap runs exactly the actions the in-process strategy would, delay included."""
+    policy = tiny_policy()
+    session = Session(policy, "strategy", lambda: FixedChunk(h=6, delay=delay))
+    executed, overlaps = [], []
+    for k in range(5):
+        reply = session.handle(obs(k))
+        executed += list(reply["actions"])
+        overlaps.append(reply["overlap"])
+    assert overlaps == [delay] * 5
+    strategy = FixedChunk(h=6, delay=delay)
+    strategy.start(1)
+    strategy.reset_env(0, 0, 0)
+    expected, k = [], -1
+    for t in range(len(executed)):
+        if strategy._due(0):
+            k += 1
+        o = {key: v[None] for key, v in obs(k).items()}
+        expected.append(strategy.act(policy, o, [0], [t])[0])
+    np.testing.assert_array_equal(np.array(executed), np.array(expected, dtype=np.float32))

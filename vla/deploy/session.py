@@ -11,6 +11,10 @@ steps the robot measured during the last inference, for RTC and AAC's delay-awar
 - mode `strategy`: `actions` [h, D] are what the configured strategy chose to execute from this
   observation until it wants the next one (h = 1 for temporal ensembling, h* for AAC), with its replan
   record. Its N samples are drawn server-side in one batch.
+
+With a delay d > 0 (RTC, AAC's delay-aware queue), the last `overlap` = d actions of a reply are the ones
+to execute while the next inference runs: the robot sends its next observation when it reaches them, and
+the next reply starts after them (the strategy joins its new chunk there, as in the in-process rollouts).
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ class Session:
         self._new_episode(0)
 
     def _new_episode(self, seed: int) -> None:
-        self.step, self.episode_seed = 0, int(seed)
+        self.step, self.episode_seed, self.overlap = 0, int(seed), 0
         if self.strategy is not None:
             self.strategy.start(1)
             self.strategy.reset_env(0, 0, self.episode_seed)
@@ -107,19 +111,25 @@ class Session:
         return {
             "actions": np.asarray(actions, dtype=np.float32),
             "step": self.step,
+            "overlap": self.overlap,
             "record": record,
             "server_timing": {"infer_ms": (time.perf_counter() - start) * 1000},
         }
 
     def _execute(self, obs: dict) -> tuple[np.ndarray, dict]:
-        """Step the strategy from this observation until it is due to replan again."""
+        """Step the strategy from this observation until it is due to replan again; with a delay, leave out
+        the overlap the previous reply already carried and append the new one (the queue's tail)."""
         strategy = self.strategy
         actions = [strategy.act(self.policy, obs, [0], [self.step])[0]]
         self.step += 1
         queued = isinstance(strategy, ChunkQueueStrategy)
-        while queued and not strategy._due(0) and len(actions) < self.policy.horizon:
+        while queued and not strategy._due(0) and len(actions) < self.policy.horizon + self.overlap:
             actions.append(strategy.act(self.policy, obs, [0], [self.step])[0])
             self.step += 1
+        fresh = actions[self.overlap :]  # the previous reply's overlap was these actions' start
+        tail = list(strategy.queues[0]) if queued and strategy.delay else []
+        self.overlap = len(tail)
+        actions = fresh + tail or actions[-1:]
         last = strategy.records[-1] if strategy.records else None
         strategy.records.clear()  # one record per reply: memory stays bounded over any number of requests
         record = None
