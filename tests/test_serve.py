@@ -180,3 +180,55 @@ def test_replies_executed_back_to_back_are_the_in_process_rollout(delay: int) ->
         o = {key: v[None] for key, v in obs(k).items()}
         expected.append(strategy.act(policy, o, [0], [t])[0])
     np.testing.assert_array_equal(np.array(executed), np.array(expected, dtype=np.float32))
+
+
+class CountingEnv:
+    """A stand-in robot: records the actions it is given; succeeds at step `succeed_at`."""
+
+    def __init__(self, succeed_at: int = 10_000) -> None:
+        self.actions, self.succeed_at = [], succeed_at
+
+    def reset(self, seed: int) -> dict:
+        self.actions = []
+        return obs(seed)
+
+    def step(self, action):
+        self.actions.append(np.asarray(action, np.float32))
+        success = len(self.actions) >= self.succeed_at
+        return obs(len(self.actions)), 0.0, success, {"success": success}
+
+
+def test_the_async_runner_measures_the_delay_and_feeds_it_back() -> None:
+    from vla.deploy.runner import AsyncRunner
+
+    session = Session(tiny_policy(), "strategy", lambda: FixedChunk(h=8, delay=2))
+    sent = []
+
+    def slow(request):  # ~4 control steps of latency at 100 Hz
+        sent.append({k: request[k] for k in ("delay", "reset") if k in request})
+        if not request.get("reset"):
+            time.sleep(0.04)
+        return session.handle(request)
+
+    env = CountingEnv()
+    log = AsyncRunner(slow, ["a", "b"], control_hz=100).run_episode(env, seed=3, max_steps=60)
+    assert log.steps == 60 and len(env.actions) == 60
+    later = log.replans[1:]
+    assert later and all(r.delay >= 3 for r in later), log.delays  # measured in control steps
+    assert all(r.starved == max(0, r.delay - r.overlap) for r in later) and later[0].overlap == 2
+    assert [s.get("delay") for s in sent[2:]] == log.delays[1:-1]  # each request carries the last delay
+    assert sent[0] == {"reset": True}
+
+
+def test_the_runner_without_latency_executes_the_replies_in_order() -> None:
+    from vla.deploy.runner import AsyncRunner
+
+    policy = tiny_policy()
+    env = CountingEnv(succeed_at=13)
+    log = AsyncRunner(Session(policy, "strategy", lambda: FixedChunk(h=4)).handle, ["a", "b"], 0).run_episode(
+        env, seed=0, max_steps=50
+    )
+    assert log.success and log.steps == 13 and log.delays == [0, 0, 0, 0]
+    replay = Session(policy, "strategy", lambda: FixedChunk(h=4))
+    expected = [a for k in (0, 4, 8, 12) for a in replay.handle(obs(k))["actions"]][:13]
+    np.testing.assert_array_equal(np.array(env.actions), np.array(expected))
