@@ -15,7 +15,9 @@ from vla.pretrained import save_pretrained
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("ckpt", help="a vla Lightning checkpoint (.ckpt)")
     parser.add_argument("out", help="the pretrained directory to write")
     args = parser.parse_args()

@@ -16,7 +16,9 @@ from vla.data.lerobot import export_lerobot, import_lerobot
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     out = sub.add_parser("export", help="HDF5 -> LeRobotDataset v3.0")
     out.add_argument("hdf5")
