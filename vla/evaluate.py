@@ -10,10 +10,10 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from vla.checkpoint import load_policy
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
 from vla.eval.records import write_description
+from vla.pretrained import load_any
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.train import build  # also registers the config resolvers
@@ -63,7 +63,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     for key in ("num_episodes", "num_envs"):  # before anything slow starts
         positive_int(cfg.get(key), key)
     start = time.time()
-    policy = load_policy(cfg.ckpt_path).to(cfg.get("device", "cpu"))
+    policy = load_any(cfg.ckpt_path).to(cfg.get("device", "cpu"))  # a .ckpt or a pretrained directory
     base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
     if cfg.get("horizon") is not None:  # 0 is an error, never "unset"
         base = dataclasses.replace(base, horizon=positive_int(cfg.horizon, "horizon"))
