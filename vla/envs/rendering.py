@@ -18,8 +18,19 @@ def configure_gl(backend: str | None = None) -> str:
     return backend
 
 
+def preload_llvm_users() -> None:
+    """Import triton (torch's compiler, which torchvision pulls in) before Mesa's llvmpipe loads its own
+    LLVM: the other order segfaults on import (measured here with torch 2.14 and Mesa's EGL), e.g. when
+    a pretrained vision encoder is built after demos were rendered in the same process."""
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+
+
 def check_offscreen_gl() -> None:
     """Render one tiny frame; fail with the packages to install when no GL backend works."""
+    preload_llvm_users()
     import mujoco
 
     try:

@@ -45,6 +45,10 @@ def build_encoder(cfg: EncoderConfig | Mapping[str, Any]) -> FrozenEncoder:
         from vla.models.encoders.timm_text import TextOnlyEncoder
 
         return TextOnlyEncoder(cfg)
+    if cfg.kind == "mobilenet":
+        from vla.models.encoders.mobilenet import MobileNetTextEncoder
+
+        return MobileNetTextEncoder(cfg)
     if cfg.kind == "hf":
         from vla.models.encoders.hf import HFEncoder
 

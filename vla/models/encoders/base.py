@@ -29,7 +29,7 @@ from torch import Tensor, nn
 from vla.utils.config import to_plain
 
 SPEC_VERSION = 1
-KINDS = ("hf", "timm", "tiny", "text")
+KINDS = ("hf", "timm", "tiny", "text", "mobilenet")
 DTYPES = {"float32": torch.float32, "float16": torch.float16, "bfloat16": torch.bfloat16}
 HF_MODES = ("auto", "dual", "vlm")
 DEFAULT_CAMERAS = ("agentview_image", "robot0_eye_in_hand_image")
