@@ -18,7 +18,14 @@ import yaml
 from omegaconf import DictConfig
 
 from vla.benchmark import benchmark_config, grid_record, run, run_perf, save_grid
-from vla.protocol import CHOSEN, check_choices, check_pilot_caps, pilot_choices, write_registration
+from vla.protocol import (
+    CHOSEN,
+    check_choices,
+    check_pilot_caps,
+    pilot_caps,
+    pilot_choices,
+    write_registration,
+)
 from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path
@@ -31,6 +38,8 @@ def main(cfg: DictConfig) -> None:
         record = grid_record(dataclasses.replace(bench, registration=None))
         chosen = pilot_choices(bench.root, record)
         print(yaml.safe_dump({"choices": {k: chosen[k] for k in CHOSEN}}, sort_keys=False), end="")
+        caps = pilot_caps(bench.root, record["parts"])
+        print(f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}")
         print(f"# from: {json.dumps(chosen['evidence'], sort_keys=True)}")
         return
     if cfg.get("register"):  # the design, written before the main run; nothing runs

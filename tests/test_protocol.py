@@ -176,3 +176,13 @@ def test_one_policy_per_task_plans_per_task_trainings_and_evaluations(tmp_path: 
     assert f"ckpt_path={tmp_path}/train/Lift/seed0/checkpoints/last.ckpt" in lift_eval.argv
     with pytest.raises(ValueError, match=r"tasks \['Door'\] are evaluated but have no policy"):
         grid(tmp_path, policies={"Lift": []})
+
+
+def test_suggested_caps_fit_the_check_with_room() -> None:
+    from vla.protocol import suggest_caps
+
+    pilot = episodes("Lift", "fixed_h16", [(True, 40), (True, 50), (False, 100), (True, 60)])
+    pilot += episodes("Door", "fixed_h16", [(True, 150), (True, 290), (False, 400)])
+    caps = suggest_caps(pilot)
+    assert caps == {"Door": 440, "Lift": 100}  # Door: 2 x median 220 = 440 > 1.2 x 290; Lift: 2 x 50
+    check_caps(pilot, caps)  # accepted

@@ -47,6 +47,9 @@ class GridPart:
     # a checkpoint file name (e.g. epoch_019.ckpt) this part evaluates instead of the chosen one: the pilot's
     # checkpoint sweep, one part per checkpoint, read by vla.protocol.pilot_choices
     checkpoint: str | None = None
+    # per-task rollout caps of this part, over the grid's `horizons` (the pilot runs with generous caps;
+    # the main run's are then set from the pilot's successes, vla.protocol.check_caps)
+    horizons: dict[str, int] | None = None
 
     def __post_init__(self) -> None:
         for name in ("strategies", "tasks", "conditions", "train_seeds", "noise_seeds"):
@@ -241,7 +244,7 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
                 "torch_threads=1",
                 "progress=false",
             ]
-            caps = {t: h for t, h in cfg.horizons.items() if t in tasks}
+            caps = {t: h for t, h in {**cfg.horizons, **(part.horizons or {})}.items() if t in tasks}
             if caps:
                 argv.append(f"horizons={_hydra_value(caps)}")
             for name, values in chosen_params(cfg, part.strategies).items():

@@ -146,6 +146,25 @@ def check_caps(
     return report
 
 
+def suggest_caps(pilot: Sequence[EpisodeResult], factor: float = 2.0, margin: float = 1.2) -> dict[str, int]:
+    """Per task, the smallest cap `check_caps` accepts with room: max(factor x the median successful
+    length, margin x the longest success), rounded up to 10 steps. Failures run to the cap, so a cap
+    far above every success only costs time."""
+    out = {}
+    for task in sorted({r.task for r in pilot}):
+        lengths = [r.length for r in pilot if r.task == task and r.success and not r.error]
+        if lengths:
+            need = max(factor * statistics.median(lengths), margin * max(lengths), max(lengths) + 1)
+            out[task] = int(-(-need // 10) * 10)
+    return out
+
+
+def pilot_caps(root: str | Path, parts: Mapping[str, Mapping]) -> dict[str, int]:
+    """`suggest_caps` over every pilot part's records."""
+    names = [n for n, p in parts.items() if (p or {}).get("seed_set") == "pilot"]
+    return suggest_caps([e.result for n in names for e in _records_of(root, n)])
+
+
 # Choices on pilot records only ----------------------------------------------------------------------------
 def success_rates(results: Sequence[EpisodeResult]) -> dict[tuple[str, str], float]:
     """(task, strategy) -> success rate, errored episodes left out."""

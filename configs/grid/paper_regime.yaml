@@ -21,12 +21,13 @@ policies:                 # task -> its extra scripts/train.py overrides (tuned 
   Stack: []
   PickPlaceCan: [trainer.max_epochs=120]   # 45% at h = 16 after 60 epochs, still rising: trained twice as long
   NutAssemblyRound: []
-horizons:                 # caps far above the first pilot's successes (Stack 284 of 300, PickPlaceCan 372 of 400)
+pilot_caps: &pilot_caps   # the pilot's: far above the first pilot's successes (Stack 284 of 300, PickPlaceCan 372 of 400)
   Lift: 200
   Door: 400
   Stack: 600
   PickPlaceCan: 700
   NutAssemblyRound: 700
+horizons: *pilot_caps     # the main run's caps, set from the pilot's successes (choose=true prints them)
 conditions:
   displaced_free:         # the object moved 3-6 cm once, steps 10-40, only while it is free (before the grasp)
     displace_prob: 1.0
@@ -41,6 +42,7 @@ pilot_sweep: &sweep       # the checkpoint sweep: base success at h = 16, one pa
   noise_seeds: [0]
   episodes: 20
   seed_set: pilot
+  horizons: *pilot_caps
 parts:
   pilot_e09: {<<: *sweep, tasks: [Lift], checkpoint: epoch_009.ckpt}
   pilot_e19: {<<: *sweep, tasks: [Lift, Door, Stack], checkpoint: epoch_019.ckpt}
@@ -59,6 +61,7 @@ parts:
     noise_seeds: [0]
     episodes: 20
     seed_set: pilot
+    horizons: *pilot_caps
   main:                   # aac_pilot: the secondary arm with alpha / execute chosen on the pilot
     strategies: [fixed_main, ensemble, ema, bid, aac, aac_pilot]
     tasks: [Lift, Door, Stack, PickPlaceCan]
@@ -90,4 +93,5 @@ choices:                  # from `choose=true`: checkpoints, dropped, best_fixed
   checkpoints:
     Door: epoch_039.ckpt
     Lift: epoch_029.ckpt
+    PickPlaceCan: epoch_079.ckpt
     Stack: epoch_059.ckpt
