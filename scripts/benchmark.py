@@ -69,7 +69,7 @@ def main(cfg: DictConfig) -> None:
             invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
             with atomic_path(log) as tmp:
                 tmp.write_text(json.dumps(invocations, indent=1))
-    elif not (Path(bench.root) / "grid.json").exists():
+    else:  # the report describes the grid as configured now (deviations from a registration listed)
         save_grid(bench, allow_deviations=True)
     print(write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=cfg.get("report_seed_set")))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
