@@ -70,7 +70,7 @@ CELLS_NOTE = (
 PILOT_NOTE = (
     "Computed from the pilot seed set's records only (`vla.protocol.pilot_choices`; "
     "`scripts/benchmark.py choose=true` prints them and `register=true` refuses a grid whose choices "
-    "differ). The tables below are on the states of `report_seed_set` and never include the pilot."
+    "differ)."
 )
 SEED_NOTE = (
     "Each block has its own initial states, so a column differs from another by the policy's noise, "
@@ -145,7 +145,7 @@ def entropy_figures(profiles: list[dict], figures: Path) -> list[str]:
     return [*lines, ""]
 
 
-def pilot_section(root: Path, run) -> tuple[list[str], dict | None]:
+def pilot_section(root: Path, run, seed_set: str | None = None) -> tuple[list[str], dict | None]:
     """For a grid with pilot parts: the section on every choice the main run took from the pilot, and
     those choices (`vla.protocol.pilot_choices`)."""
     from vla.protocol import CHOSEN, check_pilot_caps, pilot_choices
@@ -158,8 +158,13 @@ def pilot_section(root: Path, run) -> tuple[list[str], dict | None]:
         caps = check_pilot_caps(root, parts, run.grid.get("horizons") or {})
     except ValueError as err:
         caps = str(err).replace("\n", " ")
-    lines = ["## Pilot: what the main run took from it", "", PILOT_NOTE, "", *pilot_tables(chosen, caps)]
-    return lines, {k: chosen[k] for k in CHOSEN}
+    from vla.report.sources import report_parts
+
+    tabled = report_parts(root, parts, seed_set)
+    sets = sorted({parts[n].get("seed_set") or "none" for n in tabled})
+    where = f"The tables after this section pool the parts {tabled} (seed set {', '.join(sets)})."
+    lines = ["## Pilot: what the main run took from it", "", f"{PILOT_NOTE} {where}", ""]
+    return [*lines, *pilot_tables(chosen, caps)], {k: chosen[k] for k in CHOSEN}
 
 
 def build(
@@ -270,7 +275,7 @@ def write_report(
     perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
     tests = run_tests(analysis)
     header = run_header(run, command, analysis.cell_sizes())
-    pilot, chosen = pilot_section(root, run) if is_benchmark_root(root) else ([], None)
+    pilot, chosen = pilot_section(root, run, seed_set) if is_benchmark_root(root) else ([], None)
     text = build(analysis, tests, out_dir, header, performance_tables(perf), pilot)
     with atomic_path(out_dir / "results.md") as tmp:
         tmp.write_text(text)
