@@ -1,0 +1,20 @@
+# @package _global_
+# Lift from pixels with a real pretrained vision tower: the frozen ImageNet MobileNetV2 (front and wrist
+# camera, 96 px, features cached once) and the frozen MiniLM for the instruction, proprioception as the
+# only state (the cube is seen, not given), the GR00T-structured DiT head.
+#   python scripts/train.py experiment=lift_vision
+#   python scripts/train.py experiment=lift_vision model.policy.encoder.pretrained=false   # random tower
+defaults:
+  - /model/encoder@model.policy.encoder: mobilenet_minilm
+  - override /env: robosuite_vision
+  - override /model: groot_small
+task_name: lift_vision
+data:
+  dataset_path: ${paths.data_dir}/demos/Lift_cameras84.hdf5
+  obs_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+  num_demos: 100
+model:
+  policy:
+    state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+trainer:
+  max_epochs: 60
