@@ -186,3 +186,16 @@ def test_suggested_caps_fit_the_check_with_room() -> None:
     caps = suggest_caps(pilot)
     assert caps == {"Door": 440, "Lift": 100}  # Door: 2 x median 220 = 440 > 1.2 x 290; Lift: 2 x 50
     check_caps(pilot, caps)  # accepted
+
+
+def test_the_cap_check_skips_tasks_the_main_run_does_not_evaluate(tmp_path: Path) -> None:
+    from vla.eval.records import write_episodes_csv
+
+    parts = {"pilot": {"seed_set": "pilot"}, "main": {"seed_set": "main", "tasks": ["Lift"]}}
+    write_episodes_csv(
+        episodes("Lift", "fixed_h16", [(True, 40)]), tmp_path / "pilot/nominal/seed0/noise0/Lift/episodes.csv"
+    )
+    write_episodes_csv(
+        episodes("Nut", "fixed_h16", [(True, 300)]), tmp_path / "pilot/nominal/seed0/noise0/Nut/episodes.csv"
+    )
+    assert set(check_pilot_caps(tmp_path, parts, {"Lift": 100, "Nut": 10})) == {"Lift"}  # Nut was dropped

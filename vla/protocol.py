@@ -89,6 +89,26 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
             f"{', '.join(part['conditions'])}; training seeds {part['train_seeds']} x noise seeds "
             f"{part['noise_seeds']} x {part['episodes']} initial states, seed set {part.get('seed_set')}"
         )
+    main = {n: p for n, p in (d["parts"] or {}).items() if p.get("seed_set") == "main"}
+    if main:
+        lines += ["", "## Cells of the main seed set (the primary tests average over those with both arms)", ""]
+        for name, part in main.items():
+            n = len(part["train_seeds"]) * len(part["noise_seeds"]) * part["episodes"]
+            cells = [f"{t} / {c}" for c in part["conditions"] for t in part["tasks"]]
+            lines.append(f"- `{name}`: {n} paired initial states per cell: {', '.join(cells)}")
+    choices = d.get("choices") or {}
+    if choices:
+        lines += ["", "## Chosen on the pilot states (vla.protocol.pilot_choices)", ""]
+        for key, value in choices.items():
+            lines.append(f"- {key}: {json.dumps(value, sort_keys=True)}")
+    caps = grid.get("cap_check")
+    if caps:
+        lines += ["", "## Rollout caps against the pilot's successes", "", "| task | cap | median | longest |"]
+        lines.append("|---|---|---|---|")
+        lines += [
+            f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} |"
+            for t, c in sorted(caps.items())
+        ]
     lines += ["", "```json", json.dumps(d, indent=1, sort_keys=True), "```", ""]
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -220,13 +240,19 @@ def pilot_results(episodes: Sequence, parts: Mapping[str, Mapping]) -> list[Epis
 
 def check_pilot_caps(root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int]) -> dict:
     """`check_caps` on every pilot part's records under a benchmark root (the checkpoint sweep's too: a
-    cap must not truncate any pilot success); refuses when there are none."""
+    cap must not truncate any pilot success), for the tasks the main parts evaluate (all, without main
+    parts); refuses when there are none."""
     pilot_parts = [n for n, p in parts.items() if (p or {}).get("seed_set") == "pilot"]
     if not pilot_parts:
         raise ValueError(
             "no grid part runs on the pilot seed set (seed_set: pilot): caps need pilot episodes"
         )
     results = [e.result for name in pilot_parts for e in _records_of(root, name)]  # parts share states
+    evaluated = {
+        t for p in parts.values() if (p or {}).get("seed_set") in ("main", "confirm") for t in p.get("tasks", [])
+    }
+    if evaluated:  # the caps that matter are those the main run uses; a dropped task has none
+        results = [r for r in results if r.task in evaluated]
     if not results:
         raise ValueError(f"no pilot records under {root} for parts {pilot_parts}: run the pilot first")
     return check_caps(results, caps)

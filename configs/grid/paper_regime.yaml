@@ -27,7 +27,11 @@ pilot_caps: &pilot_caps   # the pilot's: far above the first pilot's successes (
   Stack: 600
   PickPlaceCan: 700
   NutAssemblyRound: 700
-horizons: *pilot_caps     # the main run's caps, set from the pilot's successes (choose=true prints them)
+horizons:                 # the main run's: max(2 x median, 1.2 x longest) of the pilot's successes (choose=true)
+  Lift: 120
+  Door: 260
+  Stack: 720               # the pilot's Stack successes reach 600 (its cap): a long tail of late stacks
+  PickPlaceCan: 840        # one pilot success at 699 (AAC, alpha 1.5); the median is 173
 conditions:
   displaced_free:         # the object moved 3-6 cm once, steps 10-40, only while it is free (before the grasp)
     displace_prob: 1.0
@@ -89,9 +93,20 @@ parts:
 primary:                  # over the main seed set's cells (nominal and displaced_free)
   - {name: P1, comparison: aac - fixed_h16}
   - {name: P2, comparison: aac - best_fixed_pilot}
-choices:                  # from `choose=true`: checkpoints, dropped, best_fixed_h, strategy_params
+choices:                  # from `choose=true` on the pilot records (register=true refuses anything else)
   checkpoints:
     Door: epoch_039.ckpt
     Lift: epoch_029.ckpt
     PickPlaceCan: epoch_079.ckpt
     Stack: epoch_059.ckpt
+  dropped:
+    NutAssemblyRound: 'no checkpoint within 50%-90% at fixed_h16 (pilot: epoch_039.ckpt 5%, epoch_059.ckpt 15%); dropped'
+  best_fixed_h:
+    Door: fixed_h4
+    Lift: fixed_h8
+    PickPlaceCan: fixed_h16
+    Stack: fixed_h16
+  strategy_params:
+    aac_pilot:
+      alpha: 1.5
+      execute: first
