@@ -91,7 +91,11 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
         )
     main = {n: p for n, p in (d["parts"] or {}).items() if p.get("seed_set") == "main"}
     if main:
-        lines += ["", "## Cells of the main seed set (the primary tests average over those with both arms)", ""]
+        lines += [
+            "",
+            "## Cells of the main seed set (the primary tests average over those with both arms)",
+            "",
+        ]
         for name, part in main.items():
             n = len(part["train_seeds"]) * len(part["noise_seeds"]) * part["episodes"]
             cells = [f"{t} / {c}" for c in part["conditions"] for t in part["tasks"]]
@@ -103,7 +107,12 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
             lines.append(f"- {key}: {json.dumps(value, sort_keys=True)}")
     caps = grid.get("cap_check")
     if caps:
-        lines += ["", "## Rollout caps against the pilot's successes", "", "| task | cap | median | longest |"]
+        lines += [
+            "",
+            "## Rollout caps against the pilot's successes",
+            "",
+            "| task | cap | median | longest |",
+        ]
         lines.append("|---|---|---|---|")
         lines += [
             f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} |"
@@ -249,7 +258,10 @@ def check_pilot_caps(root: str | Path, parts: Mapping[str, Mapping], caps: Mappi
         )
     results = [e.result for name in pilot_parts for e in _records_of(root, name)]  # parts share states
     evaluated = {
-        t for p in parts.values() if (p or {}).get("seed_set") in ("main", "confirm") for t in p.get("tasks", [])
+        t
+        for p in parts.values()
+        if (p or {}).get("seed_set") in ("main", "confirm")
+        for t in p.get("tasks", [])
     }
     if evaluated:  # the caps that matter are those the main run uses; a dropped task has none
         results = [r for r in results if r.task in evaluated]
