@@ -44,16 +44,21 @@ def probe_figure(result: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    labels = list(dict.fromkeys(r["checkpoint"] for r in result["rows"]))
+    steps = sorted({r["flow_steps"] for r in result["rows"]})
+    styles = dict(zip(steps, [":", "-", "--", "-."] * 4, strict=False))  # flow steps: the line style
+    colors = {c: f"C{i % 10}" for i, c in enumerate(labels)}  # checkpoint: the colour
     for r in result["rows"]:
         if r["phase"] != "all":
             continue
+        style = {"color": colors[r["checkpoint"]], "linestyle": styles[r["flow_steps"]]}
         label = f"{r['checkpoint']}, K={r['flow_steps']}"
-        axes[0].plot(r["entropy"]["mean"], label=label)
-        axes[1].plot(r["scale_free_pos"]["mean"], label=label)
+        axes[0].plot(r["entropy"]["mean"], label=label, **style)
+        axes[1].plot(r["scale_free_pos"]["mean"], label=label, **style)
     axes[0].set(title="E(t), as AAC computes it", xlabel="chunk step t", ylabel="entropy (nats)")
     axes[1].set(title="translation entropy, magnitude removed", xlabel="chunk step t")
-    axes[0].legend(fontsize=7)
+    axes[1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
@@ -62,10 +67,23 @@ def probe_figure(result: dict, path: Path) -> Path:
     return path
 
 
+def _shown(path: str) -> str:
+    """A path relative to the working directory when it lies under it (reports move between machines)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return path
+
+
 def write_probe_report(result: dict, out_dir: str | Path, title: str = "Entropy probe") -> Path:
     """results.md, probe.json and figures/entropy_probe.png in `out_dir`."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    result = {
+        **result,
+        "dataset": _shown(result["dataset"]),
+        "checkpoints": {k: _shown(v) for k, v in result["checkpoints"].items()},
+    }
     with atomic_path(out / "probe.json") as tmp:
         tmp.write_text(json.dumps(result, indent=1) + "\n")
     figure = probe_figure(result, out / "figures" / "entropy_probe.png")
