@@ -50,7 +50,12 @@ def internal(name: str) -> set[str]:
 
 
 def test_kernels_import_only_torch_the_standard_library_and_the_validators() -> None:
-    for kernel in ("vla.inference.aac", "vla.inference.bid", "vla.inference.ensemble"):
+    for kernel in (
+        "vla.inference.aac",
+        "vla.inference.bid",
+        "vla.inference.ensemble",
+        "vla.inference.relative",
+    ):
         top = {m.split(".")[0] for m in imports(kernel)}
         outside = sorted(m for m in top - STDLIB - {"torch", "__future__", "vla"})
         assert not outside, f"{kernel} imports {outside}"

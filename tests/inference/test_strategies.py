@@ -119,6 +119,19 @@ def test_aac_bid_and_rtc_run_and_record() -> None:
     assert weak.records[0].num_samples == 12
 
 
+def test_relative_chunking_runs_and_records() -> None:
+    from vla.inference.strategies import RelativeChunking
+
+    policy = tiny_policy()
+    ours = RelativeChunking(num_samples=6, tau=0.5)
+    run(ours, policy, 12, num_envs=2)
+    assert ours.records and all(2 <= r.chunk_size <= H and r.num_samples == 6 for r in ours.records)
+    assert len(ours.records[0].extra["relative_uncertainty"]) == H
+    assert ours.describe() == {"kind": "relative", "num_samples": 6, "tau": 0.5, "execute": "medoid"}
+    with pytest.raises(ValueError, match="execute must be one of"):
+        RelativeChunking(execute="mode")
+
+
 def test_rtc_freezes_the_delayed_steps() -> None:
     policy, strategy = tiny_policy(), InpaintingRTC(h=4, overlap=4, delay=2)
     run(strategy, policy, 3)

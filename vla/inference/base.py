@@ -39,7 +39,7 @@ class Choice:
     extra: dict = field(default_factory=dict)
 
 
-DESCRIBED = ("h", "num_samples", "alpha", "execute")  # what reports need to know of a strategy
+DESCRIBED = ("h", "num_samples", "alpha", "tau", "execute")  # what reports need to know of a strategy
 
 
 class RolloutStrategy(ABC):

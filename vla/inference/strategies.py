@@ -24,6 +24,7 @@ from vla.inference.base import (
 )
 from vla.inference.bid import bid_select
 from vla.inference.ensemble import TemporalEnsembler, ema_blend
+from vla.inference.relative import medoid_index, relative_chunk_size
 from vla.policy import ChunkSamples, FlowPolicy, Inpainting
 from vla.types import ReplanRecord
 
@@ -35,6 +36,7 @@ __all__ = [
     "EMABlend",
     "FixedChunk",
     "InpaintingRTC",
+    "RelativeChunking",
     "RolloutStrategy",
     "TemporalEnsembling",
     "take_rows",
@@ -316,3 +318,45 @@ class TemporalEnsembling(RolloutStrategy):
                 for j, env in enumerate(active)
             ]
         )
+
+
+class RelativeChunking(ChunkQueueStrategy):
+    """Ours (issue #14): N samples; execute until their spread *relative to the planned motion* has risen
+    by `tau` nats since the first step (vla.inference.relative), so deceleration near a target is not
+    read as confidence; execute the medoid (a consensus) or sample 0."""
+
+    kind = "relative"
+    EXECUTE = ("medoid", "first")
+
+    def __init__(
+        self,
+        num_samples: int = 20,
+        tau: float = 1.0,
+        min_chunk: int = 2,
+        execute: str = "medoid",
+        eps_motion: float = 1e-2,
+        delay: int = 0,
+        name: str = "relative",
+    ) -> None:
+        super().__init__(num_samples, delay)
+        if execute not in self.EXECUTE:
+            raise ValueError(f"{name}: execute must be one of {self.EXECUTE}, got {execute!r}")
+        self.tau, self.min_chunk, self.execute, self.eps_motion, self.name = (
+            float(tau),
+            int(min_chunk),
+            execute,
+            float(eps_motion),
+            name,
+        )
+
+    def choose(self, policy, obs, envs, steps, seeds):
+        samples = policy.sample_chunks(obs, self.num_samples, seeds=seeds)
+        sizes, u = relative_chunk_size(
+            samples.raw, tau=self.tau, min_chunk=self.min_chunk, eps_motion=self.eps_motion
+        )
+        if self.execute == "medoid":
+            index = medoid_index(samples.raw)
+        else:
+            index = torch.zeros(len(envs), dtype=torch.long)
+        extras = [{"relative_uncertainty": [round(float(v), 4) for v in u[b]]} for b in range(len(envs))]
+        return make_choices(samples, index, sizes.tolist(), extras)
