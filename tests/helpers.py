@@ -58,3 +58,19 @@ class SigkillAtEpoch(L.Callback):
     def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if trainer.current_epoch == self.epoch:
             os.kill(os.getpid(), signal.SIGKILL)
+
+
+def tiny_flow_policy(strategy_metadata: dict | None = None):
+    """A small random FlowPolicy over state keys a (3) and b (2), H = 8, D = 7, normalizers fitted."""
+    from vla.models.mlp_head import MLPHeadConfig
+    from vla.policy import FlowPolicy, PolicyConfig
+    from vla.types import DataSpec
+
+    torch.manual_seed(0)
+    spec = DataSpec({"a": 3, "b": 2}, action_dim=7)
+    policy = FlowPolicy(
+        PolicyConfig(state_keys=["a", "b"], horizon=8, head=MLPHeadConfig(hidden_dim=32)), spec
+    )
+    policy.fit_normalizers(torch.randn(100, 5), torch.rand(100, 7) * 2 - 1)
+    policy.strategy_metadata = dict(strategy_metadata or {})
+    return policy.eval()

@@ -10,21 +10,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from vla.models.mlp_head import MLPHeadConfig
-from vla.policy import FlowPolicy, PolicyConfig
+from tests.helpers import tiny_flow_policy
+from vla.policy import FlowPolicy
 from vla.pretrained import PretrainedError, from_pretrained, load_any, save_pretrained
-from vla.types import DataSpec
 
 
 def tiny_policy() -> FlowPolicy:
-    torch.manual_seed(0)
-    spec = DataSpec({"a": 3, "b": 2}, action_dim=7)
-    policy = FlowPolicy(
-        PolicyConfig(state_keys=["a", "b"], horizon=8, head=MLPHeadConfig(hidden_dim=32)), spec
-    )
-    policy.fit_normalizers(torch.randn(100, 5), torch.rand(100, 7) * 2 - 1)
-    policy.strategy_metadata = {"aac_alpha": 2.5}
-    return policy.eval()
+    return tiny_flow_policy({"aac_alpha": 2.5})
 
 
 OBS = {"a": torch.randn(2, 3), "b": torch.randn(2, 2)}

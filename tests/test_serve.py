@@ -7,28 +7,20 @@ import time
 
 import numpy as np
 import pytest
-import torch
 
+from tests.helpers import tiny_flow_policy
 from vla.deploy.server import PolicyServer, ServeConfig
 from vla.deploy.session import Session
 from vla.deploy.wire import packb, unpackb
 from vla.inference.strategies import AdaptiveChunking, FixedChunk, TemporalEnsembling
-from vla.models.mlp_head import MLPHeadConfig
-from vla.policy import FlowPolicy, PolicyConfig
-from vla.types import DataSpec
+from vla.policy import FlowPolicy
 
 openpi_client = pytest.importorskip("openpi_client.websocket_client_policy")
 sync_client = pytest.importorskip("websockets.sync.client")
 
 
 def tiny_policy() -> FlowPolicy:
-    torch.manual_seed(0)
-    spec = DataSpec({"a": 3, "b": 2}, action_dim=7)
-    policy = FlowPolicy(
-        PolicyConfig(state_keys=["a", "b"], horizon=8, head=MLPHeadConfig(hidden_dim=32)), spec
-    )
-    policy.fit_normalizers(torch.randn(100, 5), torch.rand(100, 7) * 2 - 1)
-    return policy.eval()
+    return tiny_flow_policy()
 
 
 def obs(i: int = 0) -> dict:

@@ -15,8 +15,9 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from vla.models.encoders.base import EncoderConfig, EncoderOutput, FrozenEncoder, concat_streams
+from vla.models.encoders.base import EncoderConfig
 from vla.models.encoders.preprocess import ImageTransform
+from vla.models.encoders.timm_text import TextEncoder, VisionTextEncoder
 from vla.models.encoders.weights import MOBILENET_V2, weights_path
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -24,14 +25,12 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 CHANNELS = {14: 160, 15: 160, 16: 160, 17: 320, 18: 1280}  # torchvision mobilenet_v2().features[i]
 
 
-class MobileNetTextEncoder(FrozenEncoder):
+class MobileNetTextEncoder(VisionTextEncoder):
     kind = "mobilenet"
 
     def __init__(self, cfg: EncoderConfig) -> None:
         super().__init__(cfg)
         import torchvision
-
-        from vla.models.encoders.timm_text import TextEncoder
 
         layer = int(cfg.timm_kwargs.get("feature_layer", 17))
         if layer not in CHANNELS:
@@ -55,14 +54,6 @@ class MobileNetTextEncoder(FrozenEncoder):
         self.text = TextEncoder(cfg.text_model, cfg.select_layer, cfg.max_text_tokens, cfg.torch_dtype)
         self._freeze()
 
-    @property
-    def out_dim(self) -> int:
-        return max(self.vision_dim, self.text.dim)
-
-    @property
-    def image_size(self) -> tuple[int, int]:
-        return self.transform.size
-
     def _spec_extra(self) -> dict[str, Any]:
         return {
             "pretrained": self.weights_file is not None,
@@ -75,16 +66,6 @@ class MobileNetTextEncoder(FrozenEncoder):
             **self.text.spec(),
         }
 
-    def _encode(self, frames: list[Tensor], instructions: list[str]) -> EncoderOutput:
-        batch, device = len(instructions), self.device
-        pixels = torch.cat([self.transform(f) for f in frames]).to(self.dtype)
-        maps = self.vision(pixels)  # [N, C, h, w]
-        spatial = maps.flatten(2).transpose(1, 2)
-        feats = torch.cat([spatial.mean(1, keepdim=True), spatial], 1)  # pooled first, then h*w
-        streams = [
-            (v, torch.ones(v.shape[:2], dtype=torch.bool, device=device), i)
-            for i, v in enumerate(feats.split(batch))
-        ]
-        hidden, mask = self.text(instructions, device)
-        streams.append((hidden.to(self.dtype), mask, len(frames)))
-        return concat_streams(streams, self.out_dim)
+    def _features(self, pixels: Tensor) -> Tensor:
+        spatial = self.vision(pixels).flatten(2).transpose(1, 2)  # [N, C, h, w] -> [N, h*w, C]
+        return torch.cat([spatial.mean(1, keepdim=True), spatial], 1)  # pooled first, then h*w

@@ -122,7 +122,39 @@ class TextEncoder(torch.nn.Module):
         return {"text_model": self.name, "text_weights": weights_fingerprint(self.name)}
 
 
-class TimmTextEncoder(FrozenEncoder):
+class VisionTextEncoder(FrozenEncoder):
+    """A frozen vision tower per camera and a frozen text encoder, zero-padded to one width. Subclasses
+    set `transform`, `vision_dim` and `text`, and turn pixels into [cameras * B, T, C] features."""
+
+    transform: ImageTransform
+    vision_dim: int
+    text: TextEncoder
+
+    @property
+    def out_dim(self) -> int:
+        return max(self.vision_dim, self.text.dim)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.transform.size
+
+    def _features(self, pixels: Tensor) -> Tensor:
+        raise NotImplementedError
+
+    def _encode(self, frames: list[Tensor], instructions: list[str]) -> EncoderOutput:
+        batch, device = len(instructions), self.device
+        pixels = torch.cat([self.transform(f) for f in frames]).to(self.dtype)
+        feats = self._features(pixels)
+        streams = [
+            (v, torch.ones(v.shape[:2], dtype=torch.bool, device=device), i)
+            for i, v in enumerate(feats.split(batch))
+        ]
+        hidden, mask = self.text(instructions, device)
+        streams.append((hidden.to(self.dtype), mask, len(frames)))
+        return concat_streams(streams, self.out_dim)
+
+
+class TimmTextEncoder(VisionTextEncoder):
     """A frozen timm vision tower (`pretrained` or `checkpoint_path`) and a frozen text encoder."""
 
     kind = "timm"
@@ -184,29 +216,13 @@ class TimmTextEncoder(FrozenEncoder):
                 "checkpoint_path (a local weights file) or pretrained: false"
             ) from err
 
-    def _encode(self, frames: list[Tensor], instructions: list[str]) -> EncoderOutput:
-        batch, device = len(instructions), self.device
-        pixels = torch.cat([self.transform(f) for f in frames]).to(self.dtype)
+    def _features(self, pixels: Tensor) -> Tensor:
         feats = self.vision.forward_features(pixels)
         if feats.dim() == 4:  # CNN feature map [N, C, h, w] -> [N, h*w, C]
             feats = feats.flatten(2).transpose(1, 2)
         if feats.dim() != 3:
             raise ValueError(f"timm {self.cfg.model!r} forward_features gave shape {tuple(feats.shape)}")
-        streams = [
-            (v, torch.ones(v.shape[:2], dtype=torch.bool, device=device), i)
-            for i, v in enumerate(feats.split(batch))
-        ]
-        hidden, mask = self.text(instructions, device)
-        streams.append((hidden.to(self.dtype), mask, len(frames)))
-        return concat_streams(streams, self.out_dim)
-
-    @property
-    def out_dim(self) -> int:
-        return max(self.vision_dim, self.text.dim)
-
-    @property
-    def image_size(self) -> tuple[int, int]:
-        return self.transform.size
+        return feats
 
     def _spec_extra(self) -> dict[str, Any]:
         return {
