@@ -61,7 +61,8 @@ ENTROPY_NOTE = (
     "AAC's per-step action entropy E(t) of its N samples (normalized actions), averaged over replans, at "
     "t = 0..H-1, for all replans and by what the executed chunk does with the gripper: approach (open "
     "throughout), contact (it opens or closes) and transport (closed throughout). Records from before the "
-    "phase label have the `all` row only. Slope: least squares per step of the mean curve."
+    "phase label have the `all` row only. Slope: least squares per step of the mean curve. What this "
+    "entropy measures, cause by cause: docs/entropy/README.md (scripts/entropy_study.py)."
 )
 CELLS_NOTE = (
     "Success at fixed h = 16 of the policy each cell evaluates, on the tabled states; the protocol wants "
