@@ -4,6 +4,7 @@ connection, and the requests it refuses while it keeps serving the others."""
 from __future__ import annotations
 
 import time
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -224,3 +225,42 @@ def test_the_runner_without_latency_executes_the_replies_in_order() -> None:
     replay = Session(policy, "strategy", lambda: FixedChunk(h=4))
     expected = [a for k in (0, 4, 8, 12) for a in replay.handle(obs(k))["actions"]][:13]
     np.testing.assert_array_equal(np.array(env.actions), np.array(expected))
+
+
+def test_five_seeded_lift_episodes_through_openpi_client_equal_the_in_process_run(server) -> None:
+    """A robosuite robot driven through the server by openpi's client, at delay 0, has exactly the
+    outcomes (success, length, replans) of the same episodes rolled out in process."""
+    from tests.helpers import ScriptedLiftPolicy
+    from vla.deploy.runner import AsyncRunner
+    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+    from vla.eval.rollout import RolloutRunner
+    from vla.utils.seeding import episode_seeds
+
+    class Float32Scripted(ScriptedLiftPolicy):  # sees what a served policy sees: float32 observations
+        state_dims: ClassVar[dict] = {"robot0_eef_pos": 3, "cube_pos": 3, "robot0_gripper_qpos": 2}
+
+        def sample_chunks(self, obs, num_samples=1, **kw):
+            obs = {k: np.asarray(obs[k], dtype=np.float32) for k in self.state_dims}
+            return super().sample_chunks(obs, num_samples, **kw)
+
+    seeds = episode_seeds("Lift", 5)
+    cfg = EnvConfig(task="Lift", horizon=60)
+    runner = RolloutRunner(cfg, num_envs=1)
+    try:
+        expected, _ = runner.run(Float32Scripted(), FixedChunk(h=4), seeds)
+    finally:
+        runner.close()
+    s = PolicyServer(Float32Scripted(), ServeConfig(port=0), lambda: FixedChunk(h=4)).start_in_thread()
+    try:
+        remote = client(s)
+        env = RobosuiteEnv(cfg)
+        logs = [
+            AsyncRunner(remote.infer, list(Float32Scripted.state_dims), 0).run_episode(env, seed, 60)
+            for seed in seeds
+        ]
+        env.close()
+    finally:
+        s.stop()
+    assert [(r.success, r.length) for r in expected] == [(log.success, log.steps) for log in logs]
+    assert [r.num_replans for r in expected] == [len(log.replans) for log in logs]
+    assert 0 < sum(r.success for r in expected) < 5  # outcomes differ between episodes: the check bites
