@@ -40,7 +40,7 @@ def camera_demos(tmp_path_factory) -> Path:
 
 
 def fit(
-    dataset: Path, tmp_path: Path, cache_dir: str | None, steps: int = 3
+    dataset: Path, tmp_path: Path, cache_dir: str | None, steps: int = 3, encoder: dict = ENCODER
 ) -> tuple[VLALitModule, DemoDataModule]:
     dm = DemoDataModule(
         dataset_path=str(dataset),
@@ -51,7 +51,7 @@ def fit(
         val_fraction=0.0,
         feature_cache_dir=cache_dir,
     )
-    module = VLALitModule(policy={"state_keys": KEYS, "horizon": 8, "head": HEAD, "encoder": ENCODER})
+    module = VLALitModule(policy={"state_keys": KEYS, "horizon": 8, "head": HEAD, "encoder": encoder})
     fit_briefly(module, dm, tmp_path, steps)
     return module, dm
 
@@ -111,3 +111,26 @@ def test_augmentation_on_the_fly_only(camera_demos: Path) -> None:
     raw = dm.train_set.images["agentview_image"][0]
     assert not torch.equal(dm.train_set[0]["obs"]["agentview_image"], raw)  # training frames are augmented
     assert torch.equal(dm.val_set[0]["obs"]["agentview_image"], dm.val_set.images["agentview_image"][0])
+
+
+def test_the_pretrained_mobilenet_pipeline_runs_end_to_end(camera_demos: Path, tmp_path: Path) -> None:
+    """Pixels -> the pretrained ImageNet MobileNetV2 (cached) -> DiT head -> checkpoint -> rollout."""
+    from vla.models.encoders.weights import MOBILENET_V2, weights_dir
+
+    if not (weights_dir() / MOBILENET_V2.name).is_file():
+        pytest.skip("pretrained MobileNetV2 not installed (make install extracts it)")
+    encoder = {
+        "kind": "mobilenet",
+        "camera_keys": ["agentview_image"],
+        "image_size": 32,
+        "max_text_tokens": 8,
+    }
+    module, dm = fit(camera_demos, tmp_path, str(tmp_path / "cache"), steps=2, encoder=encoder)
+    assert dm.cache_hit is False and module.policy.encoder.spec()["pretrained"] is True
+    ckpt = tmp_path / "m.ckpt"
+    module.trainer.save_checkpoint(ckpt)
+    policy = load_policy(ckpt)
+    runner = RolloutRunner(EnvConfig(task="Lift", cameras=["agentview"], image_size=32, horizon=5))
+    results, _ = runner.run(policy, FixedChunk(h=4), episode_seeds("Lift", 1))
+    runner.close()
+    assert results[0].length == 5
