@@ -8,3 +8,19 @@ from vla.envs.rendering import configure_gl as _configure_gl
 # MuJoCo reads MUJOCO_GL when it is first imported (robosuite imports it): choose the offscreen backend
 # before any submodule can import it.
 _configure_gl()
+
+
+def _register_gym_envs() -> None:
+    """gymnasium.make("vla/<Task>-v0") after `import vla`; the env class loads only when one is made."""
+    try:
+        import gymnasium
+    except ImportError:  # gymnasium is a dependency, but a trimmed install keeps working without it
+        return
+    from vla.envs.tasks import TASKS
+
+    for task in TASKS:
+        if f"vla/{task}-v0" not in gymnasium.registry:
+            gymnasium.register(f"vla/{task}-v0", entry_point="vla.envs.gym:VLAEnv", kwargs={"task": task})
+
+
+_register_gym_envs()

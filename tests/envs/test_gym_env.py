@@ -14,7 +14,9 @@ def test_vla_lift_passes_gymnasiums_env_checker_and_resets_like_our_env() -> Non
 
     from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
 
-    env = gymnasium.make("vla.envs.gym:vla/Lift-v0")
+    import vla  # noqa: F401  (registers vla/<Task>-v0)
+
+    env = gymnasium.make("vla/Lift-v0")
     check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=123)
     ours = RobosuiteEnv(EnvConfig(task="Lift")).reset(123)

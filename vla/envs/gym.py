@@ -1,5 +1,5 @@
-"""The robosuite tasks as gymnasium envs: `gymnasium.make("vla/Lift-v0")` once this module is imported,
-or `gymnasium.make("vla.envs.gym:vla/Lift-v0")` from anywhere (gymnasium imports the module first).
+"""The robosuite tasks as gymnasium envs: `gymnasium.make("vla/Lift-v0")` once `vla` is imported (it
+registers every task), or `gymnasium.make("vla.envs.gym:vla/Lift-v0")` from anywhere.
 
 Observations are a Dict of float32 state arrays (and uint8 camera images when `cameras` are given), actions
 the 7-D OSC delta in [-1, 1]. `reset(seed=s)` is `RobosuiteEnv.reset(s)`: the same initial state the
@@ -89,7 +89,7 @@ def register_all() -> list[str]:
     for task in TASKS:
         env_id = f"vla/{task}-v0"
         if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point=VLAEnv, kwargs={"task": task})
+            gymnasium.register(env_id, entry_point="vla.envs.gym:VLAEnv", kwargs={"task": task})
         ids.append(env_id)
     return ids
 
