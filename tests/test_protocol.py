@@ -178,6 +178,18 @@ def test_one_policy_per_task_plans_per_task_trainings_and_evaluations(tmp_path: 
         grid(tmp_path, policies={"Lift": []})
 
 
+def test_only_trains_the_policies_the_selected_parts_evaluate(tmp_path: Path) -> None:
+    cfg = grid(tmp_path, policies={"Lift": [], "Door": []})
+    lift_only = GridPart(["aac"], ["Lift"], ["nominal"], [0], [0], 5, seed_set="pilot")
+    cfg = dataclasses.replace(cfg, parts={**cfg.parts, "lift": lift_only})
+    trains = {j.name for j in plan(cfg, python="python", only=["lift"]) if j.name.startswith("train_")}
+    assert trains == {"train_Lift_seed0"}  # Door's policy: no selected part evaluates it
+    assert {j.name for j in plan(cfg, python="python") if j.name.startswith("train_")} == {
+        "train_Lift_seed0",
+        "train_Door_seed0",
+    }
+
+
 def test_suggested_caps_fit_the_check_with_room() -> None:
     from vla.protocol import suggest_caps
 

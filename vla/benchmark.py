@@ -161,10 +161,12 @@ def checkpoint_dir(root: Path, train_seed: int, task: str | None = None) -> Path
     return root / "train" / (f"{task}/seed{train_seed}" if task else f"seed{train_seed}")
 
 
-def _training_jobs(cfg: BenchmarkConfig, python: str) -> list[Job]:
-    """One training per seed (a shared policy) or per (task, seed) (`policies`)."""
+def _training_jobs(cfg: BenchmarkConfig, python: str, tasks: set[str] | None = None) -> list[Job]:
+    """One training per seed (a shared policy) or per (task, seed) (`policies`; only those in `tasks`,
+    when given: a policy no selected part evaluates is not trained)."""
     root, jobs = Path(cfg.root), []
-    for task, extra in cfg.policies.items() if cfg.policies else [(None, [])]:
+    policies = {t: x for t, x in cfg.policies.items() if tasks is None or t in tasks}
+    for task, extra in policies.items() if cfg.policies else [(None, [])]:
         for seed in cfg.train_seeds:
             out = checkpoint_dir(root, seed, task)
             argv = [python, str(ROOT / "scripts/train.py"), f"experiment={cfg.experiment}", f"seed={seed}"]
@@ -219,7 +221,8 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
     unknown = sorted(set(only or []) - set(cfg.parts))
     if unknown:
         raise ValueError(f"benchmark only={unknown}: not among the grid's parts {list(cfg.parts)}")
-    jobs = _training_jobs(cfg, python)
+    selected = {t for kind, part in cfg.parts.items() if not only or kind in only for t in part.tasks}
+    jobs = _training_jobs(cfg, python, selected)
     for kind, part in cfg.parts.items():
         if only and kind not in only:
             continue
