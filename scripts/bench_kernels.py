@@ -17,6 +17,7 @@ import torch
 from vla.eval.bench import median_ms
 from vla.inference.aac import select_chunk_size
 from vla.inference.bid import bid_select
+from vla.inference.relative import medoid_index, relative_chunk_size
 
 
 def main() -> None:
@@ -47,6 +48,8 @@ def main() -> None:
         "bid_weak_prior_ms": median_ms(
             lambda: bid_select(strong, weak, prior), args.repeats, warmup=20, sync=cuda
         ),
+        "relative_ms": median_ms(lambda: relative_chunk_size(strong), args.repeats, warmup=20, sync=cuda),
+        "medoid_ms": median_ms(lambda: medoid_index(strong), args.repeats, warmup=20, sync=cuda),
     }
     print(f"device={device} threads={torch.get_num_threads()} B={b} N={n} H={h} D={d} repeats={args.repeats}")
     print(f"{'kernel':<22}{'median ms':>10}")
