@@ -89,6 +89,34 @@ def test_a_tie_between_aac_variants_keeps_the_papers_settings(tmp_path: Path) ->
     assert chosen["strategy_params"] == {"aac_pilot": {"alpha": 3.0, "execute": "first"}}
 
 
+def test_a_second_pilot_part_tunes_ours_and_leaves_the_other_choices(tmp_path: Path) -> None:
+    grid = pilot_root(tmp_path, 5)
+    before = pilot_choices(tmp_path, grid)
+    relative = {"kind": "relative", "num_samples": 20, "role": "main"}
+    grid["strategies"] = {
+        **STRATEGIES,
+        "relative": {**relative, "tau": 1.0, "execute": "medoid"},
+        "relative_tune_t2": {**relative, "tau": 2.0, "execute": "medoid"},
+        "relative_tune_t1_first": {**relative, "tau": 1.0, "execute": "first"},
+        "relative_pilot": {**relative, "tau": 1.0, "execute": "medoid"},
+    }
+    grid["parts"]["pilot_relative"] = {"seed_set": "pilot", "tasks": ["Lift", "Door"]}
+    wins = {"relative": (6, 6), "relative_tune_t2": (9, 7), "relative_tune_t1_first": (9, 3)}  # t2: 80%
+    for i, task in enumerate(("Lift", "Door")):
+        rows = [r for s, k in wins.items() for r in outcomes(task, s, k[i])]
+        rows += outcomes(task, "relative_pilot", 10)  # the arm being tuned is never its own candidate
+        write(tmp_path, "pilot_relative", task, rows)
+    after = pilot_choices(tmp_path, grid)
+    assert after["strategy_params"] == {
+        "aac_pilot": before["strategy_params"]["aac_pilot"],
+        "relative_pilot": {"tau": 2.0, "execute": "medoid"},
+    }
+    assert {k: after[k] for k in ("checkpoints", "best_fixed_h")} == {
+        k: before[k] for k in ("checkpoints", "best_fixed_h")
+    }
+    assert after["evidence"]["variants"]["relative_pilot"]["rates"]["relative_tune_t2"] == pytest.approx(0.8)
+
+
 def test_registration_refuses_choices_the_pilot_did_not_make(tmp_path: Path) -> None:
     grid = pilot_root(tmp_path, 5)
     computed = pilot_choices(tmp_path, grid)

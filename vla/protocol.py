@@ -306,19 +306,28 @@ def choose_variant(
     }
 
 
+# The tuned arms: {arm: (the strategy kind its candidates share, the parameters it takes from the best
+# candidate, the candidate that wins ties: the published setting)}. An arm whose kind the pilot part never
+# ran is not chosen.
+TUNED_ARMS: dict[str, tuple[str, tuple[str, ...], str]] = {
+    "aac_pilot": ("aac", ("alpha", "execute"), "aac"),
+    "relative_pilot": ("relative", ("tau", "execute"), "relative"),
+}
+
+
 def pilot_choices(
     root: str | Path,
     grid: Mapping,
     base: str = "fixed_h16",
-    tuned: str = "aac_pilot",
-    tuned_keys: Sequence[str] = ("alpha", "execute"),
+    tuned: Mapping[str, tuple[str, Sequence[str], str]] = TUNED_ARMS,
 ) -> dict:
     """What the main run takes from the pilot, computed from the pilot parts' records only (a grid.json
     record: `parts`, `strategies`):
     - `checkpoints`: per task, from the checkpoint sweep (`select_checkpoints` at `base`); `dropped`: the
       tasks no checkpoint brings into the band, with the reason;
     - `best_fixed_h`: per kept task, from the pilot part (the chosen checkpoints, every strategy);
-    - `strategy_params`: `tuned`'s `tuned_keys` from the main AAC variants the pilot part ran.
+    - `strategy_params`: per tuned arm (`TUNED_ARMS`), its keys from the best of the main variants of its
+      kind the pilot parts ran.
     `evidence` holds the rates each choice rests on, for the report."""
     parts, strategies = grid["parts"], grid.get("strategies") or {}
     by_checkpoint: dict[str, list[EpisodeResult]] = {}
@@ -335,19 +344,23 @@ def pilot_choices(
     ]
     fixed = {s: d["h"] for s, d in strategies.items() if d.get("kind") == "fixed" and d.get("role") == "main"}
     out["best_fixed_h"] = best_fixed_h(results, fixed)
-    variants = {
-        s: d
-        for s, d in strategies.items()
-        if d.get("kind") == "aac" and d.get("role") == "main" and s != tuned
-    }
-    variant = choose_variant(results, variants, tuned_keys, prefer="aac")
-    out["strategy_params"] = {tuned: variant["params"]} if variant else {}
+    chosen_variants = {}
+    for arm, (kind, keys, prefer) in tuned.items():
+        variants = {
+            s: d
+            for s, d in strategies.items()
+            if d.get("kind") == kind and d.get("role") == "main" and s not in tuned
+        }
+        variant = choose_variant(results, variants, keys, prefer=prefer)
+        if variant:
+            chosen_variants[arm] = variant
+    out["strategy_params"] = {arm: v["params"] for arm, v in chosen_variants.items()}
     out["evidence"] = {
         "checkpoint_rates": {
             c: {t: r for (t, s), r in success_rates(v).items() if s == base} for c, v in by_checkpoint.items()
         },
         "pilot_rates": {f"{t}/{s}": r for (t, s), r in success_rates(results).items()},
-        "variant": variant,
+        "variants": chosen_variants,
     }
     return out
 

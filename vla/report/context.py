@@ -172,13 +172,15 @@ def pilot_tables(chosen: dict, caps: dict | str | None = None) -> list[str]:
                 row.append(f"**{text}**" if s == best else text)
             lines.append(f"| {t} | " + " | ".join(row) + " |")
         lines.append("")
-    variant = evidence.get("variant")
-    if variant:
+    variants = evidence.get("variants") or (
+        {"aac_pilot": evidence["variant"]} if evidence.get("variant") else {}
+    )
+    for arm, variant in sorted(variants.items()):
         means = ", ".join(f"{s} {100 * r:.1f}%" for s, r in sorted(variant["rates"].items()))
         params = ", ".join(f"{k} = {v}" for k, v in variant["params"].items())
         lines += [
-            f"AAC variants, task-averaged pilot success: {means}. The tuned arm takes {variant['chosen']}'s "
-            f"{params}.",
+            f"Candidates for {arm}, task-averaged pilot success: {means}. {arm} takes "
+            f"{variant['chosen']}'s {params}.",
             "",
         ]
     if isinstance(caps, dict):

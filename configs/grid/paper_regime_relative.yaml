@@ -1,0 +1,38 @@
+# @package _global_
+# Ours (issue #14: RelativeChunking, vla.inference.relative) against AAC, the best fixed h, h = 16 and
+# ensembling, as a second registration on top of grid=paper_regime: the same root, so the same trained
+# policies, pilot-chosen checkpoints and caps; its own pilot part tunes tau / execute, and one
+# confirmatory part runs on the `confirm` seed set, which no other part has drawn from.
+#   1. the candidates on the pilot states (the paper_regime pilot's states and checkpoints):
+#      python scripts/benchmark.py grid=paper_regime_relative only=[pilot_relative] perf=false
+#   2. put `choices.strategy_params.relative_pilot` from `choose=true` below, then register and commit:
+#      python scripts/benchmark.py grid=paper_regime_relative register=true registration=docs/preregistration_relative.md
+#   3. the confirmatory run and its report (the confirm seed set only):
+#      python scripts/benchmark.py grid=paper_regime_relative registration=docs/preregistration_relative.md only=[confirm_relative] perf=false report_seed_set=confirm report_dir=docs/confirm_relative
+defaults:
+  - paper_regime
+  - _self_
+grid_name: paper_regime_relative
+root: ${paths.log_dir}/benchmark/paper_regime
+parts:
+  pilot_relative:         # the candidates, on the pilot states at the chosen checkpoints (pilot caps)
+    strategies: [relative, relative_tune]
+    tasks: [Lift, Door, Stack, PickPlaceCan]
+    conditions: [nominal]
+    train_seeds: [0]
+    noise_seeds: [0]
+    episodes: 20
+    seed_set: pilot
+    horizons: {Lift: 200, Door: 400, Stack: 600, PickPlaceCan: 700}
+  confirm_relative:       # 5 x 40 = 200 fresh pairs per task, 800 pooled (the issue's >= 800)
+    strategies: [relative_pilot, aac, fixed_main, ensemble]
+    tasks: [Lift, Door, Stack, PickPlaceCan]
+    conditions: [nominal]
+    train_seeds: [0]
+    noise_seeds: [0, 1, 2, 3, 4]
+    episodes: 40
+    seed_set: confirm
+primary:                  # over the confirm seed set's cells (report_seed_set=confirm)
+  - {name: C1, comparison: relative_pilot - aac}
+  - {name: C2, comparison: relative_pilot - best_fixed_pilot}
+  - {name: C3, comparison: relative_pilot - ensemble}
