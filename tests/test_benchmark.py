@@ -316,7 +316,9 @@ def test_a_retrained_checkpoint_reruns_its_evaluations(tmp_path: Path) -> None:
     run_job(job, tmp_path / "logs")
     assert is_done(job)
     stat = ckpt.stat()
-    os.utime(ckpt, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))  # trained again
+    os.utime(ckpt, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
+    assert is_done(job)  # trained again to the same bytes (a deterministic retraining, a fresh clone)
+    ckpt.write_text("weights v2")  # trained again to other weights
     assert not is_done(job)
     ckpt.unlink()
     assert not is_done(job)

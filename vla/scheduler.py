@@ -14,7 +14,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from vla.utils.io import atomic_path
+from vla.utils.io import atomic_path, sha256_of
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,13 +32,21 @@ def _job_file(job: Job) -> Path:
     return job.done.parent / f"{job.done.stem}.job.json"
 
 
-def _mtimes(paths: list[Path]) -> dict[str, int]:
-    return {str(p): p.stat().st_mtime_ns for p in paths if p.exists()}
+def _fingerprints(paths: list[Path]) -> dict[str, str]:
+    """sha256 of each existing input: a checkpoint trained again to the same bytes (a deterministic
+    retraining on a fresh machine) leaves its evaluations done; different weights rerun them."""
+    return {str(p): sha256_of(p) for p in paths if p.exists()}
+
+
+def _same_inputs(recorded: dict, paths: list[Path]) -> bool:
+    if all(isinstance(v, int) for v in recorded.values()):  # job files that kept mtimes (older runs)
+        return recorded == {str(p): p.stat().st_mtime_ns for p in paths if p.exists()}
+    return recorded == _fingerprints(paths)
 
 
 def is_done(job: Job) -> bool:
     """Finished, with the same command line and the same input files: a job whose settings changed, or
-    whose checkpoint was trained again, is run again (evaluations then resume their unchanged (task,
+    whose checkpoint was trained again to other weights, is run again (evaluations then resume their unchanged (task,
     strategy) parts by key)."""
     if not job.done.exists():
         return False
@@ -48,7 +56,7 @@ def is_done(job: Job) -> bool:
     info = json.loads(recorded.read_text())
     if info["argv"][1:] != job.argv[1:]:  # the interpreter may differ
         return False
-    return "inputs" not in info or info["inputs"] == _mtimes([Path(p) for p in info["inputs"]])
+    return "inputs" not in info or _same_inputs(info["inputs"], [Path(p) for p in info["inputs"]])
 
 
 def _resume_training(job: Job) -> list[str]:
@@ -76,7 +84,7 @@ def run_job(job: Job, log_dir: Path) -> float:
         raise RuntimeError(f"benchmark job {job.name} exited 0 but left no {job.done}; see {log}")
     with atomic_path(_job_file(job)) as tmp:
         tmp.write_text(
-            json.dumps({"argv": job.argv, "seconds": round(seconds), "inputs": _mtimes(job.inputs)})
+            json.dumps({"argv": job.argv, "seconds": round(seconds), "inputs": _fingerprints(job.inputs)})
         )
     return seconds
 

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from vla.models.encoders import build_encoder
-from vla.models.encoders.weights import MOBILENET_V2, sha256_of, weights_dir, weights_path
+from vla.models.encoders.weights import MOBILENET_V2, weights_dir, weights_path
+from vla.utils.io import sha256_of
 
 CFG = {
     "kind": "mobilenet",

@@ -17,6 +17,8 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from vla.utils.io import sha256_of
+
 ROOT = Path(__file__).resolve().parents[3]
 
 
@@ -43,14 +45,6 @@ SHIPPED = (MOBILENET_V2,)
 
 def weights_dir() -> Path:
     return Path(os.environ.get("VLA_WEIGHTS_DIR", ROOT / "data" / "weights"))
-
-
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def weights_path(weights: ShippedWeights, verify: bool = True) -> Path:
