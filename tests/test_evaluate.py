@@ -71,3 +71,25 @@ def test_missing_checkpoint_is_named(tmp_path: Path) -> None:
     cfg = compose_eval([f"ckpt_path={tmp_path / 'nope.ckpt'}"])
     with pytest.raises(FileNotFoundError, match=r"nope\.ckpt"):
         evaluate(cfg)
+
+
+def test_the_resume_key_follows_the_checkpoints_bytes_not_its_mtime(tmp_path: Path) -> None:
+    import os
+
+    from vla.evaluate import evaluation_key
+
+    ckpt = tmp_path / "epoch_029.ckpt"
+    ckpt.write_bytes(b"weights v1")
+    cfg = compose_eval([f"ckpt_path={ckpt}"])
+    key = evaluation_key(cfg)
+    os.utime(ckpt, ns=(0, 123))  # retrained to the same bytes (a fresh clone)
+    assert evaluation_key(cfg) == key
+    ckpt.write_bytes(b"weights v2")
+    assert evaluation_key(cfg) != key
+    pretrained = tmp_path / "pretrained"
+    pretrained.mkdir()
+    (pretrained / "config.json").write_text("{}")
+    cfg = compose_eval([f"ckpt_path={pretrained}"])
+    key = evaluation_key(cfg)
+    (pretrained / "model.safetensors").write_bytes(b"w")
+    assert evaluation_key(cfg) != key

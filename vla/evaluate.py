@@ -18,14 +18,15 @@ from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.train import build  # also registers the config resolvers
 from vla.utils.config import build_dataclass, positive_int
-from vla.utils.io import atomic_path
+from vla.utils.io import atomic_path, content_fingerprint
 
 
 def evaluation_key(cfg: DictConfig) -> str:
-    """Same checkpoint (path and mtime), strategies, tasks, episodes and seed -> same key: safe to resume."""
+    """Same checkpoint (path and contents), strategies, tasks, episodes and seed -> same key: safe to
+    resume, also from records carried to a fresh clone whose checkpoint was retrained to the same bytes."""
     ckpt = Path(cfg.ckpt_path)
     desc = {
-        "ckpt": [str(ckpt.resolve()), ckpt.stat().st_mtime_ns],
+        "ckpt": [str(ckpt.resolve()), content_fingerprint(ckpt)],
         "strategies": OmegaConf.to_container(cfg.strategies, resolve=True),
         "env": OmegaConf.to_container(cfg.env, resolve=True),
         "tasks": OmegaConf.to_container(cfg.tasks, resolve=True) if cfg.get("tasks") else None,

@@ -30,3 +30,15 @@ def sha256_of(path: str | os.PathLike) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def content_fingerprint(path: str | os.PathLike) -> str:
+    """sha256 of a file, or of a directory's files (names and contents, sorted): equal for equal bytes
+    wherever and whenever they were written, unlike a path and mtime."""
+    path = Path(path)
+    if path.is_file():
+        return sha256_of(path)
+    digest = hashlib.sha256()
+    for f in sorted(p for p in path.rglob("*") if p.is_file()):
+        digest.update(f"{f.relative_to(path).as_posix()}\0{sha256_of(f)}\0".encode())
+    return digest.hexdigest()
