@@ -322,3 +322,27 @@ def test_a_retrained_checkpoint_reruns_its_evaluations(tmp_path: Path) -> None:
     assert not is_done(job)
     ckpt.unlink()
     assert not is_done(job)
+
+
+def test_the_records_beside_a_report_put_back_resume_the_grid(tmp_path: Path) -> None:
+    import shutil
+
+    from vla.report.sources import copy_records
+    from vla.scheduler import is_done, run_job
+
+    root, ckpt = tmp_path / "root", tmp_path / "epoch_029.ckpt"
+    ckpt.write_bytes(b"weights")
+    block = root / "main" / "nominal" / "seed0" / "noise0"
+    rows = [EpisodeResult("Lift", "aac", 0, 7, True, 40, 3, 60, None)]
+    write_episodes_csv(rows, block / "Lift" / "episodes.csv")
+    done = block / "metrics_Lift.json"
+    job = Job(
+        "main_Lift", [sys.executable, "-c", f"open({str(done)!r}, 'w').write('{{}}')"], done, inputs=[ckpt]
+    )
+    run_job(job, root / "logs")
+    copy_records(root, tmp_path / "report")
+    shutil.rmtree(root)  # a fresh clone: the outputs are gone, the committed records are not
+    assert not is_done(job)
+    shutil.copytree(tmp_path / "report" / "records", root)
+    ckpt.write_bytes(b"weights")  # retrained to the same bytes
+    assert is_done(job)

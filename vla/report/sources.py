@@ -189,7 +189,8 @@ def read_performance(perf_dir: Path | None) -> dict[str, dict | str]:
 
 def copy_records(root: str | Path, out_dir: str | Path) -> Path:
     """The CSVs the report reads, gzip-compressed under <out_dir>/records with the same layout, so the
-    report can be rebuilt from them (`scripts/report.py <out_dir>/records --out <out_dir>`)."""
+    report can be rebuilt from them (`scripts/report.py <out_dir>/records --out <out_dir>`), and each
+    finished job's marker, so the copy put back under a root (with the same checkpoints) skips those jobs."""
     root, dest = Path(root), Path(out_dir) / "records"
     if dest.exists():  # a previous copy may hold parts this run no longer has
         shutil.rmtree(dest)
@@ -214,6 +215,11 @@ def copy_records(root: str | Path, out_dir: str | Path) -> Path:
             else:
                 with open(path, "rb") as src, gzip.GzipFile(tmp, "wb", mtime=0) as out:
                     shutil.copyfileobj(src, out)
+    for marker in sorted(root.glob("*/*/seed*/noise*/metrics*.json")):  # done markers and job files: the
+        if parts is None or marker.relative_to(root).parts[0] in parts:  # copy, put back, resumes the grid
+            target = dest / marker.relative_to(root)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(marker, target)
     for name in ("perf", "grid.json", "invocations.json"):  # what the header and Performance section read
         src = root / name
         if src.is_dir():
