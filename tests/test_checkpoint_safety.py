@@ -106,3 +106,22 @@ def test_a_torch_file_without_a_policy_is_named(tmp_path: Path) -> None:
     torch.save({"weight": torch.zeros(2)}, path)
     with pytest.raises(CheckpointError, match=r"weights\.pt is not a vla checkpoint"):
         load_policy(path)
+
+
+def test_the_policy_fingerprint_follows_the_weights_not_the_paths(tmp_path: Path) -> None:
+    from vla.checkpoint import policy_fingerprint
+
+    def save(name: str, weight: float, where: str) -> Path:
+        path = tmp_path / name
+        state = {"w": torch.full((2, 3), weight), "h": torch.ones(2, dtype=torch.bfloat16)}
+        torch.save(
+            {"vla": {"policy": {"horizon": 16}}, "state_dict": state, "callbacks": {"dirpath": where}}, path
+        )
+        return path
+
+    here, elsewhere = save("a.ckpt", 0.5, "/clone/a"), save("b.ckpt", 0.5, "/clone/b")
+    assert policy_fingerprint(here) == policy_fingerprint(elsewhere)  # a retraining in another clone
+    assert policy_fingerprint(save("c.ckpt", 0.25, "/clone/a")) != policy_fingerprint(here)
+    garbage = tmp_path / "garbage.ckpt"
+    garbage.write_bytes(b"not a checkpoint")
+    assert len(policy_fingerprint(garbage)) == 64  # not a checkpoint: its bytes (the job then fails loudly)

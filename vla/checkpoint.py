@@ -8,6 +8,7 @@ in it runs. vla's own checkpoints (Lightning's `.ckpt` files with a `vla` entry)
 
 from __future__ import annotations
 
+import hashlib
 import json
 import pickle
 import re
@@ -18,12 +19,33 @@ from typing import Any
 import torch
 
 from vla.policy import FlowPolicy
+from vla.utils.io import content_fingerprint
 
 CHECKPOINT_KEY = "vla"
 
 
 class CheckpointError(ValueError):
     """A file that is not a vla checkpoint, or one that holds more than data."""
+
+
+def policy_fingerprint(path: str | Path) -> str:
+    """What an evaluation of `path` depends on: a vla `.ckpt`'s weights and its vla entry (not the
+    optimizer state or the paths Lightning records, which differ between clones), a pretrained
+    directory's files, any other file's bytes. Equal for a deterministic retraining anywhere."""
+    path = Path(path)
+    if not (path.is_file() and path.suffix == ".ckpt"):
+        return content_fingerprint(path)
+    try:
+        ckpt = read_checkpoint(path)
+    except CheckpointError:
+        return content_fingerprint(path)
+    digest = hashlib.sha256()
+    for key in sorted(ckpt["state_dict"]):
+        tensor = ckpt["state_dict"][key].detach().cpu().contiguous()
+        digest.update(f"{key}\0{tensor.dtype}\0{tuple(tensor.shape)}\0".encode())
+        digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes())
+    digest.update(json.dumps(ckpt[CHECKPOINT_KEY], sort_keys=True, default=str).encode())
+    return digest.hexdigest()
 
 
 def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:

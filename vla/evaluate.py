@@ -10,6 +10,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from vla.checkpoint import policy_fingerprint
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
 from vla.eval.records import write_description
@@ -18,15 +19,15 @@ from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.train import build  # also registers the config resolvers
 from vla.utils.config import build_dataclass, positive_int
-from vla.utils.io import atomic_path, content_fingerprint
+from vla.utils.io import atomic_path
 
 
 def evaluation_key(cfg: DictConfig) -> str:
     """Same checkpoint (path and contents), strategies, tasks, episodes and seed -> same key: safe to
-    resume, also from records carried to a fresh clone whose checkpoint was retrained to the same bytes."""
+    resume, also from records carried to a fresh clone whose checkpoint was retrained to the same weights."""
     ckpt = Path(cfg.ckpt_path)
     desc = {
-        "ckpt": [str(ckpt.resolve()), content_fingerprint(ckpt)],
+        "ckpt": [str(ckpt.resolve()), policy_fingerprint(ckpt)],
         "strategies": OmegaConf.to_container(cfg.strategies, resolve=True),
         "env": OmegaConf.to_container(cfg.env, resolve=True),
         "tasks": OmegaConf.to_container(cfg.tasks, resolve=True) if cfg.get("tasks") else None,

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from vla.utils.io import atomic_path, content_fingerprint
+from vla.utils.io import atomic_path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,9 +33,12 @@ def _job_file(job: Job) -> Path:
 
 
 def _fingerprints(paths: list[Path]) -> dict[str, str]:
-    """The content fingerprint of each existing input (a file or a pretrained directory): a checkpoint trained again to the same bytes (a deterministic
-    retraining on a fresh machine) leaves its evaluations done; different weights rerun them."""
-    return {str(p): content_fingerprint(p) for p in paths if p.exists()}
+    """The fingerprint of each existing input (a checkpoint's weights, a pretrained directory's files): a
+    checkpoint trained again to the same weights (a deterministic retraining on a fresh machine) leaves
+    its evaluations done; different weights rerun them."""
+    from vla.checkpoint import policy_fingerprint  # torch: only when a job has inputs
+
+    return {str(p): policy_fingerprint(p) for p in paths if p.exists()}
 
 
 def _same_inputs(recorded: dict, paths: list[Path]) -> bool:
