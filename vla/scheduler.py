@@ -49,8 +49,8 @@ def _same_inputs(recorded: dict, paths: list[Path]) -> bool:
 
 def is_done(job: Job) -> bool:
     """Finished, with the same command line and the same input files: a job whose settings changed, or
-    whose checkpoint was trained again to other weights, is run again (evaluations then resume their unchanged (task,
-    strategy) parts by key)."""
+    whose checkpoint was trained again to other weights, is run again (evaluations then resume their
+    unchanged (task, strategy) parts by key)."""
     if not job.done.exists():
         return False
     recorded = _job_file(job)

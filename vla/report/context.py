@@ -172,9 +172,7 @@ def pilot_tables(chosen: dict, caps: dict | str | None = None) -> list[str]:
                 row.append(f"**{text}**" if s == best else text)
             lines.append(f"| {t} | " + " | ".join(row) + " |")
         lines.append("")
-    variants = evidence.get("variants") or (
-        {"aac_pilot": evidence["variant"]} if evidence.get("variant") else {}
-    )
+    variants = evidence.get("variants") or {}
     for arm, variant in sorted(variants.items()):
         means = ", ".join(f"{s} {100 * r:.1f}%" for s, r in sorted(variant["rates"].items()))
         params = ", ".join(f"{k} = {v}" for k, v in variant["params"].items())
