@@ -2,7 +2,7 @@
 # policy for `task` beside policies trained by the same recipe with one candidate cause changed, all probed
 # on the same demonstration states at several flow-step counts (vla.eval.entropy_probe).
 #   python scripts/entropy_study.py                        # Lift: trains the variants (resumable), probes
-#   python scripts/entropy_study.py task=Door checkpoint=epoch_039.ckpt variants={}   # the policy alone
+#   python scripts/entropy_study.py task=Door checkpoint=epoch_039.ckpt variants=null   # the policy alone ({} would merge, not clear)
 defaults:
   - _self_
   - paths: default

@@ -19,7 +19,7 @@ from vla.utils.cli import run_cli
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="entropy_study")
 def main(cfg: DictConfig) -> None:
-    variants = OmegaConf.to_container(cfg.variants, resolve=True) or {}
+    variants = {} if cfg.variants is None else OmegaConf.to_container(cfg.variants, resolve=True)
     jobs = study_jobs(cfg.root, cfg.task, cfg.experiment, variants, cfg.dataset, cfg.seed)
     if jobs:
         run_jobs(jobs, Path(cfg.root), 1, ThreadPoolExecutor(max_workers=1))
