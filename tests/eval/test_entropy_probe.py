@@ -3,6 +3,8 @@ invariance that rules min-max normalization out as a cause of a sloped profile."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -88,3 +90,29 @@ def test_study_variants_train_with_the_benchmark_recipe_and_their_own_demos(tmp_
     assert "data.dataset_path=data/demos/Lift.hdf5" in dit and dit[-1] == "model=groot_small"
     assert "experiment=robosuite_benchmark_single" in dit and "env.task=Lift" in dit
     assert jobs[0].done == tmp_path / "train" / "smooth_path" / "done.json"
+
+
+def test_the_entropy_study_config_composes_and_variants_null_probes_the_policy_alone(tmp_path: Path) -> None:
+    """`variants=null` is the documented way to probe the benchmark policy alone (an empty dict `{}` would
+    merge into the defaults, not clear them), and every default variant's training composes."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from tests.conftest import CONFIG_DIR, compose_train
+    from vla.eval.entropy_probe import study_jobs
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        assert compose("entropy_study", overrides=["variants=null"]).variants is None
+        assert len(compose("entropy_study", overrides=["variants={}"]).variants) == 4  # merged, not cleared
+        cfg = compose("entropy_study")
+    variants = OmegaConf.to_container(cfg.variants)
+    jobs = study_jobs(tmp_path, cfg.task, cfg.experiment, variants, str(tmp_path / "Lift.hdf5"))
+    assert [j.name for j in jobs] == [f"train_{n}" for n in variants]
+    for job, name in zip(jobs, variants, strict=True):
+        overrides = [a for a in job.argv[2:] if not a.startswith("hydra.")]
+        train = compose_train(overrides, tmp_path)
+        assert train.env.task == "Lift" and train.data.collect.workers == 1
+        own_demos = name != "dit_head"  # the variants that change the demonstrations collect their own
+        assert train.data.dataset_path.endswith(f"demos/{name}.hdf5") == own_demos
