@@ -240,6 +240,31 @@ def test_what_a_strategy_is_comes_from_its_description(tmp_path: Path) -> None:
     assert analysis.best_fixed("nominal") == "short"
 
 
+def test_a_run_short_of_its_plan_says_so_first(tmp_path: Path) -> None:
+    """A report on a run in progress (or with failed jobs) leads with the cells short of the plan, a part
+    not started included, and results.json marks it incomplete."""
+    root = tmp_path / "run"
+    _write_block(root, "main", "nominal", 0, 0, {"fixed_h16": [True, False] * 5, "aac": [False, True] * 5})
+    part = {"strategies": ["g"], "tasks": ["Lift"], "train_seeds": [0], "episodes": 10, "seed_set": "main"}
+    grid = {
+        "experiment": "x",
+        "parts": {
+            "main": {**part, "conditions": ["nominal"], "noise_seeds": [0, 1]},
+            "main_displaced": {**part, "conditions": ["displaced"], "noise_seeds": [0]},
+        },
+    }
+    (root / "grid.json").write_text(json.dumps(grid))
+    text = write_report(root, tmp_path / "docs")
+    short = ["displaced/Lift: 0 of 10", "nominal/Lift: 10 of 20"]
+    assert text.split("\n")[2] == (
+        f"**Incomplete run: 2 cell(s) have fewer paired episodes than planned ({'; '.join(short)}). "
+        "The numbers below cover what has run; rerun the command to finish it.**"
+    )
+    assert "| nominal | Lift | 20 | 10 |" in text and "| displaced | Lift | 10 | — |" in text
+    results = json.loads((tmp_path / "docs" / "results.json").read_text())
+    assert not results["complete"] and results["incomplete_cells"] == short
+
+
 def test_wall_time_counts_overlapping_invocations_once() -> None:
     runs = [{"started": 0, "seconds": 100}, {"started": 50, "seconds": 100}, {"started": 300, "seconds": 10}]
     assert wall_seconds(runs) == 160
@@ -290,6 +315,7 @@ def test_registered_primary_tests_and_results_json(tmp_path: Path) -> None:
     text = write_report(root, tmp_path / "docs")
     assert "Registration: `docs/preregistration.md`. No deviation from the registration." in text
     results = json.loads((tmp_path / "docs" / "results.json").read_text())
+    assert results["complete"] and results["incomplete_cells"] == [] and "Incomplete run" not in text
     p1, p2 = results["primary"]
     for entry, second in ((p1, "fixed_h16"), (p2, "fixed_h4")):
         diffs = [float(a) - float(b) for a, b in zip(main["aac"], main[second], strict=True)]

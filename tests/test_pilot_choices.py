@@ -194,10 +194,11 @@ def test_the_report_tables_the_main_seed_set_once_it_has_records(tmp_path: Path)
         "pilot_e19": {"seed_set": "pilot", "checkpoint": "epoch_019.ckpt"},
         "pilot": {"seed_set": "pilot"},
         "main": {"seed_set": "main"},
+        "main_displaced": {"seed_set": "main"},
     }
-    assert report_parts(tmp_path, parts) == ["pilot", "main"]  # nothing of main yet: the pilot report
+    assert report_parts(tmp_path, parts) == ["pilot", "main", "main_displaced"]  # no main record yet
     write(tmp_path, "main", "Lift", outcomes("Lift", "aac", 5))
-    assert report_parts(tmp_path, parts) == ["main"]
+    assert report_parts(tmp_path, parts) == ["main", "main_displaced"]  # a part not yet started counts
     assert report_parts(tmp_path, parts, "pilot") == ["pilot"]  # the sweep never joins the tables
     with pytest.raises(ValueError, match="report_seed_set=confirm"):
         report_parts(tmp_path, parts, "confirm")

@@ -16,7 +16,15 @@ from vla.report.analysis import (
     run_tests,
     wall_seconds,
 )
-from vla.report.context import cells_table, grid_table, performance_tables, pilot_tables, primary_table
+from vla.report.context import (
+    cells_table,
+    grid_table,
+    performance_tables,
+    pilot_tables,
+    planned_cells,
+    primary_table,
+    shortfall,
+)
 from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.tables import (
@@ -79,11 +87,30 @@ SEED_NOTE = (
 )
 
 
+def incomplete_cells(run: Run, actual: dict) -> list[str]:
+    """The tabled cells short of the episodes their parts plan ('condition/task: run of planned'): a run
+    still in progress, or one whose jobs failed. Empty without a grid."""
+    if run.grid is None:
+        return []
+    parts = run.parts if run.parts is not None else list(run.grid["parts"])
+    return shortfall(
+        planned_cells([run.grid["parts"][n] for n in parts], run.grid.get("ablation_groups", [])), actual
+    )
+
+
 def run_header(run: Run, command: str = "", actual: dict | None = None) -> list[str]:
-    """How to reproduce the run and how long it took (invocations.json), and its grid (grid.json)."""
+    """How to reproduce the run and how long it took (invocations.json), and its grid (grid.json); a run
+    short of its plan says so first, because every number below it is then partial."""
     invocations = run.invocations
     command = command or next((i["command"] for i in reversed(invocations) if i.get("command")), "")
     lines = []
+    short = incomplete_cells(run, actual or {})
+    if short:
+        lines += [
+            f"**Incomplete run: {len(short)} cell(s) have fewer paired episodes than planned "
+            f"({'; '.join(short)}). The numbers below cover what has run; rerun the command to finish it.**",
+            "",
+        ]
     if command:
         lines.append(f"Reproduce with `{command}` (resumable: rerun it after an interruption).")
     if invocations:
@@ -105,7 +132,7 @@ def run_header(run: Run, command: str = "", actual: dict | None = None) -> list[
             "",
         ]
     if run.grid is not None:
-        lines += grid_table(run.grid, actual)
+        lines += grid_table(run.grid, actual, run.parts)
     return lines
 
 
@@ -251,9 +278,12 @@ def results_json(a: Analysis, tests: Tests) -> dict:
         }
         for c, holm in zip(tests.comparisons, tests.holm, strict=True)
     ]
+    short = incomplete_cells(a.run, a.cell_sizes())
     return {
         "preregistration": grid.get("registration"),
         "deviations": grid.get("deviations", []),
+        "complete": not short,
+        "incomplete_cells": short,
         "cells": base_success(a),
         "primary": primary,
         "secondary": secondary,

@@ -4,6 +4,7 @@ grid, and the machine measurements. Renderers only, like vla.report.tables."""
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterable
 
 
 def primary_table(results) -> list[str]:
@@ -78,38 +79,53 @@ def performance_tables(perf: dict) -> list[str]:
     return lines
 
 
-def grid_table(grid: dict, actual: dict | None = None) -> list[str]:
+def planned_cells(parts: Iterable[dict], ablation_groups: Iterable[str] = ()) -> dict:
+    """(condition, task) -> [paired episodes per strategy, strategy groups] that `parts` plan there; the
+    ablation parts are left out (they are tabled on their own)."""
+    ablation_groups = set(ablation_groups)
+    out: dict = defaultdict(lambda: [0, set()])
+    for p in parts:
+        if all(g in ablation_groups for g in p["strategies"]):
+            continue
+        for c in p["conditions"]:
+            for t in p["tasks"]:
+                out[(c, t)][0] += len(p["train_seeds"]) * len(p["noise_seeds"]) * p["episodes"]
+                out[(c, t)][1] |= set(p["strategies"])
+    return dict(out)
+
+
+def shortfall(planned: dict, actual: dict | None) -> list[str]:
+    """The cells that delivered fewer paired episodes than planned, as 'condition/task: run of planned'."""
+    actual = actual or {}
+    return [
+        f"{c}/{t}: {actual.get((c, t), 0)} of {n}"
+        for (c, t), (n, _) in sorted(planned.items())
+        if actual.get((c, t), 0) < n
+    ]
+
+
+def grid_table(grid: dict, actual: dict | None = None, reported: Iterable[str] | None = None) -> list[str]:
     """What this run evaluated per (condition, task) cell, against the reference grid (grid.json's
-    `reference_parts`): what it left out. `grid`: the run's grid.json."""
+    `reference_parts`): what it left out. `grid`: the run's grid.json; `reported`: the parts the report
+    tables (default: all), whose plan the delivered episodes in `actual` are held against."""
     lines = [
         "## The grid",
         "",
         f"Policy: `experiment={grid['experiment']}`, trained once per training seed.",
         "",
     ]
+    reported = list(grid["parts"]) if reported is None else list(reported)
     for name, p in grid["parts"].items():
         lines.append(
-            f"- part `{name}`: {', '.join(p['strategies'])} on {', '.join(p['tasks'])} under "
-            f"{', '.join(p['conditions'])}; training seeds {p['train_seeds']} x noise seeds {p['noise_seeds']} "
-            f"x {p['episodes']} initial states"
+            f"- part `{name}`{' (tabled below)' if name in reported else ''}: {', '.join(p['strategies'])} "
+            f"on {', '.join(p['tasks'])} under {', '.join(p['conditions'])}; training seeds "
+            f"{p['train_seeds']} x noise seeds {p['noise_seeds']} x {p['episodes']} initial states"
         )
     lines.append("")
-    ablation_groups = set(grid.get("ablation_groups", []))
-
-    def cells(parts) -> dict:
-        out = defaultdict(lambda: [0, set()])
-        for p in parts:
-            if all(g in ablation_groups for g in p["strategies"]):
-                continue  # the ablations are tabled on their own
-            for c in p["conditions"]:
-                for t in p["tasks"]:
-                    out[(c, t)][0] += len(p["train_seeds"]) * len(p["noise_seeds"]) * p["episodes"]
-                    out[(c, t)][1] |= set(p["strategies"])
-        return out
-
-    here = cells(grid["parts"].values())
+    ablation_groups = grid.get("ablation_groups", [])
+    here = planned_cells([grid["parts"][n] for n in reported], ablation_groups)
     reference = grid.get("reference_parts")
-    wanted = cells(reference.values()) if reference else {}
+    wanted = planned_cells(reference.values(), ablation_groups) if reference else {}
     lines += [
         "| condition | task | paired episodes per strategy: planned | run | in the full grid "
         "| strategy groups left out |",

@@ -59,6 +59,7 @@ class Run:
     meta_dir: Path | None = None  # where grid.json, invocations.json and perf/ are, if anywhere
     grid: dict | None = None
     invocations: list[dict] = field(default_factory=list)
+    parts: list[str] | None = None  # the grid parts whose episodes are tabled (`report_parts`)
 
 
 def is_benchmark_root(root: str | Path) -> bool:
@@ -124,19 +125,19 @@ def load_evaluation(root: str | Path) -> Run:
 
 
 def report_parts(root: str | Path, parts: dict, seed_set: str | None = None) -> list[str]:
-    """The parts whose episodes a report tables: those of `seed_set`, by default the main seed set's once
-    any has records, else every part. The pilot's checkpoint sweep (parts naming a `checkpoint`) never:
-    it evaluates other policies on the same states, and has a section of its own."""
+    """The parts whose episodes a report tables: those of `seed_set`, by default the main seed set's (all
+    of them, so that a report on a run in progress counts what is still to come) once any has records,
+    else every part. The pilot's checkpoint sweep (parts naming a `checkpoint`) never: it evaluates other
+    policies on the same states, and has a section of its own."""
     own = {n: p for n, p in parts.items() if not p.get("checkpoint")}
     if seed_set is not None:
         chosen = [n for n, p in own.items() if p.get("seed_set") == seed_set]
         if not chosen:
             raise ValueError(f"report_seed_set={seed_set}: no part of the grid runs on that seed set")
         return chosen
-    main = [
-        n for n, p in own.items() if p.get("seed_set") == "main" and any(Path(root, n).glob(BLOCK_GLOB[2:]))
-    ]
-    return main or list(own)
+    main = [n for n, p in own.items() if p.get("seed_set") == "main"]
+    started = any(any(Path(root, n).glob(BLOCK_GLOB[2:])) for n in main)
+    return main if started else list(own)
 
 
 def load_run(root: str | Path, seed_set: str | None = None) -> Run:
@@ -162,7 +163,7 @@ def load_run(root: str | Path, seed_set: str | None = None) -> Run:
             f"{root}: no strategy descriptions or policy horizon (grid.json 'strategies'/'horizon', or "
             f"<block>/{DESCRIPTION}); a report needs them to know what each strategy is"
         )
-    return Run(episodes, records, strategies, int(horizon), meta, grid, invocations)
+    return Run(episodes, records, strategies, int(horizon), meta, grid, invocations, parts)
 
 
 def _description(path: Path) -> dict:
