@@ -1,7 +1,8 @@
 # @package _global_
 # The candidates for ours' tuned arm (relative_pilot, issue #14), run on pilot states only, beside
 # `relative` itself (tau = 1, execute = medoid; list both groups in the part): the threshold tau in nats
-# (the MLP policies' relative uncertainty rises ~0.17 nats per step: docs/entropy) and the consensus
+# (on demonstration states the translation uncertainty, magnitude removed, rises 0.17 nats per step on
+# Lift, 0.10 on Stack, 0.05 on PickPlaceCan and 0.16-0.24 near contact on all four: docs/entropy) and the consensus
 # (medoid) against sample 0. vla.protocol.pilot_choices gives relative_pilot the best one's tau / execute.
 strategies:
   relative_tune_t0p5:

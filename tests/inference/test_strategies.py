@@ -132,6 +132,34 @@ def test_relative_chunking_runs_and_records() -> None:
         RelativeChunking(execute="mode")
 
 
+class SpreadPolicy:
+    """Sample n's raw chunk is constant at VALUES[n]; the normalized chunks are zeros but for sample 4, so
+    a strategy that picked its consensus in normalized units would execute sample 0."""
+
+    horizon, action_dim = H, D
+    VALUES = (0.0, 1.0, 1.1, 0.9, 5.0)  # raw medoid: sample 1
+
+    def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None, inpaint=None):
+        batch = len(next(iter(obs.values())))
+        values = torch.tensor(self.VALUES[:num_samples], dtype=torch.float64)
+        raw = values.view(1, -1, 1, 1).expand(batch, num_samples, H, D).clone()
+        normalized = torch.zeros_like(raw)
+        normalized[:, 4:] = 1.0
+        return ChunkSamples(normalized, raw)
+
+
+def test_relative_chunking_executes_the_raw_medoid() -> None:
+    from vla.inference.strategies import RelativeChunking
+
+    ours = RelativeChunking(num_samples=5, tau=0.5)
+    assert run(ours, SpreadPolicy(), 10, num_envs=2) == [1.0] * 10  # spread and motion constant: u flat
+    assert [r.step for r in ours.records] == [0, 0, 8, 8] and {r.chunk_size for r in ours.records} == {H}
+    first = RelativeChunking(num_samples=5, tau=0.5, execute="first")
+    assert run(first, SpreadPolicy(), 3) == [0.0] * 3
+    with pytest.raises(ValueError, match="num_samples must be >= 2"):
+        RelativeChunking(num_samples=1)
+
+
 def test_rtc_freezes_the_delayed_steps() -> None:
     policy, strategy = tiny_policy(), InpaintingRTC(h=4, overlap=4, delay=2)
     run(strategy, policy, 3)

@@ -8,8 +8,11 @@ the relative one:
     u(t) = 0.5 logdet(Cov_n[dx_t] + eps I) - 3 log(|mean_n dx_t| + eps_motion)      (raw units, nats)
 
 the Gaussian translation entropy less that of a spread proportional to the motion (constants dropped).
-The chunk size is the first k >= min_chunk with u(k) - u(0) > tau (execute steps 0..k-1), else H.
-`medoid_index` picks the sample closest to all others, a consensus to execute instead of sample 0.
+The chunk size is the first k >= 1 with u(k) - u(0) > tau (execute steps 0..k-1), else H, raised to
+min_chunk as AAC raises its h_E: an early crossing gives a short chunk even if u falls back later.
+`medoid_index` picks the sample closest to all others over the steps that will run, a consensus to
+execute instead of sample 0. eps_motion bounds the motion term where the arm stops: with the experts'
+0.5-1.0 units per step, a stop still raises u by several nats unless the samples agree on it.
 Pure torch, float64 inside, no loop over samples.
 """
 
@@ -24,8 +27,11 @@ from vla.inference._validate import check_finite_number, check_float_tensor, che
 def _check(chunks: Tensor, name: str = "chunks") -> None:
     check_float_tensor(chunks, name, "[B, N, H, D]", 4)
     _, n, h, d = chunks.shape
-    if n < 1 or h < 2 or d < 3:
-        raise ValueError(f"{name} must have N >= 1, H >= 2 and D >= 3, got shape {shape_str(chunks)}")
+    if n < 2 or h < 2 or d < 3:
+        raise ValueError(
+            f"{name} must have N >= 2 (one sample has no spread), H >= 2 and D >= 3, "
+            f"got shape {shape_str(chunks)}"
+        )
 
 
 def relative_uncertainty(chunks: Tensor, *, eps: float = 1e-6, eps_motion: float = 1e-2) -> Tensor:
@@ -53,7 +59,8 @@ def relative_chunk_size(
     eps: float = 1e-6,
     eps_motion: float = 1e-2,
 ) -> tuple[Tensor, Tensor]:
-    """(chunk sizes LongTensor [B], u [B, H]): the first k >= min_chunk with u(k) - u(0) > tau, else H."""
+    """(chunk sizes LongTensor [B], u [B, H]): the first k >= 1 with u(k) - u(0) > tau, else H; at least
+    min_chunk."""
     u = relative_uncertainty(chunks, eps=eps, eps_motion=eps_motion)
     h = u.shape[1]
     check_finite_number(tau, "tau")
@@ -64,17 +71,28 @@ def relative_chunk_size(
         )
     rise = u - u[:, :1]
     steps = torch.arange(h, device=u.device)
-    crossed = (rise > tau) & (steps >= min_chunk)  # step k crossed: execute 0..k-1
+    crossed = (rise > tau) & (steps >= 1)  # step k crossed: execute 0..k-1
     first = torch.where(crossed, steps, torch.full_like(steps, h)).min(1).values
-    return first.long(), u
+    return first.clamp(min=min_chunk).long(), u
 
 
-def medoid_index(chunks: Tensor) -> Tensor:
-    """LongTensor [B]: per row, the sample whose summed L2 distance (over H x D) to the others is least;
-    ties to the lowest index."""
+def medoid_index(chunks: Tensor, lengths: Tensor | None = None) -> Tensor:
+    """LongTensor [B]: per row, the sample whose summed L2 distance to the others is least, over the first
+    lengths[b] steps (default: all H), since only those run; ties to the lowest index."""
     check_float_tensor(chunks, "chunks", "[B, N, H, D]", 4)
-    if chunks.shape[1] < 1:
+    b, n, h, _ = chunks.shape
+    if n < 1:
         raise ValueError(f"chunks must have N >= 1, got shape {shape_str(chunks)}")
-    flat = chunks.flatten(2).to(torch.float64)
+    x = chunks.to(torch.float64)
+    if lengths is not None:
+        lengths = torch.as_tensor(lengths, device=chunks.device)
+        if lengths.shape != (b,) or bool(((lengths < 1) | (lengths > h)).any()):
+            raise ValueError(
+                f"lengths must be [B] = [{b}] integers in [1, {h}], got {lengths.tolist()} "
+                f"for chunks of shape {shape_str(chunks)}"
+            )
+        keep = torch.arange(h, device=chunks.device)[None, :] < lengths[:, None]  # [B, H]
+        x = x * keep[:, None, :, None]
+    flat = x.flatten(2)
     distances = torch.cdist(flat, flat).sum(-1)  # [B, N]
     return distances.argmin(1)

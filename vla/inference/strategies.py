@@ -339,6 +339,8 @@ class RelativeChunking(ChunkQueueStrategy):
         name: str = "relative",
     ) -> None:
         super().__init__(num_samples, delay)
+        if num_samples < 2:
+            raise ValueError(f"{name}: num_samples must be >= 2 (the spread of one sample is undefined)")
         if execute not in self.EXECUTE:
             raise ValueError(f"{name}: execute must be one of {self.EXECUTE}, got {execute!r}")
         self.tau, self.min_chunk, self.execute, self.eps_motion, self.name = (
@@ -355,7 +357,7 @@ class RelativeChunking(ChunkQueueStrategy):
             samples.raw, tau=self.tau, min_chunk=self.min_chunk, eps_motion=self.eps_motion
         )
         if self.execute == "medoid":
-            index = medoid_index(samples.raw)
+            index = medoid_index(samples.raw, sizes)  # the consensus over the steps that will run
         else:
             index = torch.zeros(len(envs), dtype=torch.long)
         extras = [{"relative_uncertainty": [round(float(v), 4) for v in u[b]]} for b in range(len(envs))]
