@@ -64,6 +64,20 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
             assert ev.seed == eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed, part.seed_set)
 
 
+def test_the_inference_benchmark_renders_what_the_policy_sees() -> None:
+    """A pixel grid's perf job runs bench_inference in the grid's evaluation env (its cameras), no other
+    evaluation override (e.g. device=cuda, which bench_inference does not take)."""
+    from vla.benchmark import perf_jobs
+
+    jobs = {j.name: j for j in perf_jobs(compose_benchmark(["grid=lift_vision"]))}
+    assert jobs["bench_inference"].argv[-1] == "env=robosuite_vision"
+    assert jobs["bench_inference"].argv[-2] == "1"  # --threads 1, then the env
+    vision = {j.name: j for j in perf_jobs(compose_benchmark(["grid=full_vision"]))}
+    assert "device=cuda" not in vision["bench_inference"].argv
+    low_dim = {j.name: j for j in perf_jobs(compose_benchmark(["grid=paper_regime"]))}
+    assert not [a for a in low_dim["bench_inference"].argv if a.startswith("env=")]
+
+
 def test_blocks_draw_distinct_initial_states() -> None:
     seeds = {eval_seed(t, n) for t in range(4) for n in range(8)}
     assert len(seeds) == 32

@@ -270,9 +270,10 @@ def perf_jobs(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
     """The Performance section's measurements (scripts/bench_*.py; each prints a JSON last line)."""
     perf = Path(cfg.root) / "perf"
     ckpt = _checkpoint(cfg, cfg.train_seeds[0], next(iter(cfg.policies), None))
+    env = [o for o in cfg.eval_overrides if o.startswith("env=")]  # a pixel policy needs its cameras
     scripts = {
         "bench_envs": ["scripts/bench_envs.py", "--task", "Lift", "--steps", "200"],
-        "bench_inference": ["scripts/bench_inference.py", "--ckpt", str(ckpt), "--threads", "1"],
+        "bench_inference": ["scripts/bench_inference.py", "--ckpt", str(ckpt), "--threads", "1", *env],
         "bench_train": ["scripts/bench_train.py", "--steps", "30"],
     }
     return [

@@ -4,10 +4,14 @@
 # only state (the cube is seen, not given), the GR00T-structured DiT head.
 #   python scripts/train.py experiment=lift_vision
 #   python scripts/train.py experiment=lift_vision model.policy.encoder.pretrained=false   # random tower
+# Rollouts during training: h = 16 only, 20 episodes at epochs 30 and 60 (pixel rollouts render two cameras
+# per step, ~10x the low-dim cost); checkpoints/best_success.ckpt follows them. Compare the strategies with
+# grid=lift_vision (configs/grid/), on the main seed set, which these training rollouts never see.
 defaults:
   - /model/encoder@model.policy.encoder: mobilenet_minilm
   - override /env: robosuite_vision
   - override /model: groot_small
+  - override /strategy: [fixed]
 task_name: lift_vision
 data:
   dataset_path: ${paths.data_dir}/demos/Lift_cameras84.hdf5
@@ -18,3 +22,8 @@ model:
     state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
 trainer:
   max_epochs: 60
+callbacks:
+  rollout_eval:
+    num_episodes: 20
+    every_n_epochs: 30
+    video_episodes: 1

@@ -8,3 +8,4 @@ defaults:
   - bid
   - aac
   - rtc
+  - relative

@@ -1,0 +1,72 @@
+"""Two runs compared paired on shared initial states (vla.report.compare), on records whose answer is known."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.test_benchmark import _write_block
+from vla.eval.stats import mcnemar_exact
+from vla.report.compare import compare_runs
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def two_runs(tmp_path: Path) -> tuple[Path, Path]:
+    a, b = tmp_path / "pretrained", tmp_path / "random"
+    for n, (wins_a, wins_b) in enumerate(
+        [([1, 1, 1, 0, 1], [0, 1, 0, 0, 0]), ([1, 0, 1, 1, 0], [1, 0, 0, 0, 1])]
+    ):
+        _write_block(a, "main", "nominal", 0, n, {"fixed_h16": [bool(w) for w in wins_a], "aac": [True] * 5})
+        _write_block(b, "main", "nominal", 0, n, {"fixed_h16": [bool(w) for w in wins_b]})
+    return a, b
+
+
+def test_paired_counts_difference_and_p_follow_the_records(tmp_path: Path) -> None:
+    a, b = two_runs(tmp_path)
+    rows = compare_runs(a, b, "fixed_h16", labels=("pretrained", "random"))
+    assert [(r["condition"], r["task"]) for r in rows] == [("nominal", "Lift"), ("nominal", "all")]
+    lift = rows[0]
+    # A only: block 0 episodes 0, 2, 4; block 1 episodes 2, 3. B only: block 1 episode 4.
+    assert (lift["pairs"], lift["a_only"], lift["b_only"]) == (10, 5, 1)
+    assert lift["rate_a"] == pytest.approx(0.7) and lift["rate_b"] == pytest.approx(0.3)
+    assert lift["difference"] == pytest.approx(0.4) and lift["p"] == pytest.approx(mcnemar_exact(5, 1))
+    assert lift["low"] <= lift["difference"] <= lift["high"]
+    assert rows[1]["difference"] == pytest.approx(0.4) and rows[1]["pairs"] == 10
+    assert lift["a"] == "pretrained:fixed_h16" and lift["b"] == "random:fixed_h16"
+    other = compare_runs(a, b, "aac", strategy_b="fixed_h16")  # another strategy of B
+    assert other[0]["difference"] == pytest.approx(0.7)
+
+
+def test_unshared_states_and_unknown_strategies_are_refused(tmp_path: Path) -> None:
+    a, b = two_runs(tmp_path)
+    _write_block(b, "main", "nominal", 0, 2, {"fixed_h16": [True] * 3})  # a block A never ran
+    with pytest.raises(ValueError, match="did not evaluate the same initial states"):
+        compare_runs(a, b, "fixed_h16")
+    with pytest.raises(ValueError, match="no episodes of strategy 'ema'"):
+        compare_runs(a, b, "ema")
+    with pytest.raises(ValueError, match="labels must differ"):
+        compare_runs(a, a, "fixed_h16", labels=("x", "x"))
+
+
+def test_the_script_prints_the_table_and_writes_it(tmp_path: Path) -> None:
+    a, b = two_runs(tmp_path)
+    out = tmp_path / "docs" / "pretrained_vs_random.md"
+    argv = [
+        sys.executable,
+        str(ROOT / "scripts" / "compare_runs.py"),
+        str(a),
+        str(b),
+        "--strategy",
+        "fixed_h16",
+    ]
+    done = subprocess.run([*argv, "--out", str(out)], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert "| nominal | Lift | 10 | 70.0% | 30.0% | 5 | 1 | +40.0" in done.stdout
+    assert json.loads(done.stdout.strip().splitlines()[-1])[0]["pairs"] == 10
+    assert (
+        out.read_text() in done.stdout and json.loads(out.with_suffix(".json").read_text())[0]["a_only"] == 5
+    )

@@ -1,0 +1,96 @@
+"""Two runs of the same initial states, compared paired: e.g. a pretrained vision tower against the same
+tower with random weights (issue #15), or any two policies evaluated on one seed set. The episodes of run
+A's strategy and run B's are matched by (condition, training seed, noise seed, task, initial-state seed);
+a state only one run has is an error, since dropping it silently would bias the comparison."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from vla.report.analysis import Analysis
+from vla.report.sources import Episode, Run, load_run
+
+
+def _episodes_of(run: Run, strategy: str, label: str, root: Path) -> list[Episode]:
+    rows = [e for e in run.episodes if e.result.strategy == strategy]
+    if not rows:
+        found = sorted({e.result.strategy for e in run.episodes})
+        raise ValueError(f"{root}: no episodes of strategy {strategy!r}; it has {found}")
+    return [replace(e, result=replace(e.result, strategy=label)) for e in rows]
+
+
+def compare_runs(
+    root_a: str | Path,
+    root_b: str | Path,
+    strategy: str,
+    strategy_b: str | None = None,
+    labels: tuple[str, str] = ("a", "b"),
+    seed_set: str | None = None,
+) -> list[dict]:
+    """One row per (condition, task) and one pooled row per condition (task = 'all', the task-averaged
+    difference with a block bootstrap interval): {condition, task, a, b, pairs, a_only, b_only, rate_a,
+    rate_b, difference, low, high, p} (exact McNemar on the discordant pairs)."""
+    root_a, root_b = Path(root_a), Path(root_b)
+    strategy_b = strategy_b or strategy
+    names = (f"{labels[0]}:{strategy}", f"{labels[1]}:{strategy_b}")
+    if names[0] == names[1]:
+        raise ValueError(f"labels must differ to tell the runs apart, got {labels}")
+    a_rows = _episodes_of(load_run(root_a, seed_set), strategy, names[0], root_a)
+    b_rows = _episodes_of(load_run(root_b, seed_set), strategy_b, names[1], root_b)
+    keys_a, keys_b = {e.key for e in a_rows}, {e.key for e in b_rows}
+    if keys_a != keys_b:
+        only_a, only_b = sorted(keys_a - keys_b)[:5], sorted(keys_b - keys_a)[:5]
+        raise ValueError(
+            f"{root_a} and {root_b} did not evaluate the same initial states (condition, T, N, task, seed): "
+            f"only in the first {only_a}{' ...' if len(keys_a - keys_b) > 5 else ''}, only in the second "
+            f"{only_b}{' ...' if len(keys_b - keys_a) > 5 else ''}; evaluate both on one seed set"
+        )
+    merged = Analysis(Run(a_rows + b_rows, {}, {n: {"role": "main"} for n in names}, 0))
+    out = []
+    for condition in merged.conditions():
+        tasks = merged.tasks(condition)
+        for task in [*tasks, "all"]:
+            stats = merged.pairs(condition, *names, tasks=tasks if task == "all" else [task])
+            rate = {
+                side: sum(merged.rate(condition, t, n) * len(merged.by[(condition, t, n)]) for t in tasks)
+                / sum(len(merged.by[(condition, t, n)]) for t in tasks)
+                if task == "all"
+                else merged.rate(condition, task, n)
+                for side, n in zip(("rate_a", "rate_b"), names, strict=True)
+            }
+            out.append(
+                {
+                    "condition": condition,
+                    "task": task,
+                    "a": names[0],
+                    "b": names[1],
+                    "pairs": stats["n"],
+                    "a_only": stats["a_only"],
+                    "b_only": stats["b_only"],
+                    **rate,
+                    "difference": stats["difference"],
+                    "low": stats["low"],
+                    "high": stats["high"],
+                    "p": stats["p"],
+                }
+            )
+    return out
+
+
+def comparison_markdown(rows: list[dict]) -> str:
+    """The rows of `compare_runs` as a markdown table, in percentage points."""
+    lines = [
+        f"Paired on the same initial states: {rows[0]['a']} (A) against {rows[0]['b']} (B); difference = A - B, "
+        "95% block-bootstrap interval, exact McNemar p. Task 'all' is the task-averaged difference.",
+        "",
+        "| condition | task | pairs | A | B | A only | B only | A - B, pp [95% CI] | p |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['condition']} | {r['task']} | {r['pairs']} | {100 * r['rate_a']:.1f}% | "
+            f"{100 * r['rate_b']:.1f}% | {r['a_only']} | {r['b_only']} | {100 * r['difference']:+.1f} "
+            f"[{100 * r['low']:+.1f}, {100 * r['high']:+.1f}] | {r['p']:.3g} |"
+        )
+    return "\n".join(lines) + "\n"
