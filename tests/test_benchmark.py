@@ -254,6 +254,35 @@ def test_what_a_strategy_is_comes_from_its_description(tmp_path: Path) -> None:
     assert analysis.best_fixed("nominal") == "short"
 
 
+def test_cells_count_their_pairs_when_an_arm_ran_in_one_condition_only() -> None:
+    """`Analysis.by` is a defaultdict: looking up the tuned arm where it never ran (displaced) must not make
+    that cell read 0 pairs; an episode with no outcome (its worker kept dying) leaves every strategy."""
+    from vla.report.analysis import Analysis, base_success, run_tests
+    from vla.report.sources import Block, Episode, Run
+
+    def episodes(condition: str, strategies: list[str], n: int, error_at: int | None = None) -> list[Episode]:
+        block = Block("main", condition, 0, 0)
+        return [
+            Episode(
+                block, EpisodeResult("Lift", s, i, i, i % 2 == 0, 50, 5, 5, "died" if i == error_at else None)
+            )
+            for s in strategies
+            for i in range(n)
+        ]
+
+    rows = episodes("nominal", ["fixed_h16", "aac", "aac_pilot"], 10, error_at=3)
+    rows += episodes("displaced", ["fixed_h16", "aac"], 8)
+    kinds = {"fixed_h16": KINDS["fixed_h16"], "aac": KINDS["aac"], "aac_pilot": KINDS["aac"]}
+    a = Analysis(Run(rows, {}, {s: {"role": "main", **k} for s, k in kinds.items()}, 16))
+    run_tests(a)  # looks every arm up in every condition
+    assert a.cell_sizes() == {("nominal", "Lift"): 9, ("displaced", "Lift"): 8}
+    assert a.dropped == 1 and len(a.by[("nominal", "Lift", "aac")]) == 9
+    cells = {c["condition"]: c for c in base_success(a)}
+    assert cells["displaced"]["pairs"] == 8 and cells["nominal"]["pairs"] == 9
+    assert cells["nominal"]["base_success_h16"] == pytest.approx(5 / 9) and cells["nominal"]["in_band"]
+    assert cells["displaced"]["base_success_h16"] == 0.5 and cells["displaced"]["in_band"]
+
+
 def test_a_run_short_of_its_plan_says_so_first(tmp_path: Path) -> None:
     """A report on a run in progress (or with failed jobs) leads with the cells short of the plan, a part
     not started included, and results.json marks it incomplete."""
@@ -337,7 +366,7 @@ def test_registered_primary_tests_and_results_json(tmp_path: Path) -> None:
         assert entry["difference_pp"] == pytest.approx(100 * np.mean(diffs), abs=0.01)
         assert entry["p"] == pytest.approx(stratified_sign_flip([diffs]))
         assert entry["ci95_pp"][0] <= entry["difference_pp"] <= entry["ci95_pp"][1]
-        assert f"| **{entry['name']}** | {entry['comparison']} | task-averaged | 30 |" in text
+        assert f"| **{entry['name']}** | {entry['comparison']} | mean of 1 cells | 30 |" in text
     assert results["preregistration"] == "docs/preregistration.md" and results["deviations"] == []
     assert {c["task"] for c in results["cells"]} == {"Lift"} and results["secondary"]
 

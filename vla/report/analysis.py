@@ -16,6 +16,7 @@ from vla.report.figures import fixed_chunk_sizes
 from vla.report.sources import Episode, Run
 from vla.types import ReplanRecord
 
+BAND = (0.5, 0.9)  # the paper's regime: base success at h = H on the main states (issue #13)
 SATURATION = 0.10  # a task is compared unless every strategy is below 10% or every one above 90%
 
 
@@ -57,7 +58,12 @@ class Analysis:
     work: a (condition, training seed, noise seed) block is evaluated in exactly one part)."""
 
     def __init__(self, run: Run) -> None:
-        self.run, self.episodes, self.horizon = run, list(run.episodes), run.horizon
+        # an episode whose env worker kept dying has no outcome: its initial state leaves every strategy's
+        # tables (vla.eval.stats.usable_pairs), so that pairs stay pairs and no arm carries its failure
+        errored = {e.key for e in run.episodes if e.result.error}
+        self.run, self.horizon = run, run.horizon
+        self.episodes = [e for e in run.episodes if e.key not in errored]
+        self.dropped = len(errored)
         self.by = defaultdict(list)  # (condition, task, strategy) -> episodes
         for e in self.episodes:
             self.by[(e.block.condition, e.result.task, e.result.strategy)].append(e)
@@ -132,7 +138,7 @@ class Analysis:
         """(condition, task) -> the fewest episodes any main strategy has there (what the run delivered)."""
         out: dict[tuple[str, str], int] = {}
         for (condition, task, strategy), rows in self.by.items():
-            if not self.is_ablation(strategy):
+            if rows and not self.is_ablation(strategy):  # `by` is a defaultdict: lookups leave empty lists
                 out[(condition, task)] = min(out.get((condition, task), len(rows)), len(rows))
         return out
 
@@ -263,7 +269,7 @@ def run_tests(a: Analysis) -> Tests:
 
 @dataclass
 class PrimaryResult:
-    """A registered comparison `first - second` over the main cells: per cell and task-averaged."""
+    """A registered comparison `first - second` over the main cells: per cell and averaged over the cells."""
 
     name: str
     comparison: str
@@ -285,8 +291,9 @@ def resolve_second(second: str, task: str, choices: dict) -> str | None:
 
 def primary_results(a: Analysis) -> list[PrimaryResult]:
     """The registered primary tests (grid.json's `primary`), on the cells of the main seed set's parts:
-    per-cell paired differences with seed-block intervals and exact McNemar, the task-averaged difference
-    with its within-task bootstrap interval and the stratified sign-flip test."""
+    per-cell paired differences with seed-block intervals and exact McNemar, the mean of the cells'
+    differences (each cell weighs the same) with its within-cell bootstrap interval and the sign-flip test
+    stratified by cell."""
     from vla.eval.stats import bootstrap_ci, stratified_sign_flip
 
     grid = a.run.grid or {}
@@ -359,6 +366,8 @@ def base_success(a: Analysis) -> list[dict]:
                     "base_success_h16": a.rate(condition, task, full) if full else None,
                 }
             )
+            rate = out[-1]["base_success_h16"]
+            out[-1]["in_band"] = None if rate is None else bool(BAND[0] <= rate <= BAND[1])
     return out
 
 

@@ -61,8 +61,10 @@ COMPARISON_NOTE = (
 )
 PRIMARY_NOTE = (
     "The tests named before the main run (docs/preregistration.md), on the main seed set's cells only. "
-    "Task-averaged: the mean over cells of each cell's paired difference, a bootstrap interval that "
-    "resamples pairs within cells, and the stratified sign-flip test (signs flipped within each cell). "
+    "Averaged over cells: the mean over (task, condition) cells of each cell's paired difference, each "
+    "cell weighing the same (a task with two conditions counts twice), a bootstrap interval that resamples "
+    "pairs within cells (not seed blocks: narrower than the per-cell intervals), and the stratified "
+    "sign-flip test (signs flipped within each cell). "
     "Per cell: the seed-block bootstrap interval and exact McNemar."
 )
 ENTROPY_NOTE = (
@@ -204,6 +206,12 @@ def build(
     pilot: list[str] = (),
 ) -> str:
     lines: list[str] = ["# Results", "", *header, *pilot]
+    if a.dropped:
+        lines += [
+            f"**{a.dropped} initial state(s) left out of every table**: an env worker kept dying there, so "
+            "at least one strategy has no outcome, and the state is dropped for all of them (pairs stay pairs).",
+            "",
+        ]
     if tests.primary:
         lines += ["## Primary tests (registered)", "", PRIMARY_NOTE, "", *primary_table(tests.primary)]
         lines += ["## Cells: the base policy's regime", "", CELLS_NOTE, "", *cells_table(base_success(a))]

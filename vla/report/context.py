@@ -8,14 +8,15 @@ from collections.abc import Iterable
 
 
 def primary_table(results) -> list[str]:
-    """The registered primary tests (`analysis.primary_results`): task-averaged, then per cell."""
+    """The registered primary tests (`analysis.primary_results`): averaged over the cells (each (task,
+    condition) cell weighs the same, as registered), then per cell."""
     lines = [
         "| test | comparison | cell | pairs | difference, pp [95% CI] | p |",
         "|---|---|---|---|---|---|",
     ]
     for r in results:
         lines.append(
-            f"| **{r.name}** | {r.comparison} | task-averaged | {r.pairs} | {100 * r.difference:+.1f} "
+            f"| **{r.name}** | {r.comparison} | mean of {len(r.cells)} cells | {r.pairs} | {100 * r.difference:+.1f} "
             f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) |"
         )
         for c in r.cells:
@@ -35,7 +36,8 @@ def cells_table(cells: list[dict], band: tuple[float, float] = (0.5, 0.9)) -> li
     ]
     for c in cells:
         rate = c["base_success_h16"]
-        inside = "—" if rate is None else ("yes" if band[0] <= rate <= band[1] else "**no**")
+        in_band = c.get("in_band", None if rate is None else band[0] <= rate <= band[1])
+        inside = "—" if in_band is None else ("yes" if in_band else "**no**")
         shown = "—" if rate is None else f"{100 * rate:.1f}%"
         lines.append(
             f"| {c['task']} | {c['condition']} | {c['head'] or '—'} | {c['pairs']} | {shown} | {inside} |"
