@@ -64,6 +64,20 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
             assert ev.seed == eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed, part.seed_set)
 
 
+def test_the_inference_benchmark_renders_what_the_policy_sees() -> None:
+    """A pixel grid's perf job runs bench_inference in the grid's evaluation env (its cameras), no other
+    evaluation override (e.g. device=cuda, which bench_inference does not take)."""
+    from vla.benchmark import perf_jobs
+
+    jobs = {j.name: j for j in perf_jobs(compose_benchmark(["grid=lift_vision"]))}
+    assert jobs["bench_inference"].argv[-1] == "env=robosuite_vision"
+    assert jobs["bench_inference"].argv[-2] == "1"  # --threads 1, then the env
+    vision = {j.name: j for j in perf_jobs(compose_benchmark(["grid=full_vision"]))}
+    assert "device=cuda" not in vision["bench_inference"].argv
+    low_dim = {j.name: j for j in perf_jobs(compose_benchmark(["grid=paper_regime"]))}
+    assert not [a for a in low_dim["bench_inference"].argv if a.startswith("env=")]
+
+
 def test_blocks_draw_distinct_initial_states() -> None:
     seeds = {eval_seed(t, n) for t in range(4) for n in range(8)}
     assert len(seeds) == 32
@@ -240,6 +254,60 @@ def test_what_a_strategy_is_comes_from_its_description(tmp_path: Path) -> None:
     assert analysis.best_fixed("nominal") == "short"
 
 
+def test_cells_count_their_pairs_when_an_arm_ran_in_one_condition_only() -> None:
+    """`Analysis.by` is a defaultdict: looking up the tuned arm where it never ran (displaced) must not make
+    that cell read 0 pairs; an episode with no outcome (its worker kept dying) leaves every strategy."""
+    from vla.report.analysis import Analysis, base_success, run_tests
+    from vla.report.sources import Block, Episode, Run
+
+    def episodes(condition: str, strategies: list[str], n: int, error_at: int | None = None) -> list[Episode]:
+        block = Block("main", condition, 0, 0)
+        return [
+            Episode(
+                block, EpisodeResult("Lift", s, i, i, i % 2 == 0, 50, 5, 5, "died" if i == error_at else None)
+            )
+            for s in strategies
+            for i in range(n)
+        ]
+
+    rows = episodes("nominal", ["fixed_h16", "aac", "aac_pilot"], 10, error_at=3)
+    rows += episodes("displaced", ["fixed_h16", "aac"], 8)
+    kinds = {"fixed_h16": KINDS["fixed_h16"], "aac": KINDS["aac"], "aac_pilot": KINDS["aac"]}
+    a = Analysis(Run(rows, {}, {s: {"role": "main", **k} for s, k in kinds.items()}, 16))
+    run_tests(a)  # looks every arm up in every condition
+    assert a.cell_sizes() == {("nominal", "Lift"): 9, ("displaced", "Lift"): 8}
+    assert a.dropped == 1 and len(a.by[("nominal", "Lift", "aac")]) == 9
+    cells = {c["condition"]: c for c in base_success(a)}
+    assert cells["displaced"]["pairs"] == 8 and cells["nominal"]["pairs"] == 9
+    assert cells["nominal"]["base_success_h16"] == pytest.approx(5 / 9) and cells["nominal"]["in_band"]
+    assert cells["displaced"]["base_success_h16"] == 0.5 and cells["displaced"]["in_band"]
+
+
+def test_a_run_short_of_its_plan_says_so_first(tmp_path: Path) -> None:
+    """A report on a run in progress (or with failed jobs) leads with the cells short of the plan, a part
+    not started included, and results.json marks it incomplete."""
+    root = tmp_path / "run"
+    _write_block(root, "main", "nominal", 0, 0, {"fixed_h16": [True, False] * 5, "aac": [False, True] * 5})
+    part = {"strategies": ["g"], "tasks": ["Lift"], "train_seeds": [0], "episodes": 10, "seed_set": "main"}
+    grid = {
+        "experiment": "x",
+        "parts": {
+            "main": {**part, "conditions": ["nominal"], "noise_seeds": [0, 1]},
+            "main_displaced": {**part, "conditions": ["displaced"], "noise_seeds": [0]},
+        },
+    }
+    (root / "grid.json").write_text(json.dumps(grid))
+    text = write_report(root, tmp_path / "docs")
+    short = ["displaced/Lift: 0 of 10", "nominal/Lift: 10 of 20"]
+    assert text.split("\n")[2] == (
+        f"**Incomplete run: 2 cell(s) have fewer paired episodes than planned ({'; '.join(short)}). "
+        "The numbers below cover what has run; rerun the command to finish it.**"
+    )
+    assert "| nominal | Lift | 20 | 10 |" in text and "| displaced | Lift | 10 | — |" in text
+    results = json.loads((tmp_path / "docs" / "results.json").read_text())
+    assert not results["complete"] and results["incomplete_cells"] == short
+
+
 def test_wall_time_counts_overlapping_invocations_once() -> None:
     runs = [{"started": 0, "seconds": 100}, {"started": 50, "seconds": 100}, {"started": 300, "seconds": 10}]
     assert wall_seconds(runs) == 160
@@ -290,6 +358,7 @@ def test_registered_primary_tests_and_results_json(tmp_path: Path) -> None:
     text = write_report(root, tmp_path / "docs")
     assert "Registration: `docs/preregistration.md`. No deviation from the registration." in text
     results = json.loads((tmp_path / "docs" / "results.json").read_text())
+    assert results["complete"] and results["incomplete_cells"] == [] and "Incomplete run" not in text
     p1, p2 = results["primary"]
     for entry, second in ((p1, "fixed_h16"), (p2, "fixed_h4")):
         diffs = [float(a) - float(b) for a, b in zip(main["aac"], main[second], strict=True)]
@@ -297,7 +366,7 @@ def test_registered_primary_tests_and_results_json(tmp_path: Path) -> None:
         assert entry["difference_pp"] == pytest.approx(100 * np.mean(diffs), abs=0.01)
         assert entry["p"] == pytest.approx(stratified_sign_flip([diffs]))
         assert entry["ci95_pp"][0] <= entry["difference_pp"] <= entry["ci95_pp"][1]
-        assert f"| **{entry['name']}** | {entry['comparison']} | task-averaged | 30 |" in text
+        assert f"| **{entry['name']}** | {entry['comparison']} | mean of 1 cells | 30 |" in text
     assert results["preregistration"] == "docs/preregistration.md" and results["deviations"] == []
     assert {c["task"] for c in results["cells"]} == {"Lift"} and results["secondary"]
 
