@@ -17,7 +17,7 @@ import hydra
 import yaml
 from omegaconf import DictConfig
 
-from vla.benchmark import benchmark_config, grid_record, run, run_perf, save_grid
+from vla.benchmark import benchmark_config, grid_record, run, run_perf, save_report_grid
 from vla.protocol import (
     CHOSEN,
     check_choices,
@@ -69,8 +69,8 @@ def main(cfg: DictConfig) -> None:
             invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
             with atomic_path(log) as tmp:
                 tmp.write_text(json.dumps(invocations, indent=1))
-    else:  # the report describes the grid as configured now (deviations from a registration listed)
-        save_grid(bench, allow_deviations=True)
+    else:  # the report describes the grid as configured now (deviations from its registration listed)
+        save_report_grid(bench)
     print(write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=cfg.get("report_seed_set")))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 

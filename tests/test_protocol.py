@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from vla.benchmark import BenchmarkConfig, GridPart, eval_seed, grid_record, plan, save_grid
+from vla.benchmark import BenchmarkConfig, GridPart, eval_seed, grid_record, plan, save_grid, save_report_grid
 from vla.protocol import (
     best_fixed_h,
     block_seed,
@@ -83,6 +83,24 @@ def test_the_registration_catches_a_changed_grid(tmp_path: Path) -> None:
         save_grid(changed)
     save_grid(changed, allow_deviations=True)  # run anyway: every deviation goes to grid.json and the report
     assert json.loads((tmp_path / "run" / "grid.json").read_text())["deviations"] == found
+
+
+def test_a_report_without_registration_keeps_the_runs_registration(tmp_path: Path) -> None:
+    """`report_only=true` without `registration=` rewrites grid.json: it keeps the registration the run
+    named, and still lists a deviation of the grid as configured now."""
+    registered = grid(tmp_path / "run")
+    path = write_registration(grid_record(registered), tmp_path / "preregistration.md")
+    save_grid(dataclasses.replace(registered, registration=str(path)))
+    save_report_grid(registered)  # registration=None on the command line
+    kept = json.loads((tmp_path / "run" / "grid.json").read_text())
+    assert kept["registration"] == str(path) and kept["deviations"] == []
+    part = dataclasses.replace(registered.parts["main"], episodes=60)
+    save_report_grid(dataclasses.replace(registered, parts={"main": part}))  # never refused
+    found = json.loads((tmp_path / "run" / "grid.json").read_text())["deviations"]
+    assert any(d.startswith("parts.main.episodes: registered 80, ran 60") for d in found)
+    fresh = grid(tmp_path / "other")
+    save_report_grid(fresh)  # no grid.json yet, none named: no registration
+    assert json.loads((tmp_path / "other" / "grid.json").read_text()).get("registration") is None
 
 
 def episodes(task: str, strategy: str, outcomes: list[tuple[bool, int]], error_at: int | None = None):

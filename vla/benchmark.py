@@ -395,6 +395,18 @@ def save_grid(cfg: BenchmarkConfig, allow_deviations: bool = False) -> Path:
     return path
 
 
+def save_report_grid(cfg: BenchmarkConfig) -> Path:
+    """grid.json for `report_only`: the grid as configured now, held against the registration the command
+    names or, when it names none, the one the run's grid.json already names (a report regenerated without
+    `registration=` must not drop it); deviations are listed, never refused (nothing runs)."""
+    path = Path(cfg.root) / "grid.json"
+    if not cfg.registration and path.exists():
+        named = json.loads(path.read_text()).get("registration")
+        if named:
+            cfg = dataclasses.replace(cfg, registration=named)
+    return save_grid(cfg, allow_deviations=True)
+
+
 def run(
     cfg: BenchmarkConfig, allow_deviations: bool = False, executor=None, only: list[str] | None = None
 ) -> dict[str, float]:
