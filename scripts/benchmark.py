@@ -17,7 +17,8 @@ import hydra
 import yaml
 from omegaconf import DictConfig
 
-from vla.benchmark import benchmark_config, grid_record, run, run_perf, save_report_grid
+from vla.benchmark import benchmark_config, grid_record, run, save_report_grid
+from vla.perf import run_perf
 from vla.protocol import (
     CHOSEN,
     check_choices,

@@ -67,7 +67,7 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
 def test_the_inference_benchmark_renders_what_the_policy_sees() -> None:
     """A pixel grid's perf job runs bench_inference in the grid's evaluation env (its cameras), no other
     evaluation override (e.g. device=cuda, which bench_inference does not take)."""
-    from vla.benchmark import perf_jobs
+    from vla.perf import perf_jobs
 
     jobs = {j.name: j for j in perf_jobs(compose_benchmark(["grid=lift_vision"]))}
     assert jobs["bench_inference"].argv[-1] == "env=robosuite_vision"

@@ -55,12 +55,13 @@ def test_every_strategy_inside_fit(tmp_path: Path, lift_demos: Path) -> None:
             "callbacks.rollout_eval.progress=false",
             "strategies.bid.num_samples=4",
             "strategies.aac.num_samples=4",
+            "strategies.relative.num_samples=4",
             "logger=[csv,tensorboard]",
         ],
         tmp_path,
     )
     metrics = train(cfg)
-    names = ["fixed", "fixed_h4", "ensemble", "ema", "bid", "aac", "rtc"]
+    names = ["fixed", "fixed_h4", "ensemble", "ema", "bid", "aac", "rtc", "relative"]
     for name in names:
         assert f"val/Lift/{name}/success_rate" in metrics, name
     assert metrics["val/Lift/ensemble/mean_chunk_size"] == 1

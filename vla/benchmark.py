@@ -19,12 +19,9 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
-import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-
-from tqdm.auto import tqdm
 
 from vla.protocol import block_seed, deviations, read_registration
 from vla.scheduler import Job, make_executor, run_jobs
@@ -176,7 +173,7 @@ def _training_jobs(cfg: BenchmarkConfig, python: str, tasks: set[str] | None = N
     return jobs
 
 
-def _checkpoint(cfg: BenchmarkConfig, seed: int, task: str | None, part: GridPart | None = None) -> Path:
+def block_checkpoint(cfg: BenchmarkConfig, seed: int, task: str | None, part: GridPart | None = None) -> Path:
     """The checkpoint a block evaluates: the part's own (a checkpoint sweep), the pilot-chosen one
     (choices.checkpoints[task]) or last.ckpt."""
     chosen = (cfg.choices.get("checkpoints") or {}).get(task) if task else None
@@ -235,7 +232,7 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
             argv = [
                 python,
                 str(ROOT / "scripts/evaluate.py"),
-                f"ckpt_path={_checkpoint(cfg, seed, task, part)}",
+                f"ckpt_path={block_checkpoint(cfg, seed, task, part)}",
                 f"output_dir={out}",
                 f"strategy={_hydra_value(part.strategies)}",
                 f"tasks={_hydra_value(tasks)}",
@@ -261,48 +258,9 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
             if task:
                 name, metrics, after = f"{name}_{task}", f"metrics_{task}.json", f"train_{task}_seed{seed}"
                 argv.append(f"metrics_file={metrics}")
-            ckpt = _checkpoint(cfg, seed, task, part)
+            ckpt = block_checkpoint(cfg, seed, task, part)
             jobs.append(Job(name, argv, out / metrics, after=[after], inputs=[ckpt]))
     return jobs
-
-
-def perf_jobs(cfg: BenchmarkConfig, python: str = sys.executable) -> list[Job]:
-    """The Performance section's measurements (scripts/bench_*.py; each prints a JSON last line)."""
-    perf = Path(cfg.root) / "perf"
-    ckpt = _checkpoint(cfg, cfg.train_seeds[0], next(iter(cfg.policies), None))
-    env = [o for o in cfg.eval_overrides if o.startswith("env=")]  # a pixel policy needs its cameras
-    scripts = {
-        "bench_envs": ["scripts/bench_envs.py", "--task", "Lift", "--steps", "200"],
-        "bench_inference": ["scripts/bench_inference.py", "--ckpt", str(ckpt), "--threads", "1", *env],
-        "bench_train": ["scripts/bench_train.py", "--steps", "30"],
-    }
-    return [
-        Job(name, [python, str(ROOT / a[0]), *a[1:]], perf / f"{name}.json") for name, a in scripts.items()
-    ]
-
-
-def run_perf(cfg: BenchmarkConfig) -> None:
-    """One benchmark at a time, after the rollouts (timings on a busy machine would mislead)."""
-    from vla.utils.machine import machine_description
-
-    perf = Path(cfg.root) / "perf"
-    perf.mkdir(parents=True, exist_ok=True)
-    for job in perf_jobs(cfg):
-        if job.done.exists():
-            continue
-        with atomic_path(perf / "machine.txt") as tmp:  # the machine of the measurements made now
-            tmp.write_text(machine_description())
-        tqdm.write(f"measuring {job.name}")
-        out = subprocess.run(job.argv, capture_output=True, text=True, cwd=ROOT)
-        log = Path(cfg.root) / "logs" / f"{job.name}.log"
-        log.parent.mkdir(parents=True, exist_ok=True)
-        log.write_text(out.stdout + out.stderr)
-        last = out.stdout.strip().splitlines()[-1] if out.stdout.strip() else ""
-        if out.returncode != 0 or not last.startswith("{"):
-            tqdm.write(f"FAILED {job.name} (exit {out.returncode}); see {log}")
-            continue
-        with atomic_path(job.done) as tmp:
-            tmp.write_text(last)
 
 
 def _experiment_model(experiment: str) -> str | None:
