@@ -20,6 +20,11 @@ def _episodes_of(run: Run, strategy: str, label: str, root: Path) -> list[Episod
     return [replace(e, result=replace(e.result, strategy=label)) for e in rows]
 
 
+def _success_rate(a: Analysis, condition: str, tasks: list[str], strategy: str) -> float:
+    rows = [e for t in tasks for e in a.by[(condition, t, strategy)]]
+    return sum(e.result.success for e in rows) / len(rows)
+
+
 def compare_runs(
     root_a: str | Path,
     root_b: str | Path,
@@ -51,12 +56,10 @@ def compare_runs(
     for condition in merged.conditions():
         tasks = merged.tasks(condition)
         for task in [*tasks, "all"]:
-            stats = merged.pairs(condition, *names, tasks=tasks if task == "all" else [task])
+            pooled = tasks if task == "all" else [task]
+            stats = merged.pairs(condition, *names, tasks=pooled)
             rate = {
-                side: sum(merged.rate(condition, t, n) * len(merged.by[(condition, t, n)]) for t in tasks)
-                / sum(len(merged.by[(condition, t, n)]) for t in tasks)
-                if task == "all"
-                else merged.rate(condition, task, n)
+                side: _success_rate(merged, condition, pooled, n)
                 for side, n in zip(("rate_a", "rate_b"), names, strict=True)
             }
             out.append(

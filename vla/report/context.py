@@ -27,7 +27,7 @@ def primary_table(results) -> list[str]:
     return [*lines, ""]
 
 
-def cells_table(cells: list[dict], band: tuple[float, float] = (0.5, 0.9)) -> list[str]:
+def cells_table(cells: list[dict]) -> list[str]:
     """Per (task, condition) cell: its head, pairs and base success at h = 16, and whether that lies in
     the band (`analysis.base_success`)."""
     lines = [
@@ -36,8 +36,7 @@ def cells_table(cells: list[dict], band: tuple[float, float] = (0.5, 0.9)) -> li
     ]
     for c in cells:
         rate = c["base_success_h16"]
-        in_band = c.get("in_band", None if rate is None else band[0] <= rate <= band[1])
-        inside = "—" if in_band is None else ("yes" if in_band else "**no**")
+        inside = "—" if c["in_band"] is None else ("yes" if c["in_band"] else "**no**")
         shown = "—" if rate is None else f"{100 * rate:.1f}%"
         lines.append(
             f"| {c['task']} | {c['condition']} | {c['head'] or '—'} | {c['pairs']} | {shown} | {inside} |"
