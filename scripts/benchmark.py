@@ -65,14 +65,15 @@ def main(cfg: DictConfig) -> None:
             if cfg.get("perf", True):
                 run_perf(bench)
         finally:  # the report's wall time sums these, failed or interrupted invocations included
-            log = Path(bench.root) / "invocations.json"
+            log = bench.meta / "invocations.json"
             invocations = json.loads(log.read_text()) if log.exists() else []
             invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
             with atomic_path(log) as tmp:
                 tmp.write_text(json.dumps(invocations, indent=1))
     else:  # the report describes the grid as configured now (deviations from its registration listed)
         save_report_grid(bench)
-    print(write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=cfg.get("report_seed_set")))
+    seed_set = cfg.get("report_seed_set")
+    print(write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=seed_set, meta_dir=bench.meta))
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 
 

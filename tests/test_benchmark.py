@@ -201,6 +201,7 @@ KINDS = {
     "aac": {"kind": "aac", "num_samples": 20, "alpha": 3.0},
     "short": {"kind": "fixed", "h": 2, "num_samples": 1},
     "fixed_h8": {"kind": "ema", "h": 8, "num_samples": 1},
+    "ours": {"kind": "relative", "num_samples": 20, "tau": 1.0, "execute": "medoid"},
 }
 
 
@@ -369,6 +370,41 @@ def test_registered_primary_tests_and_results_json(tmp_path: Path) -> None:
         assert f"| **{entry['name']}** | {entry['comparison']} | mean of 1 cells | 30 |" in text
     assert results["preregistration"] == "docs/preregistration.md" and results["deviations"] == []
     assert {c["task"] for c in results["cells"]} == {"Lift"} and results["secondary"]
+
+
+def test_a_confirmatory_grid_on_a_shared_root_tests_its_own_seed_set(tmp_path: Path) -> None:
+    """A second registration on the main run's root (its policies and pilot records): its grid.json lives in
+    its own meta_dir, and with seed_set=confirm its primary test reads the confirm part's pairs only."""
+    rng = np.random.default_rng(5)
+    root, meta = tmp_path / "run", tmp_path / "run" / "grids" / "second"
+    _write_block(root, "main", "nominal", 0, 0, {"aac": [True] * 20, "fixed_h16": [False] * 20})
+    confirm = {"ours": list(rng.random(24) < 0.8), "aac": list(rng.random(24) < 0.4)}
+    _write_block(root, "confirm", "nominal", 0, 0, confirm)
+    part = {"strategies": ["g"], "tasks": ["Lift"], "conditions": ["nominal"], "train_seeds": [0]}
+    grid = {
+        "experiment": "x",
+        "parts": {
+            "main": {**part, "noise_seeds": [0], "episodes": 20, "seed_set": "main"},
+            "confirm": {**part, "noise_seeds": [0], "episodes": 24, "seed_set": "confirm"},
+        },
+        "primary": [{"name": "C1", "comparison": "ours - aac"}],
+    }
+    meta.mkdir(parents=True)
+    (meta / "grid.json").write_text(json.dumps(grid))
+    write_report(root, tmp_path / "docs", seed_set="confirm", meta_dir=meta)
+    assert not (root / "grid.json").exists()
+    assert json.loads((tmp_path / "docs" / "records" / "grid.json").read_text())["primary"] == grid["primary"]
+    (c1,) = json.loads((tmp_path / "docs" / "results.json").read_text())["primary"]
+    diffs = [float(a) - float(b) for a, b in zip(confirm["ours"], confirm["aac"], strict=True)]
+    assert c1["pairs"] == 24 and c1["difference_pp"] == pytest.approx(100 * np.mean(diffs), abs=0.01)
+
+
+def test_a_grid_with_a_meta_dir_writes_its_grid_json_there(tmp_path: Path) -> None:
+    from vla.benchmark import save_grid
+
+    cfg = compose_benchmark([f"paths.log_dir={tmp_path}", "grid=paper_regime_relative"])
+    assert cfg.meta == tmp_path / "benchmark" / "paper_regime" / "grids" / "paper_regime_relative"
+    assert save_grid(cfg) == cfg.meta / "grid.json" and not (Path(cfg.root) / "grid.json").exists()
 
 
 def test_a_retrained_checkpoint_reruns_its_evaluations(tmp_path: Path) -> None:

@@ -81,6 +81,13 @@ class BenchmarkConfig:
     launcher: str = "local"
     slurm: dict = field(default_factory=dict)  # submitit executor parameters, e.g. {timeout_min: 240}
     reference_grid: str | None = "full"  # configs/grid/<name>.yaml that the report's grid table compares with
+    # where grid.json and invocations.json go (default: root). A grid on another grid's root (its policies
+    # and pilot records) keeps them apart, so that neither overwrites the other's registration or wall time
+    meta_dir: str | None = None
+
+    @property
+    def meta(self) -> Path:
+        return Path(self.meta_dir or self.root)
 
     def __post_init__(self) -> None:
         if not self.parts:
@@ -90,7 +97,7 @@ class BenchmarkConfig:
             for name, part in self.parts.items()
         }
         for name, part in self.parts.items():
-            if name in ("train", "logs"):
+            if name in ("train", "logs", "grids"):
                 raise ValueError(f"benchmark parts.{name}: the name is reserved for {name}/ under root")
             unknown = [c for c in part.conditions if c not in self.conditions]
             if unknown:
@@ -135,7 +142,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
 
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
     keys += ("reference_grid",)
-    optional = ("primary", "choices", "registration", "launcher", "slurm", "policies")
+    optional = ("primary", "choices", "registration", "launcher", "slurm", "policies", "meta_dir")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
         for k in (*keys, *(k for k in optional if cfg.get(k) is not None))
@@ -335,7 +342,7 @@ def grid_record(cfg: BenchmarkConfig) -> dict:
 
 
 def save_grid(cfg: BenchmarkConfig, allow_deviations: bool = False) -> Path:
-    """<root>/grid.json: `grid_record`. A run that deviates from its registration is refused unless
+    """<meta>/grid.json (the root's, unless the grid names a `meta_dir`): `grid_record`. A run that deviates from its registration is refused unless
     `allow_deviations` (then the report lists each deviation): the protocol starts such a main run again
     on fresh seeds instead."""
     record = grid_record(cfg)
@@ -346,7 +353,7 @@ def save_grid(cfg: BenchmarkConfig, allow_deviations: bool = False) -> Path:
             + "\nrestore the registered design, or start the main run again on a fresh seed set and register "
             "it anew (allow_deviations=true runs it anyway and reports every deviation)"
         )
-    path = Path(cfg.root) / "grid.json"
+    path = cfg.meta / "grid.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(record, indent=1))
@@ -357,7 +364,7 @@ def save_report_grid(cfg: BenchmarkConfig) -> Path:
     """grid.json for `report_only`: the grid as configured now, held against the registration the command
     names or, when it names none, the one the run's grid.json already names (a report regenerated without
     `registration=` must not drop it); deviations are listed, never refused (nothing runs)."""
-    path = Path(cfg.root) / "grid.json"
+    path = cfg.meta / "grid.json"
     if not cfg.registration and path.exists():
         named = json.loads(path.read_text()).get("registration")
         if named:

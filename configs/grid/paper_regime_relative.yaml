@@ -14,6 +14,8 @@ defaults:
   - _self_
 grid_name: paper_regime_relative
 root: ${paths.log_dir}/benchmark/paper_regime
+meta_dir: ${root}/grids/${grid_name}   # its own grid.json and invocations.json: paper_regime's registration stays
+report_dir: ${meta_dir}/report
 parts:
   pilot_relative:         # the candidates, on the pilot states at the chosen checkpoints (pilot caps)
     strategies: [relative, relative_tune]

@@ -289,8 +289,12 @@ def resolve_second(second: str, task: str, choices: dict) -> str | None:
     return second
 
 
+HELD_OUT_SEED_SETS = ("main", "confirm")  # the seed sets a registered test may run on; never the pilot's
+
+
 def primary_results(a: Analysis) -> list[PrimaryResult]:
-    """The registered primary tests (grid.json's `primary`), on the cells of the main seed set's parts:
+    """The registered primary tests (grid.json's `primary`), on the cells of the tabled parts of a held-out
+    seed set (the main run's, or with report_seed_set=confirm the confirmatory run's):
     per-cell paired differences with seed-block intervals and exact McNemar, the mean of the cells'
     differences (each cell weighs the same) with its within-cell bootstrap interval and the sign-flip test
     stratified by cell."""
@@ -298,7 +302,8 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
 
     grid = a.run.grid or {}
     parts = grid.get("parts") or {}
-    main_parts = {n for n, p in parts.items() if p.get("seed_set") == "main"}
+    tabled = a.run.parts if a.run.parts is not None else list(parts)
+    main_parts = {n for n in tabled if (parts.get(n) or {}).get("seed_set") in HELD_OUT_SEED_SETS}
     if not main_parts:  # a pilot (or a grid without seed sets) tests nothing it registered
         return []
     out = []

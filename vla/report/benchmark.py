@@ -299,17 +299,23 @@ def results_json(a: Analysis, tests: Tests) -> dict:
 
 
 def write_report(
-    root: str | Path, out_dir: str | Path, command: str = "", copy: bool = True, seed_set: str | None = None
+    root: str | Path,
+    out_dir: str | Path,
+    command: str = "",
+    copy: bool = True,
+    seed_set: str | None = None,
+    meta_dir: str | Path | None = None,
 ) -> str:
     """results.md and results.json (and figures/, and for a benchmark records/ with its perf/) in
     `out_dir` from `root`; of a grid with seed sets, the tables cover `seed_set` (default: main once it
-    has records, `sources.report_parts`)."""
+    has records, `sources.report_parts`); the grid's grid.json and invocations.json are in `meta_dir`
+    (default: `root`, or its records/ copy)."""
     root, out_dir = Path(root), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
     if copy and not in_place and is_benchmark_root(root):
-        root = copy_records(root, out_dir)
-    run = load_run(root, seed_set)
+        root, meta_dir = copy_records(root, out_dir, meta_dir), None  # the copy holds the grid's meta
+    run = load_run(root, seed_set, meta_dir)
     analysis = Analysis(run)
     perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
     tests = run_tests(analysis)

@@ -140,13 +140,14 @@ def report_parts(root: str | Path, parts: dict, seed_set: str | None = None) -> 
     return main if started else list(own)
 
 
-def load_run(root: str | Path, seed_set: str | None = None) -> Run:
+def load_run(root: str | Path, seed_set: str | None = None, meta_dir: str | Path | None = None) -> Run:
     """A benchmark root (or the copy of its records beside a report), or a single evaluation; of a grid
-    with seed sets, the parts `report_parts` names."""
+    with seed sets, the parts `report_parts` names. `meta_dir`: where the grid's grid.json and
+    invocations.json are, when not in the root (a grid sharing another grid's root)."""
     root = Path(root)
     if not is_benchmark_root(root):
         return load_evaluation(root)
-    meta = root if (root / "grid.json").exists() or (root / "perf").exists() else root / "records"
+    meta = Path(meta_dir) if meta_dir is not None else _meta_of(root)
     grid = json.loads((meta / "grid.json").read_text()) if (meta / "grid.json").exists() else None
     parts = report_parts(root, grid["parts"], seed_set) if grid else None
     episodes, records = load_benchmark(root, parts)
@@ -164,6 +165,10 @@ def load_run(root: str | Path, seed_set: str | None = None) -> Run:
             f"<block>/{DESCRIPTION}); a report needs them to know what each strategy is"
         )
     return Run(episodes, records, strategies, int(horizon), meta, grid, invocations, parts)
+
+
+def _meta_of(root: Path) -> Path:
+    return root if (root / "grid.json").exists() or (root / "perf").exists() else root / "records"
 
 
 def _description(path: Path) -> dict:
@@ -188,14 +193,16 @@ def read_performance(perf_dir: Path | None) -> dict[str, dict | str]:
     return out
 
 
-def copy_records(root: str | Path, out_dir: str | Path) -> Path:
+def copy_records(root: str | Path, out_dir: str | Path, meta_dir: str | Path | None = None) -> Path:
     """The CSVs the report reads, gzip-compressed under <out_dir>/records with the same layout, so the
     report can be rebuilt from them (`scripts/report.py <out_dir>/records --out <out_dir>`), and each
-    finished job's marker, so the copy put back under a root (with the same checkpoints) skips those jobs."""
+    finished job's marker, so the copy put back under a root (with the same checkpoints) skips those jobs.
+    The grid's grid.json and invocations.json come from `meta_dir` (default: `root`)."""
     root, dest = Path(root), Path(out_dir) / "records"
+    meta = Path(meta_dir) if meta_dir is not None else root
     if dest.exists():  # a previous copy may hold parts this run no longer has
         shutil.rmtree(dest)
-    grid = root / "grid.json"
+    grid = meta / "grid.json"
     parts = set(json.loads(grid.read_text())["parts"]) if grid.exists() else None
     for path in sorted(root.glob("*/*/seed*/noise*/*/*.csv*")) + sorted(
         root.glob(f"*/*/seed*/noise*/{DESCRIPTION}")
@@ -222,7 +229,7 @@ def copy_records(root: str | Path, out_dir: str | Path) -> Path:
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(marker, target)
     for name in ("perf", "grid.json", "invocations.json"):  # what the header and Performance section read
-        src = root / name
+        src = (root if name == "perf" else meta) / name
         if src.is_dir():
             shutil.copytree(src, dest / name, dirs_exist_ok=True)
         elif src.exists():
