@@ -11,7 +11,6 @@ import json
 import shlex
 import sys
 import time
-from pathlib import Path
 
 import hydra
 import yaml
