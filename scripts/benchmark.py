@@ -72,7 +72,9 @@ def main(cfg: DictConfig) -> None:
     else:  # the report describes the grid as configured now (deviations from its registration listed)
         save_report_grid(bench)
     seed_set = cfg.get("report_seed_set")
-    print(write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=seed_set, meta_dir=bench.meta))
+    print(
+        write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=seed_set, meta_dir=bench.meta)
+    )
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 
 
