@@ -19,6 +19,7 @@ policy:
     max_state_dim: 64
     max_action_dim: 32
     num_embodiments: 1
+    vl_position_embedding: false   # true: a learned embedding per VL token (CNN tokens carry no position)
 seed: ${seed}
 ema_decay: null          # e.g. 0.999: EMA of the weights for validation, rollouts and load_policy
 optimizer:               # torch.optim.AdamW(params, ...): GR00T's fine-tuning recipe

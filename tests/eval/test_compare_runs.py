@@ -70,3 +70,20 @@ def test_the_script_prints_the_table_and_writes_it(tmp_path: Path) -> None:
     assert (
         out.read_text() in done.stdout and json.loads(out.with_suffix(".json").read_text())[0]["a_only"] == 5
     )
+
+
+def test_runs_under_other_caps_are_refused(tmp_path: Path) -> None:
+    """Two grids whose caps differ on the compared task do not give pairs: one run had more time."""
+    a, b = two_runs(tmp_path)
+    for root, cap in ((a, 120), (b, 200)):
+        grid = {
+            "parts": {"main": {}},
+            "horizons": {"Lift": cap, "Door": 260},
+            "conditions": {"nominal": None},
+        }
+        (root / "grid.json").write_text(json.dumps(grid))
+    with pytest.raises(ValueError, match=r"different horizons: \{'Lift': 120\} against \{'Lift': 200\}"):
+        compare_runs(a, b, "fixed_h16")
+    grid = json.loads((b / "grid.json").read_text())
+    (b / "grid.json").write_text(json.dumps({**grid, "horizons": {"Lift": 120}}))  # Door is not compared
+    assert compare_runs(a, b, "fixed_h16")[0]["pairs"] == 10

@@ -103,3 +103,22 @@ def test_config_validation_and_released_size() -> None:
     assert head.blocks[0].attn.head_dim == 48 and len(head.blocks) == 16
     n_params = sum(p.numel() for p in head.parameters())
     assert 0.4e9 < n_params < 1.5e9, n_params
+
+
+@pytest.mark.parametrize("positions", [False, True])
+def test_vl_position_embedding_tells_the_tokens_apart(positions: bool) -> None:
+    """Without it the head sees the VL tokens as a set (a CNN's spatial tokens would lose where they came
+    from): permuting them leaves the velocity unchanged. With it, the order matters."""
+    from dataclasses import replace
+
+    torch.manual_seed(0)
+    cfg = replace(CFG, vl_position_embedding=positions, max_seq_len=32)
+    head = GrootActionHead(cfg, state_dim=9, vl_dim=12, horizon=6, action_dim=7).eval()
+    state, vl, x, t = torch.randn(2, 9), torch.randn(2, 5, 12), torch.randn(2, 3, 6, 7), torch.rand(6)
+    with torch.no_grad():
+        v = head.velocity(x, t, head.prepare(state, vl))
+        shuffled = head.velocity(x, t, head.prepare(state, vl[:, [3, 0, 4, 1, 2]]))
+    assert torch.allclose(v, shuffled, **F32_TOL) != positions
+    if positions:  # more tokens than embedded positions: an error that names the setting
+        with pytest.raises(ValueError, match="max_seq_len=32"):
+            head.prepare(state, torch.randn(2, 40, 12))

@@ -100,6 +100,7 @@ class RobosuiteEnv:
         # The placement sampler shares env.rng: reseeding it in place makes the reset a function of seed.
         self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
         self.steps = 0
+        self._make_gl_current()
         return self.perturber.noisy(self._obs(self.env.reset()))
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
@@ -109,6 +110,7 @@ class RobosuiteEnv:
             raise ValueError(f"action has shape {action.shape}, expected ({self.action_dim},)")
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action is not finite: {action}")
+        self._make_gl_current()
         obs, reward, _, _ = self.env.step(np.clip(action, -1.0, 1.0))
         self.steps += 1
         success = self.is_success()
@@ -126,8 +128,17 @@ class RobosuiteEnv:
         if not self.cfg.video_camera:
             raise ValueError("render_frame needs EnvConfig.video_camera")
         size = self.cfg.video_size
+        self._make_gl_current()
         image = self.env.sim.render(camera_name=self.cfg.video_camera, width=size, height=size)
         return np.ascontiguousarray(image[::-1])  # MuJoCo renders bottom row first
+
+    def _make_gl_current(self) -> None:
+        """robosuite's offscreen render never makes its own GL context current, so with several camera envs
+        in one process each would draw through the context created last (right only while every env loads
+        the same model and textures). Each env makes its own current before it renders."""
+        context = getattr(self.env.sim, "_render_context_offscreen", None)
+        if context is not None:
+            context.gl_ctx.make_current()
 
     def is_success(self) -> bool:
         return bool(self.env._check_success())

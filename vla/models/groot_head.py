@@ -42,6 +42,10 @@ class GrootHeadConfig:
     num_embodiments: int = 1  # GR00T: 32
     max_seq_len: int = 1024
     interleave_self_attention: bool = True
+    # a learned embedding per VL token position, added after the projection. GR00T's backbone tokens carry
+    # their position inside them (ViT); a CNN's pooled and spatial tokens do not, so without it the head
+    # sees a set and cannot tell which camera or which cell a feature came from. Off: GR00T's head
+    vl_position_embedding: bool = False
 
     def __post_init__(self) -> None:
         for name in (
@@ -109,6 +113,11 @@ class GrootActionHead(nn.Module):
         d, e = cfg.hidden_dim, cfg.num_embodiments
         self.cfg, self.horizon, self.action_dim, self.state_dim = cfg, horizon, action_dim, state_dim
         self.vl_proj = nn.Linear(vl_dim, d) if vl_dim else None
+        self.vl_positions = (
+            nn.Parameter(torch.randn(1, cfg.max_seq_len, d) * 0.02)
+            if vl_dim and cfg.vl_position_embedding
+            else None
+        )
         self.null_token = nn.Parameter(torch.zeros(1, 1, d)) if not vl_dim else None  # no encoder: one token
         self.vl_norm = nn.LayerNorm(d)
         self.vl_adapter = nn.ModuleList(
@@ -149,6 +158,13 @@ class GrootActionHead(nn.Module):
             if vl_tokens is None:
                 raise ValueError("this head was built with a VL encoder: vl_tokens [B, T, C] are required")
             vl = self.vl_proj(vl_tokens.to(self.vl_proj.weight.dtype))
+            if self.vl_positions is not None:
+                if vl.shape[1] > self.vl_positions.shape[1]:
+                    raise ValueError(
+                        f"{vl.shape[1]} VL tokens exceed GrootHeadConfig.max_seq_len={self.cfg.max_seq_len} "
+                        "positions of vl_position_embedding"
+                    )
+                vl = vl + self.vl_positions[:, : vl.shape[1]]
         else:
             vl, vl_mask = self.null_token.expand(batch, -1, -1), None
         vl = self.vl_norm(vl)

@@ -25,6 +25,17 @@ def _success_rate(a: Analysis, condition: str, tasks: list[str], strategy: str) 
     return sum(e.result.success for e in rows) / len(rows)
 
 
+def _check_same_design(run_a: Run, run_b: Run, roots: tuple[Path, Path], tasks: set, conditions: set) -> None:
+    """Pairs are only pairs under the same caps and perturbations: the grids must agree on both."""
+    grids = (run_a.grid or {}, run_b.grid or {})
+    if not all(grids):
+        return  # a single evaluation has no grid.json to compare
+    for key, names in (("horizons", tasks), ("conditions", conditions)):
+        a, b = ({n: (g.get(key) or {}).get(n) for n in sorted(names)} for g in grids)
+        if a != b:
+            raise ValueError(f"{roots[0]} and {roots[1]} ran with different {key}: {a} against {b}")
+
+
 def compare_runs(
     root_a: str | Path,
     root_b: str | Path,
@@ -41,8 +52,11 @@ def compare_runs(
     names = (f"{labels[0]}:{strategy}", f"{labels[1]}:{strategy_b}")
     if names[0] == names[1]:
         raise ValueError(f"labels must differ to tell the runs apart, got {labels}")
-    a_rows = _episodes_of(load_run(root_a, seed_set), strategy, names[0], root_a)
-    b_rows = _episodes_of(load_run(root_b, seed_set), strategy_b, names[1], root_b)
+    run_a, run_b = load_run(root_a, seed_set), load_run(root_b, seed_set)
+    a_rows = _episodes_of(run_a, strategy, names[0], root_a)
+    b_rows = _episodes_of(run_b, strategy_b, names[1], root_b)
+    tasks, conditions = {e.result.task for e in a_rows}, {e.block.condition for e in a_rows}
+    _check_same_design(run_a, run_b, (root_a, root_b), tasks, conditions)
     keys_a, keys_b = {e.key for e in a_rows}, {e.key for e in b_rows}
     if keys_a != keys_b:
         only_a, only_b = sorted(keys_a - keys_b)[:5], sorted(keys_b - keys_a)[:5]
@@ -58,6 +72,8 @@ def compare_runs(
         for task in [*tasks, "all"]:
             pooled = tasks if task == "all" else [task]
             stats = merged.pairs(condition, *names, tasks=pooled)
+            if not stats["n"]:
+                continue  # every state of the cell errored in one run or the other: nothing is paired
             rate = {
                 side: _success_rate(merged, condition, pooled, n)
                 for side, n in zip(("rate_a", "rate_b"), names, strict=True)

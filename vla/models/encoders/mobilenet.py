@@ -48,6 +48,8 @@ class MobileNetTextEncoder(VisionTextEncoder):
             self.weights_file = path.name
         self.layer = layer
         self.vision = net.features[: layer + 1].to(cfg.torch_dtype)
+        # the random arm is named by its weights, not only its seed: another torch may draw other weights
+        self.random_weights_sha256 = None if self.weights_file else state_sha256(self.vision)
         size = cfg.image_size or 96
         self.transform = ImageTransform((size, size), IMAGENET_MEAN, IMAGENET_STD)
         self.vision_dim = CHANNELS[layer]
@@ -62,6 +64,7 @@ class MobileNetTextEncoder(VisionTextEncoder):
             else None,
             "feature_layer": self.layer,
             "seed": None if self.weights_file else self.cfg.seed,
+            "random_weights_sha256": self.random_weights_sha256,
             "transform": self.transform.spec(),
             **self.text.spec(),
         }
@@ -69,3 +72,14 @@ class MobileNetTextEncoder(VisionTextEncoder):
     def _features(self, pixels: Tensor) -> Tensor:
         spatial = self.vision(pixels).flatten(2).transpose(1, 2)  # [N, C, h, w] -> [N, h*w, C]
         return torch.cat([spatial.mean(1, keepdim=True), spatial], 1)  # pooled first, then h*w
+
+
+def state_sha256(module: torch.nn.Module) -> str:
+    """sha256 of a module's parameters and buffers, in name order (the identity of seeded random weights)."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name, tensor in sorted(module.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
