@@ -21,6 +21,7 @@ from vla.perf import run_perf
 from vla.protocol import (
     CHOSEN,
     check_choices,
+    check_disjoint,
     check_pilot_caps,
     pilot_caps,
     pilot_choices,
@@ -52,6 +53,14 @@ def main(cfg: DictConfig) -> None:
             bench.root, record["parts"], bench.horizons
         )  # raises on a misfit
         check_choices(bench.root, record)  # the choices are the pilot's, or it raises
+        parts = record["parts"].values()
+        distinct = check_disjoint(  # raises if two seed sets share an initial state of this grid's blocks
+            sorted({t for p in parts for t in p["tasks"]}),
+            max(p["episodes"] for p in parts),
+            sorted({s for p in parts for s in p["train_seeds"]}),
+            sorted({s for p in parts for s in p["noise_seeds"]}),
+        )
+        print(f"seed sets disjoint (distinct initial states per set): {json.dumps(distinct)}")
         path = write_registration(record, bench.registration)
         print(f"registered the design in {path}: commit it before the main run")
         return

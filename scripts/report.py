@@ -23,8 +23,13 @@ def main() -> None:
     parser.add_argument(
         "--command", default="", help="the command that produced the records, quoted in the report"
     )
+    parser.add_argument(
+        "--seed-set",
+        default=None,
+        help="the seed set to table (pilot | main | confirm; default: the one a report's copy names, else main)",
+    )
     args = parser.parse_args()
-    print(write_report(args.run_dir, args.out, command=args.command))
+    print(write_report(args.run_dir, args.out, command=args.command, seed_set=args.seed_set))
 
 
 if __name__ == "__main__":

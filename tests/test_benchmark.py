@@ -397,6 +397,17 @@ def test_a_confirmatory_grid_on_a_shared_root_tests_its_own_seed_set(tmp_path: P
     (c1,) = json.loads((tmp_path / "docs" / "results.json").read_text())["primary"]
     diffs = [float(a) - float(b) for a, b in zip(confirm["ours"], confirm["aac"], strict=True)]
     assert c1["pairs"] == 24 and c1["difference_pp"] == pytest.approx(100 * np.mean(diffs), abs=0.01)
+    # the copy holds the confirm part only (no main states) and names its seed set: a rebuild tables the same
+    copy = tmp_path / "docs" / "records"
+    assert (copy / "confirm").is_dir() and not (copy / "main").exists()
+    rebuilt = write_report(copy, tmp_path / "rebuilt")
+    assert json.loads((tmp_path / "rebuilt" / "results.json").read_text())["primary"] == [c1]
+    assert "on the cells of the confirm seed set only" in rebuilt
+    # on the main seed set the registered test has no cell with both arms: said, not silently dropped
+    text = write_report(root, tmp_path / "main_report", meta_dir=meta)
+    (none,) = json.loads((tmp_path / "main_report" / "results.json").read_text())["primary"]
+    assert none["pairs"] == 0 and none["difference_pp"] is None and none["p"] is None
+    assert "| **C1** | ours - aac | no tabled cell ran both arms | 0 | not run | — |" in text
 
 
 def test_a_grid_with_a_meta_dir_writes_its_grid_json_there(tmp_path: Path) -> None:

@@ -66,6 +66,7 @@ def test_the_registration_catches_a_changed_grid(tmp_path: Path) -> None:
     path = write_registration(grid_record(registered), tmp_path / "preregistration.md")
     text = path.read_text()
     assert "**P1**: aac - fixed_h16" in text and "seed_set" in text
+    assert "- `main` (main): 160 paired initial states per cell: Lift / nominal, Door / nominal" in text
     assert read_registration(path)["parts"]["main"]["episodes"] == 80
 
     same = dataclasses.replace(registered, registration=str(path))
@@ -138,6 +139,10 @@ def test_registration_checks_the_caps_on_the_pilot_records(tmp_path: Path) -> No
         check_pilot_caps(tmp_path, parts, {"Lift": 100})
     with pytest.raises(ValueError, match="pilot seed set"):
         check_pilot_caps(tmp_path, {"main": {"seed_set": "main"}}, {"Lift": 120})
+    # a held-out part's own caps are the ones its jobs run under: checked, and the refusal names the part
+    own = {**parts, "confirm": {"seed_set": "confirm", "tasks": ["Lift"], "horizons": {"Lift": 100}}}
+    with pytest.raises(ValueError, match=r"(?s)parts.confirm: rollout caps .*Lift: cap 100"):
+        check_pilot_caps(tmp_path, own, {"Lift": 120})
 
 
 def test_choices_come_from_pilot_records_only() -> None:

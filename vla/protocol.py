@@ -27,6 +27,9 @@ BASE_SUCCESS_BAND = (0.5, 0.9)  # where a paired difference carries information
 
 
 # Seed sets ------------------------------------------------------------------------------------------------
+HELD_OUT_SEED_SETS = ("main", "confirm")  # the seed sets registered tests run on; the pilot's never
+
+
 def block_seed(seed_set: str, train_seed: int, noise_seed: int) -> int:
     """The initial-state seed of a (training seed, noise seed) block in one seed set."""
     if seed_set not in SEED_ROOTS:
@@ -89,17 +92,21 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
             f"{', '.join(part['conditions'])}; training seeds {part['train_seeds']} x noise seeds "
             f"{part['noise_seeds']} x {part['episodes']} initial states, seed set {part.get('seed_set')}"
         )
-    main = {n: p for n, p in (d["parts"] or {}).items() if p.get("seed_set") == "main"}
+    held_out = sorted({p.get("seed_set") for p in (d["parts"] or {}).values()} & set(HELD_OUT_SEED_SETS))
+    main = {n: p for n, p in (d["parts"] or {}).items() if p.get("seed_set") in held_out}
     if main:
         lines += [
             "",
-            "## Cells of the main seed set (the primary tests average over those with both arms)",
+            f"## Cells of the {' and '.join(held_out)} seed set(s) (each primary test averages over the "
+            "cells of the report's seed set that ran both its arms)",
             "",
         ]
         for name, part in main.items():
             n = len(part["train_seeds"]) * len(part["noise_seeds"]) * part["episodes"]
             cells = [f"{t} / {c}" for c in part["conditions"] for t in part["tasks"]]
-            lines.append(f"- `{name}`: {n} paired initial states per cell: {', '.join(cells)}")
+            lines.append(
+                f"- `{name}` ({part.get('seed_set')}): {n} paired initial states per cell: {', '.join(cells)}"
+            )
     choices = d.get("choices") or {}
     if choices:
         lines += ["", "## Chosen on the pilot states (vla.protocol.pilot_choices)", ""]
@@ -249,25 +256,31 @@ def pilot_results(episodes: Sequence, parts: Mapping[str, Mapping]) -> list[Epis
 
 def check_pilot_caps(root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int]) -> dict:
     """`check_caps` on every pilot part's records under a benchmark root (the checkpoint sweep's too: a
-    cap must not truncate any pilot success), for the tasks the main parts evaluate (all, without main
-    parts); refuses when there are none."""
+    cap must not truncate any pilot success), for each held-out part's tasks under that part's own caps
+    (`caps` with the part's `horizons` over them, as the jobs run); every pilot task under `caps` when no
+    part is held out. Refuses when there are no pilot records."""
     pilot_parts = [n for n, p in parts.items() if (p or {}).get("seed_set") == "pilot"]
     if not pilot_parts:
         raise ValueError(
             "no grid part runs on the pilot seed set (seed_set: pilot): caps need pilot episodes"
         )
     results = [e.result for name in pilot_parts for e in _records_of(root, name)]  # parts share states
-    evaluated = {
-        t
-        for p in parts.values()
-        if (p or {}).get("seed_set") in ("main", "confirm")
-        for t in p.get("tasks", [])
-    }
+    held_out = {n: p for n, p in parts.items() if (p or {}).get("seed_set") in HELD_OUT_SEED_SETS}
+    evaluated = {t for p in held_out.values() for t in p.get("tasks", [])}
     if evaluated:  # the caps that matter are those the main run uses; a dropped task has none
         results = [r for r in results if r.task in evaluated]
     if not results:
         raise ValueError(f"no pilot records under {root} for parts {pilot_parts}: run the pilot first")
-    return check_caps(results, caps)
+    if not held_out:
+        return check_caps(results, caps)
+    report: dict[str, dict] = {}
+    for name, part in held_out.items():
+        rows = [r for r in results if not part.get("tasks") or r.task in part["tasks"]]
+        try:
+            report.update(check_caps(rows, {**caps, **(part.get("horizons") or {})}))
+        except ValueError as err:
+            raise ValueError(f"parts.{name}: {err}") from None
+    return report
 
 
 def choose_on_pilot(episodes: Sequence, parts: Mapping[str, Mapping], fixed: Mapping[str, int]) -> dict:

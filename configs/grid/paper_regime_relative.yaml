@@ -4,11 +4,15 @@
 # policies, pilot-chosen checkpoints and caps; its own pilot part tunes tau / execute, and one
 # confirmatory part runs on the `confirm` seed set, which no other part has drawn from.
 #   1. the candidates on the pilot states (the paper_regime pilot's states and checkpoints):
-#      python scripts/benchmark.py grid=paper_regime_relative only=[pilot_relative] perf=false
+#      python scripts/benchmark.py grid=paper_regime_relative only=[pilot_relative] perf=false report_seed_set=pilot
+#      (report_seed_set=pilot: the report tables the pilot states, never paper_regime's main states)
 #   2. put `choices.strategy_params.relative_pilot` from `choose=true` below, then register and commit:
 #      python scripts/benchmark.py grid=paper_regime_relative register=true registration=docs/preregistration_relative.md
 #   3. the confirmatory run and its report (the confirm seed set only):
 #      python scripts/benchmark.py grid=paper_regime_relative registration=docs/preregistration_relative.md only=[confirm_relative] perf=false report_seed_set=confirm report_dir=docs/confirm_relative
+#      (docs/confirm_relative/records holds the confirm and pilot parts and this grid's grid.json: to resume
+#      from it, copy its part folders under the root and its grid.json / invocations.json into meta_dir,
+#      never onto the root's own grid.json, which is paper_regime's)
 defaults:
   - paper_regime
   - _self_
@@ -38,3 +42,4 @@ primary:                  # over the confirm seed set's cells (report_seed_set=c
   - {name: C1, comparison: relative_pilot - aac}
   - {name: C2, comparison: relative_pilot - best_fixed_pilot}
   - {name: C3, comparison: relative_pilot - ensemble}
+  - {name: C4, comparison: relative_pilot - fixed_h16}   # the paper's baseline

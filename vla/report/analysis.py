@@ -289,7 +289,13 @@ def resolve_second(second: str, task: str, choices: dict) -> str | None:
     return second
 
 
-HELD_OUT_SEED_SETS = ("main", "confirm")  # the seed sets a registered test may run on; never the pilot's
+def held_out_parts(a: Analysis) -> set[str]:
+    """The tabled parts on a held-out seed set (main or confirm): what registered tests may read."""
+    from vla.protocol import HELD_OUT_SEED_SETS
+
+    parts = (a.run.grid or {}).get("parts") or {}
+    tabled = a.run.parts if a.run.parts is not None else list(parts)
+    return {n for n in tabled if (parts.get(n) or {}).get("seed_set") in HELD_OUT_SEED_SETS}
 
 
 def primary_results(a: Analysis) -> list[PrimaryResult]:
@@ -301,9 +307,7 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
     from vla.eval.stats import bootstrap_ci, stratified_sign_flip
 
     grid = a.run.grid or {}
-    parts = grid.get("parts") or {}
-    tabled = a.run.parts if a.run.parts is not None else list(parts)
-    main_parts = {n for n in tabled if (parts.get(n) or {}).get("seed_set") in HELD_OUT_SEED_SETS}
+    main_parts = held_out_parts(a)
     if not main_parts:  # a pilot (or a grid without seed sets) tests nothing it registered
         return []
     out = []
@@ -333,7 +337,8 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
                     }
                 )
                 diffs.append(d)
-        if not diffs:
+        if not diffs:  # registered, but no tabled cell ran both arms: said, never silently left out
+            out.append(PrimaryResult(spec["name"], spec["comparison"], [], 0, *[float("nan")] * 4))
             continue
         low, high = bootstrap_ci(diffs)  # resamples pairs within each cell, cells held fixed
         out.append(

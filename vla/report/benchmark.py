@@ -13,6 +13,7 @@ from vla.report.analysis import (
     Tests,
     base_success,
     entropy_profiles,
+    held_out_parts,
     run_tests,
     wall_seconds,
 )
@@ -60,7 +61,7 @@ COMPARISON_NOTE = (
     "little more widely."
 )
 PRIMARY_NOTE = (
-    "The tests named before the main run (docs/preregistration.md), on the main seed set's cells only. "
+    "The tests named before the run ({registration}), on the cells of the {seed_set} seed set only. "
     "Averaged over cells: the mean over (task, condition) cells of each cell's paired difference, each "
     "cell weighing the same (a task with two conditions counts twice), a bootstrap interval that resamples "
     "pairs within cells (not seed blocks: narrower than the per-cell intervals), and the stratified "
@@ -213,7 +214,12 @@ def build(
             "",
         ]
     if tests.primary:
-        lines += ["## Primary tests (registered)", "", PRIMARY_NOTE, "", *primary_table(tests.primary)]
+        grid, parts = a.run.grid or {}, (a.run.grid or {}).get("parts") or {}
+        sets = sorted({(parts.get(n) or {}).get("seed_set") for n in held_out_parts(a)})
+        note = PRIMARY_NOTE.format(
+            registration=grid.get("registration") or "no registration", seed_set=", ".join(sets)
+        )
+        lines += ["## Primary tests (registered)", "", note, "", *primary_table(tests.primary)]
         lines += ["## Cells: the base policy's regime", "", CELLS_NOTE, "", *cells_table(base_success(a))]
     for condition in a.conditions():
         if not a.tasks(condition):
@@ -247,6 +253,10 @@ def build(
     return "\n".join(lines) + "\n"
 
 
+def _pp(x: float | None) -> float | None:
+    return None if x is None else round(100 * x, 2)
+
+
 def results_json(a: Analysis, tests: Tests) -> dict:
     """docs/results.json (../shared/docs/benchmark-protocol.md): the registration and its deviations, the
     cells, the primary tests, and the secondary comparisons (Holm within that family)."""
@@ -255,12 +265,14 @@ def results_json(a: Analysis, tests: Tests) -> dict:
     def entry(
         name: str, comparison: str, pairs: int, diff: float, low: float, high: float, p: float, test: str
     ):
+        if not pairs:  # registered but not run on these cells: no numbers, never NaN in the JSON
+            diff = low = high = p = None
         return {
             "name": name,
             "comparison": comparison,
             "pairs": pairs,
-            "difference_pp": round(100 * diff, 2),
-            "ci95_pp": [round(100 * low, 2), round(100 * high, 2)],
+            "difference_pp": _pp(diff),
+            "ci95_pp": [_pp(low), _pp(high)],
             "p": p,
             "test": test,
         }
@@ -314,8 +326,9 @@ def write_report(
     out_dir.mkdir(parents=True, exist_ok=True)
     in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
     if copy and not in_place and is_benchmark_root(root):
-        root, meta_dir = copy_records(root, out_dir, meta_dir), None  # the copy holds the grid's meta
+        root, meta_dir = copy_records(root, out_dir, meta_dir, seed_set), None  # the copy holds the meta
     run = load_run(root, seed_set, meta_dir)
+    seed_set = seed_set or (run.grid or {}).get("report_seed_set")
     analysis = Analysis(run)
     perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
     tests = run_tests(analysis)

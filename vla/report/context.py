@@ -15,6 +15,11 @@ def primary_table(results) -> list[str]:
         "|---|---|---|---|---|---|",
     ]
     for r in results:
+        if not r.pairs:
+            lines.append(
+                f"| **{r.name}** | {r.comparison} | no tabled cell ran both arms | 0 | not run | — |"
+            )
+            continue
         lines.append(
             f"| **{r.name}** | {r.comparison} | mean of {len(r.cells)} cells | {r.pairs} | {100 * r.difference:+.1f} "
             f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) |"

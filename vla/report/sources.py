@@ -149,6 +149,7 @@ def load_run(root: str | Path, seed_set: str | None = None, meta_dir: str | Path
         return load_evaluation(root)
     meta = Path(meta_dir) if meta_dir is not None else _meta_of(root)
     grid = json.loads((meta / "grid.json").read_text()) if (meta / "grid.json").exists() else None
+    seed_set = seed_set or (grid or {}).get("report_seed_set")  # a report's copy keeps the set it tabled
     parts = report_parts(root, grid["parts"], seed_set) if grid else None
     episodes, records = load_benchmark(root, parts)
     log = meta / "invocations.json"
@@ -193,17 +194,25 @@ def read_performance(perf_dir: Path | None) -> dict[str, dict | str]:
     return out
 
 
-def copy_records(root: str | Path, out_dir: str | Path, meta_dir: str | Path | None = None) -> Path:
+def copy_records(
+    root: str | Path, out_dir: str | Path, meta_dir: str | Path | None = None, seed_set: str | None = None
+) -> Path:
     """The CSVs the report reads, gzip-compressed under <out_dir>/records with the same layout, so the
     report can be rebuilt from them (`scripts/report.py <out_dir>/records --out <out_dir>`), and each
     finished job's marker, so the copy put back under a root (with the same checkpoints) skips those jobs.
-    The grid's grid.json and invocations.json come from `meta_dir` (default: `root`)."""
+    The grid's grid.json and invocations.json come from `meta_dir` (default: `root`). With `seed_set`, only
+    the parts that report tables and the pilot's are copied, and the copy's grid.json keeps the seed set
+    (`report_seed_set`), so a rebuild from the copy tables the same parts."""
     root, dest = Path(root), Path(out_dir) / "records"
     meta = Path(meta_dir) if meta_dir is not None else root
     if dest.exists():  # a previous copy may hold parts this run no longer has
         shutil.rmtree(dest)
     grid = meta / "grid.json"
-    parts = set(json.loads(grid.read_text())["parts"]) if grid.exists() else None
+    record = json.loads(grid.read_text()) if grid.exists() else None
+    parts = set(record["parts"]) if record else None
+    if record and seed_set:
+        pilot = {n for n, p in record["parts"].items() if p.get("seed_set") == "pilot"}
+        parts = set(report_parts(root, record["parts"], seed_set)) | pilot
     for path in sorted(root.glob("*/*/seed*/noise*/*/*.csv*")) + sorted(
         root.glob(f"*/*/seed*/noise*/{DESCRIPTION}")
     ):
@@ -234,4 +243,7 @@ def copy_records(root: str | Path, out_dir: str | Path, meta_dir: str | Path | N
             shutil.copytree(src, dest / name, dirs_exist_ok=True)
         elif src.exists():
             shutil.copyfile(src, dest / name)
+    if record and seed_set:
+        with atomic_path(dest / "grid.json") as tmp:
+            tmp.write_text(json.dumps({**record, "report_seed_set": seed_set}, indent=1))
     return dest
