@@ -212,19 +212,25 @@ def cost_table(a: Analysis) -> list[str]:
 
 
 def equal_compute(a: Analysis) -> list[str]:
-    """Success against samples drawn per episode: what each strategy bought with its inference budget."""
-    lines = ["| condition | strategy | samples per episode | success [95% CI] |", "|---|---|---|---|"]
+    """Success against samples drawn per episode: what each strategy bought with its inference budget, over
+    the tasks it ran (an ablation variant runs on fewer tasks: its rows are only comparable with the rows
+    of the same tasks, listed first by task set)."""
+    lines = [
+        "| condition | tasks | strategy | samples per episode | success [95% CI] |",
+        "|---|---|---|---|---|",
+    ]
     for condition in a.conditions():
-        tasks = a.compared_tasks(condition)
         rows = []
         for s in a.strategies() + a.strategies(ablation=True):
+            tasks = [t for t in a.compared_tasks(condition) if a.by[(condition, t, s)]]
             eps = [e.result for t in tasks for e in a.by[(condition, t, s)]]
             avg = a.average(condition, s, tasks) if eps else None
             if avg:
-                rows.append((np.mean([r.num_samples for r in eps]), s, avg))
-        for samples, s, (mean, low, high) in sorted(rows):
+                rows.append((", ".join(tasks), np.mean([r.num_samples for r in eps]), s, avg))
+        for tasks, samples, s, (mean, low, high) in sorted(rows, key=lambda r: (-len(r[0]), r[0], r[1])):
             lines.append(
-                f"| {condition} | {s} | {samples:.0f} | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] |"
+                f"| {condition} | {tasks} | {s} | {samples:.0f} | "
+                f"{100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] |"
             )
     return [*lines, ""]
 
