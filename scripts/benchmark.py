@@ -25,8 +25,8 @@ from vla.protocol import (
     check_pilot_caps,
     pilot_caps,
     pilot_choices,
-    write_registration,
 )
+from vla.registration import write_registration
 from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path

@@ -17,10 +17,9 @@ from vla.protocol import (
     check_disjoint,
     check_pilot_caps,
     choose_on_pilot,
-    read_registration,
     select_checkpoints,
-    write_registration,
 )
+from vla.registration import read_registration, write_registration
 from vla.report.sources import Block, Episode
 from vla.types import EpisodeResult
 

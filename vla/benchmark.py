@@ -23,7 +23,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vla.protocol import block_seed, deviations, read_registration
+from vla.protocol import block_seed
+from vla.registration import deviations, read_registration
 from vla.scheduler import Job, make_executor, run_jobs
 from vla.utils.io import atomic_path
 

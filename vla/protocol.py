@@ -2,9 +2,7 @@
 
 - Seed sets: pilot, main and confirmatory initial states come from different roots, and a check proves
   that the episode seeds a grid uses in one set never occur in another.
-- Registration: before the main run, the design (tasks, conditions, strategies and their parameters, n
-  per cell, caps, seed set, primary tests, pilot-chosen values) is written to docs/preregistration.md;
-  the run compares its own design with it and lists every deviation.
+- Registration (vla.registration): the design written before the main run, and its deviations.
 - Caps: a task's rollout cap must be at least twice the pilots' median successful length and above
   every pilot success.
 - Choices made on pilot records only: the best fixed h per task and the checkpoint per task.
@@ -18,11 +16,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from vla.types import EpisodeResult
-from vla.utils.io import atomic_path
 from vla.utils.seeding import derive_seed, episode_seeds
 
 SEED_ROOTS = {"pilot": 101, "main": 202, "confirm": 303}
-REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "primary", "choices")
 BASE_SUCCESS_BAND = (0.5, 0.9)  # where a paired difference carries information
 
 
@@ -58,101 +54,6 @@ def check_disjoint(
             if shared:
                 raise ValueError(f"seed sets {a} and {b} share initial states {sorted(shared)[:5]}")
     return {name: len(seeds) for name, seeds in used.items()}
-
-
-# Registration ---------------------------------------------------------------------------------------------
-def design(grid: Mapping) -> dict:
-    """What a registration fixes, from a grid.json-shaped mapping (the rest is bookkeeping)."""
-    return json.loads(json.dumps({k: grid.get(k) for k in REGISTERED}, sort_keys=True))
-
-
-def write_registration(grid: Mapping, path: str | Path) -> Path:
-    """docs/preregistration.md: the design in words, then as JSON (what `read_registration` compares)."""
-    d = design(grid)
-    lines = [
-        "# Pre-registration",
-        "",
-        "Written before the main run by `python scripts/benchmark.py grid=<name> register=true`; the report "
-        "compares the run with the JSON below and lists every deviation. Everything not named a primary "
-        "test is secondary (Holm within the secondary family) and exploratory.",
-        "",
-        "## Primary tests",
-        "",
-        *[
-            f"- **{p['name']}**: {p['comparison']} ({p.get('test', 'stratified sign-flip')})"
-            for p in d["primary"] or []
-        ],
-        "",
-        f"## Design (policy `experiment={d['experiment']}`)",
-        "",
-    ]
-    for name, part in (d["parts"] or {}).items():
-        lines.append(
-            f"- part `{name}`: {', '.join(part['strategies'])} on {', '.join(part['tasks'])} under "
-            f"{', '.join(part['conditions'])}; training seeds {part['train_seeds']} x noise seeds "
-            f"{part['noise_seeds']} x {part['episodes']} initial states, seed set {part.get('seed_set')}"
-        )
-    held_out = sorted({p.get("seed_set") for p in (d["parts"] or {}).values()} & set(HELD_OUT_SEED_SETS))
-    main = {n: p for n, p in (d["parts"] or {}).items() if p.get("seed_set") in held_out}
-    if main:
-        lines += [
-            "",
-            f"## Cells of the {' and '.join(held_out)} seed set(s) (each primary test averages over the "
-            "cells of the report's seed set that ran both its arms)",
-            "",
-        ]
-        for name, part in main.items():
-            n = len(part["train_seeds"]) * len(part["noise_seeds"]) * part["episodes"]
-            cells = [f"{t} / {c}" for c in part["conditions"] for t in part["tasks"]]
-            lines.append(
-                f"- `{name}` ({part.get('seed_set')}): {n} paired initial states per cell: {', '.join(cells)}"
-            )
-    choices = d.get("choices") or {}
-    if choices:
-        lines += ["", "## Chosen on the pilot states (vla.protocol.pilot_choices)", ""]
-        for key, value in choices.items():
-            lines.append(f"- {key}: {json.dumps(value, sort_keys=True)}")
-    caps = grid.get("cap_check")
-    if caps:
-        lines += [
-            "",
-            "## Rollout caps against the pilot's successes",
-            "",
-            "| task | cap | median | longest |",
-        ]
-        lines.append("|---|---|---|---|")
-        lines += [
-            f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} |"
-            for t, c in sorted(caps.items())
-        ]
-    lines += ["", "```json", json.dumps(d, indent=1, sort_keys=True), "```", ""]
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        tmp.write_text("\n".join(lines))
-    return path
-
-
-def read_registration(path: str | Path) -> dict:
-    text = Path(path).read_text()
-    start, end = text.find("```json\n"), text.rfind("\n```")
-    if start < 0 or end <= start:
-        raise ValueError(f"{path}: no ```json block with the registered design")
-    return json.loads(text[start + len("```json\n") : end])
-
-
-def deviations(registered: Mapping, delivered: Mapping) -> list[str]:
-    """Every leaf where the delivered design differs from the registered one, as `key.path: a -> b`."""
-    out: list[str] = []
-
-    def walk(a, b, where: str) -> None:
-        if isinstance(a, Mapping) and isinstance(b, Mapping):
-            for key in sorted(set(a) | set(b)):
-                walk(a.get(key), b.get(key), f"{where}.{key}" if where else str(key))
-        elif a != b:
-            out.append(f"{where}: registered {json.dumps(a)}, ran {json.dumps(b)}")
-
-    walk(design(registered), design(delivered), "")
-    return out
 
 
 # Caps -----------------------------------------------------------------------------------------------------
