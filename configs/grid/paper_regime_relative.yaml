@@ -18,6 +18,16 @@ defaults:
   - _self_
 grid_name: paper_regime_relative
 root: ${paths.log_dir}/benchmark/paper_regime
+horizons:                 # paper_regime's caps, Lift raised to what the relative pilot's successes need (choose=true)
+  Lift: 140
+  Door: 260
+  Stack: 720
+  PickPlaceCan: 840
+choices:                  # paper_regime's choices (inherited) and ours' tuned arm, from choose=true on pilot_relative
+  strategy_params:
+    relative_pilot:       # relative_tune_t1_first: 77.5% task-averaged on the pilot (medoid, tau 1: 66.3%; AAC 76.3%)
+      tau: 1.0
+      execute: first
 meta_dir: ${root}/grids/${grid_name}   # its own grid.json and invocations.json: paper_regime's registration stays
 report_dir: ${meta_dir}/report
 parts:
