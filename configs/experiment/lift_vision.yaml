@@ -1,7 +1,7 @@
 # @package _global_
 # Lift from pixels with a real pretrained vision tower: the frozen ImageNet MobileNetV2 (front and wrist
-# camera, 96 px, features cached once) and the frozen MiniLM for the instruction, proprioception as the
-# only state (the cube is seen, not given), the GR00T-structured DiT head.
+# camera rendered at 84 px, encoded at 96 px, features cached once) and the frozen MiniLM for the
+# instruction, proprioception as the only state (the cube is seen, not given), the GR00T-structured DiT head.
 #   python scripts/train.py experiment=lift_vision
 #   python scripts/train.py experiment=lift_vision model.policy.encoder.pretrained=false   # random tower
 # Rollouts during training: h = 16 only, 20 episodes at epochs 30 and 60 (pixel rollouts render two cameras
