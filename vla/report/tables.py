@@ -226,10 +226,10 @@ def equal_compute(a: Analysis) -> list[str]:
             eps = [e.result for t in tasks for e in a.by[(condition, t, s)]]
             avg = a.average(condition, s, tasks) if eps else None
             if avg:
-                rows.append((", ".join(tasks), np.mean([r.num_samples for r in eps]), s, avg))
+                rows.append((tuple(tasks), np.mean([r.num_samples for r in eps]), s, avg))
         for tasks, samples, s, (mean, low, high) in sorted(rows, key=lambda r: (-len(r[0]), r[0], r[1])):
             lines.append(
-                f"| {condition} | {tasks} | {s} | {samples:.0f} | "
+                f"| {condition} | {', '.join(tasks)} | {s} | {samples:.0f} | "
                 f"{100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] |"
             )
     return [*lines, ""]
