@@ -24,9 +24,13 @@ def test_every_option_composes(group: str, tmp_path: Path) -> None:
         value = f"[{option}]" if group == "strategy" else option
         cfg = compose_train([f"{group}={value}"], tmp_path)
         validate(cfg)
-        if group == "model":  # the typed configs accept every key the yaml sets
+        if group in ("model", "experiment"):  # the typed configs accept every key (and node) the yaml sets
             module = build(cfg.model, "model")
             assert module.policy_cfg.head.kind == cfg.model.policy.head.get("kind", "mlp")
+            encoder = cfg.model.policy.get("encoder")
+            assert (module.policy_cfg.encoder is None) == (encoder is None), option
+            if encoder is not None:  # an encoder group file is a `_target_: EncoderConfig` node
+                assert module.policy_cfg.encoder["kind"] == encoder.kind, option
         if group == "strategy":
             for name, node in cfg.strategies.items():
                 build(node, f"strategies.{name}")

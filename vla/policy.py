@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from vla.models.encoders.base import EncoderConfig
 from vla.models.flow_matching import euler_integrate, interpolate, sample_flow_time
 from vla.models.heads import HeadConfig, build_head, head_config
 from vla.models.mlp_head import MLPHeadConfig
@@ -33,16 +34,12 @@ class PolicyConfig:
     num_inference_steps: int = 4
     norm_mode: str = "min_max"
     head: HeadConfig = field(default_factory=MLPHeadConfig)
-    encoder: dict | None = None  # a frozen VL encoder (vla.models.encoders.EncoderConfig fields), or none
+    encoder: dict | EncoderConfig | None = None  # a frozen VL encoder (its fields, or one built by Hydra), or none
     embodiment_id: int = 0  # which per-embodiment bank of the head this data uses
 
     def __post_init__(self) -> None:
         self.head = head_config(self.head)
         if self.encoder is not None:
-            from dataclasses import asdict
-
-            from vla.models.encoders import EncoderConfig
-
             self.encoder = asdict(build_dataclass(EncoderConfig, self.encoder, "model.policy.encoder"))
         self.state_keys = list(self.state_keys)
         if not self.state_keys:
