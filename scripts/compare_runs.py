@@ -4,7 +4,8 @@ same tower with random weights (both grids on one seed set, so every initial sta
     python scripts/compare_runs.py outputs/benchmark/lift_vision outputs/benchmark/lift_vision_random \
         --strategy fixed_h16 --labels pretrained random [--out docs/vision/pretrained_vs_random.md]
 
-A and B are benchmark roots, their report's records/ copies, or single evaluations. Prints the markdown
+A and B are benchmark roots, their report's records/ copies, or single evaluations. --shared-only pairs
+the states both have when one run evaluated more of them (e.g. 40 states per block against 25). Prints the markdown
 table (per task, and task-averaged per condition) and a JSON line of the rows last.
 """
 
@@ -31,11 +32,22 @@ def main() -> None:
     parser.add_argument("--labels", nargs=2, default=("a", "b"), metavar=("A", "B"))
     parser.add_argument("--seed-set", default=None, help="pilot | main | confirm (default: main once run)")
     parser.add_argument(
+        "--shared-only",
+        action="store_true",
+        help="pair only the initial states both runs evaluated (default: a state only one run has is an error)",
+    )
+    parser.add_argument(
         "--out", type=Path, default=None, help="also write the table here (and a .json beside)"
     )
     args = parser.parse_args()
     rows = compare_runs(
-        args.run_a, args.run_b, args.strategy, args.strategy_b, tuple(args.labels), args.seed_set
+        args.run_a,
+        args.run_b,
+        args.strategy,
+        args.strategy_b,
+        tuple(args.labels),
+        args.seed_set,
+        args.shared_only,
     )
     table = comparison_markdown(rows)
     print(table)

@@ -34,7 +34,8 @@ class PolicyConfig:
     num_inference_steps: int = 4
     norm_mode: str = "min_max"
     head: HeadConfig = field(default_factory=MLPHeadConfig)
-    encoder: dict | EncoderConfig | None = None  # a frozen VL encoder (its fields, or one built by Hydra), or none
+    # a frozen VL encoder: its fields, or the EncoderConfig Hydra builds from a model/encoder file; or none
+    encoder: dict | EncoderConfig | None = None
     embodiment_id: int = 0  # which per-embodiment bank of the head this data uses
 
     def __post_init__(self) -> None:

@@ -11,7 +11,7 @@ import pytest
 
 from tests.test_benchmark import _write_block
 from vla.eval.stats import mcnemar_exact
-from vla.report.compare import compare_runs
+from vla.report.compare import compare_runs, comparison_markdown
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -47,6 +47,10 @@ def test_unshared_states_and_unknown_strategies_are_refused(tmp_path: Path) -> N
     _write_block(b, "main", "nominal", 0, 2, {"fixed_h16": [True] * 3})  # a block A never ran
     with pytest.raises(ValueError, match="did not evaluate the same initial states"):
         compare_runs(a, b, "fixed_h16")
+    shared = compare_runs(a, b, "fixed_h16", shared_only=True)  # the extra block is left out, not paired
+    assert shared[0]["pairs"] == 10 and (shared[0]["dropped_a"], shared[0]["dropped_b"]) == (0, 3)
+    assert shared[0]["difference"] == pytest.approx(0.4)
+    assert "0 episodes of A and 3 of B left out" in comparison_markdown(shared)
     with pytest.raises(ValueError, match="no episodes of strategy 'ema'"):
         compare_runs(a, b, "ema")
     with pytest.raises(ValueError, match="labels must differ"):

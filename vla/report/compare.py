@@ -1,7 +1,10 @@
 """Two runs of the same initial states, compared paired: e.g. a pretrained vision tower against the same
 tower with random weights (issue #15), or any two policies evaluated on one seed set. The episodes of run
 A's strategy and run B's are matched by (condition, training seed, noise seed, task, initial-state seed);
-a state only one run has is an error, since dropping it silently would bias the comparison."""
+a state only one run has is an error, since dropping it silently could bias the comparison. With
+`shared_only`, a run that evaluated a superset of the other's states (e.g. the low-dim main run's 40 states per
+block against a pixel grid's first 25 of the same blocks) is cut to the states both have, and the rows say
+how many episodes each side left out."""
 
 from __future__ import annotations
 
@@ -43,6 +46,7 @@ def compare_runs(
     strategy_b: str | None = None,
     labels: tuple[str, str] = ("a", "b"),
     seed_set: str | None = None,
+    shared_only: bool = False,
 ) -> list[dict]:
     """One row per (condition, task) and one pooled row per condition (task = 'all', the task-averaged
     difference with a block bootstrap interval): {condition, task, a, b, pairs, a_only, b_only, rate_a,
@@ -58,12 +62,20 @@ def compare_runs(
     tasks, conditions = {e.result.task for e in a_rows}, {e.block.condition for e in a_rows}
     _check_same_design(run_a, run_b, (root_a, root_b), tasks, conditions)
     keys_a, keys_b = {e.key for e in a_rows}, {e.key for e in b_rows}
-    if keys_a != keys_b:
+    shared = keys_a & keys_b
+    dropped = {"dropped_a": len(keys_a - shared), "dropped_b": len(keys_b - shared)}
+    if shared_only and keys_a != keys_b:
+        if not shared:
+            raise ValueError(f"{root_a} and {root_b} share no initial state (condition, T, N, task, seed)")
+        a_rows = [e for e in a_rows if e.key in shared]
+        b_rows = [e for e in b_rows if e.key in shared]
+    elif keys_a != keys_b:
         only_a, only_b = sorted(keys_a - keys_b)[:5], sorted(keys_b - keys_a)[:5]
         raise ValueError(
             f"{root_a} and {root_b} did not evaluate the same initial states (condition, T, N, task, seed): "
             f"only in the first {only_a}{' ...' if len(keys_a - keys_b) > 5 else ''}, only in the second "
-            f"{only_b}{' ...' if len(keys_b - keys_a) > 5 else ''}; evaluate both on one seed set"
+            f"{only_b}{' ...' if len(keys_b - keys_a) > 5 else ''}; evaluate both on one seed set, or pass "
+            "shared_only (--shared-only) to pair the states both have"
         )
     merged = Analysis(Run(a_rows + b_rows, {}, {n: {"role": "main"} for n in names}, 0))
     out = []
@@ -92,6 +104,7 @@ def compare_runs(
                     "low": stats["low"],
                     "high": stats["high"],
                     "p": stats["p"],
+                    **dropped,
                 }
             )
     return out
@@ -99,9 +112,16 @@ def compare_runs(
 
 def comparison_markdown(rows: list[dict]) -> str:
     """The rows of `compare_runs` as a markdown table, in percentage points."""
+    cut = {side: rows[0].get(f"dropped_{side}", 0) for side in ("a", "b")}
+    scope = (
+        f" (the states both runs have: {cut['a']} episodes of A and {cut['b']} of B left out)"
+        if any(cut.values())
+        else ""
+    )
     lines = [
-        f"Paired on the same initial states: {rows[0]['a']} (A) against {rows[0]['b']} (B); difference = A - B, "
-        "95% block-bootstrap interval, exact McNemar p. Task 'all' is the task-averaged difference.",
+        f"Paired on the same initial states{scope}: {rows[0]['a']} (A) against {rows[0]['b']} (B); "
+        "difference = A - B, 95% block-bootstrap interval, exact McNemar p. Task 'all' is the task-averaged "
+        "difference.",
         "",
         "| condition | task | pairs | A | B | A only | B only | A - B, pp [95% CI] | p |",
         "|---|---|---|---|---|---|---|---|---|",
