@@ -3,7 +3,8 @@
     python scripts/bench_inference.py [--ckpt PATH] [--model flow_mlp] [--samples 1,5,10,20,40]
 
 Without --ckpt the policy is built from the model config with random weights (timing depends on
-the architecture, not the weights). The last line is JSON: {"device", "samples", "ms_per_replan"}.
+the architecture, not the weights). With a VL encoder it also times the encoder alone (once per
+observation). The last line is JSON: {"device", "samples", "ms_per_replan"[, "encoder_ms"]}.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from vla.eval.bench import replan_ms
+from vla.eval.bench import median_ms, replan_ms
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,7 +75,15 @@ def main() -> None:
     print(f"{'N':>4} {'ms/replan':>10} {'x N=1':>7}")
     for n, t in zip(samples, ms, strict=True):
         print(f"{n:>4} {t:>10.2f} {t / ms[0]:>7.2f}")
-    print(json.dumps({"device": device, "samples": samples, "ms_per_replan": [round(t, 3) for t in ms]}))
+    result = {"device": device, "samples": samples, "ms_per_replan": [round(t, 3) for t in ms]}
+    if policy.encoder is not None:  # the frozen encoder runs once per observation, whatever N is
+        with torch.no_grad():
+            encoder_ms = median_ms(lambda: policy.vl_tokens(obs), args.repeats, sync=args.device != "cpu")
+        print(
+            f"of which the frozen encoder (once per observation, shared by the N samples): {encoder_ms:.2f} ms"
+        )
+        result["encoder_ms"] = round(encoder_ms, 3)
+    print(json.dumps(result))
 
 
 if __name__ == "__main__":

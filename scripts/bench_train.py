@@ -46,7 +46,10 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=4)
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--batch", type=int, default=32)
-    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument("--image-size", type=int, default=84, help="the cameras' render size")
+    parser.add_argument(
+        "--encoder-size", type=int, default=None, help="the encoder's input size (default: its config's)"
+    )
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -58,6 +61,8 @@ def main() -> None:
 
     encoder = yaml.safe_load((ROOT / "configs/model/encoder" / f"{args.encoder}.yaml").read_text())
     encoder.pop("_target_")
+    if args.encoder_size is not None:
+        encoder["image_size"] = args.encoder_size
     cameras = [k.removesuffix("_image") for k in encoder["camera_keys"]]
     dataset = ROOT / "data" / "demos" / f"Lift_{'_'.join(cameras)}_{args.image_size}.hdf5"
     env = EnvConfig(task="Lift", cameras=cameras, image_size=args.image_size)
@@ -94,7 +99,8 @@ def main() -> None:
             rates[mode] = meter.rate()
     ratio = rates["cached"] / rates["on_the_fly"]
     print(
-        f"encoder {args.encoder}, {args.demos} demos at {args.image_size}px, batch {args.batch}, {args.threads} threads"
+        f"encoder {args.encoder} at {encoder['image_size']}px, {args.demos} demos rendered at {args.image_size}px, "
+        f"batch {args.batch}, {args.threads} threads"
     )
     print(f"cached features: {rates['cached']:.1f} samples/s (cache built once in ~{build_s:.0f} s)")
     print(f"on the fly:      {rates['on_the_fly']:.1f} samples/s")
@@ -103,6 +109,7 @@ def main() -> None:
         json.dumps(
             {
                 "encoder": args.encoder,
+                "encoder_image_size": encoder["image_size"],
                 "device": "cpu",
                 "cached_samples_per_s": round(rates["cached"], 2),
                 "on_the_fly_samples_per_s": round(rates["on_the_fly"], 2),
