@@ -8,6 +8,7 @@ defaults:
 
 task_name: evaluate
 ckpt_path: ???           # path/to/last.ckpt (required)
+allow_remote_code: false   # true lets a model folder's own Python run (transformers trust_remote_code): only on the command line, never from a file
 name: default            # evaluations of the same name share a directory and resume there
 output_dir: ${paths.log_dir}/evaluate/${name}
 tasks: null              # a list of task names; null = env.task

@@ -9,6 +9,7 @@ defaults:
 
 task_name: serve
 ckpt_path: ???           # a vla .ckpt (read with weights_only=True) or a pretrained directory
+allow_remote_code: false   # true lets a model folder's own Python run (transformers trust_remote_code): only on the command line, never from a file
 host: 127.0.0.1          # 0.0.0.0 exposes it to the network: set api_key then
 port: 8000
 api_key: null            # clients must send `Authorization: Api-Key <key>`

@@ -15,6 +15,7 @@ defaults:
 
 task_name: train
 seed: 0
+allow_remote_code: false   # true lets a model folder's own Python run (transformers trust_remote_code): only on the command line, never from a file
 ckpt_path: null          # a checkpoint to resume from (optimizer, schedule and epoch restored)
 optimized_metric: val/loss
 strategies: {}           # filled by the strategy group: name -> RolloutStrategy

@@ -82,7 +82,9 @@ def main(cfg: DictConfig) -> None:
         save_report_grid(bench)
     seed_set = cfg.get("report_seed_set")
     print(
-        write_report(bench.root, cfg.report_dir, command=cfg.command, seed_set=seed_set, meta_dir=bench.meta)
+        write_report(
+            bench.root, cfg.report_dir, command=cfg.command, seed_set=seed_set, meta_dir=bench.meta, overwrite=True
+        )
     )
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 

@@ -1,17 +1,21 @@
 """A Lightning checkpoint as a pretrained directory (config.json, model.safetensors, normalizer.safetensors):
 
-    python scripts/convert_checkpoint.py path/to/last.ckpt path/to/pretrained_dir
+    python scripts/convert_checkpoint.py path/to/last.ckpt path/to/pretrained_dir [--overwrite]
 
 The checkpoint is read with weights_only=True (vla.checkpoint); the directory loads with
-vla.pretrained.from_pretrained, or wherever a `ckpt_path` is asked for.
+vla.pretrained.from_pretrained, or wherever a `ckpt_path` is asked for. An existing target is replaced
+only when it is a previous pretrained directory and --overwrite is given; anything else is refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 
-from vla.checkpoint import load_policy
-from vla.pretrained import save_pretrained
+from vla.checkpoint import CheckpointError, load_policy
+from vla.pretrained import PretrainedError, save_pretrained
+from vla.utils.io import OutputExistsError
+from vla.utils.trust import RemoteCodeRefused, allow_remote_code
 
 
 def main() -> None:
@@ -20,8 +24,21 @@ def main() -> None:
     )
     parser.add_argument("ckpt", help="a vla Lightning checkpoint (.ckpt)")
     parser.add_argument("out", help="the pretrained directory to write")
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace `out` when it is a previous pretrained directory"
+    )
+    parser.add_argument(
+        "--allow-remote-code",
+        action="store_true",
+        help="let the encoder's model folder run its own Python (transformers trust_remote_code)",
+    )
     args = parser.parse_args()
-    out = save_pretrained(load_policy(args.ckpt), args.out, extra={"converted_from": str(args.ckpt)})
+    allow_remote_code(args.allow_remote_code)
+    try:
+        policy = load_policy(args.ckpt)
+        out = save_pretrained(policy, args.out, extra={"converted_from": str(args.ckpt)}, overwrite=args.overwrite)
+    except (CheckpointError, PretrainedError, OutputExistsError, RemoteCodeRefused) as err:
+        sys.exit(f"convert_checkpoint: {err}")
     print(f"wrote {out}")
 
 

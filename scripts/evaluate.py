@@ -5,10 +5,12 @@ from omegaconf import DictConfig
 
 from vla.evaluate import evaluate
 from vla.utils.cli import run_cli
+from vla.utils.trust import permission_from_cli
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
+    permission_from_cli(cfg)
     evaluate(cfg)
 
 

@@ -24,18 +24,22 @@ def main() -> None:
     out.add_argument("hdf5")
     out.add_argument("folder")
     out.add_argument("--fps", type=int, default=20)
+    out.add_argument("--overwrite", action="store_true", help="replace `folder` when it is a previous export")
     back = sub.add_parser("import", help="LeRobotDataset v3.0 -> HDF5")
     back.add_argument("folder")
     back.add_argument("hdf5")
+    back.add_argument("--overwrite", action="store_true", help="replace `hdf5` when it is a dataset file")
     args = parser.parse_args()
     if args.command == "export":
         episodes = read_dataset(args.hdf5)
         task = episode_instruction(args.hdf5, episodes[0])
-        root = export_lerobot(episodes, args.folder, task, args.fps, env_args=read_env_args(args.hdf5))
+        root = export_lerobot(
+            episodes, args.folder, task, args.fps, env_args=read_env_args(args.hdf5), overwrite=args.overwrite
+        )
         print(f"wrote {len(episodes)} episodes to {root}")
     else:
         episodes, env_args = import_lerobot(args.folder)
-        write_dataset(args.hdf5, episodes, env_args or {"env_name": ""})
+        write_dataset(args.hdf5, episodes, env_args or {"env_name": ""}, overwrite=args.overwrite)
         print(f"wrote {len(episodes)} episodes to {args.hdf5}")
 
 

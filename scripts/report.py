@@ -2,16 +2,19 @@
 
 RUN_DIR is a benchmark root (scripts/benchmark.py: <part>/<condition>/seed<T>/noise<N>/<task>/...; the
 records are copied, gzip-compressed, to <out>/records, from which the report rebuilds byte for byte:
-`python scripts/report.py docs/records --out docs`), or one evaluation with <task>/episodes.csv,
+`python scripts/report.py docs/records --out docs --overwrite`), or one evaluation with <task>/episodes.csv,
 records.csv and evaluation.json (outputs/evaluate/<name>/ or a training run's rollouts/epoch_NNN/), read
-as a benchmark of one block. Writes <out>/results.md and its figures in <out>/figures/.
+as a benchmark of one block. Writes <out>/results.md and its figures in <out>/figures/. <out> must be new,
+empty, or a previous report (then --overwrite replaces it); a folder holding anything else is refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from vla.report.benchmark import write_report
+from vla.utils.io import OutputExistsError
 
 
 def main() -> None:
@@ -28,8 +31,15 @@ def main() -> None:
         default=None,
         help="the seed set to table (pilot | main | confirm; default: the one a report's copy names, else main)",
     )
+    parser.add_argument("--overwrite", action="store_true", help="replace the previous report in --out")
     args = parser.parse_args()
-    print(write_report(args.run_dir, args.out, command=args.command, seed_set=args.seed_set))
+    try:
+        text = write_report(
+            args.run_dir, args.out, command=args.command, seed_set=args.seed_set, overwrite=args.overwrite
+        )
+    except OutputExistsError as err:
+        sys.exit(f"report: {err}")
+    print(text)
 
 
 if __name__ == "__main__":

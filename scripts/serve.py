@@ -13,10 +13,12 @@ from vla.deploy.server import PolicyServer, ServeConfig
 from vla.pretrained import load_any
 from vla.train import build  # also registers the config resolvers
 from vla.utils.cli import run_cli
+from vla.utils.trust import permission_from_cli
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="serve")
 def main(cfg: DictConfig) -> None:
+    permission_from_cli(cfg)
     torch.set_num_threads(int(cfg.torch_threads))
     policy = load_any(cfg.ckpt_path).to(cfg.device)
     names = list(cfg.strategies)

@@ -68,7 +68,7 @@ def test_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
         raise RuntimeError("interrupted")
 
     with pytest.raises(RuntimeError):
-        write_dataset(path, broken(), {})
+        write_dataset(path, broken(), {}, overwrite=True)
     assert len(read_dataset(path)) == 1
 
 

@@ -26,6 +26,7 @@ def test_round_trip_samples_the_same_chunks(tmp_path: Path) -> None:
     policy = tiny_policy()
     out = save_pretrained(policy, tmp_path / "policy")
     assert sorted(p.name for p in out.iterdir()) == [
+        ".vla-output.json",
         "config.json",
         "model.safetensors",
         "normalizer.safetensors",
@@ -53,7 +54,7 @@ def test_missing_and_inconsistent_files_are_named(tmp_path: Path) -> None:
     weights = load_file(out / "model.safetensors")
     weights.pop(next(k for k in weights if k.startswith("head.")))
     save_file(weights, out / "model.safetensors")
-    with pytest.raises(PretrainedError, match="does not match its config: missing"):
+    with pytest.raises(PretrainedError, match="do not match the config: missing"):
         from_pretrained(out)
 
     (out / "config.json").write_text("{not json")

@@ -13,11 +13,13 @@ import json
 import pickle
 import re
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from vla.load_checks import build_checked, check_finite
 from vla.policy import FlowPolicy
 from vla.utils.io import content_fingerprint
 
@@ -53,8 +55,19 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
-    try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    if not path.is_file():
+        raise CheckpointError(f"{path} is a directory without a config.json: neither a checkpoint file nor a pretrained directory")
+    archive = zipfile.is_zipfile(path)
+    with open(path, "rb") as f:
+        head = f.read(2)
+    if not archive and not (len(head) == 2 and head[0] == 0x80 and head[1] <= 5):  # legacy: a pickle
+        raise CheckpointError(
+            f"{path} is not a readable torch checkpoint: it is neither the zip archive torch.save writes nor a "
+            f"legacy pickle (it starts with bytes {head.hex() or 'none: the file is empty'}); expected a "
+            "file written by torch.save, e.g. a training run's checkpoints/last.ckpt"
+        )
+    try:  # mmap: a large file's tensors are read lazily, so shapes are checked before memory is spent
+        ckpt = torch.load(path, map_location=map_location, weights_only=True, mmap=archive)
     except pickle.UnpicklingError as err:
         reason = str(err).strip().splitlines()
         if any("weights only" in line.lower() or "weights_only" in line for line in reason):
@@ -89,15 +102,17 @@ def policy_state(ckpt: dict[str, Any]) -> dict[str, torch.Tensor]:
 
 
 def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
-    """Rebuild a ready (eval-mode) policy, normalizers included, from a checkpoint."""
+    """Rebuild a ready (eval-mode) policy, normalizers included, from a checkpoint. Its config is checked
+    against the weights' shapes before anything is built (vla.load_checks); weights must be finite."""
     ckpt = read_checkpoint(ckpt_path, map_location)
-    payload = ckpt[CHECKPOINT_KEY]
-    try:
-        policy = FlowPolicy.from_config(payload)
-    except (KeyError, TypeError) as err:
-        raise CheckpointError(
-            f"{ckpt_path}: its '{CHECKPOINT_KEY}' entry is not a policy config ({err})"
-        ) from None
+    payload, where = ckpt[CHECKPOINT_KEY], f"{ckpt_path} ['{CHECKPOINT_KEY}']"
+    if not isinstance(ckpt["state_dict"], dict) or not all(
+        isinstance(v, torch.Tensor) for v in ckpt["state_dict"].values()
+    ):
+        raise CheckpointError(f"{ckpt_path}: 'state_dict' must map names to tensors")
+    state = policy_state(ckpt)
+    legacy = state.pop("aac_alpha", None)  # checkpoints from before strategy_metadata kept it as a buffer
+    policy = build_checked(payload, {k: tuple(v.shape) for k, v in state.items()}, where, CheckpointError)
     saved_spec = payload.get("encoder_spec")
     if saved_spec is not None and policy.encoder is not None:
         now = json.loads(json.dumps(policy.encoder.spec(), default=str))
@@ -107,11 +122,13 @@ def load_policy(ckpt_path: str | Path, map_location: str | torch.device = "cpu")
                 f"was trained with (spec {now} vs {saved_spec}); its features may not match",
                 stacklevel=2,
             )
-    state = policy_state(ckpt)
-    metadata = dict(payload.get("strategy_metadata") or {})
-    legacy = state.pop("aac_alpha", None)  # checkpoints from before strategy_metadata kept it as a buffer
-    if legacy is not None and "aac_alpha" not in metadata and torch.isfinite(legacy):
+    metadata = payload.get("strategy_metadata") or {}
+    if not isinstance(metadata, dict):
+        raise CheckpointError(f"{where}: strategy_metadata must be a mapping, got {type(metadata).__name__}")
+    metadata = dict(metadata)
+    if legacy is not None and "aac_alpha" not in metadata and legacy.numel() == 1 and torch.isfinite(legacy):
         metadata["aac_alpha"] = float(legacy)
     policy.load_state_dict(state)
+    check_finite(policy, str(ckpt_path), CheckpointError)
     policy.strategy_metadata = metadata
     return policy.eval()

@@ -6,20 +6,22 @@ framework can read without Lightning, torch's pickle format or this package's cl
                                    the config, as in a checkpoint)
     <dir>/normalizer.safetensors   the normalizer statistics alone (state/action offset and scale)
 
-Loading parses JSON and safetensors only, never a pickle. The directory is written under a temporary
-name and renamed, so a reader never sees half of one.
+Loading parses JSON and safetensors only, never a pickle, and checks the config against the weights'
+shapes before building anything (vla.load_checks). The directory is written under a temporary name and
+swapped in, so a reader never sees half of one; an existing directory is replaced only when it is a
+previous pretrained directory and the caller passes overwrite=True (vla.utils.io.atomic_dir).
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from pathlib import Path
 
 import torch
 
+from vla.load_checks import build_checked, check_finite
 from vla.policy import FlowPolicy
+from vla.utils.io import atomic_dir
 
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
@@ -40,15 +42,23 @@ def normalizer_stats(policy: FlowPolicy) -> dict[str, torch.Tensor]:
     }
 
 
-def save_pretrained(policy: FlowPolicy, directory: str | Path, extra: dict | None = None) -> Path:
-    """Write `policy` to `directory` (replacing what is there only once the new one is complete)."""
+def is_legacy_pretrained(path: Path) -> bool:
+    """A pretrained directory written before output markers existed: its config names our format."""
+    try:
+        return json.loads((path / CONFIG_FILE).read_text()).get("format") == FORMAT
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def save_pretrained(
+    policy: FlowPolicy, directory: str | Path, extra: dict | None = None, overwrite: bool = False
+) -> Path:
+    """Write `policy` to `directory`. An existing directory is replaced only when it is a previous
+    pretrained directory and `overwrite` is set, and only once the new one is complete; anything else
+    there is refused (OutputExistsError), never deleted."""
     from safetensors.torch import save_file
 
-    final = Path(directory)
-    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    try:
+    with atomic_dir(directory, "pretrained", overwrite, recognise=is_legacy_pretrained) as tmp:
         config = {
             "format": FORMAT,
             "type": "vla_flow_policy",
@@ -65,59 +75,69 @@ def save_pretrained(policy: FlowPolicy, directory: str | Path, extra: dict | Non
         state = {k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}
         save_file(state, str(tmp / WEIGHTS_FILE), metadata={"format": FORMAT})
         save_file(normalizer_stats(policy), str(tmp / STATS_FILE), metadata={"format": FORMAT})
-        if final.exists():
-            old = final.with_name(f".{final.name}.old-{os.getpid()}")
-            os.replace(final, old)
-            os.replace(tmp, final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, final)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return final
+    return Path(directory)
 
 
 def is_pretrained_dir(path: str | Path) -> bool:
     return Path(path).is_dir() and (Path(path) / CONFIG_FILE).exists()
 
 
+def read_config(path: Path) -> dict:
+    """config.json as a mapping; binary, malformed or non-object content is named, not a traceback."""
+    try:
+        config = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise PretrainedError(f"{path}: not UTF-8 text (byte {err.start}); expected a JSON object") from None
+    except json.JSONDecodeError as err:
+        raise PretrainedError(f"{path}: not JSON ({err})") from None
+    if not isinstance(config, dict):
+        raise PretrainedError(f"{path}: holds a JSON {type(config).__name__}, expected an object")
+    return config
+
+
+def safetensors_shapes(path: Path) -> dict[str, tuple[int, ...]]:
+    """Tensor names and shapes from a safetensors header alone (no tensor is read)."""
+    from safetensors import SafetensorError, safe_open
+
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
+    except (SafetensorError, OSError, ValueError) as err:
+        raise PretrainedError(f"{path}: unreadable safetensors ({err})") from None
+
+
 def from_pretrained(directory: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
-    """Rebuild an eval-mode policy from a pretrained directory (no pickle anywhere)."""
+    """Rebuild an eval-mode policy from a pretrained directory (no pickle anywhere). The config is
+    checked against the weights' shapes before the model is built, and the weights must be finite."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
     d = Path(directory)
     for name in (CONFIG_FILE, WEIGHTS_FILE, STATS_FILE):
-        if not (d / name).exists():
+        if not (d / name).is_file():
             raise PretrainedError(
                 f"{d}: no {name}; a pretrained directory holds {CONFIG_FILE}, {WEIGHTS_FILE} and {STATS_FILE} "
                 "(write one with vla.pretrained.save_pretrained or scripts/convert_checkpoint.py)"
             )
-    try:
-        config = json.loads((d / CONFIG_FILE).read_text())
-    except json.JSONDecodeError as err:
-        raise PretrainedError(f"{d / CONFIG_FILE}: not JSON ({err})") from None
+    config = read_config(d / CONFIG_FILE)
     if config.get("format") != FORMAT:
         raise PretrainedError(f"{d / CONFIG_FILE}: format {config.get('format')!r}, expected {FORMAT!r}")
-    try:
-        policy = FlowPolicy.from_config(config)
-    except (KeyError, TypeError, ValueError) as err:
-        raise PretrainedError(f"{d / CONFIG_FILE}: not a policy config ({err})") from None
+    shapes = safetensors_shapes(d / WEIGHTS_FILE)
+    policy = build_checked(config, shapes, str(d / CONFIG_FILE), PretrainedError)
     try:
         state = load_file(str(d / WEIGHTS_FILE), device=str(map_location))
         stats = load_file(str(d / STATS_FILE), device=str(map_location))
     except (SafetensorError, OSError) as err:
         raise PretrainedError(f"{d}: unreadable safetensors ({err})") from None
-    missing, unexpected = policy.load_state_dict(state, strict=False)
-    if missing or unexpected:
-        raise PretrainedError(
-            f"{d / WEIGHTS_FILE} does not match its config: missing {sorted(missing)[:5]}, "
-            f"unexpected {sorted(unexpected)[:5]}"
-        )
+    policy.load_state_dict(state, strict=True)
+    check_finite(policy, str(d / WEIGHTS_FILE), PretrainedError)
     for key, value in normalizer_stats(policy).items():
         if key not in stats or not torch.equal(stats[key].to(value.dtype), value):
             raise PretrainedError(f"{d / STATS_FILE}: {key} disagrees with the weights' normalizer")
-    policy.strategy_metadata = dict(config.get("strategy_metadata") or {})
+    metadata = config.get("strategy_metadata") or {}
+    if not isinstance(metadata, dict):
+        raise PretrainedError(f"{d / CONFIG_FILE}: strategy_metadata must be an object, got {metadata!r}")
+    policy.strategy_metadata = dict(metadata)
     return policy.eval()
 
 

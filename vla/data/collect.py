@@ -23,6 +23,7 @@ from vla.data.experts import ExpertNoise, make_expert
 from vla.data.hdf5 import (
     DatasetError,
     Episode,
+    check_dataset_target,
     open_hdf5,
     read_episode_file,
     write_dataset,
@@ -45,6 +46,7 @@ class CollectConfig:
     seed: int = 0
     noise: ExpertNoise = field(default_factory=ExpertNoise)
     max_attempts_factor: float = 2.0  # give up after this many attempts per wanted demo
+    overwrite: bool = False  # replace an out_path dataset that no collection with these settings wrote
 
     def __post_init__(self) -> None:
         self.env = build_dataclass(EnvConfig, self.env, "collect.env")
@@ -186,6 +188,10 @@ def _finished_attempts(parts: Path) -> dict[int, bool]:
 
 
 def collect_demos(cfg: CollectConfig, progress: bool = True) -> CollectResult:
+    # out_path is this collection's own when its shards' manifest is there (a resumed or grown collection
+    # rewrites it); any other file there is replaced only with overwrite=true, and never a non-dataset
+    ours = (_parts_dir(cfg) / "manifest.json").exists()
+    check_dataset_target(cfg.out_path, overwrite=ours or cfg.overwrite)
     _check_manifest(cfg)
     parts = _parts_dir(cfg)
     done = _finished_attempts(parts)
@@ -244,5 +250,5 @@ def collect_demos(cfg: CollectConfig, progress: bool = True) -> CollectResult:
     episodes = [read_episode_file(parts / f"ep_{i:05d}.hdf5") for i in kept]
     args = json.loads(json.dumps(env_args(cfg.env), default=str))
     args["vla"] = {"collect": cfg.manifest()}
-    write_dataset(cfg.out_path, episodes, args)
+    write_dataset(cfg.out_path, episodes, args, overwrite=True)  # checked above: ours, or asked for
     return CollectResult(Path(cfg.out_path), len(kept), failed, float(np.mean([len(e) for e in episodes])))

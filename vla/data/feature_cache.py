@@ -36,6 +36,7 @@ from tqdm.auto import tqdm
 
 from vla.data.hdf5 import Episode, demo_names, open_hdf5
 from vla.models.encoders.base import FrozenEncoder
+from vla.utils.io import OutputExistsError
 
 CACHE_VERSION = 1
 META = "meta.json"
@@ -288,8 +289,13 @@ class FeatureCache:
             try:
                 os.replace(tmp, path)  # atomic publish of the whole entry
             except OSError:
-                if not self._is_valid(path, key):  # not a concurrent builder's finished entry: replace it
-                    shutil.rmtree(path, ignore_errors=True)
+                if not self._is_valid(path, key):  # not a concurrent builder's finished entry
+                    if not (path / META).is_file():  # and not a cache entry at all: never ours to delete
+                        raise OutputExistsError(
+                            f"{path} exists and is not a feature-cache entry (no {META}): refusing to "
+                            "replace it; move it away or choose another data.cache_dir"
+                        ) from None
+                    shutil.rmtree(path, ignore_errors=True)  # a stale entry of ours
                     os.replace(tmp, path)
         finally:
             if tmp.exists():

@@ -12,7 +12,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from vla.utils.io import atomic_path
+from vla.utils.io import OutputExistsError, atomic_path
 
 IMAGE_COMPRESSION = {"compression": "gzip", "compression_opts": 4}
 ACTION_TOLERANCE = 0.05  # relative slack on the controller range: clipping noise, not garbage
@@ -145,10 +145,43 @@ def read_episode_file(path: str | Path) -> Episode:
         return _read_episode(f["episode"])
 
 
+def is_dataset_file(path: str | Path) -> bool:
+    """An HDF5 file in the robomimic layout (a `data` group): what write_dataset may replace."""
+    try:
+        with h5py.File(path, "r") as f:
+            return isinstance(f.get("data"), h5py.Group)
+    except (OSError, ValueError):
+        return False
+
+
+def check_dataset_target(path: str | Path, overwrite: bool) -> None:
+    """A dataset file replaces only a previous dataset, and only with `overwrite`."""
+    p = Path(path)
+    if not p.exists() and not p.is_symlink():
+        return
+    if not p.is_file() or not is_dataset_file(p):
+        what = "a directory" if p.is_dir() else "a link" if p.is_symlink() else "a file that is not an HDF5 dataset"
+        raise OutputExistsError(
+            f"{p} exists and is {what}: refusing to replace it with a dataset. Choose another path, or move "
+            "it away yourself."
+        )
+    if not overwrite:
+        raise OutputExistsError(
+            f"{p} already holds a dataset ({p.stat().st_size} bytes): pass overwrite=true (--overwrite) to "
+            "replace it, or choose another path"
+        )
+
+
 def write_dataset(
-    path: str | Path, episodes: Iterable[Episode], env_args: dict, valid_fraction: float = 0.0
+    path: str | Path,
+    episodes: Iterable[Episode],
+    env_args: dict,
+    valid_fraction: float = 0.0,
+    overwrite: bool = False,
 ) -> int:
-    """Write a robomimic-layout file atomically; returns the number of demos written."""
+    """Write a robomimic-layout file atomically; returns the number of demos written. An existing file is
+    replaced only when it is a dataset and `overwrite` is set (`check_dataset_target`)."""
+    check_dataset_target(path, overwrite)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         data = f.create_group("data")
         data.attrs["env_args"] = json.dumps(env_args)

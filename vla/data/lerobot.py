@@ -17,14 +17,13 @@ written under a temporary directory that is renamed when complete.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from vla.data.hdf5 import DatasetError, Episode
+from vla.utils.io import atomic_dir
 
 CODEBASE_VERSION = "v3.0"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
@@ -95,8 +94,11 @@ def export_lerobot(
     state_keys: Sequence[str] | None = None,
     robot_type: str = "panda",
     env_args: dict | None = None,
+    overwrite: bool = False,
 ) -> Path:
-    """Write `episodes` as a LeRobotDataset v3.0 at `out_dir` (replacing it once the new one is complete)."""
+    """Write `episodes` as a LeRobotDataset v3.0 at `out_dir`, swapped in once complete. An existing
+    `out_dir` is replaced only when it is a previous export and `overwrite` is set (never a folder vla did
+    not write: vla.utils.io.atomic_dir)."""
     import imageio.v2 as imageio
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -108,9 +110,7 @@ def export_lerobot(
     keys = list(state_keys or [k for k, v in first.obs.items() if k not in cameras and v.ndim == 2])
     names = [f"{k}.{i}" for k in keys for i in range(first.obs[k].shape[1])]
     final = Path(out_dir)
-    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
+    with atomic_dir(final, "lerobot dataset", overwrite, recognise=_is_our_export) as tmp:
         columns: dict[str, list] = {
             c: [] for c in ("state", "action", "sim", "reward", "done", "frame", "episode")
         }
@@ -229,12 +229,15 @@ def export_lerobot(
         }
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2) + "\n")
         (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
-        if final.exists():
-            shutil.rmtree(final)
-        os.replace(tmp, final)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return final
+
+
+def _is_our_export(path: Path) -> bool:
+    """An export written before output markers existed: a v3 info.json with our `vla` block."""
+    try:
+        return "vla" in json.loads((path / "meta" / "info.json").read_text())
+    except (OSError, ValueError, TypeError):
+        return False
 
 
 def is_lerobot_dir(path: str | Path) -> bool:

@@ -179,5 +179,19 @@ def _save_part(path: Path, results: list[EpisodeResult], records: list[ReplanRec
 
 
 def _load_part(path: Path) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
-    payload = json.loads(path.read_text())
-    return [EpisodeResult(**r) for r in payload["results"]], [ReplanRecord(**r) for r in payload["records"]]
+    """A saved part of an interrupted evaluation; a damaged one is named, with what to do about it."""
+    hint = f"delete {path} and rerun the same command to run those episodes again"
+    try:
+        payload = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: a saved part of an evaluation that is not valid JSON ({err}); {hint}") from None
+    try:
+        return (
+            [EpisodeResult(**r) for r in payload["results"]],
+            [ReplanRecord(**r) for r in payload["records"]],
+        )
+    except (KeyError, TypeError) as err:
+        raise ValueError(
+            f"{path}: a saved part of an evaluation that lacks or mistypes {err} (expected 'results' and "
+            f"'records' lists of episode and replan rows); {hint}"
+        ) from None

@@ -40,7 +40,7 @@ from vla.report.tables import (
     success_table,
     verdict,
 )
-from vla.utils.io import atomic_path
+from vla.utils.io import atomic_path, claim_output_dir
 
 SUCCESS_NOTE = (
     "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
@@ -310,6 +310,11 @@ def results_json(a: Analysis, tests: Tests) -> dict:
     }
 
 
+def is_legacy_report(path: Path) -> bool:
+    """A report written before output markers existed: results.md beside results.json or probe.json."""
+    return (path / "results.md").is_file() and any((path / n).is_file() for n in ("results.json", "probe.json"))
+
+
 def write_report(
     root: str | Path,
     out_dir: str | Path,
@@ -317,13 +322,15 @@ def write_report(
     copy: bool = True,
     seed_set: str | None = None,
     meta_dir: str | Path | None = None,
+    overwrite: bool = False,
 ) -> str:
     """results.md and results.json (and figures/, and for a benchmark records/ with its perf/) in
     `out_dir` from `root`; of a grid with seed sets, the tables cover `seed_set` (default: main once it
     has records, `sources.report_parts`); the grid's grid.json and invocations.json are in `meta_dir`
-    (default: `root`, or its records/ copy)."""
+    (default: `root`, or its records/ copy). `out_dir` must be new, empty or a previous report (replaced
+    only with `overwrite`): a folder of other files is refused, never written into."""
     root, out_dir = Path(root), Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    claim_output_dir(out_dir, "report", overwrite, recognise=is_legacy_report)
     in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
     if copy and not in_place and is_benchmark_root(root):
         root, meta_dir = copy_records(root, out_dir, meta_dir, seed_set), None  # the copy holds the meta

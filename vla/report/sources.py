@@ -18,7 +18,7 @@ from pathlib import Path
 
 from vla.eval.records import DESCRIPTION, read_description, read_episodes_csv, read_records_csv
 from vla.types import EpisodeResult, ReplanRecord
-from vla.utils.io import atomic_path
+from vla.utils.io import atomic_dir, atomic_path
 
 BLOCK_GLOB = "*/*/seed*/noise*/*/episodes.csv*"
 
@@ -203,10 +203,19 @@ def copy_records(
     The grid's grid.json and invocations.json come from `meta_dir` (default: `root`). With `seed_set`, only
     the parts that report tables and the pilot's are copied, and the copy's grid.json keeps the seed set
     (`report_seed_set`), so a rebuild from the copy tables the same parts."""
-    root, dest = Path(root), Path(out_dir) / "records"
+    root, final = Path(root), Path(out_dir) / "records"
     meta = Path(meta_dir) if meta_dir is not None else root
-    if dest.exists():  # a previous copy may hold parts this run no longer has
-        shutil.rmtree(dest)
+    with atomic_dir(final, "report records", overwrite=True, recognise=_is_records_copy) as dest:
+        _fill_records(root, dest, meta, seed_set)
+    return final
+
+
+def _is_records_copy(path: Path) -> bool:
+    """A records copy written before output markers existed: block folders or a grid.json."""
+    return (path / "grid.json").is_file() or any(path.glob("*/*/seed*/noise*"))
+
+
+def _fill_records(root: Path, dest: Path, meta: Path, seed_set: str | None) -> None:
     grid = meta / "grid.json"
     record = json.loads(grid.read_text()) if grid.exists() else None
     parts = set(record["parts"]) if record else None
@@ -246,4 +255,3 @@ def copy_records(
     if record and seed_set:
         with atomic_path(dest / "grid.json") as tmp:
             tmp.write_text(json.dumps({**record, "report_seed_set": seed_set}, indent=1))
-    return dest

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
-from collections.abc import Iterator
+import shutil
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
@@ -42,3 +44,139 @@ def content_fingerprint(path: str | os.PathLike) -> str:
     for f in sorted(p for p in path.rglob("*") if p.is_file()):
         digest.update(f"{f.relative_to(path).as_posix()}\0{sha256_of(f)}\0".encode())
     return digest.hexdigest()
+
+
+# --- outputs that never destroy what they did not create ------------------------------------------
+OUTPUT_MARKER = ".vla-output.json"
+
+
+class OutputExistsError(FileExistsError):
+    """A writer's target holds something it may not replace: another program's files, or (without
+    overwrite=true) a previous output of the same kind."""
+
+
+def output_kind(path: str | os.PathLike) -> str | None:
+    """The kind of vla output a directory holds, from its marker file (None: not one we recognise)."""
+    marker = Path(path) / OUTPUT_MARKER
+    try:
+        found = json.loads(marker.read_text())
+    except (OSError, ValueError):
+        return None
+    return found.get("kind") if isinstance(found, dict) and isinstance(found.get("kind"), str) else None
+
+
+def write_output_marker(directory: str | os.PathLike, kind: str) -> None:
+    (Path(directory) / OUTPUT_MARKER).write_text(json.dumps({"kind": kind, "written_by": "vla"}) + "\n")
+
+
+def _describe_entries(path: Path, limit: int = 5) -> str:
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in path.iterdir())
+    more = f" and {len(names) - limit} more" if len(names) > limit else ""
+    return ", ".join(names[:limit]) + more
+
+
+def check_output_target(
+    path: str | os.PathLike,
+    kind: str,
+    overwrite: bool = False,
+    recognise: Callable[[Path], bool] | None = None,
+) -> bool:
+    """Whether `path` may become a `kind` directory: missing or empty (True), a previous `kind` output
+    and `overwrite` (True); anything else raises OutputExistsError naming the path and what it holds.
+    `recognise` identifies a previous output written before markers existed."""
+    p = Path(path)
+    if not p.exists() and not p.is_symlink():
+        return True
+    if p.is_symlink() or not p.is_dir():
+        raise OutputExistsError(
+            f"{p} exists and is a {'link' if p.is_symlink() else 'file'}, not a {kind} directory: refusing to "
+            "replace it. Choose another path, or move it away yourself."
+        )
+    if not any(p.iterdir()):
+        return True
+    ours = output_kind(p) == kind or (output_kind(p) is None and recognise is not None and recognise(p))
+    if not ours:
+        raise OutputExistsError(
+            f"{p} already exists and holds {_describe_entries(p)}, which is not a {kind} written by vla (it "
+            f"has no {OUTPUT_MARKER} of that kind): refusing to replace it. Choose another path, or move it "
+            "away yourself."
+        )
+    if not overwrite:
+        raise OutputExistsError(
+            f"{p} holds a previous {kind} ({_describe_entries(p)}): pass overwrite=true (--overwrite) to "
+            "replace it, or choose another path"
+        )
+    return True
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux renameat2 RENAME_EXCHANGE); False where unsupported."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    return renameat2(at_fdcwd, bytes(a), at_fdcwd, bytes(b), rename_exchange) == 0
+
+
+@contextlib.contextmanager
+def atomic_dir(
+    path: str | os.PathLike,
+    kind: str,
+    overwrite: bool = False,
+    recognise: Callable[[Path], bool] | None = None,
+) -> Iterator[Path]:
+    """Yield a temporary sibling directory to fill; publish it onto `path` only if the block succeeds.
+
+    The target is checked first (`check_output_target`), so a directory vla did not write is never
+    touched, and a previous output is swapped out in one step and removed only after the new one is in
+    place: a writer killed at any moment leaves the old output whole (and at worst a hidden
+    `.<name>.tmp-<pid>` of its own)."""
+    final = Path(path)
+    check_output_target(final, kind, overwrite, recognise)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    if tmp.exists():  # a leftover of an earlier process with this pid: ours only if it carries the marker
+        if output_kind(tmp) != kind:
+            raise OutputExistsError(f"{tmp} exists and is not a temporary {kind} of vla's: move it away")
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    write_output_marker(tmp, kind)
+    replaced: Path | None = None  # where the previous output went once the new one is in place
+    try:
+        yield tmp
+        check_output_target(final, kind, overwrite, recognise)  # nothing else appeared meanwhile
+        if final.is_dir() and any(final.iterdir()):
+            if _exchange(tmp, final):
+                replaced = tmp
+            else:
+                replaced = final.with_name(f".{final.name}.old-{os.getpid()}")
+                os.replace(final, replaced)
+                os.replace(tmp, final)
+        else:
+            os.replace(tmp, final)  # onto a missing or empty directory
+    finally:
+        if replaced is not None:
+            shutil.rmtree(replaced, ignore_errors=True)
+        elif tmp.exists() and output_kind(tmp) == kind:
+            shutil.rmtree(tmp)
+
+
+def claim_output_dir(
+    path: str | os.PathLike,
+    kind: str,
+    overwrite: bool = False,
+    recognise: Callable[[Path], bool] | None = None,
+) -> Path:
+    """For writers that fill a directory file by file (each file atomic): refuse a directory that is
+    not theirs, as `atomic_dir` does, then mark it as a `kind` output. Returns the directory."""
+    p = Path(path)
+    if not (output_kind(p) == kind and overwrite):
+        check_output_target(p, kind, overwrite, recognise)
+    p.mkdir(parents=True, exist_ok=True)
+    if output_kind(p) != kind:
+        write_output_marker(p, kind)
+    return p

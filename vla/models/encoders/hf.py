@@ -35,6 +35,7 @@ from vla.models.encoders.base import (
     hidden_layer,
 )
 from vla.models.encoders.preprocess import ImageTransform, from_hf_image_processor, hf_size
+from vla.utils.trust import trust_remote_code
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -45,7 +46,11 @@ _WEIGHT_SUFFIXES = (".safetensors", ".bin", ".pt", ".pth", ".ckpt", ".gguf")
 
 def load_pretrained(loader: Callable[..., T], name: str, what: str, **kwargs: Any) -> T:
     """`loader(name, **kwargs)`; a hub id that cannot be reached fails fast with a ValueError naming it
-    and suggesting a local folder (transformers raises OSError for unreachable or unknown ids)."""
+    and suggesting a local folder (transformers raises OSError for unreachable or unknown ids).
+
+    `trust_remote_code` is false unless the caller passes the value `vla.utils.trust` decided (never
+    transformers' own default, which may prompt or follow a folder's `auto_map`)."""
+    kwargs.setdefault("trust_remote_code", False)
     try:
         return loader(name, **kwargs)
     except OSError as err:
@@ -99,7 +104,7 @@ class HFEncoder(FrozenEncoder):
 
         assert cfg.model is not None
         self.name = cfg.model
-        remote = {"trust_remote_code": cfg.trust_remote_code}
+        remote = {"trust_remote_code": trust_remote_code(cfg.trust_remote_code, self.name, "encoder")}
         self.hf_config = load_pretrained(AutoConfig.from_pretrained, self.name, "encoder.model", **remote)
         model_type = getattr(self.hf_config, "model_type", "")
         self.mode = (

@@ -35,6 +35,8 @@ from vla.models.encoders.preprocess import ImageTransform, from_timm_data_config
 log = logging.getLogger(__name__)
 
 MINILM_ID = "sentence-transformers/all-MiniLM-L6-v2"
+# timm.create_model kwargs that choose where weights come from (a file, a URL, a hub repo, a loader)
+TIMM_WEIGHT_SOURCES = frozenset({"pretrained_cfg", "pretrained_cfg_overlay", "checkpoint_path", "cache_dir"})
 
 
 def bundled_minilm_path() -> Path:
@@ -170,6 +172,12 @@ class TimmTextEncoder(VisionTextEncoder):
             )
         if cfg.checkpoint_path is not None and not Path(cfg.checkpoint_path).is_file():
             raise ValueError(f"EncoderConfig.checkpoint_path={cfg.checkpoint_path!r} does not exist")
+        sources = sorted(set(cfg.timm_kwargs) & TIMM_WEIGHT_SOURCES)
+        if sources:
+            raise ValueError(
+                f"EncoderConfig.timm_kwargs may not set {sources}: they make timm fetch or unpickle weights "
+                "from wherever they point; give a local weights file as checkpoint_path instead"
+            )
         pretrained = cfg.pretrained and cfg.checkpoint_path is None
         kwargs: dict[str, Any] = {"num_classes": 0, **cfg.timm_kwargs}
         if cfg.image_size is not None and "img_size" not in kwargs:
@@ -177,8 +185,8 @@ class TimmTextEncoder(VisionTextEncoder):
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg.seed)  # random weights (pretrained=False) are the same on every build
             self.vision = self._create(timm, cfg.model, pretrained, kwargs)
-        if cfg.checkpoint_path is not None:
-            timm.models.load_checkpoint(self.vision, cfg.checkpoint_path, strict=False)
+        if cfg.checkpoint_path is not None:  # read as data: safetensors, or torch.load(weights_only=True)
+            timm.models.load_checkpoint(self.vision, cfg.checkpoint_path, strict=False, weights_only=True)
         elif not pretrained:
             log.warning(
                 "timm tower %r is built with random weights (pretrained=False, no checkpoint_path): "
