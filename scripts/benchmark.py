@@ -83,7 +83,12 @@ def main(cfg: DictConfig) -> None:
     seed_set = cfg.get("report_seed_set")
     print(
         write_report(
-            bench.root, cfg.report_dir, command=cfg.command, seed_set=seed_set, meta_dir=bench.meta, overwrite=True
+            bench.root,
+            cfg.report_dir,
+            command=cfg.command,
+            seed_set=seed_set,
+            meta_dir=bench.meta,
+            overwrite=True,
         )
     )
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")

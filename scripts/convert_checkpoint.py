@@ -36,7 +36,9 @@ def main() -> None:
     allow_remote_code(args.allow_remote_code)
     try:
         policy = load_policy(args.ckpt)
-        out = save_pretrained(policy, args.out, extra={"converted_from": str(args.ckpt)}, overwrite=args.overwrite)
+        out = save_pretrained(
+            policy, args.out, extra={"converted_from": str(args.ckpt)}, overwrite=args.overwrite
+        )
     except (CheckpointError, PretrainedError, OutputExistsError, RemoteCodeRefused) as err:
         sys.exit(f"convert_checkpoint: {err}")
     print(f"wrote {out}")

@@ -37,7 +37,9 @@ def test_round_trip_samples_the_same_chunks(tmp_path: Path) -> None:
     assert loaded.strategy_metadata == {"aac_alpha": 2.5} and not loaded.training
     expected = policy.sample_chunks(OBS, 4, seeds=[1, 2]).raw
     assert torch.equal(loaded.sample_chunks(OBS, 4, seeds=[1, 2]).raw, expected)
-    save_pretrained(tiny_policy(), out)  # overwriting leaves one complete directory, no temporaries
+    save_pretrained(
+        tiny_policy(), out, overwrite=True
+    )  # overwriting leaves one complete directory, no temporaries
     assert [p.name for p in tmp_path.iterdir()] == ["policy"]
 
 

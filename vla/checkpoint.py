@@ -56,7 +56,9 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     if not path.exists():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     if not path.is_file():
-        raise CheckpointError(f"{path} is a directory without a config.json: neither a checkpoint file nor a pretrained directory")
+        raise CheckpointError(
+            f"{path} is a directory without a config.json: neither a checkpoint file nor a pretrained directory"
+        )
     archive = zipfile.is_zipfile(path)
     with open(path, "rb") as f:
         head = f.read(2)

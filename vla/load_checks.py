@@ -82,9 +82,7 @@ def compare_shapes(expected: Shapes, found: Shapes, source: str, error: type[Exc
             )
 
 
-def build_checked(
-    payload: Mapping, shapes: Shapes, source: str, error: type[Exception]
-) -> FlowPolicy:
+def build_checked(payload: Mapping, shapes: Shapes, source: str, error: type[Exception]) -> FlowPolicy:
     """The policy `payload` describes, built only once its shapes agree with the file's `shapes`."""
     cfg, spec = parse_policy_config(payload, source, error)
     encoder = None

@@ -160,7 +160,13 @@ def check_dataset_target(path: str | Path, overwrite: bool) -> None:
     if not p.exists() and not p.is_symlink():
         return
     if not p.is_file() or not is_dataset_file(p):
-        what = "a directory" if p.is_dir() else "a link" if p.is_symlink() else "a file that is not an HDF5 dataset"
+        what = (
+            "a directory"
+            if p.is_dir()
+            else "a link"
+            if p.is_symlink()
+            else "a file that is not an HDF5 dataset"
+        )
         raise OutputExistsError(
             f"{p} exists and is {what}: refusing to replace it with a dataset. Choose another path, or move "
             "it away yourself."

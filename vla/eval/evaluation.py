@@ -184,7 +184,9 @@ def _load_part(path: Path) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
     try:
         payload = json.loads(path.read_bytes().decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: a saved part of an evaluation that is not valid JSON ({err}); {hint}") from None
+        raise ValueError(
+            f"{path}: a saved part of an evaluation that is not valid JSON ({err}); {hint}"
+        ) from None
     try:
         return (
             [EpisodeResult(**r) for r in payload["results"]],

@@ -312,7 +312,9 @@ def results_json(a: Analysis, tests: Tests) -> dict:
 
 def is_legacy_report(path: Path) -> bool:
     """A report written before output markers existed: results.md beside results.json or probe.json."""
-    return (path / "results.md").is_file() and any((path / n).is_file() for n in ("results.json", "probe.json"))
+    return (path / "results.md").is_file() and any(
+        (path / n).is_file() for n in ("results.json", "probe.json")
+    )
 
 
 def write_report(

@@ -23,7 +23,9 @@ class RemoteCodeRefused(ValueError):
 def allow_remote_code(allowed: bool) -> None:
     """Set by the scripts from the command line's `allow_remote_code` option (default false)."""
     if not isinstance(allowed, bool):
-        raise ValueError(f"allow_remote_code must be true or false, got {allowed!r} ({type(allowed).__name__})")
+        raise ValueError(
+            f"allow_remote_code must be true or false, got {allowed!r} ({type(allowed).__name__})"
+        )
     global _allowed
     _allowed = allowed
 
