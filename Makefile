@@ -21,7 +21,7 @@ help:  ## list targets
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@echo ">> installing vla into $(VENV) (first run only: a few minutes)"
-	@set -o pipefail; $(BIN)/pip install -q --disable-pip-version-check -e '.[dev]' 2>&1 \
+	@set -o pipefail; $(BIN)/pip install -q --disable-pip-version-check -e '.[dev,libero]' 2>&1 \
 		| { grep -v "is ignored: it is neither a file nor a directory" || true; }
 	@touch $(STAMP)
 

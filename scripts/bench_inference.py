@@ -24,7 +24,8 @@ def build_policy(args: argparse.Namespace):
     from hydra import compose, initialize_config_dir
 
     from vla.checkpoint import load_policy
-    from vla.envs import EnvConfig, RobosuiteEnv
+    from vla.envs import EnvConfig
+    from vla.envs.make import make_env
     from vla.policy import FlowPolicy, PolicyConfig
     from vla.types import DataSpec
     from vla.utils.config import build_dataclass, to_plain
@@ -32,7 +33,7 @@ def build_policy(args: argparse.Namespace):
     with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
         cfg = compose("train", overrides=[f"model={args.model}", *args.overrides])
     env_cfg = build_dataclass(EnvConfig, to_plain(cfg.env), "env")
-    env = RobosuiteEnv(env_cfg)
+    env = make_env(env_cfg)
     obs = {k: v[None] for k, v in env.reset(0).items()}
     obs["instruction"] = [env.instruction]
     env.close()

@@ -16,7 +16,8 @@ import json
 import numpy as np
 
 from vla.deploy.runner import AsyncRunner
-from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+from vla.envs.make import make_env
+from vla.envs.robosuite_env import EnvConfig
 from vla.utils.seeding import episode_seeds
 
 
@@ -38,7 +39,7 @@ def main() -> None:
 
     client = WebsocketClientPolicy(host=args.host, port=args.port, api_key=args.api_key)
     meta = client.get_server_metadata()
-    env = RobosuiteEnv(EnvConfig(task=args.task, horizon=args.horizon))
+    env = make_env(EnvConfig(task=args.task, horizon=args.horizon))
     runner = AsyncRunner(client.infer, list(meta["state_keys"]), args.hz)
     logs = []
     for seed in episode_seeds(args.task, args.episodes, args.seed):

@@ -69,7 +69,7 @@ def test_load_any_runs_no_code_from_either_file(tmp_path: Path, ask: bool) -> No
 
 def test_the_command_line_permission_is_what_it_takes(hostile: tuple[Path, Path, Path]) -> None:
     folder, _, marker = hostile
-    with remote_code_permission(True), pytest.raises(Exception):  # noqa: B017,PT011: evil is no real model
+    with remote_code_permission(True), pytest.raises(Exception):  # noqa: B017 (evil is no real model)
         load_any(folder)
     assert marker.read_text() == "the payload ran"
 

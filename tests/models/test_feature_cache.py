@@ -37,7 +37,7 @@ def episodes(seed: int = 0, lengths=LENGTHS) -> list[Episode]:
 
 
 def write(path: Path, seed: int = 0) -> Path:
-    write_dataset(path, episodes(seed), env_args={"env_name": "Lift"})
+    write_dataset(path, episodes(seed), env_args={"env_name": "Lift"}, overwrite=True)
     return path
 
 

@@ -30,6 +30,7 @@ from vla.data.hdf5 import (
     write_episode_file,
 )
 from vla.envs import EnvConfig, RobosuiteEnv
+from vla.envs.make import make_env
 from vla.envs.robosuite_env import env_args
 from vla.utils.cli import ReportedInterrupt
 from vla.utils.config import build_dataclass
@@ -79,7 +80,7 @@ _WORKER: dict = {}
 
 def _init_worker(cfg: CollectConfig) -> None:
     _WORKER["cfg"] = cfg
-    _WORKER["env"] = RobosuiteEnv(cfg.env)
+    _WORKER["env"] = make_env(cfg.env)
 
 
 def _init_pool_worker(cfg: CollectConfig) -> None:

@@ -15,7 +15,8 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+from vla.envs.make import make_env
+from vla.envs.robosuite_env import EnvConfig
 from vla.envs.tasks import TASKS
 
 STATE_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state")
@@ -46,7 +47,7 @@ class VLAEnv(gymnasium.Env):
             video_camera=render_camera if render_mode else None,
             video_size=render_size,
         )
-        self.env = RobosuiteEnv(cfg)
+        self.env = make_env(cfg)
         self.state_keys, self.cameras = tuple(state_keys), tuple(f"{c}_image" for c in cameras)
         first = self.env.reset(0)
         missing = [k for k in (*self.state_keys, *self.cameras) if k not in first]

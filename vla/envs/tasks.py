@@ -26,6 +26,15 @@ TASKS: dict[str, TaskSpec] = {
 }
 
 
+def _libero_specs() -> dict[str, TaskSpec]:
+    from vla.envs.libero_tasks import LIBERO_TASKS
+
+    return {n: TaskSpec(n, t.instruction, t.cap, f"{t.target}_pos") for n, t in LIBERO_TASKS.items()}
+
+
+TASKS.update(_libero_specs())  # LIBERO tasks are named <suite>-<index>, e.g. libero_spatial-0
+
+
 def get_task(name: str) -> TaskSpec:
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; expected one of {sorted(TASKS)}")

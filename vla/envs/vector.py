@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+from vla.envs.make import make_env
+from vla.envs.robosuite_env import EnvConfig
 
 StepResult = tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]
 
@@ -29,7 +30,7 @@ class InProcessEnvs:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.cfg = cfg
-        self.envs = [RobosuiteEnv(cfg) for _ in range(num_envs)]
+        self.envs = [make_env(cfg) for _ in range(num_envs)]
 
     @property
     def num_envs(self) -> int:
@@ -51,7 +52,7 @@ class InProcessEnvs:
 
 def _worker(cfg: EnvConfig, conn) -> None:
     try:
-        env = RobosuiteEnv(cfg)
+        env = make_env(cfg)
         conn.send(("ready", None))
     except Exception:  # report why the env could not be made
         conn.send(("error", traceback.format_exc()))

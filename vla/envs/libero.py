@@ -1,0 +1,226 @@
+"""A LIBERO task as one of our envs: the same seeded interface as `RobosuiteEnv`, under the evaluation
+protocol of the AAC authors' LIBERO client (Adaptive-Action-Chunking/libero).
+
+- Initial states. A negative seed `-(i + 1)` starts from the task's official init state i (the suite's
+  `.pruned_init` file, 50 per task), read as an array with `torch.load(weights_only=True)` and numpy's
+  array types allowed, never a free unpickle. Any other seed draws a fresh placement from LIBERO's own
+  sampler (`np.random.seed(seed)` then a reset), which is how pilot and demonstration states are made;
+  `vla.envs.libero_states` checks that none equals an official state.
+- The fixtures LIBERO places through the model (the spatial scenes' cabinet and stove) follow the global
+  numpy RNG of the reset before `set_init_state`; it is seeded from the episode seed, so a state is the
+  same on every run and for every strategy.
+- Each episode starts with 10 steps of the dummy action `[0]*6 + [-1]` while objects settle; they count
+  in the suite's cap (220 spatial, 280 object). Success is LIBERO's `done` (`_check_success`).
+- Observations: robosuite's proprioception, `robot0_eef_axisangle` (the authors' rotation state), and
+  `object-state`: the moved object's and the goal's poses and two offsets, one fixed layout for every
+  task of a suite. Cameras `agentview` and `robot0_eye_in_hand`, flipped on both axes as the authors
+  do (LIBERO renders bottom-up), so row 0 is the top as everywhere in this package.
+"""
+
+from __future__ import annotations
+
+import logging
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from vla.envs.libero_tasks import DUMMY_ACTION, LIBERO_TASKS, NUM_OFFICIAL_STATES, WAIT_STEPS, LiberoTask
+from vla.envs.rendering import check_offscreen_gl, configure_gl
+from vla.envs.robosuite_env import EnvConfig
+from vla.envs.tasks import get_task
+from vla.utils.seeding import derive_seed
+
+CAMERAS = ("agentview", "robot0_eye_in_hand")  # observation keys <camera>_image
+OBJECT_STATE_DIM = 20
+
+
+def official_seed(index: int) -> int:
+    """The episode seed that starts from official init state `index`."""
+    if not 0 <= index < NUM_OFFICIAL_STATES:
+        raise ValueError(f"official init state index must be in 0..{NUM_OFFICIAL_STATES - 1}, got {index}")
+    return -(index + 1)
+
+
+def official_index(seed: int) -> int | None:
+    return -seed - 1 if seed < 0 else None
+
+
+def quat2axisangle(quat: np.ndarray) -> np.ndarray:
+    """Axis-angle of an xyzw quaternion, as robosuite's transform_utils (without modifying the input)."""
+    x, y, z, w = (float(v) for v in quat)
+    w = min(max(w, -1.0), 1.0)
+    den = np.sqrt(1.0 - w * w)
+    if np.isclose(den, 0.0):
+        return np.zeros(3)
+    return np.array([x, y, z]) * 2.0 * np.arccos(w) / den
+
+
+@cache
+def _task_files(name: str) -> tuple[str, str, str]:
+    """(bddl file, init-states file, the benchmark's own language) of a task, from the installed suite."""
+    from vla.envs.libero_setup import setup_libero
+
+    setup_libero()
+    from libero.libero import benchmark, get_libero_path
+
+    task = LIBERO_TASKS[name]
+    suite = benchmark.get_benchmark_dict()[task.suite]()
+    entry = suite.get_task(task.index)
+    init = Path(get_libero_path("init_states")) / entry.problem_folder / entry.init_states_file
+    return suite.get_task_bddl_file_path(task.index), str(init), entry.language
+
+
+def read_init_states(path: str | Path) -> np.ndarray:
+    """A LIBERO init-state file (`torch.save` of one float64 array [n, 1 + nq + nv]) as that array.
+    torch's restricted unpickler with numpy's array types allowed: any other object in the file is refused."""
+    import torch
+
+    allowed = [np.ndarray, np.dtype, type(np.dtype("float64"))]
+    try:
+        from numpy.core.multiarray import _reconstruct
+    except ImportError:  # numpy >= 2
+        from numpy._core.multiarray import _reconstruct
+    allowed.append(_reconstruct)
+    try:
+        with torch.serialization.safe_globals(allowed):
+            states = torch.load(path, weights_only=True)
+    except Exception as err:
+        raise ValueError(f"{path}: not a LIBERO init-state file that holds only an array ({err})") from None
+    if not isinstance(states, np.ndarray) or states.ndim != 2 or states.dtype != np.float64:
+        raise ValueError(f"{path}: expected a float64 array [n, state size], got {type(states).__name__}")
+    return states
+
+
+@cache
+def official_states(name: str) -> np.ndarray:
+    return read_init_states(_task_files(name)[1])
+
+
+class LiberoEnv:
+    """A LIBERO task behind RobosuiteEnv's interface (reset(seed), step, success, frames, state)."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        if cfg.task not in LIBERO_TASKS:
+            raise ValueError(f"{cfg.task!r} is not a LIBERO task; expected one of {sorted(LIBERO_TASKS)}")
+        unknown = sorted(set(cfg.cameras) - set(CAMERAS))
+        if unknown:
+            raise ValueError(f"EnvConfig.cameras {unknown}: a LIBERO env renders {sorted(CAMERAS)}")
+        self.cfg, self.spec, self.task = cfg, get_task(cfg.task), LIBERO_TASKS[cfg.task]
+        if cfg.cameras or cfg.video_camera:
+            configure_gl(cfg.gl_backend)
+            check_offscreen_gl()
+        bddl, _, language = _task_files(cfg.task)
+        if language != self.task.instruction:
+            raise ValueError(f"{cfg.task}: the suite says {language!r}, our table {self.task.instruction!r}")
+        from libero.libero.envs.env_wrapper import ControlEnv
+
+        logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
+        rendering = bool(cfg.cameras or cfg.video_camera)
+        self.control = ControlEnv(
+            bddl_file_name=bddl,
+            use_camera_obs=bool(cfg.cameras),
+            has_offscreen_renderer=rendering,
+            camera_names=list(cfg.cameras) or ["agentview"],
+            camera_heights=cfg.image_size,
+            camera_widths=cfg.image_size,
+            control_freq=cfg.control_freq,
+            horizon=cfg.max_steps + WAIT_STEPS + 1,
+            ignore_done=True,  # capped here
+        )
+        self.env = self.control.env  # the robosuite env underneath, which the experts read poses from
+        self.steps = 0
+        self.perturber = None
+
+    # --- the RobosuiteEnv interface ----------------------------------------------------------------
+    @property
+    def action_dim(self) -> int:
+        return 7
+
+    @property
+    def instruction(self) -> str:
+        return self.task.instruction
+
+    def set_perturbation(self, cfg) -> None:
+        if cfg is not None:
+            raise ValueError(f"{self.cfg.task}: perturbations are not implemented for LIBERO envs")
+
+    def reset(self, seed: int) -> dict[str, np.ndarray]:
+        index = official_index(seed)
+        if index is None:  # a fresh placement from LIBERO's sampler, a function of the seed
+            np.random.seed(seed % 2**32)
+            self.control.reset()
+        else:  # the official state; the fixtures' jitter (not in the state) seeded from the episode
+            states = official_states(self.cfg.task)
+            if index >= len(states):
+                raise ValueError(
+                    f"{self.cfg.task} has {len(states)} official init states, asked for #{index}"
+                )
+            np.random.seed(derive_seed("libero-fixtures", self.cfg.task, index))
+            self.control.reset()
+            self.control.set_init_state(states[index])
+        self.steps = 0
+        obs = None
+        for _ in range(WAIT_STEPS):
+            obs, _, _, _ = self.control.step(np.asarray(DUMMY_ACTION))
+            self.steps += 1
+        return self._obs(obs)
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (self.action_dim,):
+            raise ValueError(f"action has shape {action.shape}, expected ({self.action_dim},)")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action is not finite: {action}")
+        obs, reward, done, _ = self.control.step(np.clip(action, -1.0, 1.0))
+        self.steps += 1
+        success = bool(done)
+        truncated = self.steps >= self.cfg.max_steps
+        return (
+            self._obs(obs),
+            float(reward),
+            success or truncated,
+            {"success": success, "truncated": truncated},
+        )
+
+    def is_success(self) -> bool:
+        return bool(self.control.check_success())
+
+    def get_state(self) -> np.ndarray:
+        return np.asarray(self.control.get_sim_state())
+
+    def render_frame(self) -> np.ndarray:
+        if not self.cfg.video_camera:
+            raise ValueError("render_frame needs EnvConfig.video_camera")
+        size = self.cfg.video_size
+        image = self.env.sim.render(camera_name=self.cfg.video_camera, width=size, height=size)
+        return np.ascontiguousarray(image[::-1, ::-1])
+
+    def close(self) -> None:
+        self.control.close()
+
+    # --- observations ------------------------------------------------------------------------------
+    def _obs(self, raw: dict) -> dict[str, np.ndarray]:
+        out = {k: np.asarray(v) for k, v in raw.items() if not k.endswith("_image")}
+        out["robot0_eef_axisangle"] = quat2axisangle(out["robot0_eef_quat"])
+        out["object-state"] = object_state(self.task, out)
+        for camera in self.cfg.cameras:
+            key = f"{camera}_image"
+            out[key] = np.ascontiguousarray(np.asarray(raw[key])[::-1, ::-1])
+        return out
+
+
+def object_state(task: LiberoTask, obs: dict[str, np.ndarray]) -> np.ndarray:
+    """[target pos 3, target quat 4, goal pos 3, goal quat 4, target - eef 3, goal - target 3]: the poses
+    of the two objects the instruction names, in one layout for every task of a suite."""
+    target, goal = obs[f"{task.target}_pos"], obs[f"{task.goal}_pos"]
+    return np.concatenate(
+        [
+            target,
+            obs[f"{task.target}_quat"],
+            goal,
+            obs[f"{task.goal}_quat"],
+            target - obs["robot0_eef_pos"],
+            goal - target,
+        ]
+    ).astype(np.float64)
