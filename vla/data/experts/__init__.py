@@ -2,6 +2,7 @@
 
 from vla.data.experts import (
     door,  # noqa: F401
+    libero,  # noqa: F401
     lift,  # noqa: F401  (registers)
     nut_assembly,  # noqa: F401
     pick_place,  # noqa: F401
