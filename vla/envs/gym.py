@@ -4,6 +4,8 @@ registers every task), or `gymnasium.make("vla.envs.gym:vla/Lift-v0")` from anyw
 Observations are a Dict of float32 state arrays (and uint8 camera images when `cameras` are given), actions
 the 7-D OSC delta in [-1, 1]. `reset(seed=s)` is `RobosuiteEnv.reset(s)`: the same initial state the
 benchmark's episodes start from; without a seed one is drawn from the env's own generator.
+`options={"episode_seed": s}` takes any of our episode seeds, also the negative ones that start a LIBERO
+task from its official init states (`vla.envs.libero.official_seed`).
 `terminated` is task success, `truncated` the rollout cap.
 """
 
@@ -69,6 +71,8 @@ class VLAEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        if options and "episode_seed" in options:  # any of our seeds, e.g. a LIBERO official state's (< 0)
+            episode_seed = int(options["episode_seed"])
         obs = self._observe(self.env.reset(episode_seed))
         return obs, {"seed": episode_seed, "instruction": self.env.instruction}
 

@@ -224,3 +224,12 @@ def object_state(task: LiberoTask, obs: dict[str, np.ndarray]) -> np.ndarray:
             goal - target,
         ]
     ).astype(np.float64)
+
+
+def matches_official(task: str, state: np.ndarray, atol: float = 1e-4) -> bool:
+    """Whether a sim state (time, qpos, qvel) puts every joint where one of the task's official init
+    states does: the check that pilot and demonstration states never reuse a test state."""
+    official = official_states(task)
+    if official.shape[1] != len(state):
+        raise ValueError(f"{task}: a state of size {len(state)}, the official ones have {official.shape[1]}")
+    return bool(np.any(np.all(np.abs(official[:, 1:] - np.asarray(state)[1:]) < atol, axis=1)))

@@ -58,11 +58,23 @@ def narrow_yaw(sim, geoms: list[int]) -> float | None:
     return float(np.arctan2(rot[1, a], rot[0, a]))
 
 
+def wrist_safe_yaw(env, current: float, target: float) -> float:
+    """The grip yaw equal to `target` modulo pi that keeps the wrist farthest from its stops: a top-down
+    grasp turns the last joint by about minus the yaw change (more, with the arm's other joints), so of
+    the two half-turn twins the nearer one can run it into its limit."""
+    wrist = float(env.robots[0]._joint_positions[-1])
+    nearest = nearest_yaw(current, target, np.pi)
+    twins = [nearest + k * np.pi for k in (-1, 0, 1)]  # the rotation input takes the shorter way round
+    return min((y for y in twins if abs(y - current) < np.pi - 0.05), key=lambda y: abs(wrist - (y - current)))
+
+
 class LiberoPickPlaceExpert(PhasedExpert):
     """hover -> descend -> close -> lift -> over (the goal) -> lower -> release -> retreat."""
 
-    hover_tolerance = 0.015
-    descend_timeout = 60
+    hover_tolerance = 0.02
+    descend_timeout = 40
+    # LIBERO's caps (220 / 280 steps) hold the authors' human demos with little room: brisk moves
+    speed_range = (0.85, 1.0)
     carry_height = 0.22  # m above the goal's top while carrying
     rim_inset = 0.012  # bowl: how far inside the rim's outer edge the fingers close
 
@@ -76,10 +88,11 @@ class LiberoPickPlaceExpert(PhasedExpert):
         low, high = world_box(sim, self.target_geoms)
         centre = obs[f"{self.target}_pos"]
         self.begin("hover")
-        self.hover_height = float(self.rng.uniform(0.06, 0.12))
+        self.speed = float(self.rng.uniform(*self.speed_range))
+        self.hover_height = float(self.rng.uniform(0.04, 0.09))
         self.hover_offset = self.jitter() * np.array([1.0, 1.0, 0.0])
-        self.close_steps = 10 + self.pause()
-        self.release_steps = 8 + self.pause()
+        self.close_steps = 8 + min(self.pause(), 3)
+        self.release_steps = 6 + min(self.pause(), 3)
         self.clearance = float(self.rng.uniform(0.0, 0.06))
         current = gripper_yaw(env)
         if self.is_bowl:
@@ -89,17 +102,23 @@ class LiberoPickPlaceExpert(PhasedExpert):
             angle = towards_robot + float(self.rng.uniform(-0.6, 0.6))
             offset = (radius - self.rim_inset) * np.array([np.cos(angle), np.sin(angle)])
             self.grasp_offset = np.append(offset, high[2] - centre[2] - 0.02)
-            self.yaw = nearest_yaw(current, angle, np.pi)  # fingers close across the wall
+            self.yaw = wrist_safe_yaw(env, current, angle)  # fingers close across the wall
         else:
             height = float(high[2] - low[2])
             self.grasp_offset = np.array([0.0, 0.0, high[2] - centre[2] - min(0.03, 0.4 * height)])
             narrow = narrow_yaw(sim, self.target_geoms)
             spread = float(self.rng.uniform(-0.25, 0.25))
-            self.yaw = current + spread if narrow is None else nearest_yaw(current, narrow + spread, np.pi)
+            self.yaw = wrist_safe_yaw(env, current, current + spread if narrow is None else narrow + spread)
         self.drop_jitter = self.rng.normal(0.0, 0.004 if self.is_bowl else 0.01, 2)
 
     def wrist_ready(self, env) -> bool:
-        return yaw_error(env, self.yaw) < 0.08
+        return yaw_error(env, self.yaw) < 0.1
+
+    def grasp_reached(self, obs: dict, eef: np.ndarray, grasp: np.ndarray) -> bool:
+        """A fingertip resting on the rim or the item stops the descent short: close if the fingers are
+        around the grasp point all the same."""
+        low_enough = self.steps_in_phase > 12 and eef[2] < grasp[2] + 0.02
+        return within(eef, grasp, 0.01) or (low_enough and np.linalg.norm((grasp - eef)[:2]) < 0.012)
 
     def step(self, env, obs: dict) -> np.ndarray:
         eef, obj = obs["robot0_eef_pos"], obs[f"{self.target}_pos"]
