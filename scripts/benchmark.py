@@ -18,15 +18,8 @@ from omegaconf import DictConfig
 
 from vla.benchmark import benchmark_config, grid_record, run, save_report_grid
 from vla.perf import run_perf
-from vla.protocol import (
-    CHOSEN,
-    check_choices,
-    check_disjoint,
-    check_pilot_caps,
-    pilot_caps,
-    pilot_choices,
-)
-from vla.registration import write_registration
+from vla.protocol import CHOSEN, censored_pilots, pilot_caps, pilot_choices
+from vla.registration import register
 from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
 from vla.utils.io import atomic_path
@@ -41,6 +34,11 @@ def main(cfg: DictConfig) -> None:
         print(yaml.safe_dump({"choices": {k: chosen[k] for k in CHOSEN}}, sort_keys=False), end="")
         caps = pilot_caps(bench.root, record["parts"])
         print(f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}")
+        censored = censored_pilots(bench.root, record["parts"], bench.horizons)
+        if censored:  # register=true refuses these: the pilot's own cap may have cut longer successes off
+            print(
+                f"# pilot successes in the last 10% of their cap, rerun with a higher cap: {json.dumps(censored)}"
+            )
         print(f"# from: {json.dumps(chosen['evidence'], sort_keys=True)}")
         return
     if cfg.get("register"):  # the design, written before the main run; nothing runs
@@ -49,19 +47,9 @@ def main(cfg: DictConfig) -> None:
                 "register=true needs registration=<path>, e.g. registration=docs/preregistration.md"
             )
         record = grid_record(dataclasses.replace(bench, registration=None))
-        record["cap_check"] = check_pilot_caps(
-            bench.root, record["parts"], bench.horizons
-        )  # raises on a misfit
-        check_choices(bench.root, record)  # the choices are the pilot's, or it raises
-        parts = record["parts"].values()
-        distinct = check_disjoint(  # raises if two seed sets share an initial state of this grid's blocks
-            sorted({t for p in parts for t in p["tasks"]}),
-            max(p["episodes"] for p in parts),
-            sorted({s for p in parts for s in p["train_seeds"]}),
-            sorted({s for p in parts for s in p["noise_seeds"]}),
-        )
+        # raises on caps that misfit or were censored in the pilot, choices not the pilot's, shared states
+        path, distinct = register(bench.root, record, bench.horizons, bench.registration)
         print(f"seed sets disjoint (distinct initial states per set): {json.dumps(distinct)}")
-        path = write_registration(record, bench.registration)
         print(f"registered the design in {path}: commit it before the main run")
         return
     start = time.time()

@@ -233,3 +233,47 @@ def test_the_cap_check_skips_tasks_the_main_run_does_not_evaluate(tmp_path: Path
         episodes("Nut", "fixed_h16", [(True, 300)]), tmp_path / "pilot/nominal/seed0/noise0/Nut/episodes.csv"
     )
     assert set(check_pilot_caps(tmp_path, parts, {"Lift": 100, "Nut": 10})) == {"Lift"}  # Nut was dropped
+
+
+def test_registration_refuses_a_pilot_success_in_the_last_tenth_of_its_cap(tmp_path: Path) -> None:
+    """Stack's longest pilot success was 600 steps under the pilot's cap of 600: the cap may have cut longer
+    successes off, so the main cap fitted to it is fitted to a censored maximum. Registering is refused,
+    naming the task, the longest success and the cap, until the pilot block is rerun under a higher cap."""
+    from vla.eval.records import write_episodes_csv
+    from vla.protocol import censored_pilots, check_uncensored
+    from vla.registration import register
+
+    block = tmp_path / "pilot" / "nominal" / "seed0" / "noise0"
+    write_episodes_csv(
+        episodes("Stack", "fixed_h16", [(True, 300), (True, 600), (False, 600)]), block / "Stack/episodes.csv"
+    )
+    write_episodes_csv(episodes("Lift", "fixed_h16", [(True, 40), (True, 89)]), block / "Lift/episodes.csv")
+    parts = {
+        "pilot": {"seed_set": "pilot", "horizons": {"Stack": 600, "Lift": 100}},
+        "main": {
+            "seed_set": "main",
+            "tasks": ["Stack", "Lift"],
+            "train_seeds": [0],
+            "noise_seeds": [0],
+            "episodes": 4,
+        },
+    }
+    caps = {"Stack": 1300, "Lift": 200}  # the main caps fit the (censored) pilot: check_caps accepts them
+    assert check_pilot_caps(tmp_path, parts, caps)["Stack"]["longest_success"] == 600
+    assert censored_pilots(tmp_path, parts, caps) == [
+        {
+            "part": "pilot",
+            "block": "pilot/nominal/seed0/noise0/Stack",
+            "task": "Stack",
+            "longest_success": 600,
+            "cap": 600,
+        }
+    ]  # Lift's 89 of 100 lies below the last 10%
+    with pytest.raises(ValueError, match=r"Stack: longest pilot success 600 steps of a cap of 600 .*rerun"):
+        check_uncensored(tmp_path, parts, caps)
+    path = tmp_path / "preregistration.md"
+    with pytest.raises(ValueError, match=r"Stack: longest pilot success 600 steps of a cap of 600"):
+        register(tmp_path, {"parts": parts}, caps, path)
+    assert not path.exists()  # nothing registered
+    raised = {**parts, "pilot": {**parts["pilot"], "horizons": {"Stack": 700, "Lift": 100}}}
+    assert censored_pilots(tmp_path, raised, caps) == []  # 600 of 700: below the last 10% (630)

@@ -4,7 +4,8 @@
   that the episode seeds a grid uses in one set never occur in another.
 - Registration (vla.registration): the design written before the main run, and its deviations.
 - Caps: a task's rollout cap must be at least twice the pilots' median successful length and above
-  every pilot success.
+  every pilot success, and no pilot success may lie in the last 10% of the cap the pilot ran under (that
+  cap may have cut longer successes off: raise it and rerun the pilot block before registering).
 - Choices made on pilot records only: the best fixed h per task and the checkpoint per task.
 """
 
@@ -94,6 +95,60 @@ def suggest_caps(pilot: Sequence[EpisodeResult], factor: float = 2.0, margin: fl
             need = max(factor * statistics.median(lengths), margin * max(lengths), max(lengths) + 1)
             out[task] = int(-(-need // 10) * 10)
     return out
+
+
+CENSORED_SHARE = 0.10  # a success in the last 10% of its cap: the cap may have cut longer ones off
+
+
+def near_cap(length: int, cap: int, share: float = CENSORED_SHARE) -> bool:
+    """Whether an episode of `length` steps ended in the last `share` of its cap."""
+    return length > (1.0 - share) * cap
+
+
+def censored_pilots(
+    root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int], share: float = CENSORED_SHARE
+) -> list[dict]:
+    """Per pilot block and task, the longest success when it lies in the last `share` of the cap that part
+    ran under (`caps` with the part's `horizons` over them): that cap may have cut longer successes off,
+    so caps fitted to the pilot's successes would be fitted to a censored maximum. Only the tasks the
+    held-out parts evaluate (every task when none is held out)."""
+    held_out = [p for p in parts.values() if (p or {}).get("seed_set") in HELD_OUT_SEED_SETS]
+    evaluated = {t for p in held_out for t in p.get("tasks", [])}
+    longest: dict[tuple, int] = {}
+    for name, part in parts.items():
+        if (part or {}).get("seed_set") != "pilot":
+            continue
+        for e in _records_of(root, name):
+            r = e.result
+            if r.success and not r.error and (not evaluated or r.task in evaluated):
+                key = (name, e.block.condition, e.block.train_seed, e.block.noise_seed, r.task)
+                longest[key] = max(longest.get(key, 0), r.length)
+    out = []
+    for (name, condition, t, n, task), length in sorted(longest.items()):
+        cap = {**caps, **(parts[name].get("horizons") or {})}.get(task)
+        if cap and near_cap(length, cap, share):
+            block = f"{name}/{condition}/seed{t}/noise{n}/{task}"
+            out.append({"part": name, "block": block, "task": task, "longest_success": length, "cap": cap})
+    return out
+
+
+def check_uncensored(
+    root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int], share: float = CENSORED_SHARE
+) -> None:
+    """Refuse a registration whose pilot has a success in the last `share` of its own cap
+    (`censored_pilots`): raise that pilot part's cap and rerun the block first."""
+    found = censored_pilots(root, parts, caps, share)
+    if found:
+        raise ValueError(
+            f"pilot successes in the last {share:.0%} of their cap (the cap may have cut longer ones off, "
+            "so caps fitted to them fit a censored maximum):\n  "
+            + "\n  ".join(
+                f"{c['task']}: longest pilot success {c['longest_success']} steps of a cap of {c['cap']} in "
+                f"{c['block']}: raise parts.{c['part']}.horizons.{c['task']} and rerun that pilot block"
+                for c in found
+            )
+            + "\nbefore registering"
+        )
 
 
 def pilot_caps(root: str | Path, parts: Mapping[str, Mapping]) -> dict[str, int]:

@@ -9,7 +9,7 @@ import json
 from collections.abc import Mapping
 from pathlib import Path
 
-from vla.protocol import HELD_OUT_SEED_SETS
+from vla.protocol import HELD_OUT_SEED_SETS, check_choices, check_disjoint, check_pilot_caps, check_uncensored
 from vla.utils.io import atomic_path
 
 REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "primary", "choices")
@@ -84,6 +84,24 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines))
     return path
+
+
+def register(root: str | Path, record: dict, caps: Mapping[str, int], path: str | Path) -> tuple[Path, dict]:
+    """The register path (`scripts/benchmark.py register=true`): refuse a grid record whose caps do not fit
+    the pilot's successes, whose pilot has a success in the last 10% of its own cap (censored), whose
+    choices are not the pilot's, or whose seed sets share an initial state; else write the registration.
+    Returns its path and the distinct initial states per seed set."""
+    record["cap_check"] = check_pilot_caps(root, record["parts"], caps)
+    check_uncensored(root, record["parts"], caps)
+    check_choices(root, record)
+    parts = record["parts"].values()
+    distinct = check_disjoint(
+        sorted({t for p in parts for t in p["tasks"]}),
+        max(p["episodes"] for p in parts),
+        sorted({s for p in parts for s in p["train_seeds"]}),
+        sorted({s for p in parts for s in p["noise_seeds"]}),
+    )
+    return write_registration(record, path), distinct
 
 
 def read_registration(path: str | Path) -> dict:

@@ -104,8 +104,9 @@ def test_init_states_are_read_as_arrays_and_nothing_else(tmp_path: Path) -> None
 def test_each_import_time_patch_is_needed(patch: str, task: str, tmp_path: Path) -> None:
     script = textwrap.dedent(
         f"""
-        from vla.envs.libero_setup import setup_libero
-        setup_libero({patch}=False)
+        import vla.envs.libero_setup as setup
+        setup.setup_libero({patch}=False)
+        setup.setup_libero = lambda *args, **kwargs: None  # the env's own call must not patch it back
         from vla.envs.libero import LiberoEnv
         from vla.envs.robosuite_env import EnvConfig
         LiberoEnv(EnvConfig(task={task!r})).reset(-1)
@@ -117,6 +118,15 @@ def test_each_import_time_patch_is_needed(patch: str, task: str, tmp_path: Path)
         [sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300
     )
     assert out.returncode != 0 and "BUILT" not in out.stdout, out.stdout[-1000:]
+    control = subprocess.run(  # the same script with both patches builds: the one left out is what failed
+        [sys.executable, "-c", script.replace(f"{patch}=False", "")],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert control.returncode == 0 and "BUILT" in control.stdout, control.stderr[-2000:]
     assert not (Path.home() / ".libero").exists() or (tmp_path / "cfg" / "config.yaml").exists()
 
 

@@ -150,6 +150,8 @@ class LiberoEnv:
         if index is None:  # a fresh placement from LIBERO's sampler, a function of the seed
             np.random.seed(seed % 2**32)
             self.control.reset()
+            if matches_official(self.cfg.task, self.get_state()):  # pilot and demo states stay apart
+                raise RuntimeError(f"{self.cfg.task}: seed {seed} drew one of the official init states")
         else:  # the official state; the fixtures' jitter (not in the state) seeded from the episode
             states = official_states(self.cfg.task)
             if index >= len(states):

@@ -157,12 +157,17 @@ class Analysis:
 
     # statistics -------------------------------------------------------------------------------------
     def average(
-        self, condition: str, strategy: str, tasks: Sequence[str] | None = None, blocks=None
+        self, condition: str, strategy: str, tasks: Sequence[str] | None = None, blocks=None, keys=None
     ) -> tuple[float, float, float] | None:
-        """Task-averaged success with its seed-block bootstrap interval (optionally on some blocks only)."""
+        """Task-averaged success with its seed-block bootstrap interval (optionally on some blocks, or on
+        some initial states, `Episode.key`s, only)."""
         rows = []
         for t in tasks or self.tasks(condition):
-            r = [e for e in self.by[(condition, t, strategy)] if blocks is None or e.block.seeds in blocks]
+            r = [
+                e
+                for e in self.by[(condition, t, strategy)]
+                if (blocks is None or e.block.seeds in blocks) and (keys is None or e.key in keys)
+            ]
             if r:
                 rows.append(r)
         if not rows:
@@ -172,6 +177,13 @@ class Analysis:
         shared = all(k == keys[0] for k in keys)
         low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows], shared_blocks=shared)
         return mean, low, high
+
+    def shared_keys(self, condition: str, tasks: Sequence[str], names: Sequence[str]) -> set[tuple]:
+        """The initial states (`Episode.key`s) on `tasks` that every strategy in `names` that ran there has:
+        rows run on different numbers of states are compared on these only."""
+        found = [{e.key for t in tasks for e in self.by[(condition, t, n)]} for n in names]
+        found = [k for k in found if k]
+        return set.intersection(*found) if found else set()
 
     @staticmethod
     def task_mean(rows_by_task: Sequence[Sequence[Episode]]) -> float:
@@ -273,7 +285,7 @@ class PrimaryResult:
 
     name: str
     comparison: str
-    cells: list[dict]  # {task, condition, second, pairs, difference, low, high, p}
+    cells: list[dict]  # {task, condition, second, pairs, difference, low, high, p, p_holm}
     pairs: int
     difference: float
     low: float
@@ -353,7 +365,31 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
                 stratified_sign_flip(diffs),
             )
         )
+    holm_over_cells(out)
     return out
+
+
+def cell_tests(results: Sequence[PrimaryResult]) -> dict[tuple, float]:
+    """The distinct per-cell tests of the registered tests, (first, second, task, condition) -> exact
+    McNemar p: a cell where two registered tests compare the same arms (h = 16 is the best fixed h) is
+    one test, not two."""
+    out: dict[tuple, float] = {}
+    for r in results:
+        first = r.comparison.partition(" - ")[0].strip()
+        for c in r.cells:
+            out.setdefault((first, c["second"], c["task"], c["condition"]), c["p"])
+    return out
+
+
+def holm_over_cells(results: Sequence[PrimaryResult]) -> None:
+    """Each cell's `p_holm`: Holm over every distinct per-cell test of the registered tests (`cell_tests`),
+    since a reader quotes cells from all of them; only the cell means were registered as primary."""
+    tests = cell_tests(results)
+    adjusted = dict(zip(tests, holm_bonferroni(list(tests.values())), strict=True))
+    for r in results:
+        first = r.comparison.partition(" - ")[0].strip()
+        for c in r.cells:
+            c["p_holm"] = adjusted[(first, c["second"], c["task"], c["condition"])]
 
 
 def head_of(heads: dict, task: str) -> str | None:
@@ -378,39 +414,4 @@ def base_success(a: Analysis) -> list[dict]:
             )
             rate = out[-1]["base_success_h16"]
             out[-1]["in_band"] = None if rate is None else bool(BAND[0] <= rate <= BAND[1])
-    return out
-
-
-PHASES = ("approach", "contact", "transport")
-
-
-def entropy_profiles(a: Analysis) -> list[dict]:
-    """The main AAC's mean action entropy E(t), t = 0..H-1, per (condition, task) and per gripper phase of
-    the executed chunk (all replans first): the premise of AAC is an entropy that rises along the chunk
-    and near contact. `rises`: the share of replans with E(H-1) > E(0); `slope`: the least-squares
-    slope of the mean curve per step."""
-    out = []
-    if a.aac is None:
-        return out
-    for condition in a.conditions():
-        for task in a.tasks(condition):
-            recs = [r for _, r in a.records[(condition, task, a.aac)] if r.extra.get("entropy")]
-            groups = [("all", recs)] + [(p, [r for r in recs if r.extra.get("phase") == p]) for p in PHASES]
-            for phase, rows in groups:
-                if not rows:
-                    continue
-                curves = np.array([r.extra["entropy"] for r in rows], dtype=float)
-                mean = curves.mean(axis=0)
-                slope = float(np.polyfit(np.arange(len(mean)), mean, 1)[0]) if len(mean) > 1 else 0.0
-                out.append(
-                    {
-                        "condition": condition,
-                        "task": task,
-                        "phase": phase,
-                        "replans": len(rows),
-                        "mean_entropy": [round(float(e), 3) for e in mean],
-                        "slope": slope,
-                        "rises": float(np.mean(curves[:, -1] > curves[:, 0])),
-                    }
-                )
     return out

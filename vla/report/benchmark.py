@@ -8,15 +8,17 @@ import json
 from pathlib import Path
 
 from vla.eval.stats import summarize
+from vla.protocol import CENSORED_SHARE
 from vla.report.analysis import (
     Analysis,
     Tests,
     base_success,
-    entropy_profiles,
+    cell_tests,
     held_out_parts,
     run_tests,
     wall_seconds,
 )
+from vla.report.checks import entropy_profiles, near_cap_counts
 from vla.report.context import (
     cells_table,
     grid_table,
@@ -36,6 +38,7 @@ from vla.report.tables import (
     entropy_profile_table,
     entropy_verdict,
     equal_compute,
+    near_cap_table,
     seed_spread,
     success_table,
     verdict,
@@ -66,14 +69,25 @@ PRIMARY_NOTE = (
     "cell weighing the same (a task with two conditions counts twice), a bootstrap interval that resamples "
     "pairs within cells (not seed blocks: narrower than the per-cell intervals), and the stratified "
     "sign-flip test (signs flipped within each cell). "
-    "Per cell: the seed-block bootstrap interval and exact McNemar."
+    "Per cell: the seed-block bootstrap interval and exact McNemar, and Holm's correction over the "
+    "{cells} distinct per-cell tests of all the registered tests (a cell two tests compare against the same "
+    "arm counts once): the p a per-cell claim may quote, since only the cell means were registered."
 )
 ENTROPY_NOTE = (
     "AAC's per-step action entropy E(t) of its N samples (normalized actions), averaged over replans, at "
     "t = 0..H-1, for all replans and by what the executed chunk does with the gripper: approach (open "
     "throughout), contact (it opens or closes) and transport (closed throughout). Records from before the "
-    "phase label have the `all` row only. Slope: least squares per step of the mean curve. What this "
-    "entropy measures, cause by cause: docs/entropy/README.md (scripts/entropy_study.py)."
+    "phase label have the `all` row only. Three measures of a rise along the chunk: the least-squares slope "
+    "per step of the mean curve, the mean over replans of E(H-1) - E(0), and the share of replans whose "
+    "E(H-1) exceeds their E(0); a profile is `rising` only when all three agree (slope > 0, mean difference "
+    "> 0, more than half the replans rising), `falling` when none does, else `mixed`. What this entropy "
+    "measures, cause by cause: docs/entropy/README.md (scripts/entropy_study.py)."
+)
+NEAR_CAP_NOTE = (
+    "Successes in the last {share:.0%} of the rollout cap they ran under, out of each strategy's successes "
+    "(the cap: the grid's `horizons` with the part's over them). Successes there say the cap may cut "
+    "longer ones off, and a cut-off success is counted as a failure, against the slower strategies; "
+    "`register=true` refuses a pilot with one (`vla.protocol.check_uncensored`)."
 )
 CELLS_NOTE = (
     "Success at fixed h = 16 of the policy each cell evaluates, on the tabled states; the protocol wants "
@@ -179,23 +193,25 @@ def entropy_figures(profiles: list[dict], figures: Path) -> list[str]:
 def pilot_section(root: Path, run, seed_set: str | None = None) -> tuple[list[str], dict | None]:
     """For a grid with pilot parts: the section on every choice the main run took from the pilot, and
     those choices (`vla.protocol.pilot_choices`)."""
-    from vla.protocol import CHOSEN, check_pilot_caps, pilot_choices
+    from vla.protocol import CHOSEN, censored_pilots, check_pilot_caps, pilot_choices
 
     parts = (run.grid or {}).get("parts") or {}
     if not any(p.get("seed_set") == "pilot" for p in parts.values()):
         return [], None
     chosen = pilot_choices(root, run.grid)
+    horizons = run.grid.get("horizons") or {}
     try:
-        caps = check_pilot_caps(root, parts, run.grid.get("horizons") or {})
+        caps = check_pilot_caps(root, parts, horizons)
     except ValueError as err:
         caps = str(err).replace("\n", " ")
+    censored = censored_pilots(root, parts, horizons)
     from vla.report.sources import report_parts
 
     tabled = report_parts(root, parts, seed_set)
     sets = sorted({parts[n].get("seed_set") or "none" for n in tabled})
     where = f"The tables after this section pool the parts {tabled} (seed set {', '.join(sets)})."
     lines = ["## Pilot: what the main run took from it", "", f"{PILOT_NOTE} {where}", ""]
-    return [*lines, *pilot_tables(chosen, caps)], {k: chosen[k] for k in CHOSEN}
+    return [*lines, *pilot_tables(chosen, caps, censored)], {k: chosen[k] for k in CHOSEN}
 
 
 def build(
@@ -217,7 +233,9 @@ def build(
         grid, parts = a.run.grid or {}, (a.run.grid or {}).get("parts") or {}
         sets = sorted({(parts.get(n) or {}).get("seed_set") for n in held_out_parts(a)})
         note = PRIMARY_NOTE.format(
-            registration=grid.get("registration") or "no registration", seed_set=", ".join(sets)
+            registration=grid.get("registration") or "no registration",
+            seed_set=", ".join(sets),
+            cells=len(cell_tests(tests.primary)),
         )
         lines += ["## Primary tests (registered)", "", note, "", *primary_table(tests.primary)]
         lines += ["## Cells: the base policy's regime", "", CELLS_NOTE, "", *cells_table(base_success(a))]
@@ -225,10 +243,16 @@ def build(
         if not a.tasks(condition):
             continue  # only ablation variants ran there
         lines += [f"## Success rate: `{condition}`", "", SUCCESS_NOTE, "", *success_table(a, condition)]
+    near = near_cap_table(near_cap_counts(a))
+    if near:
+        lines += ["## Successes near the cap", "", NEAR_CAP_NOTE.format(share=CENSORED_SHARE), "", *near]
     lines += ["## Paired comparisons: AAC against every other strategy", "", COMPARISON_NOTE, ""]
     lines += comparison_table(tests.comparisons, tests.holm)  # Holm over this table's tests
     if tests.against_best:
-        verdicts = [verdict(c, a.compared_tasks(c.condition)) for c in tests.against_best.values()]
+        holm = {id(c): h for c, h in zip(tests.comparisons, tests.holm, strict=True)}
+        verdicts = [
+            verdict(c, a.compared_tasks(c.condition), holm.get(id(c))) for c in tests.against_best.values()
+        ]
         lines += ["Verdict, computed from the rows above:", "", *verdicts, ""]
     lines += ["## Success at equal compute (samples drawn per episode)", "", *equal_compute(a)]
     lines += [
@@ -307,6 +331,7 @@ def results_json(a: Analysis, tests: Tests) -> dict:
         "cells": base_success(a),
         "primary": primary,
         "secondary": secondary,
+        "near_cap_successes": near_cap_counts(a),
     }
 
 

@@ -4,30 +4,32 @@ grid, and the machine measurements. Renderers only, like vla.report.tables."""
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 
 def primary_table(results) -> list[str]:
     """The registered primary tests (`analysis.primary_results`): averaged over the cells (each (task,
-    condition) cell weighs the same, as registered), then per cell."""
+    condition) cell weighs the same, as registered), then per cell with its Holm-adjusted p
+    (`analysis.holm_over_cells`)."""
     lines = [
-        "| test | comparison | cell | pairs | difference, pp [95% CI] | p |",
-        "|---|---|---|---|---|---|",
+        "| test | comparison | cell | pairs | difference, pp [95% CI] | p | Holm p (per-cell tests) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in results:
         if not r.pairs:
             lines.append(
-                f"| **{r.name}** | {r.comparison} | no tabled cell ran both arms | 0 | not run | — |"
+                f"| **{r.name}** | {r.comparison} | no tabled cell ran both arms | 0 | not run | — | — |"
             )
             continue
         lines.append(
             f"| **{r.name}** | {r.comparison} | mean of {len(r.cells)} cells | {r.pairs} | {100 * r.difference:+.1f} "
-            f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) |"
+            f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) | — |"
         )
         for c in r.cells:
             lines.append(
                 f"| {r.name} | vs {c['second']} | {c['task']} / {c['condition']} | {c['pairs']} | "
-                f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | {c['p']:.3g} (exact McNemar) |"
+                f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | {c['p']:.3g} (exact McNemar) "
+                f"| {c['p_holm']:.3g} |"
             )
     return [*lines, ""]
 
@@ -148,9 +150,10 @@ def grid_table(grid: dict, actual: dict | None = None, reported: Iterable[str] |
     return [*lines, ""]
 
 
-def pilot_tables(chosen: dict, caps: dict | str | None = None) -> list[str]:
+def pilot_tables(chosen: dict, caps: dict | str | None = None, censored: Sequence[dict] = ()) -> list[str]:
     """What the main run took from the pilot (`vla.protocol.pilot_choices`): the checkpoint sweep at
-    h = 16, the best fixed h per kept task, the AAC variant for the tuned arm, and the caps check."""
+    h = 16, the best fixed h per kept task, the AAC variant for the tuned arm, the caps check, and the
+    pilot blocks whose successes reach the last 10% of their own cap (`vla.protocol.censored_pilots`)."""
     evidence = chosen["evidence"]
     lines = []
     sweep = evidence["checkpoint_rates"]
@@ -210,4 +213,18 @@ def pilot_tables(chosen: dict, caps: dict | str | None = None) -> list[str]:
         lines.append("")
     elif caps:
         lines += [f"Caps check: {caps}", ""]
-    return lines
+    return [*lines, *censored_lines(censored)]
+
+
+def censored_lines(censored: Sequence[dict]) -> list[str]:
+    """The pilot blocks a registration now refuses: a success in the last 10% of the cap it ran under."""
+    if not censored:
+        return []
+    found = "; ".join(f"{c['task']} {c['longest_success']} of {c['cap']} ({c['block']})" for c in censored)
+    return [
+        f"**Censored pilot caps**: pilot successes in the last 10% of the cap they ran under: {found}. "
+        "The cap may have cut longer successes off, so caps fitted to these maxima fit censored ones; the "
+        "pilot block's cap must be raised and the block rerun before registering (`register=true` "
+        "refuses it).",
+        "",
+    ]

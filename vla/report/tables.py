@@ -149,8 +149,9 @@ def comparison_table(comparisons: Sequence[Comparison], holm: Sequence[float]) -
     return [*lines, ""]
 
 
-def verdict(comparison: Comparison, tasks: Sequence[str]) -> str:
-    """One sentence, from the numbers: did AAC beat the best fixed h, relative to the interval?"""
+def verdict(comparison: Comparison, tasks: Sequence[str], holm: float | None = None) -> str:
+    """One sentence, from the numbers: did AAC beat the best fixed h, relative to the interval? With its
+    Holm-adjusted p over the comparison table, the p a claim may quote."""
     condition, best, c = comparison.condition, comparison.second, comparison.stats
     if not c["n"]:
         return f"- `{condition}`: AAC and {best} share no paired episodes; no verdict."
@@ -163,7 +164,9 @@ def verdict(comparison: Comparison, tasks: Sequence[str]) -> str:
         outcome = "no difference is resolved: the interval contains 0"
     return (
         f"- `{condition}` ({', '.join(tasks)}; {c['n']} pairs): AAC minus the best fixed h ({best}) = "
-        f"{diff:+.1f} pp, 95% CI [{low:+.1f}, {high:+.1f}], exact McNemar p = {c['p']:.3g}; {outcome}"
+        f"{diff:+.1f} pp, 95% CI [{low:+.1f}, {high:+.1f}], exact McNemar p = {c['p']:.3g}"
+        + ("" if holm is None else f" (Holm {holm:.3g})")
+        + f"; {outcome}"
         + ("." if c["mdd"] is None else f" (the design detects about {100 * c['mdd']:.0f} pp here).")
     )
 
@@ -256,80 +259,128 @@ def seed_spread(a: Analysis) -> list[str]:
 
 
 def ablation_table(a: Analysis, names: Sequence[str]) -> list[str]:
-    """AAC variants on the blocks the ablation ran, with the main AAC on the same blocks."""
+    """AAC variants with the main AAC on the initial states they all have (`Analysis.shared_keys`): the
+    variants may run on fewer states per block than the main AAC, whose row is restricted to theirs."""
     lines = []
     variants = [n for n in names if n != a.aac]
     for condition in a.conditions():
         tasks = [t for t in a.tasks(condition) if any(a.by[(condition, t, v)] for v in variants)]
         if not tasks:
             continue
-        blocks = {e.block.seeds for v in variants for t in tasks for e in a.by[(condition, t, v)]}
+        shared = a.shared_keys(condition, tasks, names)
+        blocks = sorted({k[1:3] for k in shared})
         lines += [
-            f"Condition `{condition}`, blocks (training seed, noise seed) {sorted(blocks)}:",
+            f"Condition `{condition}`, blocks (training seed, noise seed) {blocks}: every row on the "
+            f"{len(shared)} initial states that all rows have{_left_out(a, condition, tasks, names, shared)}.",
             "",
             "| variant | " + " | ".join(tasks) + " | average [95% CI] | ms per replan | samples per episode "
             "| mean h* | h* set by xi alone |",
             "|---" * (len(tasks) + 6) + "|",
         ]
-        for name in names:
-            rows = {t: [e for e in a.by[(condition, t, name)] if e.block.seeds in blocks] for t in tasks}
-            present = [r for r in rows.values() if r]
-            if not present:
-                continue
-            mean, low, high = a.average(condition, name, tasks, blocks)
-            recs = [r for t in tasks for b, r in a.records[(condition, t, name)] if b.seeds in blocks]
-            samples = np.mean([e.result.num_samples for r in present for e in r])
-            xi = bound_shares(recs)[0] if recs else float("nan")
-            ms = np.mean([r.ms for r in recs]) if recs else float("nan")
-            size = np.mean([r.chunk_size for r in recs]) if recs else float("nan")
-            cells = [_cell(r) if r else "—" for r in rows.values()]
-            lines.append(
-                f"| {name} | "
-                + " | ".join(cells)
-                + f" | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] | "
-                f"{ms:.1f} | {samples:.0f} | {size:.1f} | {100 * xi:.0f}% |"
-            )
+        lines += [row for name in names if (row := _ablation_row(a, condition, tasks, name, shared))]
         lines.append("")
     return lines
 
 
+def _left_out(a: Analysis, condition: str, tasks: Sequence[str], names: Sequence[str], shared: set) -> str:
+    """What restricting to the shared states left out, per row that ran more."""
+    ran = {n: {e.key for t in tasks for e in a.by[(condition, t, n)]} for n in names}
+    more = [f"{k} of {n}'s {len(ran[n])}" for n in names if (k := len(ran[n] - shared))]
+    return "" if not more else f" (left out: {', '.join(more)})"
+
+
+def _ablation_row(a: Analysis, condition: str, tasks: Sequence[str], name: str, shared: set) -> str | None:
+    rows = {t: [e for e in a.by[(condition, t, name)] if e.key in shared] for t in tasks}
+    present = [r for r in rows.values() if r]
+    if not present:
+        return None
+    mean, low, high = a.average(condition, name, tasks, keys=shared)
+    episodes = {(e.block.seeds, t, e.result.episode) for t, r in rows.items() for e in r}
+    recs = [
+        r for t in tasks for b, r in a.records[(condition, t, name)] if (b.seeds, t, r.episode) in episodes
+    ]
+    samples = np.mean([e.result.num_samples for r in present for e in r])
+    xi = bound_shares(recs)[0] if recs else float("nan")
+    ms = np.mean([r.ms for r in recs]) if recs else float("nan")
+    size = np.mean([r.chunk_size for r in recs]) if recs else float("nan")
+    cells = [_cell(r) if r else "—" for r in rows.values()]
+    return (
+        f"| {name} | " + " | ".join(cells) + f" | {100 * mean:.1f} [{100 * low:.0f}, {100 * high:.0f}] | "
+        f"{ms:.1f} | {samples:.0f} | {size:.1f} | {100 * xi:.0f}% |"
+    )
+
+
 def entropy_profile_table(profiles: Sequence[dict]) -> list[str]:
-    """`analysis.entropy_profiles`: mean E(t) at every t, the slope along the chunk, the share rising."""
+    """`checks.entropy_profiles`: mean E(t) at every t, then the three measures of a rise along the chunk
+    (slope, mean E(H-1) - E(0), share of replans rising) and the trend they agree on."""
     if not profiles:
         return []
     horizon = len(profiles[0]["mean_entropy"])
     head = " | ".join(f"E({t})" for t in range(horizon))
     lines = [
-        f"| condition | task | phase | replans | {head} | slope per step | E(H-1) > E(0) |",
-        "|---" * (horizon + 6) + "|",
+        f"| condition | task | phase | replans | {head} | slope per step | mean E(H-1) - E(0) "
+        "| replans with E(H-1) > E(0) | trend |",
+        "|---" * (horizon + 8) + "|",
     ]
     for p in profiles:
         cells = " | ".join(f"{e:.2f}" for e in p["mean_entropy"])
         lines.append(
             f"| {p['condition']} | {p['task']} | {p['phase']} | {p['replans']} | {cells} | "
-            f"{p['slope']:+.3f} | {100 * p['rises']:.0f}% |"
+            f"{p['slope']:+.3f} | {p['change']:+.2f} | {100 * p['rises']:.0f}% | {p['trend']} |"
         )
     return [*lines, ""]
 
 
+def _name(p: dict) -> str:
+    return f"{p['task']} ({p['condition']})"
+
+
+def _measures(p: dict) -> str:
+    return f"slope {p['slope']:+.3f}, mean E(H-1) - E(0) {p['change']:+.2f}, {100 * p['rises']:.0f}% rising"
+
+
 def entropy_verdict(profiles: Sequence[dict]) -> str:
-    """One sentence from the numbers: does the entropy rise along the chunk, and near contact?"""
+    """One sentence from the numbers: does the entropy rise along the chunk (all three measures agreeing,
+    `checks.profile_trend`), and is it higher near contact?"""
     overall = [p for p in profiles if p["phase"] == "all"]
     if not overall:
         return "No AAC entropy records: nothing to say about the entropy profile."
-    rising = [f"{p['task']} ({p['condition']})" for p in overall if p["slope"] > 0]
-    falling = [f"{p['task']} ({p['condition']})" for p in overall if p["slope"] <= 0]
+    rising = [f"{_name(p)}: {_measures(p)}" for p in overall if p["trend"] == "rising"]
+    mixed = [f"{_name(p)}: {_measures(p)}" for p in overall if p["trend"] == "mixed"]
+    falling = [_name(p) for p in overall if p["trend"] == "falling"]
     contact = {(p["condition"], p["task"]): p for p in profiles if p["phase"] == "contact"}
     higher = [
-        f"{p['task']} ({p['condition']})"
+        _name(p)
         for p in overall
         if (c := contact.get((p["condition"], p["task"])))
         and np.mean(c["mean_entropy"]) > np.mean(p["mean_entropy"])
     ]
     return (
-        f"Mean E(t) rises along the chunk in {len(rising)} of {len(overall)} cells"
-        + (f" ({', '.join(rising)})" if rising else "")
-        + (f" and falls in {', '.join(falling)}" if falling else "")
-        + f"; it is higher in contact chunks than overall in {len(higher)} of {len(contact)} cells with contact "
+        f"Mean E(t) rises along the chunk (slope, mean E(H-1) - E(0) and the majority of replans all agreeing) "
+        f"in {len(rising)} of {len(overall)} cells"
+        + (f" ({'; '.join(rising)})" if rising else "")
+        + (f"; the three disagree in {'; '.join(mixed)}" if mixed else "")
+        + (f"; it falls by all three in {', '.join(falling)}" if falling else "")
+        + f". It is higher in contact chunks than overall in {len(higher)} of {len(contact)} cells with contact "
         "chunks. AAC's premise needs it to rise where the policy is unsure, e.g. near contact."
     )
+
+
+def near_cap_table(counts: Sequence[dict]) -> list[str]:
+    """`checks.near_cap_counts`: per main strategy and cell, its successes in the last part of the cap, out
+    of all its successes."""
+    if not counts:
+        return []
+    cells = list(dict.fromkeys((c["condition"], c["task"]) for c in counts))
+    caps = {
+        k: sorted({x for c in counts if (c["condition"], c["task"]) == k for x in c["caps"]}) for k in cells
+    }
+    heads = [f"{t} / {cond} (cap {'/'.join(map(str, caps[(cond, t)]))})" for cond, t in cells]
+    lines = ["| strategy | " + " | ".join(heads) + " | total |", "|---" * (len(cells) + 2) + "|"]
+    by = {(c["strategy"], c["condition"], c["task"]): c for c in counts}
+    for s in dict.fromkeys(c["strategy"] for c in counts):
+        row = [by.get((s, cond, t)) for cond, t in cells]
+        text = ["—" if c is None else f"{c['near_cap']} of {c['successes']}" for c in row]
+        near, wins = sum(c["near_cap"] for c in row if c), sum(c["successes"] for c in row if c)
+        lines.append(f"| {s} | " + " | ".join(text) + f" | {near} of {wins} |")
+    return [*lines, ""]

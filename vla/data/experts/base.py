@@ -44,6 +44,8 @@ class ExpertNoise:
 class ScriptedExpert(ABC):
     """Drives the arm through task phases from simulator object poses. `env` is a robosuite env."""
 
+    position_gain = 1.0  # input per POS_SCALE of remaining distance; more closes in faster on a stiff arm
+
     def __init__(self, rng: np.random.Generator, noise: ExpertNoise | None = None) -> None:
         self.rng = rng
         self.noise = noise or ExpertNoise()
@@ -86,7 +88,7 @@ class ScriptedExpert(ABC):
     def move_towards(self, eef_pos: np.ndarray, target: np.ndarray, gripper: float, rot=None) -> np.ndarray:
         if self.noise.path_std > 0:
             target = np.asarray(target) + self.wobble(eef_pos, target)
-        delta = (np.asarray(target) - np.asarray(eef_pos)) / POS_SCALE
+        delta = self.position_gain * (np.asarray(target) - np.asarray(eef_pos)) / POS_SCALE
         delta = np.clip(delta, -self.speed, self.speed)
         action = np.zeros(7)
         action[:3] = delta + self.rng.normal(0.0, self.noise.action_std, 3)

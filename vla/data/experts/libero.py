@@ -75,7 +75,8 @@ class LiberoPickPlaceExpert(PhasedExpert):
     descend_timeout = 40
     # LIBERO's caps (220 / 280 steps) hold the authors' human demos with little room: brisk moves
     speed_range = (0.85, 1.0)
-    carry_height = 0.22  # m above the goal's top while carrying
+    position_gain = 2.0
+    carry_height = 0.15  # m above the higher of the goal's top and where the object started
     rim_inset = 0.012  # bowl: how far inside the rim's outer edge the fingers close
 
     def plan(self, env, obs: dict) -> None:
@@ -87,6 +88,7 @@ class LiberoPickPlaceExpert(PhasedExpert):
         self.goal_geoms = body_geoms(sim, env.objects_dict[self.goal].root_body)
         low, high = world_box(sim, self.target_geoms)
         centre = obs[f"{self.target}_pos"]
+        self.start_top = float(high[2])  # lift clear of what it stood on or in (a drawer, the stove)
         self.begin("hover")
         self.speed = float(self.rng.uniform(*self.speed_range))
         self.hover_height = float(self.rng.uniform(0.04, 0.09))
@@ -129,7 +131,7 @@ class LiberoPickPlaceExpert(PhasedExpert):
         hold = eef - obj
         goal_low, goal_high = world_box(env.sim, self.goal_geoms)
         goal_centre = obs[f"{self.goal}_pos"][:2] + self.drop_jitter
-        carry_z = goal_high[2] + self.carry_height + self.clearance
+        carry_z = max(goal_high[2], self.start_top) + self.carry_height + self.clearance
         slipped = np.linalg.norm(hold - self.grasp_offset) > 0.05
         if self.phase in ("lift", "over", "lower") and slipped:
             return self.start_over(env, obs, eef, rot)  # it slipped out of the fingers
@@ -137,7 +139,7 @@ class LiberoPickPlaceExpert(PhasedExpert):
             return self.rise(eef, max(carry_z, eef[2]), rot, margin=0.03, then="over")
         over = np.append(goal_centre + hold[:2], carry_z)
         if self.phase == "over":
-            there = within(eef[:2], over[:2], 0.01) or (self.steps_in_phase > 60 and within(eef, over, 0.03))
+            there = within(eef[:2], over[:2], 0.012) or (self.steps_in_phase > 40 and within(eef, over, 0.03))
             return self.go(eef, over, CLOSE, rot, until=there, then="lower")
         if self.phase == "lower":
             low, _ = world_box(env.sim, self.target_geoms)

@@ -1,0 +1,10 @@
+# A LIBERO task (vla.envs.libero) under the AAC authors' protocol: official init states for the main set
+# (negative episode seeds), 10 settle steps, the suite's cap (220 spatial, 280 object), success = LIBERO's done.
+_target_: vla.envs.EnvConfig
+task: libero_spatial-0   # <suite>-<index>: libero_spatial-0..9, libero_object-0..9
+robot: Panda
+controller: BASIC        # unused: LIBERO builds its own OSC_POSE controller
+horizon: null            # the suite's cap
+cameras: []              # agentview and robot0_eye_in_hand for pixel policies
+image_size: 128
+use_object_obs: true

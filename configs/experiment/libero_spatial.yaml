@@ -1,0 +1,30 @@
+# @package _global_
+# One language-conditioned policy for the 10 tasks of libero_spatial, as the paper trains one per suite:
+# the frozen, pretrained MiniLM instruction tokens plus low-dim state (proprioception, and the poses of
+# the object the instruction names and of its goal), the MLP flow head. 50 scripted demonstrations per
+# task (LIBERO's count), collected from sampled placements, never the official init states.
+defaults:
+  - override /env: libero
+  - override /model: flow_mlp
+task_name: libero_spatial
+env:
+  task: libero_spatial-0
+data:
+  tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
+  dataset_path: ${paths.data_dir}/demos/{task}.hdf5
+  num_demos: 50
+  batch_size: 256
+model:
+  policy:
+    state_keys: [robot0_eef_pos, robot0_eef_axisangle, robot0_gripper_qpos, object-state]
+    encoder:              # the instruction through the frozen, pretrained all-MiniLM-L6-v2
+      kind: text
+      max_text_tokens: 24
+trainer:
+  max_epochs: 60
+callbacks:
+  rollout_eval:
+    tasks: ${data.tasks}
+    num_episodes: 10      # sampled placements (non-negative seeds): the official states stay held out
+    every_n_epochs: 30
+    num_envs: 5
