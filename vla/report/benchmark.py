@@ -331,7 +331,6 @@ def results_json(a: Analysis, tests: Tests) -> dict:
         "cells": base_success(a),
         "primary": primary,
         "secondary": secondary,
-        "near_cap_successes": near_cap_counts(a),
     }
 
 
