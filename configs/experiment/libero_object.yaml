@@ -6,6 +6,7 @@
 defaults:
   - override /env: libero
   - override /model: flow_mlp
+  - override /strategy: [fixed]   # training rollouts pick the checkpoint at h = 16; grid=libero compares
 task_name: libero_object
 env:
   task: libero_object-0
@@ -26,5 +27,5 @@ callbacks:
   rollout_eval:
     tasks: ${data.tasks}
     num_episodes: 10      # sampled placements (non-negative seeds): the official states stay held out
-    every_n_epochs: 30
+    every_n_epochs: 20
     num_envs: 5

@@ -9,7 +9,6 @@ defaults:
   - libero_spatial
   - /model/encoder@model.policy.encoder: mobilenet_minilm
   - override /model: groot_small
-  - override /strategy: [fixed]
   - _self_
 task_name: libero_spatial_vision
 env:
