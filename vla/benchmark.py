@@ -23,6 +23,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vla.envs.libero_tasks import OFFICIAL_STATES_SEED
 from vla.protocol import block_seed
 from vla.registration import deviations, read_registration
 from vla.scheduler import Job, make_executor, run_jobs
@@ -48,8 +49,24 @@ class GridPart:
     # per-task rollout caps of this part, over the grid's `horizons` (the pilot runs with generous caps;
     # the main run's are then set from the pilot's successes, vla.protocol.check_caps)
     horizons: dict[str, int] | None = None
+    # sampled: initial states from the part's seed set; official: a LIBERO task's official init states
+    # (0..episodes-1, the same for every block: the paper's main protocol)
+    initial_states: str = "sampled"
 
     def __post_init__(self) -> None:
+        if self.initial_states not in ("sampled", "official"):
+            raise ValueError(
+                f"benchmark grid: initial_states must be sampled or official, got {self.initial_states!r}"
+            )
+        if self.initial_states == "official":
+            from vla.envs.libero_tasks import NUM_OFFICIAL_STATES, is_libero
+
+            others = [t for t in self.tasks if not is_libero(t)]
+            if others or self.episodes > NUM_OFFICIAL_STATES:
+                raise ValueError(
+                    f"benchmark grid: initial_states official needs LIBERO tasks (not {others}) and at most "
+                    f"{NUM_OFFICIAL_STATES} episodes (got {self.episodes})"
+                )
         for name in ("strategies", "tasks", "conditions", "train_seeds", "noise_seeds"):
             if not getattr(self, name):
                 raise ValueError(f"benchmark grid: `{name}` must list at least one entry")
@@ -245,7 +262,7 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
                 f"strategy={_hydra_value(part.strategies)}",
                 f"tasks={_hydra_value(tasks)}",
                 f"num_episodes={part.episodes}",
-                f"seed={eval_seed(seed, noise, part.seed_set)}",
+                f"seed={OFFICIAL_STATES_SEED if part.initial_states == 'official' else eval_seed(seed, noise, part.seed_set)}",
                 f"noise_seed={noise}",
                 f"num_envs={cfg.num_envs}",
                 f"perturbation={_hydra_value(cfg.conditions[condition])}",

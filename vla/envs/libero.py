@@ -25,7 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from vla.envs.libero_tasks import DUMMY_ACTION, LIBERO_TASKS, NUM_OFFICIAL_STATES, WAIT_STEPS, LiberoTask
+from vla.envs.libero_tasks import (
+    DUMMY_ACTION,
+    LIBERO_TASKS,
+    WAIT_STEPS,
+    LiberoTask,
+    official_index,
+)
 from vla.envs.rendering import check_offscreen_gl, configure_gl
 from vla.envs.robosuite_env import EnvConfig
 from vla.envs.tasks import get_task
@@ -33,17 +39,6 @@ from vla.utils.seeding import derive_seed
 
 CAMERAS = ("agentview", "robot0_eye_in_hand")  # observation keys <camera>_image
 OBJECT_STATE_DIM = 20
-
-
-def official_seed(index: int) -> int:
-    """The episode seed that starts from official init state `index`."""
-    if not 0 <= index < NUM_OFFICIAL_STATES:
-        raise ValueError(f"official init state index must be in 0..{NUM_OFFICIAL_STATES - 1}, got {index}")
-    return -(index + 1)
-
-
-def official_index(seed: int) -> int | None:
-    return -seed - 1 if seed < 0 else None
 
 
 def quat2axisangle(quat: np.ndarray) -> np.ndarray:

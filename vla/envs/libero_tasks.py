@@ -14,6 +14,7 @@ SUITE_CAPS = {"libero_spatial": 220, "libero_object": 280}
 WAIT_STEPS = 10  # steps of the dummy action while objects settle, counted in the cap
 DUMMY_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)  # no motion, gripper open
 NUM_OFFICIAL_STATES = 50
+OFFICIAL_STATES_SEED = -1  # an evaluation `seed` that means "the task's official init states, in order"
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,18 @@ LIBERO_TASKS: dict[str, LiberoTask] = {
         ),
     ]
 }
+
+
+def official_seed(index: int) -> int:
+    """The episode seed that starts from official init state `index`: seeds below 0 are the official
+    states, seeds from 0 up LIBERO's sampler (demonstrations, pilot), so the two never meet."""
+    if not 0 <= index < NUM_OFFICIAL_STATES:
+        raise ValueError(f"official init state index must be in 0..{NUM_OFFICIAL_STATES - 1}, got {index}")
+    return -(index + 1)
+
+
+def official_index(seed: int) -> int | None:
+    return -seed - 1 if seed < 0 else None
 
 
 def is_libero(task: str) -> bool:

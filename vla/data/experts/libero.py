@@ -65,7 +65,9 @@ def wrist_safe_yaw(env, current: float, target: float) -> float:
     wrist = float(env.robots[0]._joint_positions[-1])
     nearest = nearest_yaw(current, target, np.pi)
     twins = [nearest + k * np.pi for k in (-1, 0, 1)]  # the rotation input takes the shorter way round
-    return min((y for y in twins if abs(y - current) < np.pi - 0.05), key=lambda y: abs(wrist - (y - current)))
+    return min(
+        (y for y in twins if abs(y - current) < np.pi - 0.05), key=lambda y: abs(wrist - (y - current))
+    )
 
 
 class LiberoPickPlaceExpert(PhasedExpert):
@@ -129,7 +131,7 @@ class LiberoPickPlaceExpert(PhasedExpert):
             grasp = obj + self.grasp_offset
             return self.grasp_step(env, obs, eef, grasp, grasp, rot)
         hold = eef - obj
-        goal_low, goal_high = world_box(env.sim, self.goal_geoms)
+        _, goal_high = world_box(env.sim, self.goal_geoms)
         goal_centre = obs[f"{self.goal}_pos"][:2] + self.drop_jitter
         carry_z = max(goal_high[2], self.start_top) + self.carry_height + self.clearance
         slipped = np.linalg.norm(hold - self.grasp_offset) > 0.05
