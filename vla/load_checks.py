@@ -17,6 +17,7 @@ from torch import nn
 
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.types import DataSpec
+from vla.utils.config import build_dataclass
 
 Shapes = Mapping[str, tuple[int, ...]]
 
@@ -53,7 +54,8 @@ def parse_policy_config(payload: Any, source: str, error: type[Exception]) -> tu
     if unknown:
         raise error(f"{source}: spec has unknown key(s) {unknown}; expected state_dims and action_dim")
     try:
-        return PolicyConfig(**payload["policy"]), DataSpec(dict(dims), spec["action_dim"])
+        policy = build_dataclass(PolicyConfig, dict(payload["policy"]), "policy")  # types and unknown keys
+        return policy, DataSpec(dict(dims), spec["action_dim"])
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise error(f"{source}: 'policy' is not a valid policy config ({err})") from None
 
