@@ -15,6 +15,7 @@ from hydra.core.global_hydra import GlobalHydra
 import vla.benchmark as benchmark
 from tests.conftest import CONFIG_DIR, compose_train
 from vla.benchmark import BenchmarkConfig, GridPart, Job, benchmark_config, eval_seed, plan
+from vla.envs.libero_tasks import OFFICIAL_STATES_SEED
 from vla.eval.records import write_description, write_episodes_csv, write_records_csv
 from vla.eval.rollout import policy_noise_seed
 from vla.eval.stats import cluster_bootstrap_ci, holm_bonferroni, mcnemar_exact
@@ -61,7 +62,8 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
             ev = compose("evaluate", overrides=overrides_of(job))
             assert ev.strategies and set(ev.horizons) == set(ev.tasks)
             part = bench.parts[next(n for n in bench.parts if job.name.startswith(f"{n}_"))]
-            assert ev.seed == eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed, part.seed_set)
+            expected = eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed, part.seed_set)
+            assert ev.seed == (OFFICIAL_STATES_SEED if part.initial_states == "official" else expected)
 
 
 def test_the_inference_benchmark_renders_what_the_policy_sees() -> None:
