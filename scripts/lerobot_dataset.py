@@ -9,10 +9,12 @@ A LeRobot folder also trains directly: `python scripts/train.py data.dataset_pat
 from __future__ import annotations
 
 import argparse
+import sys
 
 from vla.data.datamodule import episode_instruction
-from vla.data.hdf5 import read_dataset, read_env_args, write_dataset
+from vla.data.hdf5 import DatasetError, read_dataset, read_env_args, write_dataset
 from vla.data.lerobot import export_lerobot, import_lerobot
+from vla.utils.io import OutputExistsError
 
 
 def main() -> None:
@@ -30,6 +32,13 @@ def main() -> None:
     back.add_argument("hdf5")
     back.add_argument("--overwrite", action="store_true", help="replace `hdf5` when it is a dataset file")
     args = parser.parse_args()
+    try:
+        run(args)
+    except (DatasetError, OutputExistsError) as err:
+        sys.exit(f"lerobot_dataset: {err}")
+
+
+def run(args: argparse.Namespace) -> None:
     if args.command == "export":
         episodes = read_dataset(args.hdf5)
         task = episode_instruction(args.hdf5, episodes[0])
