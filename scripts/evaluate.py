@@ -3,13 +3,15 @@
 import hydra
 from omegaconf import DictConfig
 
-from vla.evaluate import evaluate
+import vla.utils.resolvers  # noqa: F401  (registers ${dirname:...} before Hydra composes)
 from vla.utils.cli import run_cli
 from vla.utils.trust import permission_from_cli
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
+    from vla.evaluate import evaluate  # torch and the simulator load here, not for --help
+
     permission_from_cli(cfg)
     evaluate(cfg)
 

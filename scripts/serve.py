@@ -6,18 +6,21 @@ Each connection gets its own strategy state (configs/serve.yaml; vla.deploy.serv
 """
 
 import hydra
-import torch
 from omegaconf import DictConfig
 
-from vla.deploy.server import PolicyServer, ServeConfig
-from vla.pretrained import load_any
-from vla.train import build  # also registers the config resolvers
+import vla.utils.resolvers  # noqa: F401  (registers ${dirname:...} before Hydra composes)
 from vla.utils.cli import run_cli
 from vla.utils.trust import permission_from_cli
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="serve")
 def main(cfg: DictConfig) -> None:
+    import torch  # torch and the policy load here, not for --help
+
+    from vla.deploy.server import PolicyServer, ServeConfig
+    from vla.pretrained import load_any
+    from vla.utils.build import build
+
     permission_from_cli(cfg)
     torch.set_num_threads(int(cfg.torch_threads))
     policy = load_any(cfg.ckpt_path).to(cfg.device)

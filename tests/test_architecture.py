@@ -99,6 +99,21 @@ def test_importing_the_report_loads_no_torch_or_simulator() -> None:
     assert out.stdout.strip() == "[]"
 
 
+@pytest.mark.parametrize(
+    "modules",
+    [
+        "vla.evaluate",
+        "vla.deploy.server, vla.deploy.session, vla.pretrained, vla.checkpoint, vla.utils.build",
+        "vla.report.benchmark, vla.report.compare",
+    ],
+)
+def test_evaluating_serving_and_converting_load_no_lightning(modules: str) -> None:
+    """These paths need torch at most: Lightning's import (seconds) is the training job's alone."""
+    code = f"import sys, {modules}; print([m for m in sys.modules if m.split('.')[0] in ('lightning', 'pytorch_lightning')])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
+
+
 def test_envs_import_no_models() -> None:
     for name in (m for m in MODULES if m.startswith("vla.envs")):
         bad = sorted(m for m in closure(name) if m.startswith(("vla.models", "vla.policy")))

@@ -17,7 +17,7 @@ from vla.eval.records import write_description
 from vla.pretrained import load_any
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
-from vla.train import build  # also registers the config resolvers
+from vla.utils.build import build  # also registers the config resolvers
 from vla.utils.config import build_dataclass, positive_int
 from vla.utils.io import atomic_path
 

@@ -7,24 +7,13 @@ import time
 from pathlib import Path
 
 import lightning as L
-from hydra.errors import InstantiationException
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-import vla.utils.resolvers  # noqa: F401  (registers ${dirname:...})
 from vla.checkpoint import read_checkpoint
+from vla.utils.build import build
 from vla.utils.io import atomic_path
 
 REQUIRED_KEYS = ("data", "model", "trainer", "env", "paths", "seed")
-
-
-def build(node: DictConfig, where: str, **kwargs):
-    """`hydra.utils.instantiate` with an error that names the config key that failed."""
-    try:
-        return instantiate(node, _convert_="all", **kwargs)
-    except InstantiationException as err:
-        cause = err.__cause__ or err
-        raise ValueError(f"config '{where}' could not be built: {cause}") from err
 
 
 def validate(cfg: DictConfig) -> None:
