@@ -5,6 +5,10 @@
 Each connection gets its own strategy state (configs/serve.yaml; vla.deploy.server).
 """
 
+import hashlib
+import json
+from pathlib import Path
+
 import hydra
 from omegaconf import DictConfig
 
@@ -36,7 +40,13 @@ def main(cfg: DictConfig) -> None:
     serve = ServeConfig(
         cfg.host, cfg.port, cfg.api_key, cfg.mode, cfg.max_sessions, cfg.max_request_bytes, cfg.workers
     )
-    metadata = {"checkpoint": str(cfg.ckpt_path)}
+    config = json.dumps(policy.export_config(), sort_keys=True, default=str)
+    metadata = {  # names the policy, never the server's filesystem
+        "policy": {
+            "name": Path(str(cfg.ckpt_path)).name,
+            "config_hash": hashlib.sha256(config.encode()).hexdigest()[:16],
+        }
+    }
     if node is not None:
         metadata["strategy"] = {"name": name, **make_strategy().describe()}
     PolicyServer(policy, serve, make_strategy if node is not None else None, metadata).serve_forever()

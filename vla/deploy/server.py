@@ -73,7 +73,8 @@ class PolicyServer:
     def _authorize(self, connection, request):
         if not self.cfg.api_key:
             return None
-        given = request.headers.get("Authorization", "")
+        values = request.headers.get_all("Authorization")
+        given = values[0] if len(values) == 1 else ""  # none, or several (never pick one): unauthorized
         if not hmac.compare_digest(given.encode(), f"Api-Key {self.cfg.api_key}".encode()):
             return connection.respond(HTTPStatus.UNAUTHORIZED, "missing or wrong Authorization: Api-Key\n")
         return None

@@ -28,6 +28,12 @@ from vla.inference.base import ChunkQueueStrategy, RolloutStrategy
 from vla.policy import FlowPolicy
 
 CONTROLS = ("reset", "episode_seed", "delay", "prompt")
+MAX_EPISODE_SEED = 2**40  # chunk mode seeds request k with episode_seed * 1_000_003 + k: kept below 2**63
+
+
+def _is_int(value) -> bool:
+    """A real integer: not a bool, which Python counts as one."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
 MODES = ("chunk", "strategy")
 
 
@@ -78,20 +84,25 @@ class Session:
             value = value.reshape(-1) if value.ndim == 2 and value.shape[0] == 1 else value
             if value.ndim != 1 or not 1 <= value.shape[0] <= dim:
                 raise RequestError(f"observation {key!r}: shape {list(value.shape)}, expected [{dim}]")
+            with np.errstate(over="ignore"):
+                value = value.astype(np.float32)  # checked after the cast: 1e300 is finite as float64 only
             if not np.all(np.isfinite(value)):
-                raise RequestError(f"observation {key!r}: holds NaN or infinity")
-            obs[key] = value.astype(np.float32)[None]
+                raise RequestError(f"observation {key!r}: holds NaN or infinity, or values beyond float32")
+            obs[key] = value[None]
         return obs
 
     def _controls(self, request: Mapping) -> None:
-        if request.get("reset"):
+        reset = request.get("reset", False)
+        if not isinstance(reset, bool | np.bool_):
+            raise RequestError(f"reset must be true or false, got {reset!r} ({type(reset).__name__})")
+        if reset:
             seed = request.get("episode_seed", 0)
-            if not isinstance(seed, int | np.integer):
-                raise RequestError(f"episode_seed must be an integer, got {seed!r}")
+            if not _is_int(seed) or not 0 <= seed < MAX_EPISODE_SEED:
+                raise RequestError(f"episode_seed must be an integer in [0, 2**40), got {seed!r}")
             self._new_episode(int(seed))
         if "delay" in request:
             delay = request["delay"]
-            if not isinstance(delay, int | np.integer) or not 0 <= delay < self.policy.horizon:
+            if not _is_int(delay) or not 0 <= delay < self.policy.horizon:
                 raise RequestError(f"delay must be an integer in [0, {self.policy.horizon}), got {delay!r}")
             if self.strategy is not None:
                 self.strategy.delay = int(delay)
@@ -108,8 +119,11 @@ class Session:
         else:
             actions, record = self._execute(obs)
         self.requests += 1
+        actions = np.asarray(actions, dtype=np.float32)
+        if not np.all(np.isfinite(actions)):  # never send a robot NaN: an error frame instead
+            raise RequestError("the policy produced non-finite actions for this observation; none were sent")
         return {
-            "actions": np.asarray(actions, dtype=np.float32),
+            "actions": actions,
             "step": self.step,
             "overlap": self.overlap,
             "record": record,
