@@ -191,26 +191,89 @@ class CountingEnv:
         return obs(len(self.actions)), 0.0, success, {"success": success}
 
 
-def test_the_async_runner_measures_the_delay_and_feeds_it_back() -> None:
+class FakeClock:
+    """Time that passes only when the runner sleeps: runner tests are exact under any CPU load."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+class LateReply:
+    """A future whose reply (computed at once) arrives `latency` seconds of fake time after it was sent."""
+
+    def __init__(self, clock: FakeClock, value: dict, latency: float) -> None:
+        self.clock, self.value, self.ready_at = clock, value, clock() + latency
+
+    def done(self) -> bool:
+        return self.clock() >= self.ready_at - 1e-9
+
+    def result(self, timeout: float | None = None) -> dict:
+        if not self.done():
+            import concurrent.futures
+
+            raise concurrent.futures.TimeoutError
+        return self.value
+
+
+def fake_runner(infer, latency: float, **kwargs):
     from vla.deploy.runner import AsyncRunner
 
+    clock = FakeClock()
+    runner = AsyncRunner(
+        infer,
+        ["a", "b"],
+        control_hz=100,
+        clock=clock,
+        sleep=clock.sleep,
+        launch=lambda call: LateReply(clock, call(), latency),
+        **kwargs,
+    )
+    return runner, clock
+
+
+def test_the_async_runner_measures_the_delay_and_feeds_it_back() -> None:
     session = Session(tiny_policy(), "strategy", lambda: FixedChunk(h=8, delay=2))
     sent = []
 
-    def slow(request):  # ~4 control steps of latency at 100 Hz
+    def record(request):
         sent.append({k: request[k] for k in ("delay", "reset") if k in request})
-        if not request.get("reset"):
-            time.sleep(0.04)
         return session.handle(request)
 
+    runner, _ = fake_runner(record, latency=0.04)  # 4 control steps at 100 Hz, exactly
     env = CountingEnv()
-    log = AsyncRunner(slow, ["a", "b"], control_hz=100).run_episode(env, seed=3, max_steps=60)
+    log = runner.run_episode(env, seed=3, max_steps=60)
     assert log.steps == 60 and len(env.actions) == 60
     later = log.replans[1:]
-    assert later and all(r.delay >= 3 for r in later), log.delays  # measured in control steps
+    assert later and all(r.delay == 4 for r in later), log.delays  # measured in control steps
     assert all(r.starved == max(0, r.delay - r.overlap) for r in later) and later[0].overlap == 2
-    assert [s.get("delay") for s in sent[2:]] == log.delays[1:-1]  # each request carries the last delay
+    assert later[0].starved == 2 and later[-1].starved == 0  # the fed-back delay closes the gap
+    assert [s.get("delay") for s in sent[2:]] == log.delays[1 : len(sent) - 1]  # each carries the last delay
     assert sent[0] == {"reset": True}
+
+
+@pytest.mark.parametrize("controller", ["delta", "absolute"])
+def test_a_stalled_inference_holds_the_robot_then_times_out(controller: str) -> None:
+    from vla.deploy.runner import InferenceTimeout
+
+    session = Session(tiny_policy(), "strategy", lambda: FixedChunk(h=4))
+    runner, clock = fake_runner(
+        session.handle, latency=float("inf"), controller=controller, request_timeout_s=0.5
+    )
+    env = CountingEnv()
+    with pytest.raises(InferenceTimeout, match=r"no reply within 0.5 s .* robot held"):
+        runner.run_episode(env, seed=0, max_steps=1000)
+    executed, held = env.actions[:4], env.actions[4:]
+    assert len(held) == 51 and clock() == pytest.approx(0.54)  # 0.5 s past the request, then stopped
+    last = executed[-1]
+    expected = last if controller == "absolute" else np.r_[np.zeros(6), last[-1]].astype(np.float32)
+    for action in held:  # the hold command, never the last delta again
+        np.testing.assert_array_equal(action, expected)
 
 
 def test_the_runner_without_latency_executes_the_replies_in_order() -> None:

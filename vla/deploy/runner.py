@@ -6,16 +6,19 @@ replan's record.
 
 The queue follows the server's replies (vla.deploy.session): a reply's last `overlap` actions are
 executed while the next request is in flight; the next request is sent when the robot reaches them. A
-reply that arrives later than its overlap lasts leaves the robot holding its last action for those steps
-(counted as `starved`), and the new actions that those steps should have executed are skipped.
+reply that arrives later than its overlap lasts leaves the robot held for those steps (counted as
+`starved`; the controller's hold command, never the last delta again), and the new actions that those
+steps should have executed are skipped.
 """
 
 from __future__ import annotations
 
-import threading
+import contextlib
 import time
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,17 +47,53 @@ class EpisodeLog:
         return [r.delay for r in self.replans]
 
 
+class InferenceTimeout(RuntimeError):
+    """No reply within the request timeout: the episode ends with the robot held."""
+
+
+def hold_command(last: np.ndarray, controller: str) -> np.ndarray:
+    """What keeps the robot where it is: zero motion for a delta controller (re-sending a delta would keep
+    moving it), the last target for an absolute one; the gripper (last entry) as last commanded."""
+    if controller == "absolute":
+        return np.array(last, dtype=np.float64)
+    hold = np.zeros(len(last))
+    hold[-1] = last[-1]
+    return hold
+
+
 class AsyncRunner:
     """Drive `env` (reset(seed) -> obs; step(action) -> obs, reward, done, info) from `infer(obs) -> reply`
     (an openpi client's `infer`, or a Session's `handle`) at `control_hz` (0: as fast as the env steps, the
-    delay then counts env steps taken during inference)."""
+    delay then counts env steps taken during inference).
+
+    `controller` says what holds the robot while no action is ready (`hold_command`); a request unanswered
+    after `request_timeout_s` ends the episode (InferenceTimeout) with the robot held. `clock`, `sleep` and
+    `launch` (run a call in the background, returning a future) are injectable, so tests are exact on any
+    machine: a fake clock that `sleep` advances, and a future that completes at a chosen time."""
 
     def __init__(
-        self, infer: Callable[[dict], dict], state_keys: list[str], control_hz: float = 20.0
+        self,
+        infer: Callable[[dict], dict],
+        state_keys: list[str],
+        control_hz: float = 20.0,
+        *,
+        controller: str = "delta",
+        request_timeout_s: float = 5.0,
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], None] = time.sleep,
+        launch: Callable[[Callable[[], dict]], Future] | None = None,
     ) -> None:
         if control_hz < 0:
             raise ValueError(f"control_hz must be >= 0, got {control_hz}")
+        if controller not in ("delta", "absolute"):
+            raise ValueError(f"controller must be 'delta' or 'absolute', got {controller!r}")
+        if request_timeout_s <= 0:
+            raise ValueError(f"request_timeout_s must be > 0, got {request_timeout_s}")
         self.infer, self.state_keys, self.control_hz = infer, list(state_keys), control_hz
+        self.controller, self.timeout = controller, request_timeout_s
+        self.clock, self.sleep = clock, sleep
+        self._pool = None if launch is not None else ThreadPoolExecutor(1, thread_name_prefix="vla-infer-client")
+        self.launch = launch or (lambda call: self._pool.submit(call))
 
     def _request(self, obs: dict, extra: dict) -> dict:
         return {**{k: np.asarray(obs[k], dtype=np.float32) for k in self.state_keys}, **extra}
@@ -64,20 +103,18 @@ class AsyncRunner:
         log = EpisodeLog(seed, False, 0)
         reply = self.infer(self._request(obs, {"reset": True, "episode_seed": seed}))  # the first: in sync
         queue: deque = deque(reply["actions"])
-        overlap, measured, held = int(reply.get("overlap", 0)), 0, reply["actions"][0]
+        overlap, measured, last = int(reply.get("overlap", 0)), 0, reply["actions"][0]
         log.replans.append(ReplanLog(0, 0, len(reply["actions"]), 0, 0, 0.0, reply.get("record")))
         pending: dict | None = None
         period = 1.0 / self.control_hz if self.control_hz else 0.0
-        next_tick = time.perf_counter()
+        next_tick = self.clock()
         for step in range(max_steps):
             if pending is None and len(queue) <= overlap:
                 pending = self._start(self._request(obs, {"delay": measured}), step)
             if pending is not None and not queue and not period:
-                pending["done"].wait()  # as fast as possible: nothing to count the wait in, so block
-            if pending is not None and pending["done"].is_set():
-                reply = pending["reply"]
-                if isinstance(reply, BaseException):
-                    raise RuntimeError(f"inference failed at step {pending['step']}: {reply}") from reply
+                self._wait(pending)  # as fast as possible: nothing to count the wait in, so block
+            if pending is not None and pending["future"].done():
+                reply = self._reply(pending)
                 measured = step - pending["step"]
                 starved = max(0, measured - overlap)
                 fresh = list(reply["actions"])[starved:]
@@ -94,8 +131,16 @@ class AsyncRunner:
                     )
                 )
                 overlap, pending = int(reply.get("overlap", 0)), None
-            action = queue.popleft() if queue else held  # in real time, an empty queue holds the pose
-            held = action
+            if pending is not None and not queue and self.clock() - pending["sent"] > self.timeout:
+                env.step(hold_command(last, self.controller))
+                raise InferenceTimeout(
+                    f"no reply within {self.timeout:g} s to the observation sent at step {pending['step']}: "
+                    f"the episode ends at step {step} with the robot held"
+                )
+            if queue:
+                action = last = queue.popleft()
+            else:  # nothing ready: hold (the last real command stays the one the hold is made from)
+                action = hold_command(last, self.controller)
             obs, _, done, info = env.step(np.asarray(action, dtype=np.float64))
             log.steps = step + 1
             if info.get("success"):
@@ -104,22 +149,38 @@ class AsyncRunner:
                 break
             if period:
                 next_tick += period
-                time.sleep(max(0.0, next_tick - time.perf_counter()))
-        if pending is not None:
-            pending["done"].wait()
+                self.sleep(max(0.0, next_tick - self.clock()))
+        if pending is not None:  # the episode is over: let the last request finish, its reply unused
+            with contextlib.suppress(Exception):
+                pending["future"].result(timeout=self.timeout)
         return log
 
     def _start(self, request: dict, step: int) -> dict:
-        pending: dict = {"step": step, "done": threading.Event(), "reply": None, "ms": 0.0}
+        pending: dict = {"step": step, "sent": self.clock(), "ms": 0.0}
 
-        def work() -> None:
-            start = time.perf_counter()
+        def call() -> dict:
+            start = self.clock()
             try:
-                pending["reply"] = self.infer(request)
-            except BaseException as err:  # surfaced on the control thread
-                pending["reply"] = err
-            pending["ms"] = (time.perf_counter() - start) * 1000
-            pending["done"].set()
+                return self.infer(request)
+            finally:
+                pending["ms"] = (self.clock() - start) * 1000
 
-        threading.Thread(target=work, name="vla-infer-client", daemon=True).start()
+        pending["future"] = self.launch(call)
         return pending
+
+    def _wait(self, pending: dict) -> None:
+        try:
+            pending["future"].result(timeout=self.timeout)
+        except FutureTimeout:
+            raise InferenceTimeout(
+                f"no reply within {self.timeout:g} s to the observation sent at step {pending['step']}"
+            ) from None
+        except Exception:  # surfaced by _reply
+            pass
+
+    @staticmethod
+    def _reply(pending: dict) -> dict:
+        try:
+            return pending["future"].result()
+        except Exception as err:
+            raise RuntimeError(f"inference failed at step {pending['step']}: {err}") from err
