@@ -13,7 +13,8 @@ import sys
 
 from vla.data.datamodule import episode_instruction
 from vla.data.hdf5 import DatasetError, read_dataset, read_env_args, write_dataset
-from vla.data.lerobot import export_lerobot, import_lerobot
+from vla.data.lerobot import export_lerobot
+from vla.data.lerobot_import import import_lerobot
 from vla.utils.io import OutputExistsError
 
 

@@ -60,7 +60,8 @@ def test_export_writes_the_v3_layout(tmp_path: Path) -> None:
 
 
 def test_round_trip_against_our_hdf5(tmp_path: Path) -> None:
-    from vla.data.lerobot import export_lerobot, import_lerobot
+    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_import import import_lerobot
 
     src = episodes()
     write_dataset(tmp_path / "demos.hdf5", src, {"env_name": "Lift"})
@@ -80,7 +81,8 @@ def test_round_trip_against_our_hdf5(tmp_path: Path) -> None:
 
 
 def test_bad_folders_are_named(tmp_path: Path) -> None:
-    from vla.data.lerobot import export_lerobot, import_lerobot
+    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_import import import_lerobot
 
     with pytest.raises(DatasetError, match=r"no meta/info\.json"):
         import_lerobot(tmp_path)

@@ -86,8 +86,8 @@ class DemoDataModule(L.LightningDataModule):
     @property
     def dataset_paths(self) -> list[tuple[str | None, str]]:
         """(task, path) of every dataset: one, or one per task of `data.tasks`. A LeRobotDataset folder
-        stands for the HDF5 file it converts to (vla.data.lerobot.as_hdf5, once)."""
-        from vla.data.lerobot import as_hdf5, is_lerobot_dir
+        stands for the HDF5 file it converts to (vla.data.lerobot_import.as_hdf5, once)."""
+        from vla.data.lerobot_import import as_hdf5, is_lerobot_dir
 
         if self.cfg.tasks is None:
             pairs = [(None, self.cfg.dataset_path)]
