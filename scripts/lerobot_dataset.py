@@ -15,6 +15,7 @@ from vla.data.datamodule import episode_instruction
 from vla.data.hdf5 import DatasetError, read_dataset, read_env_args, write_dataset
 from vla.data.lerobot import export_lerobot
 from vla.data.lerobot_import import import_lerobot
+from vla.policy import PolicyConfig
 from vla.utils.io import OutputExistsError
 
 
@@ -28,6 +29,12 @@ def main() -> None:
     out.add_argument("folder")
     out.add_argument("--fps", type=int, default=20)
     out.add_argument("--overwrite", action="store_true", help="replace `folder` when it is a previous export")
+    out.add_argument(
+        "--state-keys",
+        nargs="+",
+        default=None,
+        help="the keys that form observation.state, in order (default: the policy's default state keys)",
+    )
     back = sub.add_parser("import", help="LeRobotDataset v3.0 -> HDF5")
     back.add_argument("folder")
     back.add_argument("hdf5")
@@ -43,8 +50,20 @@ def run(args: argparse.Namespace) -> None:
     if args.command == "export":
         episodes = read_dataset(args.hdf5)
         task = episode_instruction(args.hdf5, episodes[0])
+        keys = args.state_keys or list(PolicyConfig().state_keys)
+        missing = [k for k in keys if k not in episodes[0].obs]
+        if missing:
+            raise DatasetError(
+                f"{args.hdf5}: no state key(s) {missing} (it has {sorted(episodes[0].obs)}); choose --state-keys"
+            )
         root = export_lerobot(
-            episodes, args.folder, task, args.fps, env_args=read_env_args(args.hdf5), overwrite=args.overwrite
+            episodes,
+            args.folder,
+            task,
+            args.fps,
+            state_keys=keys,
+            env_args=read_env_args(args.hdf5),
+            overwrite=args.overwrite,
         )
         print(f"wrote {len(episodes)} episodes to {root}")
     else:

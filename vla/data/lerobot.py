@@ -10,7 +10,8 @@ robomimic-layout demonstrations can feed LeRobot, openpi or GR00T training and t
     videos/observation.images.<cam>/chunk-000/file-000.mp4   every episode of a camera, back to back
 
 Our state keys travel as one `observation.state` vector whose `names` are `<key>.<i>`, so an import
-splits it back; the MuJoCo state as `observation.sim_state` (float64, for exact replays). Every file is
+splits it back; the MuJoCo state as `sim_state` (float64, for exact replays; outside `observation.*`, which LeRobot
+feeds to a policy). Every file is
 written under a temporary directory that is renamed when complete.
 """
 
@@ -30,6 +31,7 @@ DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 IMAGE_SUFFIX = "_image"
+SIM_STATE = "sim_state"  # not observation.*: LeRobot treats every observation.* key as a policy input
 
 
 def _camera_feature(key: str) -> str:
@@ -154,7 +156,7 @@ def export_lerobot(
         data = pa.table(
             {
                 "observation.state": fixed(state, pa.float32()),
-                "observation.sim_state": fixed(sim, pa.float64()),
+                SIM_STATE: fixed(sim, pa.float64()),
                 "action": fixed(action, pa.float32()),
                 "next.reward": np.concatenate(columns["reward"]),
                 "next.done": np.concatenate(columns["done"]),
@@ -173,7 +175,7 @@ def export_lerobot(
 
         features = {
             "observation.state": {"dtype": "float32", "shape": [len(names)], "names": names},
-            "observation.sim_state": {"dtype": "float64", "shape": [sim.shape[1]], "names": None},
+            SIM_STATE: {"dtype": "float64", "shape": [sim.shape[1]], "names": None},
             "action": {
                 "dtype": "float32",
                 "shape": [action.shape[1]],

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from vla.data.hdf5 import DatasetError, Episode
-from vla.data.lerobot import IMAGE_SUFFIX
+from vla.data.lerobot import IMAGE_SUFFIX, SIM_STATE
 
 TEMPLATE_FIELDS = {"video_key", "chunk_index", "file_index"}
 
@@ -183,9 +183,19 @@ def import_lerobot(
             raise DatasetError(f"{files[0]}: no {key!r} column")
     columns = {
         c: np.asarray(table.column(c).to_pylist())
-        for c in ("observation.state", "action", "observation.sim_state", "next.reward", "next.done", "index")
+        for c in (
+            "observation.state",
+            "action",
+            SIM_STATE,
+            "observation.sim_state",
+            "next.reward",
+            "next.done",
+            "index",
+        )
         if c in table.column_names
     }
+    if SIM_STATE not in columns and "observation.sim_state" in columns:  # exports before it moved
+        columns[SIM_STATE] = columns.pop("observation.sim_state")
     order = np.argsort(columns["index"])
     columns = {k: v[order] for k, v in columns.items()}
     width = columns["observation.state"].shape[1]
@@ -235,9 +245,7 @@ def import_lerobot(
                 columns["action"][lo:hi].astype(np.float32),
                 columns.get("next.reward", np.zeros(len(order)))[lo:hi].astype(np.float64),
                 columns.get("next.done", np.zeros(len(order)))[lo:hi].astype(np.int64),
-                columns["observation.sim_state"][lo:hi]
-                if "observation.sim_state" in columns
-                else np.zeros((n, 1)),
+                columns[SIM_STATE][lo:hi] if SIM_STATE in columns else np.zeros((n, 1)),
                 {"instruction": (row.get("tasks") or [""])[0]},
             )
         )

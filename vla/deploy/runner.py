@@ -92,7 +92,9 @@ class AsyncRunner:
         self.infer, self.state_keys, self.control_hz = infer, list(state_keys), control_hz
         self.controller, self.timeout = controller, request_timeout_s
         self.clock, self.sleep = clock, sleep
-        self._pool = None if launch is not None else ThreadPoolExecutor(1, thread_name_prefix="vla-infer-client")
+        self._pool = (
+            None if launch is not None else ThreadPoolExecutor(1, thread_name_prefix="vla-infer-client")
+        )
         self.launch = launch or (lambda call: self._pool.submit(call))
 
     def _request(self, obs: dict, extra: dict) -> dict:

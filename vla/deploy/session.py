@@ -34,6 +34,8 @@ MAX_EPISODE_SEED = 2**40  # chunk mode seeds request k with episode_seed * 1_000
 def _is_int(value) -> bool:
     """A real integer: not a bool, which Python counts as one."""
     return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
 MODES = ("chunk", "strategy")
 
 
