@@ -17,14 +17,8 @@ import pytest
 
 pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the libero extra)")
 
-from vla.envs.libero import (
-    LiberoEnv,
-    matches_official,
-    official_seed,
-    official_states,
-    read_init_states,
-)
-from vla.envs.libero_tasks import LIBERO_TASKS, SUITE_CAPS, WAIT_STEPS
+from vla.envs.libero import LiberoEnv, matches_official, official_states, read_init_states
+from vla.envs.libero_tasks import LIBERO_TASKS, SUITE_CAPS, WAIT_STEPS, official_seed
 from vla.envs.robosuite_env import EnvConfig
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -98,6 +92,7 @@ def test_init_states_are_read_as_arrays_and_nothing_else(tmp_path: Path) -> None
     assert not marker.exists()
 
 
+@pytest.mark.slow  # four fresh interpreters that import LIBERO and build a scene
 @pytest.mark.parametrize(
     ("patch", "task"), [("patch_assets", "libero_spatial-0"), ("patch_mount", "libero_object-0")]
 )
@@ -147,5 +142,22 @@ def test_a_gymnasium_id_passes_the_env_checker() -> None:
     env = gymnasium.make("vla/libero_spatial-0-v0")
     check_env(env.unwrapped, skip_render_check=True)
     _, info = env.reset(options={"episode_seed": official_seed(3)})
-    assert info["seed"] == official_seed(3) and info["instruction"] == LIBERO_TASKS["libero_spatial-0"].instruction
+    assert (
+        info["seed"] == official_seed(3)
+        and info["instruction"] == LIBERO_TASKS["libero_spatial-0"].instruction
+    )
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["libero_spatial-4", "libero_object-7"])
+def test_the_scripted_expert_puts_the_object_in_place(task: str) -> None:
+    """The drawer bowl and the milk carton: the suites' hardest cases for the expert (89% and 80% of
+    attempts in the check); seed 0 succeeds within the cap."""
+    from vla.data.collect import run_expert_episode
+
+    env = LiberoEnv(EnvConfig(task=task))
+    success, episode = run_expert_episode(env, task, seed=0)
+    assert success and len(episode) < env.cfg.max_steps - WAIT_STEPS
+    assert episode.attrs["instruction"] == LIBERO_TASKS[task].instruction
     env.close()
