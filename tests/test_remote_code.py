@@ -108,3 +108,16 @@ def test_no_script_runs_the_payload(
     assert out.returncode != 0, out.stdout[-2000:]
     assert not marker.exists(), out.stderr[-2000:]
     assert not (tmp_path / "converted").exists()
+
+
+def test_the_command_line_option_is_what_lets_it_run(
+    hostile: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    """The same .ckpt through convert_checkpoint.py: refused without the option, the payload runs with it."""
+    _, ckpt, marker = hostile
+    refused = _run(tmp_path, "scripts/convert_checkpoint.py", str(ckpt), str(tmp_path / "out1"))
+    assert refused.returncode != 0 and "allow_remote_code" in refused.stderr and not marker.exists()
+    allowed = _run(
+        tmp_path, "scripts/convert_checkpoint.py", str(ckpt), str(tmp_path / "out2"), "--allow-remote-code"
+    )
+    assert marker.read_text() == "the payload ran", allowed.stderr[-2000:]
