@@ -161,3 +161,15 @@ def test_the_scripted_expert_puts_the_object_in_place(task: str) -> None:
     assert success and len(episode) < env.cfg.max_steps - WAIT_STEPS
     assert episode.attrs["instruction"] == LIBERO_TASKS[task].instruction
     env.close()
+
+
+def test_both_env_families_implement_the_env_interface() -> None:
+    from vla.envs.base import Env
+    from vla.envs.make import make_env
+
+    for task in ("Lift", "libero_object-0"):
+        env = make_env(EnvConfig(task=task))
+        assert isinstance(env, Env), type(env).__name__
+        with pytest.raises(ValueError, match="action is not finite"):
+            env.step(np.full(7, np.nan))
+        env.close()

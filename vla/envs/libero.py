@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vla.envs.base import checked_action
 from vla.envs.libero_tasks import (
     DUMMY_ACTION,
     LIBERO_TASKS,
@@ -164,12 +165,7 @@ class LiberoEnv:
         return self._obs(obs)
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.action_dim,):
-            raise ValueError(f"action has shape {action.shape}, expected ({self.action_dim},)")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action is not finite: {action}")
-        obs, reward, done, _ = self.control.step(np.clip(action, -1.0, 1.0))
+        obs, reward, done, _ = self.control.step(checked_action(action, self.action_dim))
         self.steps += 1
         success = bool(done)
         truncated = self.steps >= self.cfg.max_steps

@@ -3,16 +3,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
+from vla.envs.base import Env
 from vla.envs.libero_tasks import is_libero
 from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
 
-if TYPE_CHECKING:
-    from vla.envs.libero import LiberoEnv
 
-
-def make_env(cfg: EnvConfig) -> RobosuiteEnv | LiberoEnv:
+def make_env(cfg: EnvConfig) -> Env:
     if is_libero(cfg.task):
         from vla.envs.libero import LiberoEnv
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vla.envs.base import checked_action
 from vla.envs.rendering import check_offscreen_gl, configure_gl
 from vla.envs.tasks import get_task
 
@@ -105,13 +106,9 @@ class RobosuiteEnv:
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
         """Returns (obs, reward, done, info); done when the task succeeds or the horizon is reached."""
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.action_dim,):
-            raise ValueError(f"action has shape {action.shape}, expected ({self.action_dim},)")
-        if not np.all(np.isfinite(action)):
-            raise ValueError(f"action is not finite: {action}")
+        action = checked_action(action, self.action_dim)
         self._make_gl_current()
-        obs, reward, _, _ = self.env.step(np.clip(action, -1.0, 1.0))
+        obs, reward, _, _ = self.env.step(action)
         self.steps += 1
         success = self.is_success()
         truncated = self.steps >= self.cfg.max_steps
