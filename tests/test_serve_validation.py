@@ -72,3 +72,57 @@ def test_two_authorization_headers_are_unauthorized() -> None:
     assert server._authorize(Connection(), Request())[0] == 401
     Request.headers = Headers([("Authorization", "Api-Key k")])
     assert server._authorize(Connection(), Request()) is None
+
+
+def vision_policy():
+    from vla.policy import FlowPolicy, PolicyConfig
+    from vla.types import DataSpec
+
+    torch.manual_seed(0)
+    encoder = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32}
+    head = {"kind": "mlp", "hidden_dim": 32}
+    policy = FlowPolicy(
+        PolicyConfig(state_keys=["a"], horizon=8, head=head, encoder=encoder), DataSpec({"a": 3}, 7)
+    )
+    policy.fit_normalizers(torch.randn(50, 3), torch.rand(50, 7) * 2 - 1)
+    return policy.eval()
+
+
+def test_a_pixel_and_language_policy_is_served_as_it_runs_in_process() -> None:
+    policy = vision_policy()
+    image = np.random.default_rng(0).integers(0, 255, (32, 32, 3), dtype=np.uint8)
+    state = np.zeros(3, np.float32)
+    reply = Session(policy, "chunk").handle(
+        {
+            "a": state,
+            "agentview_image": image,
+            "prompt": "lift the red cube",
+            "reset": True,
+            "episode_seed": 5,
+        }
+    )
+    ours = policy.sample_chunks(
+        {"a": state[None], "agentview_image": image[None], "instruction": ["lift the red cube"]},
+        1,
+        seeds=[5 * 1_000_003],
+    )
+    np.testing.assert_array_equal(reply["actions"], ours.raw[0, 0].numpy())
+    with pytest.raises(RequestError, match=r"missing \['agentview_image'\]"):
+        Session(policy, "chunk").handle({"a": state, "prompt": "lift"})
+    with pytest.raises(RequestError, match="send the instruction as `prompt`"):
+        Session(policy, "chunk").handle({"a": state, "agentview_image": image})
+    with pytest.raises(RequestError, match=r"image 'agentview_image': expected a uint8 array"):
+        Session(policy, "chunk").handle(
+            {"a": state, "agentview_image": image.astype(np.float32), "prompt": "x"}
+        )
+
+
+def test_the_metadata_lists_every_input_with_shape_and_dtype() -> None:
+    from vla.deploy.server import PolicyServer, ServeConfig
+
+    server = PolicyServer(vision_policy(), ServeConfig(port=0, mode="chunk"), None)
+    assert server.metadata["inputs"] == {
+        "a": {"shape": [3], "dtype": "float32"},
+        "agentview_image": {"shape": ["H", "W", 3], "dtype": "uint8"},
+        "prompt": {"shape": [], "dtype": "str"},
+    }

@@ -19,7 +19,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from http import HTTPStatus
 
-from vla.deploy.session import MODES, RequestError, Session
+from vla.deploy.session import MODES, RequestError, Session, camera_keys
 from vla.deploy.wire import WireError, packb, unpackb
 from vla.inference.base import RolloutStrategy
 from vla.policy import FlowPolicy
@@ -62,6 +62,11 @@ class PolicyServer:
             "horizon": policy.horizon,
             "action_dim": policy.action_dim,
             "state_keys": {k: int(d) for k, d in policy.state_dims.items()},
+            "inputs": {  # every key a request carries, with its shape and dtype
+                **{k: {"shape": [int(d)], "dtype": "float32"} for k, d in policy.state_dims.items()},
+                **{k: {"shape": ["H", "W", 3], "dtype": "uint8"} for k in camera_keys(policy)},
+                **({"prompt": {"shape": [], "dtype": "str"}} if getattr(policy, "encoder", None) else {}),
+            },
             **(metadata or {}),
         }
         self._pool = ThreadPoolExecutor(max_workers=cfg.workers, thread_name_prefix="vla-infer")

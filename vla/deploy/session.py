@@ -3,9 +3,10 @@ and the checks an observation passes before it meets the policy. No networking h
 requests in and sends replies out, so every rule is testable on plain dicts.
 
 A request is one observation (the policy's state keys, each [dim] or [1, dim], finite numbers), plus
-optional controls: `reset` (a new episode; `episode_seed` seeds its sampling noise), `delay` (control
-steps the robot measured during the last inference, for RTC and AAC's delay-aware queue) and
-`prompt` (an instruction, for language-conditioned policies).
+optional controls: `reset` (a new episode; `episode_seed` seeds its sampling noise) and `delay` (control
+steps the robot measured during the last inference, for RTC and AAC's delay-aware queue). A policy with a
+frozen encoder also needs its cameras (uint8 [H, W, 3], row 0 at the top) and the instruction, as
+openpi's `prompt` (or `instruction`).
 
 - mode `chunk`: the reply's `actions` [H, D] are the model's chunk (one sample).
 - mode `strategy`: `actions` [h, D] are what the configured strategy chose to execute from this
@@ -29,6 +30,21 @@ from vla.policy import FlowPolicy
 
 CONTROLS = ("reset", "episode_seed", "delay", "prompt")
 MAX_EPISODE_SEED = 2**40  # chunk mode seeds request k with episode_seed * 1_000_003 + k: kept below 2**63
+
+
+def camera_keys(policy: FlowPolicy) -> list[str]:
+    encoder = getattr(policy, "encoder", None)  # duck-typed policies (scripted ones) may have none
+    return list(encoder.camera_keys) if encoder is not None else []
+
+
+def _image(value, key: str) -> np.ndarray:
+    """A camera image uint8 [H, W, 3] (or [1, H, W, 3]) as a batch of one, row 0 at the top."""
+    if not isinstance(value, np.ndarray) or value.dtype != np.uint8:
+        raise RequestError(f"image {key!r}: expected a uint8 array [H, W, 3], got {type(value).__name__}")
+    value = value[0] if value.ndim == 4 and value.shape[0] == 1 else value
+    if value.ndim != 3 or value.shape[2] != 3 or min(value.shape[:2]) < 8:
+        raise RequestError(f"image {key!r}: shape {list(value.shape)}, expected [H, W, 3] with H, W >= 8")
+    return value[None]
 
 
 def _is_int(value) -> bool:
@@ -71,14 +87,25 @@ class Session:
         if not isinstance(request, Mapping):
             raise RequestError(f"a request must be a map of observation keys, got {type(request).__name__}")
         expected = self.policy.state_dims
-        missing = sorted(k for k in expected if k not in request)
-        extra = sorted(str(k) for k in request if k not in expected and k not in CONTROLS)
+        cameras = camera_keys(self.policy)
+        wanted = [*expected, *cameras]
+        missing = sorted(k for k in wanted if k not in request)
+        extra = sorted(
+            str(k) for k in request if k not in wanted and k not in CONTROLS and k != "instruction"
+        )
         if missing or extra:
             raise RequestError(
-                f"observation keys: missing {missing}, unexpected {extra}; expected {sorted(expected)} "
-                f"and optionally {list(CONTROLS)}"
+                f"observation keys: missing {missing}, unexpected {extra}; expected {sorted(wanted)} "
+                f"and optionally {[*CONTROLS, 'instruction']}"
             )
-        obs = {}
+        obs: dict = {key: _image(request[key], key) for key in cameras}
+        if getattr(self.policy, "encoder", None) is not None:  # language-conditioned: openpi's `prompt` is our instruction
+            text = request.get("instruction", request.get("prompt"))
+            if not isinstance(text, str) or not text.strip():
+                raise RequestError(
+                    "this policy is language-conditioned: send the instruction as `prompt` (str)"
+                )
+            obs["instruction"] = [text]
         for key, dim in expected.items():
             value = request[key]
             if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu":
