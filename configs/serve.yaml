@@ -16,6 +16,7 @@ api_key: null            # clients must send `Authorization: Api-Key <key>`
 mode: strategy           # strategy: the actions the strategy executes; chunk: the model's chunk [H, D]
 strategy_name: null      # which of `strategies` (default: the group's first)
 max_sessions: 16
+idle_timeout_s: 60       # a session that sends nothing for this long is closed, so idle clients free their slots
 max_request_bytes: 1048576
 workers: 1               # inference threads shared by the sessions
 device: cpu

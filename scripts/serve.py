@@ -38,7 +38,14 @@ def main(cfg: DictConfig) -> None:
         return build(node, f"strategies.{name}")
 
     serve = ServeConfig(
-        cfg.host, cfg.port, cfg.api_key, cfg.mode, cfg.max_sessions, cfg.max_request_bytes, cfg.workers
+        cfg.host,
+        cfg.port,
+        cfg.api_key,
+        cfg.mode,
+        cfg.max_sessions,
+        cfg.max_request_bytes,
+        cfg.workers,
+        float(cfg.idle_timeout_s),
     )
     config = json.dumps(policy.export_config(), sort_keys=True, default=str)
     metadata = {  # names the policy, never the server's filesystem

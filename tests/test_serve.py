@@ -327,3 +327,20 @@ def test_five_seeded_lift_episodes_through_openpi_client_equal_the_in_process_ru
     assert [(r.success, r.length) for r in expected] == [(log.success, log.steps) for log in logs]
     assert [r.num_replans for r in expected] == [len(log.replans) for log in logs]
     assert 0 < sum(r.success for r in expected) < 5  # outcomes differ between episodes: the check bites
+
+
+def test_idle_sessions_are_closed_so_a_good_client_is_served(server) -> None:
+    """20 clients that connect and send nothing: the 16 that got slots are closed after the idle timeout
+    (the close frame says why), and a good client is then served."""
+    from websockets.exceptions import ConnectionClosed
+
+    s = server(max_sessions=16, idle_timeout_s=1.0)
+    idle = [sync_client.connect(f"ws://127.0.0.1:{s.port}", compression=None) for _ in range(20)]
+    reasons = []
+    for ws in idle:  # the metadata, then silence until the server closes; or turned away at once
+        with pytest.raises(ConnectionClosed) as closed:
+            ws.recv(timeout=10)
+            ws.recv(timeout=30)
+        reasons.append(closed.value.rcvd.reason if closed.value.rcvd else "")
+    assert sum("idle for 1 s" in r for r in reasons) == 16 and sum("busy" in r for r in reasons) == 4
+    assert client(s).infer(obs())["actions"].shape == (4, 7)

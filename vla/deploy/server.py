@@ -34,8 +34,13 @@ class ServeConfig:
     max_sessions: int = 16
     max_request_bytes: int = 1 << 20  # larger frames get an error frame; 4x that closes the connection
     workers: int = 1  # inference threads shared by all sessions
+    # a session that sends no request for this long is closed (code 1008, saying why): idle clients,
+    # keepalive pings or not, cannot hold the slots that others need
+    idle_timeout_s: float = 60.0
 
     def __post_init__(self) -> None:
+        if not self.idle_timeout_s > 0:
+            raise ValueError(f"serve: idle_timeout_s must be > 0 seconds, got {self.idle_timeout_s}")
         if self.mode not in MODES:
             raise ValueError(f"serve: mode must be one of {MODES}, got {self.mode!r}")
         for name in ("max_sessions", "max_request_bytes", "workers"):
@@ -95,7 +100,12 @@ class PolicyServer:
         loop = asyncio.get_running_loop()
         try:
             await ws.send(packb(self.metadata))
-            async for message in ws:
+            while True:
+                try:
+                    message = await asyncio.wait_for(ws.recv(), self.cfg.idle_timeout_s)
+                except asyncio.TimeoutError:
+                    await ws.close(1008, f"idle for {self.cfg.idle_timeout_s:g} s: closed to free the slot")
+                    return
                 if isinstance(message, str):
                     await ws.send("bad request: expected a binary msgpack frame, got text")
                     continue

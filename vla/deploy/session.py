@@ -99,7 +99,9 @@ class Session:
                 f"and optionally {[*CONTROLS, 'instruction']}"
             )
         obs: dict = {key: _image(request[key], key) for key in cameras}
-        if getattr(self.policy, "encoder", None) is not None:  # language-conditioned: openpi's `prompt` is our instruction
+        if (
+            getattr(self.policy, "encoder", None) is not None
+        ):  # language-conditioned: openpi's `prompt` is our instruction
             text = request.get("instruction", request.get("prompt"))
             if not isinstance(text, str) or not text.strip():
                 raise RequestError(
