@@ -121,3 +121,17 @@ def test_the_data_module_trains_from_a_lerobot_folder(tmp_path: Path) -> None:
     assert (
         dm.dataset_paths == DemoDataModule(dataset_path=str(root), obs_keys=keys, collect=None).dataset_paths
     )
+
+
+def test_stats_carry_quantiles_per_dataset_and_per_episode(tmp_path: Path) -> None:
+    from vla.data.lerobot import export_lerobot
+
+    eps = episodes(camera=False)
+    root = export_lerobot(eps, tmp_path / "ds", task="lift")
+    stats = json.loads((root / "meta" / "stats.json").read_text())["action"]
+    actions = np.concatenate([e.actions for e in eps]).astype(np.float64)
+    for name, q in (("q01", 0.01), ("q50", 0.5), ("q99", 0.99)):
+        np.testing.assert_allclose(stats[name], np.quantile(actions, q, axis=0))
+    rows = pq.read_table(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()
+    np.testing.assert_allclose(rows[1]["stats/action/max"], eps[1].actions.max(0), rtol=1e-6)
+    assert rows[0]["stats/observation.state/count"] == [12]

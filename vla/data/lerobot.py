@@ -38,7 +38,12 @@ def _camera_feature(key: str) -> str:
     return f"observation.images.{key.removesuffix(IMAGE_SUFFIX)}"
 
 
+QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
+
+
 def _stats(values: np.ndarray) -> dict:
+    """LeRobot's statistics of a feature: min, max, mean, std, count and the quantiles its QUANTILES
+    normalizer reads (q01 ... q99)."""
     flat = values.reshape(len(values), -1).astype(np.float64)
     return {
         "min": flat.min(0).tolist(),
@@ -46,6 +51,7 @@ def _stats(values: np.ndarray) -> dict:
         "mean": flat.mean(0).tolist(),
         "std": flat.std(0).tolist(),
         "count": [len(values)],
+        **{name: np.quantile(flat, q, axis=0).tolist() for name, q in QUANTILES.items()},
     }
 
 
@@ -137,6 +143,13 @@ def export_lerobot(
                 "meta/episodes/chunk_index": 0,
                 "meta/episodes/file_index": 0,
             }
+            for feature, values in (
+                ("observation.state", columns["state"][-1]),
+                ("action", columns["action"][-1]),
+            ):
+                row |= {
+                    f"stats/{feature}/{k}": v for k, v in _stats(values).items()
+                }  # per episode, as LeRobot
             for cam in cameras:
                 feature = _camera_feature(cam)
                 row |= {
