@@ -29,3 +29,4 @@ callbacks:
     num_episodes: 10      # sampled placements (non-negative seeds): the official states stay held out
     every_n_epochs: 20
     num_envs: 5
+    video_episodes: 0     # filming renders a camera every step (~5 steps/s here): ask for it when wanted
