@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from vla.envs import EnvConfig
+from vla.envs.libero_tasks import OFFICIAL_STATES_SEED
 from vla.eval.rollout import RolloutRunner, episode_seeds
 from vla.eval.stats import task_evaluation
 from vla.inference.base import RolloutStrategy
@@ -43,7 +44,8 @@ class StrategyEvaluator:
             raise ValueError("no strategies to evaluate: select at least one strategy=...")
         positive_int(num_episodes, "num_episodes")
         positive_int(num_envs, "num_envs")
-        positive_int(seed, "seed", minimum=0)
+        if seed != OFFICIAL_STATES_SEED:  # -1: LIBERO's official init states (vla.utils.seeding)
+            positive_int(seed, "seed", minimum=0)
         positive_int(noise_seed, "noise_seed", minimum=0)
         if torch_threads is not None:
             positive_int(torch_threads, "torch_threads")
@@ -122,6 +124,8 @@ class StrategyEvaluator:
                 results += episodes
                 records[name] = recs
             out[cfg.task] = task_evaluation(cfg.task, results, records, self.reference)
+            if len(self.env_cfgs) > 1 and cfg.task in self._runners:  # one task's envs in memory at a time
+                self._runners.pop(cfg.task).close()  # (a training callback kept 10 LIBERO tasks' 50: 21 GB)
         return out
 
     def close(self) -> None:
