@@ -13,7 +13,7 @@ export WANDB_MODE ?= offline
 export HF_HUB_OFFLINE ?= 1
 export TOKENIZERS_PARALLELISM ?= false
 
-.PHONY: demo test test-all lint format install weights mesa clean help
+.PHONY: demo test test-all test-slow lint format install weights mesa clean help
 
 help:  ## list targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -41,6 +41,9 @@ test: install  ## run the test suite (slow tests excluded)
 
 test-all: install  ## run every test, the slow ones included
 	$(BIN)/python -m pytest -q -m ""
+
+test-slow: install  ## only the slow tier (what .ci/run runs after make test)
+	$(BIN)/python -m pytest -q -m slow
 
 lint: install  ## ruff
 	$(BIN)/ruff check .
