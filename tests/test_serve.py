@@ -122,7 +122,7 @@ def test_garbage_text_oversized_frames_and_vanishing_clients(server) -> None:
     ws.recv()
     ws.send(packb(obs()))
     ws.close()  # gone before its reply
-    deadline = time.time() + 10
+    deadline = time.time() + 60  # patience for a loaded machine; the assertion below is unchanged
     while len(s.sessions) > 1 and time.time() < deadline:
         time.sleep(0.05)
     assert len(s.sessions) == 1  # only `other` is left

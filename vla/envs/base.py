@@ -48,3 +48,21 @@ def checked_action(action: np.ndarray, action_dim: int) -> np.ndarray:
     if not np.all(np.isfinite(action)):
         raise ValueError(f"action is not finite: {action}")
     return np.clip(action, -1.0, 1.0)
+
+
+def make_gl_current(sim: Any) -> None:
+    """robosuite's offscreen render never makes its own GL context current, so with several camera envs
+    in one process each would draw through the context created last (right only while every env loads
+    the same model and textures). Each env makes its own current before it steps or renders."""
+    context = getattr(sim, "_render_context_offscreen", None)
+    if context is not None:
+        context.gl_ctx.make_current()
+
+
+def render_video_frame(sim: Any, cfg: Any) -> np.ndarray:
+    """`cfg.video_camera` at `cfg.video_size`, as MuJoCo renders it (bottom row first): each env family
+    flips it to its own convention."""
+    if not cfg.video_camera:
+        raise ValueError("render_frame needs EnvConfig.video_camera")
+    make_gl_current(sim)
+    return sim.render(camera_name=cfg.video_camera, width=cfg.video_size, height=cfg.video_size)

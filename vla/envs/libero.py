@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vla.envs.base import checked_action
+from vla.envs.base import checked_action, make_gl_current, render_video_frame
 from vla.envs.libero_tasks import (
     DUMMY_ACTION,
     LIBERO_TASKS,
@@ -141,14 +141,8 @@ class LiberoEnv:
         if cfg is not None:
             raise ValueError(f"{self.cfg.task}: perturbations are not implemented for LIBERO envs")
 
-    def _make_gl_current(self) -> None:
-        """As RobosuiteEnv's: with several camera envs in one process, each renders through its own context."""
-        context = getattr(self.env.sim, "_render_context_offscreen", None)
-        if context is not None:
-            context.gl_ctx.make_current()
-
     def reset(self, seed: int) -> dict[str, np.ndarray]:
-        self._make_gl_current()
+        make_gl_current(self.env.sim)
         index = official_index(seed)
         if index is None:  # a fresh placement from LIBERO's sampler, a function of the seed
             np.random.seed(seed % 2**32)
@@ -172,7 +166,7 @@ class LiberoEnv:
         return self._obs(obs)
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
-        self._make_gl_current()
+        make_gl_current(self.env.sim)
         obs, reward, done, _ = self.control.step(checked_action(action, self.action_dim))
         self.steps += 1
         success = bool(done)
@@ -191,12 +185,7 @@ class LiberoEnv:
         return np.asarray(self.control.get_sim_state())
 
     def render_frame(self) -> np.ndarray:
-        if not self.cfg.video_camera:
-            raise ValueError("render_frame needs EnvConfig.video_camera")
-        size = self.cfg.video_size
-        self._make_gl_current()
-        image = self.env.sim.render(camera_name=self.cfg.video_camera, width=size, height=size)
-        return np.ascontiguousarray(image[::-1, ::-1])
+        return np.ascontiguousarray(render_video_frame(self.env.sim, self.cfg)[::-1, ::-1])  # as the cameras
 
     def close(self) -> None:
         self.control.close()

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vla.envs.base import checked_action
+from vla.envs.base import checked_action, make_gl_current, render_video_frame
 from vla.envs.rendering import check_offscreen_gl, configure_gl
 from vla.envs.tasks import get_task
 
@@ -101,13 +101,13 @@ class RobosuiteEnv:
         # The placement sampler shares env.rng: reseeding it in place makes the reset a function of seed.
         self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
         self.steps = 0
-        self._make_gl_current()
+        make_gl_current(self.env.sim)
         return self.perturber.noisy(self._obs(self.env.reset()))
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
         """Returns (obs, reward, done, info); done when the task succeeds or the horizon is reached."""
         action = checked_action(action, self.action_dim)
-        self._make_gl_current()
+        make_gl_current(self.env.sim)
         obs, reward, _, _ = self.env.step(action)
         self.steps += 1
         success = self.is_success()
@@ -122,20 +122,7 @@ class RobosuiteEnv:
 
     def render_frame(self) -> np.ndarray:
         """One video frame [S, S, 3] uint8 from `video_camera`, top row first."""
-        if not self.cfg.video_camera:
-            raise ValueError("render_frame needs EnvConfig.video_camera")
-        size = self.cfg.video_size
-        self._make_gl_current()
-        image = self.env.sim.render(camera_name=self.cfg.video_camera, width=size, height=size)
-        return np.ascontiguousarray(image[::-1])  # MuJoCo renders bottom row first
-
-    def _make_gl_current(self) -> None:
-        """robosuite's offscreen render never makes its own GL context current, so with several camera envs
-        in one process each would draw through the context created last (right only while every env loads
-        the same model and textures). Each env makes its own current before it renders."""
-        context = getattr(self.env.sim, "_render_context_offscreen", None)
-        if context is not None:
-            context.gl_ctx.make_current()
+        return np.ascontiguousarray(render_video_frame(self.env.sim, self.cfg)[::-1])
 
     def is_success(self) -> bool:
         return bool(self.env._check_success())

@@ -174,8 +174,7 @@ def claim_output_dir(
     """For writers that fill a directory file by file (each file atomic): refuse a directory that is
     not theirs, as `atomic_dir` does, then mark it as a `kind` output. Returns the directory."""
     p = Path(path)
-    if not (output_kind(p) == kind and overwrite):
-        check_output_target(p, kind, overwrite, recognise)
+    check_output_target(p, kind, overwrite, recognise)
     p.mkdir(parents=True, exist_ok=True)
     if output_kind(p) != kind:
         write_output_marker(p, kind)
