@@ -49,7 +49,7 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
         1, len(bench.policies)
     )  # per task when it has policies
     expected = sum(
-        len(p.conditions) * len(p.train_seeds) * len(p.noise_seeds) * (len(p.tasks) if bench.policies else 1)
+        len(p.conditions) * len(p.train_seeds) * len(p.noise_seeds) * len(bench.policy_groups(p.tasks))
         for p in bench.parts.values()
     )
     assert len(evals) == expected and len({j.name for j in jobs}) == len(jobs)

@@ -202,3 +202,44 @@ def test_the_report_tables_the_main_seed_set_once_it_has_records(tmp_path: Path)
     assert report_parts(tmp_path, parts, "pilot") == ["pilot"]  # the sweep never joins the tables
     with pytest.raises(ValueError, match="report_seed_set=confirm"):
         report_parts(tmp_path, parts, "confirm")
+
+
+def test_a_suite_policy_is_chosen_for_on_its_pooled_tasks(tmp_path: Path) -> None:
+    """One policy per LIBERO suite: its checkpoint and best fixed h come from the suite's pooled pilot
+    episodes and hold for each of its tasks, even where one task alone would choose otherwise; the band
+    [0, 1] takes the highest success, where the default band (50-90%) would refuse a saturated one."""
+    sweep = {"epoch_039": {"a-0": 9, "a-1": 3, "b-0": 8}, "epoch_059": {"a-0": 6, "a-1": 7, "b-0": 10}}
+    parts = {}
+    for checkpoint, rates in sweep.items():
+        name = f"pilot_{checkpoint}"
+        parts[name] = {"seed_set": "pilot", "checkpoint": f"{checkpoint}.ckpt", "tasks": list(rates)}
+        for task, k in rates.items():
+            write(tmp_path, name, task, outcomes(task, "fixed_h16", k))
+    pilot = {
+        "a-0": {"fixed_h4": 10, "fixed_h16": 2},
+        "a-1": {"fixed_h4": 2, "fixed_h16": 9},
+        "b-0": {"fixed_h16": 10},
+    }
+    parts["pilot"] = {"seed_set": "pilot", "tasks": list(pilot)}
+    for task, rates in pilot.items():
+        write(tmp_path, "pilot", task, [r for s, k in rates.items() for r in outcomes(task, s, k)])
+    grid = {"parts": parts, "strategies": STRATEGIES, "policy_tasks": {"A": ["a-0", "a-1"], "B": ["b-0"]}}
+    chosen = pilot_choices(tmp_path, {**grid, "checkpoint_band": [0.0, 1.0]})
+    assert chosen["checkpoints"] == {
+        "a-0": "epoch_059.ckpt",
+        "a-1": "epoch_059.ckpt",
+        "b-0": "epoch_059.ckpt",
+    }
+    assert chosen["best_fixed_h"] == {
+        "a-0": "fixed_h4",
+        "a-1": "fixed_h4",
+        "b-0": "fixed_h16",
+    }  # 12 vs 11 of 20
+    assert chosen["evidence"]["pooled_checkpoint_rates"]["epoch_039.ckpt"] == {"A": 0.6, "B": 0.8}
+    assert chosen["evidence"]["checkpoint_rates"]["epoch_039.ckpt"]["a-0"] == 0.9  # per task, for the report
+    banded = pilot_choices(tmp_path, grid)  # the default band: B's 100% at epoch 59 is out of it
+    assert banded["checkpoints"]["b-0"] == "epoch_039.ckpt"
+    from vla.report.context import pilot_tables
+
+    text = "\n".join(pilot_tables(chosen))
+    assert "chosen per policy's pooled tasks: the highest within 0-100%" in text and "| A | 60 | 65 |" in text

@@ -277,3 +277,57 @@ def test_registration_refuses_a_pilot_success_in_the_last_tenth_of_its_cap(tmp_p
     assert not path.exists()  # nothing registered
     raised = {**parts, "pilot": {**parts["pilot"], "horizons": {"Stack": 700, "Lift": 100}}}
     assert censored_pilots(tmp_path, raised, caps) == []  # 600 of 700: below the last 10% (630)
+
+
+def test_a_policy_per_suite_trains_once_and_evaluates_its_tasks_together(tmp_path: Path) -> None:
+    """LIBERO's shape: one policy serves a suite of tasks (its own experiment, no env.task), the others one
+    task each; each policy's tasks are one evaluation, from that policy's chosen checkpoint."""
+    part = GridPart(["aac"], ["Lift", "Door", "Stack"], ["nominal"], [0], [1], 5, seed_set="main")
+    cfg = grid(
+        tmp_path,
+        parts={"main": part},
+        policies={"suite": ["experiment=libero_object", "trainer.max_epochs=3"], "Door": []},
+        policy_tasks={"suite": ["Lift", "Stack"]},
+        choices={"checkpoints": {"Lift": "epoch_039.ckpt", "Stack": "epoch_039.ckpt"}},
+    )
+    jobs = {j.name: j for j in plan(cfg, python="python")}
+    assert {n for n in jobs if n.startswith("train_")} == {"train_suite_seed0", "train_Door_seed0"}
+    suite = jobs["train_suite_seed0"].argv
+    assert "experiment=libero_object" in suite and "experiment=robosuite_benchmark" not in suite
+    assert not any(a.startswith("env.task=") for a in suite) and suite[-1] == "trainer.max_epochs=3"
+    assert "env.task=Door" in jobs["train_Door_seed0"].argv
+    evaluation = jobs["main_nominal_seed0_noise1_suite"]
+    assert "tasks=[Lift,Stack]" in evaluation.argv and evaluation.after == ["train_suite_seed0"]
+    assert evaluation.done.name == "metrics_suite.json"
+    assert f"ckpt_path={tmp_path}/train/suite/seed0/checkpoints/epoch_039.ckpt" in evaluation.argv
+    assert "tasks=[Door]" in jobs["main_nominal_seed0_noise1_Door"].argv
+    with pytest.raises(ValueError, match=r"policy_tasks: \['other'\] are not among the policies"):
+        dataclasses.replace(cfg, policy_tasks={"other": ["Lift"]})
+    with pytest.raises(ValueError, match=r"tasks \['Door'\] are served by more than one policy"):
+        dataclasses.replace(cfg, policy_tasks={"suite": ["Lift", "Stack", "Door"], "Door": ["Door"]})
+    with pytest.raises(ValueError, match=r"checkpoint_band must be 0 <= low <= high <= 1"):
+        dataclasses.replace(cfg, checkpoint_band=(0.9, 0.5))
+
+
+def test_fixed_caps_are_reported_against_the_pilot_not_refused(tmp_path: Path) -> None:
+    """LIBERO's caps are the suites' own (the authors' client), not fitted: a pilot success in their last
+    10% is counted in the registration's cap table, where a fitted cap would be refused."""
+    from vla.eval.records import write_episodes_csv
+    from vla.registration import register
+
+    block = tmp_path / "pilot" / "nominal" / "seed0" / "noise0"
+    write_episodes_csv(
+        episodes("Stack", "fixed_h16", [(True, 300), (True, 599), (False, 600)]), block / "Stack/episodes.csv"
+    )
+    part = {"strategies": ["fixed_h16"], "tasks": ["Stack"], "conditions": ["nominal"]}
+    part.update(train_seeds=[0], noise_seeds=[0])
+    parts = {
+        "pilot": {**part, "seed_set": "pilot", "episodes": 3},
+        "main": {**part, "seed_set": "main", "episodes": 4},
+    }
+    caps = {"Stack": 600}
+    path = tmp_path / "preregistration.md"
+    with pytest.raises(ValueError, match="Stack: cap 600"):
+        register(tmp_path, {"parts": parts}, caps, path)
+    register(tmp_path, {"parts": parts, "fixed_caps": True}, caps, path)
+    assert "| Stack | 600 | 449.5 | 599 | 1 |" in path.read_text()

@@ -95,6 +95,17 @@ class BenchmarkConfig:
     # one policy per task: {task: its scripts/train.py overrides}, each trained with env.task=<task> under
     # train/<task>/seed<T>/ and evaluated on that task only; empty: one `experiment` policy for every task
     policies: dict[str, list[str]] = field(default_factory=dict)
+    # policies that serve several tasks (one per LIBERO suite): {policy: its tasks}. Such a policy trains
+    # once per seed under train/<policy>/seed<T>/ without env.task, its tasks are evaluated together, and an
+    # `experiment=<name>` among its overrides replaces the grid's experiment. A policy not named here
+    # serves the task of its own name
+    policy_tasks: dict[str, list[str]] = field(default_factory=dict)
+    # the pilot's checkpoint choice: the highest success at h = 16 within this band (vla.protocol); the
+    # robosuite grids keep the base policy where a paired difference carries information, LIBERO takes the best
+    checkpoint_band: tuple[float, float] = (0.5, 0.9)
+    # true: the caps are the task's own (LIBERO's suite caps, the authors' client), not fitted to the pilot;
+    # registering reports the pilot's lengths against them instead of refusing
+    fixed_caps: bool = False
     # local: subprocesses here, `jobs` at a time; slurm: one SLURM job per grid job through submitit
     launcher: str = "local"
     slurm: dict = field(default_factory=dict)  # submitit executor parameters, e.g. {timeout_min: 240}
@@ -139,13 +150,43 @@ class BenchmarkConfig:
                         f"training seed, noise seed, strategies, seed set, checkpoint) = {cell}"
                     )
                 owner[cell] = name
-        missing = sorted({t for p in self.parts.values() for t in p.tasks} - set(self.policies))
+        strays = sorted(set(self.policy_tasks) - set(self.policies))
+        if strays:
+            raise ValueError(
+                f"benchmark policy_tasks: {strays} are not among the policies {list(self.policies)}"
+            )
+        served = [t for tasks in self.policy_tasks.values() for t in tasks]
+        twice = sorted({t for t in served if served.count(t) > 1})
+        if twice:
+            raise ValueError(f"benchmark policy_tasks: tasks {twice} are served by more than one policy")
+        missing = sorted({t for p in self.parts.values() for t in p.tasks if self.policy_of(t) is None})
         if self.policies and missing:
             raise ValueError(f"benchmark policies: tasks {missing} are evaluated but have no policy")
+        low, high = self.checkpoint_band
+        if not 0.0 <= low <= high <= 1.0:
+            raise ValueError(
+                f"benchmark checkpoint_band must be 0 <= low <= high <= 1, got {self.checkpoint_band}"
+            )
         if self.launcher not in ("local", "slurm"):
             raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
         if self.jobs < 1 or self.num_envs < 1:
             raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
+
+    def policy_of(self, task: str) -> str | None:
+        """The policy that serves `task` (None: the grid's one shared policy, or no policy serves it)."""
+        for policy, tasks in self.policy_tasks.items():
+            if task in tasks:
+                return policy
+        return task if task in self.policies else None
+
+    def policy_groups(self, tasks: list[str]) -> list[tuple[str | None, list[str]]]:
+        """`tasks` split by the policy that serves them, in order: one evaluation each."""
+        if not self.policies:
+            return [(None, list(tasks))]
+        groups: dict[str | None, list[str]] = {}
+        for task in tasks:
+            groups.setdefault(self.policy_of(task), []).append(task)
+        return list(groups.items())
 
     @property
     def train_seeds(self) -> list[int]:
@@ -161,6 +202,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
     keys += ("reference_grid",)
     optional = ("primary", "choices", "registration", "launcher", "slurm", "policies", "meta_dir")
+    optional += ("policy_tasks", "checkpoint_band", "fixed_caps")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
         for k in (*keys, *(k for k in optional if cfg.get(k) is not None))
@@ -179,31 +221,36 @@ def eval_seed(train_seed: int, noise_seed: int, seed_set: str | None = None) -> 
     return 1000 * (train_seed + 1) + noise_seed
 
 
-def checkpoint_dir(root: Path, train_seed: int, task: str | None = None) -> Path:
-    return root / "train" / (f"{task}/seed{train_seed}" if task else f"seed{train_seed}")
+def checkpoint_dir(root: Path, train_seed: int, policy: str | None = None) -> Path:
+    return root / "train" / (f"{policy}/seed{train_seed}" if policy else f"seed{train_seed}")
 
 
 def _training_jobs(cfg: BenchmarkConfig, python: str, tasks: set[str] | None = None) -> list[Job]:
-    """One training per seed (a shared policy) or per (task, seed) (`policies`; only those in `tasks`,
-    when given: a policy no selected part evaluates is not trained)."""
+    """One training per seed (a shared policy) or per (policy, seed) (`policies`; only those serving a task
+    in `tasks`, when given: a policy no selected part evaluates is not trained)."""
     root, jobs = Path(cfg.root), []
-    policies = {t: x for t, x in cfg.policies.items() if tasks is None or t in tasks}
-    for task, extra in policies.items() if cfg.policies else [(None, [])]:
+    wanted = None if tasks is None else {cfg.policy_of(t) for t in tasks}
+    policies = {p: x for p, x in cfg.policies.items() if wanted is None or p in wanted}
+    for policy, extra in policies.items() if cfg.policies else [(None, [])]:
+        experiment = next((a.partition("=")[2] for a in extra if a.startswith("experiment=")), cfg.experiment)
+        extra = [a for a in extra if not a.startswith("experiment=")]
+        single_task = policy is not None and policy not in cfg.policy_tasks
         for seed in cfg.train_seeds:
-            out = checkpoint_dir(root, seed, task)
-            argv = [python, str(ROOT / "scripts/train.py"), f"experiment={cfg.experiment}", f"seed={seed}"]
-            argv += [f"hydra.run.dir={out}", *([f"env.task={task}"] if task else []), *cfg.train_overrides]
-            name = f"train_{task}_seed{seed}" if task else f"train_seed{seed}"
+            out = checkpoint_dir(root, seed, policy)
+            argv = [python, str(ROOT / "scripts/train.py"), f"experiment={experiment}", f"seed={seed}"]
+            argv += [f"hydra.run.dir={out}", *([f"env.task={policy}"] if single_task else [])]
+            argv += cfg.train_overrides
+            name = f"train_{policy}_seed{seed}" if policy else f"train_seed{seed}"
             jobs.append(Job(name, [*argv, *extra], out / "done.json"))
     return jobs
 
 
 def block_checkpoint(cfg: BenchmarkConfig, seed: int, task: str | None, part: GridPart | None = None) -> Path:
-    """The checkpoint a block evaluates: the part's own (a checkpoint sweep), the pilot-chosen one
-    (choices.checkpoints[task]) or last.ckpt."""
+    """The checkpoint a block on `task` evaluates: the part's own (a checkpoint sweep), the pilot-chosen one
+    (choices.checkpoints[task]) or last.ckpt, of the policy that serves the task."""
     chosen = (cfg.choices.get("checkpoints") or {}).get(task) if task else None
     name = (part.checkpoint if part else None) or chosen or "last.ckpt"
-    return checkpoint_dir(Path(cfg.root), seed, task) / "checkpoints" / name
+    return checkpoint_dir(Path(cfg.root), seed, cfg.policy_of(task) if task else None) / "checkpoints" / name
 
 
 def group_strategies(group: str) -> dict[str, dict]:
@@ -248,16 +295,15 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
     for kind, part in cfg.parts.items():
         if only and kind not in only:
             continue
-        groups = [[t] for t in part.tasks] if cfg.policies else [part.tasks]
-        for condition, seed, noise, tasks in itertools.product(
-            part.conditions, part.train_seeds, part.noise_seeds, groups
+        for condition, seed, noise, (policy, tasks) in itertools.product(
+            part.conditions, part.train_seeds, part.noise_seeds, cfg.policy_groups(part.tasks)
         ):
             out = root / kind / condition / f"seed{seed}" / f"noise{noise}"
-            task = tasks[0] if cfg.policies else None
+            ckpt = block_checkpoint(cfg, seed, tasks[0] if policy else None, part)
             argv = [
                 python,
                 str(ROOT / "scripts/evaluate.py"),
-                f"ckpt_path={block_checkpoint(cfg, seed, task, part)}",
+                f"ckpt_path={ckpt}",
                 f"output_dir={out}",
                 f"strategy={_hydra_value(part.strategies)}",
                 f"tasks={_hydra_value(tasks)}",
@@ -280,10 +326,13 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
                 "metrics.json",
                 f"train_seed{seed}",
             )
-            if task:
-                name, metrics, after = f"{name}_{task}", f"metrics_{task}.json", f"train_{task}_seed{seed}"
+            if policy:
+                name, metrics, after = (
+                    f"{name}_{policy}",
+                    f"metrics_{policy}.json",
+                    f"train_{policy}_seed{seed}",
+                )
                 argv.append(f"metrics_file={metrics}")
-            ckpt = block_checkpoint(cfg, seed, task, part)
             jobs.append(Job(name, argv, out / metrics, after=[after], inputs=[ckpt]))
     return jobs
 
@@ -306,23 +355,26 @@ def _experiment_model(experiment: str) -> str | None:
 
 
 def policy_heads(cfg: BenchmarkConfig) -> dict[str, str | None]:
-    """The head each policy trains with ({task: kind}, or {"all": kind} for one shared policy): its last
-    `model.policy.head.kind=` or `model=` override, else the experiment's model config."""
+    """The head each task's policy trains with ({task: kind}, or {"all": kind} for one shared policy): its
+    last `model.policy.head.kind=` or `model=` override, else its experiment's model config."""
     from omegaconf import OmegaConf
 
     out = {}
-    for task, extra in (cfg.policies or {"all": []}).items():
+    for policy, extra in (cfg.policies or {"all": []}).items():
         kind, model = None, _experiment_model(cfg.experiment)
         for arg in [*cfg.train_overrides, *extra]:
             key, _, value = arg.partition("=")
-            if key.lstrip("+") == "model":
+            if key == "experiment":
+                model = _experiment_model(value)
+            elif key.lstrip("+") == "model":
                 model = value
             elif key.lstrip("+") == "model.policy.head.kind":
                 kind = value
         path = ROOT / "configs" / "model" / f"{model}.yaml"
         if kind is None and path.exists():
             kind = str(OmegaConf.select(OmegaConf.load(path), "policy.head.kind", default="mlp"))
-        out[task] = kind  # None: an experiment this checkout does not have
+        for task in cfg.policy_tasks.get(policy, [policy]):
+            out[task] = kind  # None: an experiment this checkout does not have
     return out
 
 

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import statistics
 from collections.abc import Mapping, Sequence
@@ -59,10 +60,11 @@ def check_disjoint(
 
 # Caps -----------------------------------------------------------------------------------------------------
 def check_caps(
-    pilot: Sequence[EpisodeResult], caps: Mapping[str, int], factor: float = 2.0
+    pilot: Sequence[EpisodeResult], caps: Mapping[str, int], factor: float = 2.0, strict: bool = True
 ) -> dict[str, dict]:
     """Per task: the pilots' successful lengths against its cap. Raises, naming every task whose cap is
-    below `factor` x the median successful length or not above the longest pilot success."""
+    below `factor` x the median successful length or not above the longest pilot success; `strict=False`
+    (caps that are the task's own, not fitted: LIBERO's) only reports, with the successes near the cap."""
     report, problems = {}, []
     for task in sorted({r.task for r in pilot}):
         lengths = [r.length for r in pilot if r.task == task and r.success and not r.error]
@@ -74,12 +76,14 @@ def check_caps(
             continue
         median, longest, cap = statistics.median(lengths), max(lengths), caps[task]
         report[task] = {"cap": cap, "median_success_length": median, "longest_success": longest}
-        if cap < factor * median or cap <= longest:
+        if not strict:
+            report[task]["near_cap"] = sum(near_cap(n, cap) for n in lengths)
+        elif cap < factor * median or cap <= longest:
             problems.append(
                 f"{task}: cap {cap} is below {factor:g} x the pilots' median successful length {median:g} "
                 f"or not above their longest success {longest} (needs >= {max(factor * median, longest + 1):g})"
             )
-    if problems:
+    if problems and (strict or any("no rollout cap" in p for p in problems)):
         raise ValueError("rollout caps do not fit the pilot episodes:\n  " + "\n  ".join(problems))
     return report
 
@@ -210,11 +214,13 @@ def pilot_results(episodes: Sequence, parts: Mapping[str, Mapping]) -> list[Epis
     return [e.result for e in episodes if (parts.get(e.block.part) or {}).get("seed_set") == "pilot"]
 
 
-def check_pilot_caps(root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int]) -> dict:
+def check_pilot_caps(
+    root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int], strict: bool = True
+) -> dict:
     """`check_caps` on every pilot part's records under a benchmark root (the checkpoint sweep's too: a
     cap must not truncate any pilot success), for each held-out part's tasks under that part's own caps
     (`caps` with the part's `horizons` over them, as the jobs run); every pilot task under `caps` when no
-    part is held out. Refuses when there are no pilot records."""
+    part is held out. Refuses when there are no pilot records; `strict=False` (fixed caps) only reports."""
     pilot_parts = [n for n, p in parts.items() if (p or {}).get("seed_set") == "pilot"]
     if not pilot_parts:
         raise ValueError(
@@ -228,12 +234,12 @@ def check_pilot_caps(root: str | Path, parts: Mapping[str, Mapping], caps: Mappi
     if not results:
         raise ValueError(f"no pilot records under {root} for parts {pilot_parts}: run the pilot first")
     if not held_out:
-        return check_caps(results, caps)
+        return check_caps(results, caps, strict=strict)
     report: dict[str, dict] = {}
     for name, part in held_out.items():
         rows = [r for r in results if not part.get("tasks") or r.task in part["tasks"]]
         try:
-            report.update(check_caps(rows, {**caps, **(part.get("horizons") or {})}))
+            report.update(check_caps(rows, {**caps, **(part.get("horizons") or {})}, strict=strict))
         except ValueError as err:
             raise ValueError(f"parts.{name}: {err}") from None
     return report
@@ -299,10 +305,13 @@ def pilot_choices(
       kind the pilot parts ran.
     `evidence` holds the rates each choice rests on, for the report."""
     parts, strategies = grid["parts"], grid.get("strategies") or {}
+    groups = grid.get("policy_tasks") or {}  # a policy serving several tasks is chosen for on their pool
+    band = tuple(grid.get("checkpoint_band") or BASE_SUCCESS_BAND)
     by_checkpoint: dict[str, list[EpisodeResult]] = {}
     for name, checkpoint in sweep_parts(parts).items():
         by_checkpoint.setdefault(checkpoint, []).extend(e.result for e in _records_of(root, name))
-    selected = select_checkpoints(by_checkpoint, base) if by_checkpoint else {}
+    pooled = {c: pool_by_policy(v, groups) for c, v in by_checkpoint.items()}
+    selected = expand_to_tasks(select_checkpoints(pooled, base, band) if pooled else {}, groups)
     out: dict = {
         "checkpoints": {t: s["checkpoint"] for t, s in selected.items() if s["checkpoint"]},
         "dropped": {t: s["reason"] for t, s in selected.items() if not s["checkpoint"]},
@@ -312,7 +321,7 @@ def pilot_choices(
         e.result for name in pilot for e in _records_of(root, name) if e.result.task not in out["dropped"]
     ]
     fixed = {s: d["h"] for s, d in strategies.items() if d.get("kind") == "fixed" and d.get("role") == "main"}
-    out["best_fixed_h"] = best_fixed_h(results, fixed)
+    out["best_fixed_h"] = expand_to_tasks(best_fixed_h(pool_by_policy(results, groups), fixed), groups)
     chosen_variants = {}
     for arm, (kind, keys, prefer) in tuned.items():
         variants = {
@@ -330,8 +339,30 @@ def pilot_choices(
         },
         "pilot_rates": {f"{t}/{s}": r for (t, s), r in success_rates(results).items()},
         "variants": chosen_variants,
+        "band": list(band),
     }
+    if groups:  # what the choices rest on: each policy's pool
+        out["evidence"]["pooled_checkpoint_rates"] = {
+            c: {t: r for (t, s), r in success_rates(v).items() if s == base} for c, v in pooled.items()
+        }
+        out["evidence"]["pooled_pilot_rates"] = {
+            f"{t}/{s}": r for (t, s), r in success_rates(pool_by_policy(results, groups)).items()
+        }
     return out
+
+
+def pool_by_policy(
+    results: Sequence[EpisodeResult], groups: Mapping[str, Sequence[str]]
+) -> list[EpisodeResult]:
+    """The results with each task renamed to the policy that serves it (`policy_tasks`), so that a policy
+    serving a suite is chosen for on the suite's pooled episodes."""
+    policy_of = {t: p for p, tasks in groups.items() for t in tasks}
+    return [dataclasses.replace(r, task=policy_of.get(r.task, r.task)) for r in results]
+
+
+def expand_to_tasks(per_policy: Mapping, groups: Mapping[str, Sequence[str]]) -> dict:
+    """A choice per policy as a choice per task: every task a policy serves takes the policy's."""
+    return {t: value for key, value in per_policy.items() for t in groups.get(key, [key])}
 
 
 def _records_of(root: str | Path, part: str) -> list:
@@ -368,13 +399,16 @@ def check_choices(root: str | Path, grid: Mapping) -> dict:
         if part.get("seed_set") != "pilot" or part.get("checkpoint"):
             continue
         for job in sorted(Path(root, name).glob("*/seed*/noise*/metrics_*.job.json")):
-            task = job.name[len("metrics_") : -len(".job.json")]
+            policy = job.name[len("metrics_") : -len(".job.json")]
             ckpt = next((a for a in json.loads(job.read_text())["argv"] if a.startswith("ckpt_path=")), "")
-            want = computed["checkpoints"].get(task)
-            if want and not ckpt.endswith(f"/{want}"):
-                problems.append(
-                    f"{job}: the pilot evaluated {ckpt}, not the chosen {want}: rerun the pilot part"
-                )
+            wants = {
+                computed["checkpoints"].get(t) for t in (grid.get("policy_tasks") or {}).get(policy, [policy])
+            }
+            for want in sorted(w for w in wants if w):
+                if not ckpt.endswith(f"/{want}"):
+                    problems.append(
+                        f"{job}: the pilot evaluated {ckpt}, not the chosen {want}: rerun the pilot part"
+                    )
     if problems:
         raise ValueError(
             "the grid's choices do not follow from the pilot records:\n  "

@@ -72,11 +72,12 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
             "",
             "## Rollout caps against the pilot's successes",
             "",
-            "| task | cap | median | longest |",
+            "| task | cap | median | longest | successes in the last 10% |",
         ]
-        lines.append("|---|---|---|---|")
+        lines.append("|---|---|---|---|---|")
         lines += [
-            f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} |"
+            f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} | "
+            f"{c.get('near_cap', '—')} |"
             for t, c in sorted(caps.items())
         ]
     lines += ["", "```json", json.dumps(d, indent=1, sort_keys=True), "```", ""]
@@ -88,11 +89,13 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
 
 def register(root: str | Path, record: dict, caps: Mapping[str, int], path: str | Path) -> tuple[Path, dict]:
     """The register path (`scripts/benchmark.py register=true`): refuse a grid record whose caps do not fit
-    the pilot's successes, whose pilot has a success in the last 10% of its own cap (censored), whose
-    choices are not the pilot's, or whose seed sets share an initial state; else write the registration.
+    the pilot's successes, whose pilot has a success in the last 10% of its own cap (censored; both only
+    for caps fitted to the pilot, not a grid's `fixed_caps`), whose choices are not the pilot's, or whose seed sets share an initial state; else write the registration.
     Returns its path and the distinct initial states per seed set."""
-    record["cap_check"] = check_pilot_caps(root, record["parts"], caps)
-    check_uncensored(root, record["parts"], caps)
+    fitted = not record.get("fixed_caps")  # LIBERO's caps are the suite's: reported, never refitted
+    record["cap_check"] = check_pilot_caps(root, record["parts"], caps, strict=fitted)
+    if fitted:
+        check_uncensored(root, record["parts"], caps)
     check_choices(root, record)
     parts = record["parts"].values()
     distinct = check_disjoint(

@@ -24,6 +24,11 @@ model:
 trainer:
   max_epochs: 60
 callbacks:
+  model_checkpoint:       # every 20 epochs a checkpoint to choose from on pilot states (grid=libero)
+    filename: "epoch_{epoch:03d}"
+    save_top_k: -1
+    every_n_epochs: 20
+    monitor: null
   rollout_eval:
     tasks: ${data.tasks}
     num_episodes: 10      # sampled placements (non-negative seeds): the official states stay held out

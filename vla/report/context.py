@@ -150,6 +150,43 @@ def grid_table(grid: dict, actual: dict | None = None, reported: Iterable[str] |
     return [*lines, ""]
 
 
+def _pooled_tables(evidence: dict) -> list[str]:
+    """The pooled success of each policy that serves several tasks (what its choices rest on): per
+    checkpoint at h = 16, and per strategy on the pilot part."""
+    lines = []
+    sweep = evidence.get("pooled_checkpoint_rates") or {}
+    if sweep:
+        checkpoints = sorted(sweep)
+        lines += [
+            "Pooled over each policy's tasks, success % at h = 16 per checkpoint:",
+            "",
+            "| policy | " + " | ".join(c.removesuffix(".ckpt") for c in checkpoints) + " |",
+            "|---" * (len(checkpoints) + 1) + "|",
+        ]
+        for policy in sorted({p for rates in sweep.values() for p in rates}):
+            cells = [
+                "—" if sweep[c].get(policy) is None else f"{100 * sweep[c][policy]:.0f}" for c in checkpoints
+            ]
+            lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+        lines.append("")
+    rates = evidence.get("pooled_pilot_rates") or {}
+    if rates:
+        strategies = list(dict.fromkeys(k.split("/", 1)[1] for k in rates))
+        lines += [
+            "Pooled over each policy's tasks, pilot success % per strategy:",
+            "",
+            "| policy | " + " | ".join(strategies) + " |",
+            "|---" * (len(strategies) + 1) + "|",
+        ]
+        for policy in sorted({k.split("/", 1)[0] for k in rates}):
+            cells = [
+                f"{100 * rates[f'{policy}/{s}']:.0f}" if f"{policy}/{s}" in rates else "—" for s in strategies
+            ]
+            lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
 def pilot_tables(chosen: dict, caps: dict | str | None = None, censored: Sequence[dict] = ()) -> list[str]:
     """What the main run took from the pilot (`vla.protocol.pilot_choices`): the checkpoint sweep at
     h = 16, the best fixed h per kept task, the AAC variant for the tuned arm, the caps check, and the
@@ -160,9 +197,11 @@ def pilot_tables(chosen: dict, caps: dict | str | None = None, censored: Sequenc
     if sweep:
         checkpoints = sorted(sweep)
         tasks = sorted({t for rates in sweep.values() for t in rates})
+        low, high = evidence.get("band") or (0.5, 0.9)
+        per = "policy's pooled tasks" if evidence.get("pooled_checkpoint_rates") else "task"
         lines += [
-            "Checkpoint sweep, success at fixed h = 16 on the pilot states (chosen: the highest within "
-            "50-90%, in bold):",
+            f"Checkpoint sweep, success at fixed h = 16 on the pilot states (chosen per {per}: the highest "
+            f"within {100 * low:.0f}-{100 * high:.0f}%, in bold):",
             "",
             "| task | " + " | ".join(c.removesuffix(".ckpt") for c in checkpoints) + " | chosen |",
             "|---" * (len(checkpoints) + 2) + "|",
@@ -178,6 +217,7 @@ def pilot_tables(chosen: dict, caps: dict | str | None = None, censored: Sequenc
         lines.append("")
         lines += [f"- {t} dropped: {reason}" for t, reason in sorted(chosen["dropped"].items())]
         lines.append("")
+    lines += _pooled_tables(evidence)
     rates = evidence["pilot_rates"]
     if rates:
         strategies = list(dict.fromkeys(k.split("/", 1)[1] for k in rates))

@@ -1,0 +1,91 @@
+# @package _global_
+# LIBERO-Spatial and LIBERO-Object under the AAC authors' LIBERO protocol (vla.envs.libero): one
+# language-conditioned policy per suite (experiment=libero_spatial / libero_object), 2 training seeds,
+# and a registered main run on every official init state of every task. The order of work
+# (../shared/docs/benchmark-protocol.md; each step resumable, and the pilot never sees an official state):
+#   1. train both suites' policies and sweep their checkpoints at h = 16 on pilot states (LIBERO's sampler):
+#      python scripts/benchmark.py grid=libero only=[pilot_e39,pilot_e59] perf=false
+#   2. `choose=true` prints the chosen checkpoints; put them in `choices`, then every pilot arm at them:
+#      python scripts/benchmark.py grid=libero only=[pilot] perf=false
+#   3. `choose=true` again gives the best fixed h per suite and aac_pilot's alpha / execute: put them in
+#      `choices` and each suite's best h in its main part, then register and commit before the main run:
+#      python scripts/benchmark.py grid=libero register=true registration=docs/libero/preregistration.md
+#   4. the main run: python scripts/benchmark.py grid=libero registration=docs/libero/preregistration.md
+# Caps are the suites' (the authors' client: 220 and 280 steps with the 10 wait steps), not fitted.
+grid_name: libero
+experiment: libero_spatial  # each policy names its own below
+reference_grid: null
+num_envs: 5
+perf: false               # the Performance section measures the robosuite envs; LIBERO's speed is in docs/libero
+fixed_caps: true
+checkpoint_band: [0.0, 1.0]   # the issue's rule: the checkpoint with the highest pilot success at h = 16
+train_overrides: [callbacks.rollout_eval=null]   # the grid evaluates, not the training run
+policies:
+  libero_spatial: [experiment=libero_spatial]
+  libero_object: [experiment=libero_object]
+policy_tasks:
+  libero_spatial: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
+  libero_object: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
+horizons:
+  libero_spatial-0: 220
+  libero_spatial-1: 220
+  libero_spatial-2: 220
+  libero_spatial-3: 220
+  libero_spatial-4: 220
+  libero_spatial-5: 220
+  libero_spatial-6: 220
+  libero_spatial-7: 220
+  libero_spatial-8: 220
+  libero_spatial-9: 220
+  libero_object-0: 280
+  libero_object-1: 280
+  libero_object-2: 280
+  libero_object-3: 280
+  libero_object-4: 280
+  libero_object-5: 280
+  libero_object-6: 280
+  libero_object-7: 280
+  libero_object-8: 280
+  libero_object-9: 280
+pilot_sweep: &sweep       # the checkpoint sweep: success at h = 16 on 5 sampled states per task and seed
+  strategies: [fixed_h16]
+  tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9, libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
+  conditions: [nominal]
+  train_seeds: [0, 1]
+  noise_seeds: [0]
+  episodes: 5
+  seed_set: pilot
+parts:
+  pilot_e39: {<<: *sweep, checkpoint: epoch_039.ckpt}
+  pilot_e59: {<<: *sweep, checkpoint: epoch_059.ckpt}
+  pilot:                  # at the chosen checkpoints: the fixed h to choose from, AAC and its tuned-arm candidates
+    strategies: [fixed_main, aac, aac_tune]
+    tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9, libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
+    conditions: [nominal]
+    train_seeds: [0, 1]
+    noise_seeds: [0]
+    episodes: 5
+    seed_set: pilot
+  main_spatial:           # the official 50 init states of every task, under each training seed
+    strategies: [fixed_h16, ensemble, ema, bid, aac_pilot]
+    tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
+    conditions: [nominal]
+    train_seeds: [0, 1]
+    noise_seeds: [0]
+    episodes: 50
+    seed_set: main
+    initial_states: official
+  main_object:
+    strategies: [fixed_h16, ensemble, ema, bid, aac_pilot]
+    tasks: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
+    conditions: [nominal]
+    train_seeds: [0, 1]
+    noise_seeds: [0]
+    episodes: 50
+    seed_set: main
+    initial_states: official
+primary:                  # stratified sign-flip over task x training-seed cells (20 tasks x 2 seeds x 50)
+  - {name: P1, comparison: aac_pilot - fixed_h16}
+  - {name: P2, comparison: aac_pilot - best_fixed_pilot}
+  - {name: P3, comparison: aac_pilot - ensemble}
+choices: {}               # STATUS: the pilot has not run; nothing is registered
