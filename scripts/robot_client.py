@@ -16,9 +16,9 @@ import json
 import numpy as np
 
 from vla.deploy.runner import AsyncRunner
+from vla.envs.initial_states import episode_seeds
 from vla.envs.make import make_env
 from vla.envs.robosuite_env import EnvConfig
-from vla.utils.seeding import episode_seeds
 
 
 def main() -> None:

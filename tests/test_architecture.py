@@ -168,3 +168,41 @@ def test_no_import_circles() -> None:
 def test_no_module_over_about_400_lines() -> None:
     long = {name: n for name, p in MODULES.items() if (n := len(p.read_text().splitlines())) > 420}
     assert not long, long
+
+
+# The floors of the house, lowest first: a module may import its own floor and those below, never above.
+# (Within a floor any direction, as long as there is no circle: test_no_import_circles.)
+FLOORS = [
+    ["vla.types", "vla.utils"],  # data types and helpers that know no robot
+    ["vla.envs", "vla.models"],  # simulators and networks, each on its own
+    ["vla.policy", "vla.load_checks", "vla.checkpoint", "vla.pretrained", "vla.data"],
+    ["vla.inference", "vla.deploy", "vla.scheduler"],  # strategies (kernels import torch alone), serving, jobs
+    ["vla.eval"],  # rollouts, statistics, records on disk
+    ["vla.protocol", "vla.registration", "vla.report"],  # choices from records, registration, reports
+    ["vla.callbacks", "vla.evaluate", "vla.lit_module", "vla.grid", "vla.benchmark", "vla.perf"],  # orchestration
+    ["vla.train"],
+]
+
+
+def floor_of(module: str) -> int:
+    matches = [
+        (len(prefix), i)
+        for i, prefixes in enumerate(FLOORS)
+        for prefix in prefixes
+        if module == prefix or module.startswith(prefix + ".")
+    ]
+    assert matches, f"{module} is on no floor: add it to FLOORS"
+    return max(matches)[1]
+
+
+def test_every_arrow_points_down_or_along_a_floor() -> None:
+    """No lower floor imports a higher one, not even inside a function (the protocol once read the pilot's
+    records through the report layer; the seeding helper once knew LIBERO's tasks)."""
+    up = sorted(
+        f"{m} (floor {floor_of(m)}) -> {d} (floor {floor_of(d)})"
+        for m in MODULES
+        if m != "vla"  # the package root only configures rendering
+        for d in internal(m)
+        if d != "vla" and floor_of(d) > floor_of(m)
+    )
+    assert not up, "imports that point up:\n" + "\n".join(up)

@@ -295,9 +295,9 @@ def test_five_seeded_lift_episodes_through_openpi_client_equal_the_in_process_ru
     outcomes (success, length, replans) of the same episodes rolled out in process."""
     from tests.helpers import ScriptedLiftPolicy
     from vla.deploy.runner import AsyncRunner
+    from vla.envs.initial_states import episode_seeds
     from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
     from vla.eval.rollout import RolloutRunner
-    from vla.utils.seeding import episode_seeds
 
     class Float32Scripted(ScriptedLiftPolicy):  # sees what a served policy sees: float32 observations
         state_dims: ClassVar[dict] = {"robot0_eef_pos": 3, "cube_pos": 3, "robot0_gripper_qpos": 2}

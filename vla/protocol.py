@@ -17,8 +17,10 @@ import statistics
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from vla.envs.initial_states import episode_seeds
+from vla.eval.benchmark_records import load_benchmark
 from vla.types import EpisodeResult
-from vla.utils.seeding import derive_seed, episode_seeds
+from vla.utils.seeding import derive_seed
 
 SEED_ROOTS = {"pilot": 101, "main": 202, "confirm": 303}
 BASE_SUCCESS_BAND = (0.5, 0.9)  # where a paired difference carries information
@@ -209,7 +211,7 @@ def select_checkpoints(
 
 
 def pilot_results(episodes: Sequence, parts: Mapping[str, Mapping]) -> list[EpisodeResult]:
-    """The results of the blocks whose grid part ran on the pilot seed set (`report.sources.Episode`s
+    """The results of the blocks whose grid part ran on the pilot seed set (`vla.eval.benchmark_records.Episode`s
     and grid.json's `parts`): what every choice above may look at."""
     return [e.result for e in episodes if (parts.get(e.block.part) or {}).get("seed_set") == "pilot"]
 
@@ -366,9 +368,7 @@ def expand_to_tasks(per_policy: Mapping, groups: Mapping[str, Sequence[str]]) ->
 
 
 def _records_of(root: str | Path, part: str) -> list:
-    """One part's episodes (`report.sources.Episode`), none when it has not run yet."""
-    from vla.report.sources import load_benchmark
-
+    """One part's episodes (`vla.eval.benchmark_records.Episode`), none when it has not run yet."""
     try:
         return load_benchmark(root, [part])[0]
     except FileNotFoundError:

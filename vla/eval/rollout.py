@@ -13,11 +13,12 @@ import torch
 from tqdm.auto import tqdm
 
 from vla.envs import EnvConfig, get_task
+from vla.envs.initial_states import episode_seeds  # noqa: F401 (re-exported)
 from vla.envs.vector import make_envs
 from vla.inference.base import RolloutStrategy
 from vla.policy import FlowPolicy
 from vla.types import EpisodeResult, ReplanRecord
-from vla.utils.seeding import episode_seeds, policy_noise_seed  # noqa: F401 (re-exported)
+from vla.utils.seeding import policy_noise_seed
 
 
 class RolloutRunner:

@@ -1,0 +1,190 @@
+"""The benchmark grid as typed, validated data (configs/grid/<name>.yaml composed into configs/benchmark.yaml):
+its parts, the policies and the tasks they serve, caps, choices. vla.benchmark plans and runs it."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vla.protocol import block_seed
+
+
+@dataclass
+class GridPart:
+    """One evaluated slice of the grid: these strategy config groups on these tasks and conditions."""
+
+    strategies: list[str]  # configs/strategy/<name>.yaml groups
+    tasks: list[str]
+    conditions: list[str]  # keys of BenchmarkConfig.conditions
+    train_seeds: list[int]
+    noise_seeds: list[int]
+    episodes: int  # per (task, strategy, training seed, noise seed) block
+    seed_set: str | None = None  # pilot | main | confirm (vla.protocol.SEED_ROOTS); None: the legacy seeds
+    # a checkpoint file name (e.g. epoch_019.ckpt) this part evaluates instead of the chosen one: the pilot's
+    # checkpoint sweep, one part per checkpoint, read by vla.protocol.pilot_choices
+    checkpoint: str | None = None
+    # per-task rollout caps of this part, over the grid's `horizons` (the pilot runs with generous caps;
+    # the main run's are then set from the pilot's successes, vla.protocol.check_caps)
+    horizons: dict[str, int] | None = None
+    # sampled: initial states from the part's seed set; official: a LIBERO task's official init states
+    # (0..episodes-1, the same for every block: the paper's main protocol)
+    initial_states: str = "sampled"
+
+    def __post_init__(self) -> None:
+        if self.initial_states not in ("sampled", "official"):
+            raise ValueError(
+                f"benchmark grid: initial_states must be sampled or official, got {self.initial_states!r}"
+            )
+        if self.initial_states == "official":
+            from vla.envs.libero_tasks import NUM_OFFICIAL_STATES, is_libero
+
+            others = [t for t in self.tasks if not is_libero(t)]
+            if others or self.episodes > NUM_OFFICIAL_STATES:
+                raise ValueError(
+                    f"benchmark grid: initial_states official needs LIBERO tasks (not {others}) and at most "
+                    f"{NUM_OFFICIAL_STATES} episodes (got {self.episodes})"
+                )
+        for name in ("strategies", "tasks", "conditions", "train_seeds", "noise_seeds"):
+            if not getattr(self, name):
+                raise ValueError(f"benchmark grid: `{name}` must list at least one entry")
+        if self.episodes < 1:
+            raise ValueError(f"benchmark grid: episodes must be >= 1, got {self.episodes}")
+        if self.seed_set is not None:
+            block_seed(self.seed_set, 0, 0)  # a clear error for an unknown set
+
+
+@dataclass
+class BenchmarkConfig:
+    root: str
+    experiment: str  # configs/experiment/<name>.yaml: the policy
+    parts: dict[str, GridPart]  # name -> a slice of the grid; evaluated under <root>/<name>/
+    conditions: dict[str, dict | None]  # name -> vla.envs.perturb.PerturbationConfig fields (None: nominal)
+    horizons: dict[str, int] = field(default_factory=dict)  # per-task rollout caps
+    train_overrides: list[str] = field(default_factory=list)
+    eval_overrides: list[str] = field(default_factory=list)
+    jobs: int = 2  # subprocesses at once (each one single-threaded)
+    num_envs: int = 4  # envs batched in one evaluation process
+    ablation_groups: list[str] = field(default_factory=lambda: ["aac_ablation"])  # tabled apart in the report
+    # the registered primary tests, {name, comparison, test}, and the values chosen on pilot states
+    primary: list[dict] = field(default_factory=list)
+    choices: dict = field(default_factory=dict)  # best fixed h per task, checkpoints per task, alpha
+    registration: str | None = None  # docs/preregistration.md: the main parts must match it
+    # one policy per task: {task: its scripts/train.py overrides}, each trained with env.task=<task> under
+    # train/<task>/seed<T>/ and evaluated on that task only; empty: one `experiment` policy for every task
+    policies: dict[str, list[str]] = field(default_factory=dict)
+    # policies that serve several tasks (one per LIBERO suite): {policy: its tasks}. Such a policy trains
+    # once per seed under train/<policy>/seed<T>/ without env.task, its tasks are evaluated together, and an
+    # `experiment=<name>` among its overrides replaces the grid's experiment. A policy not named here
+    # serves the task of its own name
+    policy_tasks: dict[str, list[str]] = field(default_factory=dict)
+    # the pilot's checkpoint choice: the highest success at h = 16 within this band (vla.protocol); the
+    # robosuite grids keep the base policy where a paired difference carries information, LIBERO takes the best
+    checkpoint_band: tuple[float, float] = (0.5, 0.9)
+    # true: the caps are the task's own (LIBERO's suite caps, the authors' client), not fitted to the pilot;
+    # registering reports the pilot's lengths against them instead of refusing
+    fixed_caps: bool = False
+    # local: subprocesses here, `jobs` at a time; slurm: one SLURM job per grid job through submitit
+    launcher: str = "local"
+    slurm: dict = field(default_factory=dict)  # submitit executor parameters, e.g. {timeout_min: 240}
+    reference_grid: str | None = "full"  # configs/grid/<name>.yaml that the report's grid table compares with
+    # where grid.json and invocations.json go (default: root). A grid on another grid's root (its policies
+    # and pilot records) keeps them apart, so that neither overwrites the other's registration or wall time
+    meta_dir: str | None = None
+
+    @property
+    def meta(self) -> Path:
+        return Path(self.meta_dir or self.root)
+
+    def __post_init__(self) -> None:
+        if not self.parts:
+            raise ValueError("benchmark: `parts` must name at least one slice of the grid")
+        self.parts = {
+            name: part if isinstance(part, GridPart) else GridPart(**part)
+            for name, part in self.parts.items()
+        }
+        for name, part in self.parts.items():
+            if name in ("train", "logs", "grids"):
+                raise ValueError(f"benchmark parts.{name}: the name is reserved for {name}/ under root")
+            unknown = [c for c in part.conditions if c not in self.conditions]
+            if unknown:
+                raise ValueError(
+                    f"benchmark parts.{name}.conditions: {unknown} not among conditions {list(self.conditions)}"
+                )
+        owner: dict[tuple, str] = {}
+        for name, part in self.parts.items():  # a block evaluated twice would be counted twice
+            for cell in itertools.product(
+                part.conditions,
+                part.tasks,
+                part.train_seeds,
+                part.noise_seeds,
+                part.strategies,
+                [part.seed_set],
+                [part.checkpoint],
+            ):
+                if cell in owner:
+                    raise ValueError(
+                        f"benchmark parts.{name} and parts.{owner[cell]} both evaluate (condition, task, "
+                        f"training seed, noise seed, strategies, seed set, checkpoint) = {cell}"
+                    )
+                owner[cell] = name
+        strays = sorted(set(self.policy_tasks) - set(self.policies))
+        if strays:
+            raise ValueError(
+                f"benchmark policy_tasks: {strays} are not among the policies {list(self.policies)}"
+            )
+        served = [t for tasks in self.policy_tasks.values() for t in tasks]
+        twice = sorted({t for t in served if served.count(t) > 1})
+        if twice:
+            raise ValueError(f"benchmark policy_tasks: tasks {twice} are served by more than one policy")
+        missing = sorted({t for p in self.parts.values() for t in p.tasks if self.policy_of(t) is None})
+        if self.policies and missing:
+            raise ValueError(f"benchmark policies: tasks {missing} are evaluated but have no policy")
+        low, high = self.checkpoint_band
+        if not 0.0 <= low <= high <= 1.0:
+            raise ValueError(
+                f"benchmark checkpoint_band must be 0 <= low <= high <= 1, got {self.checkpoint_band}"
+            )
+        if self.launcher not in ("local", "slurm"):
+            raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
+        if self.jobs < 1 or self.num_envs < 1:
+            raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
+
+    def policy_of(self, task: str) -> str | None:
+        """The policy that serves `task` (None: the grid's one shared policy, or no policy serves it)."""
+        for policy, tasks in self.policy_tasks.items():
+            if task in tasks:
+                return policy
+        return task if task in self.policies else None
+
+    def policy_groups(self, tasks: list[str]) -> list[tuple[str | None, list[str]]]:
+        """`tasks` split by the policy that serves them, in order: one evaluation each."""
+        if not self.policies:
+            return [(None, list(tasks))]
+        groups: dict[str | None, list[str]] = {}
+        for task in tasks:
+            groups.setdefault(self.policy_of(task), []).append(task)
+        return list(groups.items())
+
+    @property
+    def train_seeds(self) -> list[int]:
+        return sorted({s for part in self.parts.values() for s in part.train_seeds})
+
+
+def benchmark_config(cfg) -> BenchmarkConfig:
+    """The typed grid from a composed configs/benchmark.yaml (only its grid keys are resolved)."""
+    from omegaconf import OmegaConf
+
+    from vla.utils.config import build_dataclass
+
+    keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
+    keys += ("reference_grid",)
+    optional = ("primary", "choices", "registration", "launcher", "slurm", "policies", "meta_dir")
+    optional += ("policy_tasks", "checkpoint_band", "fixed_caps")
+    plain = {
+        k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
+        for k in (*keys, *(k for k in optional if cfg.get(k) is not None))
+    }
+    return build_dataclass(
+        BenchmarkConfig, {**plain, "jobs": cfg.jobs, "num_envs": cfg.num_envs}, "benchmark"
+    )
