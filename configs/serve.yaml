@@ -19,6 +19,11 @@ max_sessions: 16
 idle_timeout_s: 60       # a session that sends nothing for this long is closed, so idle clients free their slots
 max_request_bytes: 1048576
 workers: 1               # inference threads shared by the sessions
+batching: true           # concurrent sessions' sampling calls share one forward pass (vla.deploy.batcher)
+batch_window_ms: 2.0     # how long the first call of a batch waits for company
+batch_rows: 64           # observations per forward pass at most
+max_queue: 64            # requests waiting for inference, all sessions together; beyond: "server busy"
+max_requests_per_s: null # per connection (token bucket); null: no limit
 device: cpu
 torch_threads: 1
 strategies: {}

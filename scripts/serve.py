@@ -5,6 +5,7 @@
 Each connection gets its own strategy state (configs/serve.yaml; vla.deploy.server).
 """
 
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -24,6 +25,7 @@ def main(cfg: DictConfig) -> None:
     from vla.deploy.server import PolicyServer, ServeConfig
     from vla.pretrained import load_any
     from vla.utils.build import build
+    from vla.utils.config import build_dataclass
 
     permission_from_cli(cfg)
     torch.set_num_threads(int(cfg.torch_threads))
@@ -37,15 +39,10 @@ def main(cfg: DictConfig) -> None:
     def make_strategy():
         return build(node, f"strategies.{name}")
 
-    serve = ServeConfig(
-        cfg.host,
-        cfg.port,
-        cfg.api_key,
-        cfg.mode,
-        cfg.max_sessions,
-        cfg.max_request_bytes,
-        cfg.workers,
-        float(cfg.idle_timeout_s),
+    serve = build_dataclass(
+        ServeConfig,
+        {k: cfg[k] for k in (f.name for f in dataclasses.fields(ServeConfig))},
+        "serve",
     )
     config = json.dumps(policy.export_config(), sort_keys=True, default=str)
     metadata = {  # names the policy, never the server's filesystem

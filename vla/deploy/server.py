@@ -4,8 +4,9 @@ each reply a msgpack-numpy dict with `actions` [H or h, D]; a refused request ge
 reason, and the connection stays open for the next one.
 
 Each connection has its own `Session` (strategy state, control step), freed when it disconnects.
-Inference runs in a small thread pool so a slow request never blocks the event loop; at most
-`max_sessions` clients at once. Binds to 127.0.0.1 unless told otherwise; with an `api_key`, a client
+Inference runs off the event loop, so a slow request never blocks it; the sampling calls of concurrent
+sessions share forward passes (`vla.deploy.batcher`). At most `max_sessions` clients at once, each closed
+after `idle_timeout_s` without a request; at most `max_queue` requests wait for inference. Binds to 127.0.0.1 unless told otherwise; with an `api_key`, a client
 without the header `Authorization: Api-Key <key>` is refused with HTTP 401 before any frame.
 """
 
@@ -14,11 +15,13 @@ from __future__ import annotations
 import asyncio
 import hmac
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from http import HTTPStatus
 
+from vla.deploy.batcher import BatchedPolicy, InferenceBatcher
 from vla.deploy.session import MODES, RequestError, Session, camera_keys
 from vla.deploy.wire import WireError, packb, unpackb
 from vla.inference.base import RolloutStrategy
@@ -37,13 +40,26 @@ class ServeConfig:
     # a session that sends no request for this long is closed (code 1008, saying why): idle clients,
     # keepalive pings or not, cannot hold the slots that others need
     idle_timeout_s: float = 60.0
+    # sessions' sampling calls that arrive within this window share one forward pass (vla.deploy.batcher),
+    # up to batch_rows observations; false: each request runs its own, `workers` at a time
+    batching: bool = True
+    batch_window_ms: float = 2.0
+    batch_rows: int = 64
+    # fairness: requests waiting for inference across all sessions (beyond: "server busy" for that request),
+    # and optionally a per-connection rate (requests/s, a token bucket with a burst of 2 s worth)
+    max_queue: int = 64
+    max_requests_per_s: float | None = None
 
     def __post_init__(self) -> None:
         if not self.idle_timeout_s > 0:
             raise ValueError(f"serve: idle_timeout_s must be > 0 seconds, got {self.idle_timeout_s}")
+        if self.batch_window_ms < 0:
+            raise ValueError(f"serve: batch_window_ms must be >= 0, got {self.batch_window_ms}")
+        if self.max_requests_per_s is not None and not self.max_requests_per_s > 0:
+            raise ValueError(f"serve: max_requests_per_s must be > 0 or null, got {self.max_requests_per_s}")
         if self.mode not in MODES:
             raise ValueError(f"serve: mode must be one of {MODES}, got {self.mode!r}")
-        for name in ("max_sessions", "max_request_bytes", "workers"):
+        for name in ("max_sessions", "max_request_bytes", "workers", "batch_rows", "max_queue"):
             if getattr(self, name) < 1:
                 raise ValueError(f"serve: {name} must be >= 1, got {getattr(self, name)}")
         if not 0 <= self.port < 65536:
@@ -74,7 +90,13 @@ class PolicyServer:
             },
             **(metadata or {}),
         }
-        self._pool = ThreadPoolExecutor(max_workers=cfg.workers, thread_name_prefix="vla-infer")
+        self.batcher = (
+            InferenceBatcher(policy, cfg.batch_window_ms / 1000, cfg.batch_rows) if cfg.batching else None
+        )
+        self.waiting = 0  # requests handed to inference and not yet answered, over all sessions
+        # batched: each session's thread waits on the batcher, which alone runs the policy
+        threads = cfg.max_sessions if self.batcher else cfg.workers
+        self._pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="vla-infer")
         self._server = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
@@ -95,9 +117,11 @@ class PolicyServer:
         if len(self.sessions) >= self.cfg.max_sessions:
             await ws.close(1013, f"server busy: {self.cfg.max_sessions} sessions already")
             return
-        session = Session(self.policy, self.cfg.mode, self.make_strategy)
+        view = BatchedPolicy(self.policy, self.batcher) if self.batcher else self.policy
+        session = Session(view, self.cfg.mode, self.make_strategy)
         self.sessions.add(session)
         loop = asyncio.get_running_loop()
+        bucket = RateLimit(self.cfg.max_requests_per_s) if self.cfg.max_requests_per_s else None
         try:
             await ws.send(packb(self.metadata))
             while True:
@@ -112,6 +136,15 @@ class PolicyServer:
                 if len(message) > self.cfg.max_request_bytes:
                     await ws.send(f"bad request: {len(message)} bytes, at most {self.cfg.max_request_bytes}")
                     continue
+                if bucket is not None and not bucket.take():
+                    await ws.send(
+                        f"rate limited: at most {self.cfg.max_requests_per_s:g} requests/s per connection"
+                    )
+                    continue
+                if self.waiting >= self.cfg.max_queue:
+                    await ws.send(f"server busy: {self.waiting} requests already wait for inference; retry")
+                    continue
+                self.waiting += 1
                 try:
                     request = unpackb(message)
                     reply = await loop.run_in_executor(self._pool, session.handle, request)
@@ -121,6 +154,8 @@ class PolicyServer:
                 except Exception as err:  # the policy failed on this request: say so, keep serving
                     await ws.send(f"server error: {type(err).__name__}: {err}")
                     continue
+                finally:
+                    self.waiting -= 1
                 self.served += 1
                 await ws.send(packb(reply))
         except ConnectionClosed:
@@ -181,3 +216,22 @@ class PolicyServer:
             self._loop.call_soon_threadsafe(self._loop.stop)
             self._thread.join(30)
         self._pool.shutdown(wait=False)
+        if self.batcher is not None:
+            self.batcher.close()
+
+
+class RateLimit:
+    """A token bucket: `rate` requests/s on average, bursts of up to 2 s worth."""
+
+    def __init__(self, rate: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.rate, self.capacity, self.clock = rate, max(1.0, 2 * rate), clock
+        self.tokens, self.last = self.capacity, clock()
+
+    def take(self) -> bool:
+        now = self.clock()
+        self.tokens = min(self.capacity, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if self.tokens < 1:
+            return False
+        self.tokens -= 1
+        return True
