@@ -11,40 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import torch
 
-from vla.eval.bench import median_ms, replan_ms
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def build_policy(args: argparse.Namespace):
-    from hydra import compose, initialize_config_dir
-
-    from vla.checkpoint import load_policy
-    from vla.envs import EnvConfig
-    from vla.envs.make import make_env
-    from vla.policy import FlowPolicy, PolicyConfig
-    from vla.types import DataSpec
-    from vla.utils.config import build_dataclass, to_plain
-
-    with initialize_config_dir(config_dir=str(ROOT / "configs"), version_base="1.3"):
-        cfg = compose("train", overrides=[f"model={args.model}", *args.overrides])
-    env_cfg = build_dataclass(EnvConfig, to_plain(cfg.env), "env")
-    env = make_env(env_cfg)
-    obs = {k: v[None] for k, v in env.reset(0).items()}
-    obs["instruction"] = [env.instruction]
-    env.close()
-    if args.ckpt:
-        return load_policy(args.ckpt), obs, f"checkpoint {args.ckpt}"
-    policy_cfg = build_dataclass(PolicyConfig, to_plain(cfg.model.policy), "model.policy")
-    spec = DataSpec({k: int(obs[k].shape[-1]) for k in policy_cfg.state_keys}, 7)
-    policy = FlowPolicy(policy_cfg, spec)
-    states = torch.cat([torch.as_tensor(obs[k], dtype=torch.float32) for k in policy_cfg.state_keys], -1)
-    policy.fit_normalizers(states.repeat(2, 1) + torch.tensor([[0.0], [1.0]]), torch.rand(8, 7) * 2 - 1)
-    return policy.eval(), obs, f"model={args.model} (random weights)"
+from vla.eval.bench import bench_policy, median_ms, replan_ms
 
 
 def main() -> None:
@@ -63,7 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     samples = [int(n) for n in args.samples.split(",")]
-    policy, obs, what = build_policy(args)
+    policy, obs, what = bench_policy(args.model, args.overrides, args.ckpt)
     policy.to(args.device)
     params = sum(p.numel() for p in policy.trainable_parameters())
     ms = replan_ms(policy, obs, samples, args.repeats)

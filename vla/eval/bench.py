@@ -5,10 +5,13 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 
 import torch
 
 from vla.policy import FlowPolicy
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3, sync: bool = False) -> float:
@@ -32,3 +35,33 @@ def replan_ms(policy: FlowPolicy, obs: Mapping, samples: Sequence[int], repeats:
     return [
         median_ms(lambda n=n: policy.sample_chunks(obs, n, seeds=[0]), repeats, sync=sync) for n in samples
     ]
+
+
+def bench_policy(model: str = "flow_mlp", overrides: Sequence[str] = (), ckpt: str | None = None):
+    """(policy, one observation of the default env as a batch of one, what it is) for the benchmark
+    scripts: a checkpoint, or configs/model/<model>.yaml with random weights (timing depends on the
+    architecture, not the weights)."""
+    from hydra import compose, initialize_config_dir
+
+    from vla.checkpoint import load_policy
+    from vla.envs import EnvConfig
+    from vla.envs.make import make_env
+    from vla.policy import PolicyConfig
+    from vla.types import DataSpec
+    from vla.utils.config import build_dataclass, to_plain
+
+    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+        cfg = compose("train", overrides=[f"model={model}", *overrides])
+    env_cfg = build_dataclass(EnvConfig, to_plain(cfg.env), "env")
+    env = make_env(env_cfg)
+    obs = {k: v[None] for k, v in env.reset(0).items()}
+    obs["instruction"] = [env.instruction]
+    env.close()
+    if ckpt:
+        return load_policy(ckpt), obs, f"checkpoint {ckpt}"
+    policy_cfg = build_dataclass(PolicyConfig, to_plain(cfg.model.policy), "model.policy")
+    spec = DataSpec({k: int(obs[k].shape[-1]) for k in policy_cfg.state_keys}, 7)
+    policy = FlowPolicy(policy_cfg, spec)
+    states = torch.cat([torch.as_tensor(obs[k], dtype=torch.float32) for k in policy_cfg.state_keys], -1)
+    policy.fit_normalizers(states.repeat(2, 1) + torch.tensor([[0.0], [1.0]]), torch.rand(8, 7) * 2 - 1)
+    return policy.eval(), obs, f"model={model} (random weights)"
