@@ -14,7 +14,7 @@ from vla.deploy.server import PolicyServer, ServeConfig
 from vla.deploy.session import Session
 from vla.deploy.wire import packb, unpackb
 from vla.inference.strategies import AdaptiveChunking, FixedChunk, TemporalEnsembling
-from vla.policy import FlowPolicy
+from vla.policy import FlowPolicy, PolicyConfig
 
 openpi_client = pytest.importorskip("openpi_client.websocket_client_policy")
 sync_client = pytest.importorskip("websockets.sync.client")
@@ -344,3 +344,69 @@ def test_idle_sessions_are_closed_so_a_good_client_is_served(server) -> None:
         reasons.append(closed.value.rcvd.reason if closed.value.rcvd else "")
     assert sum("idle for 1 s" in r for r in reasons) == 16 and sum("busy" in r for r in reasons) == 4
     assert client(s).infer(obs())["actions"].shape == (4, 7)
+
+
+def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_process(server) -> None:
+    """A policy with a frozen image encoder and the instruction: seeded Lift episodes through openpi's
+    client (cameras as uint8 [H, W, 3], the instruction as `prompt`) execute the actions the same policy
+    and strategy choose in process, from the same rendered observations."""
+    import torch
+
+    from vla.deploy.runner import AsyncRunner
+    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+    from vla.types import DataSpec
+
+    torch.manual_seed(0)
+    encoder = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32}
+    policy = FlowPolicy(
+        PolicyConfig(
+            state_keys=["robot0_eef_pos"], horizon=8, head={"kind": "mlp", "hidden_dim": 32}, encoder=encoder
+        ),
+        DataSpec({"robot0_eef_pos": 3}, 7),
+    )
+    policy.fit_normalizers(torch.randn(50, 3), torch.rand(50, 7) * 0.2 - 0.1)
+    policy.eval()
+    cfg, steps = EnvConfig(task="Lift", horizon=40, cameras=["agentview"], image_size=32), 12
+
+    class Recording:
+        def __init__(self) -> None:
+            self.env, self.actions = RobosuiteEnv(cfg), []
+
+        def reset(self, seed):
+            return self.env.reset(seed)
+
+        def step(self, action):
+            self.actions.append(np.asarray(action, np.float64))
+            return self.env.step(action)
+
+    def in_process(seed: int) -> np.ndarray:
+        env, strategy = RobosuiteEnv(cfg), FixedChunk(h=4)
+        strategy.start(1)
+        strategy.reset_env(0, 0, seed)
+        obs, actions = env.reset(seed), []
+        for t in range(steps):
+            batch = {k: np.asarray(obs[k])[None] for k in ("robot0_eef_pos", "agentview_image")}
+            action = strategy.act(policy, {**batch, "instruction": [env.instruction]}, [0], [t])[0]
+            actions.append(np.asarray(action, np.float64))
+            obs, *_ = env.step(action)
+        env.close()
+        return np.stack(actions)
+
+    s = PolicyServer(policy, ServeConfig(port=0), lambda: FixedChunk(h=4)).start_in_thread()
+    try:
+        remote = client(s)
+        assert remote.get_server_metadata()["inputs"]["agentview_image"]["dtype"] == "uint8"
+        for seed in (3, 4):
+            robot = Recording()
+            runner = AsyncRunner(
+                remote.infer,
+                ["robot0_eef_pos"],
+                0,
+                camera_keys=["agentview_image"],
+                prompt=robot.env.instruction,
+            )
+            runner.run_episode(robot, seed, steps)
+            robot.env.close()
+            np.testing.assert_allclose(np.stack(robot.actions), in_process(seed), atol=1e-5)
+    finally:
+        s.stop()

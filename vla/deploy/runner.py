@@ -16,7 +16,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
@@ -82,6 +82,8 @@ class AsyncRunner:
         clock: Callable[[], float] = time.perf_counter,
         sleep: Callable[[float], None] = time.sleep,
         launch: Callable[[Callable[[], dict]], Future] | None = None,
+        camera_keys: Sequence[str] = (),
+        prompt: str | None = None,
     ) -> None:
         if control_hz < 0:
             raise ValueError(f"control_hz must be >= 0, got {control_hz}")
@@ -90,6 +92,7 @@ class AsyncRunner:
         if request_timeout_s <= 0:
             raise ValueError(f"request_timeout_s must be > 0, got {request_timeout_s}")
         self.infer, self.state_keys, self.control_hz = infer, list(state_keys), control_hz
+        self.camera_keys, self.prompt = list(camera_keys), prompt  # a pixel / language policy's inputs
         self.controller, self.timeout = controller, request_timeout_s
         self.clock, self.sleep = clock, sleep
         self._pool = (
@@ -98,7 +101,11 @@ class AsyncRunner:
         self.launch = launch or (lambda call: self._pool.submit(call))
 
     def _request(self, obs: dict, extra: dict) -> dict:
-        return {**{k: np.asarray(obs[k], dtype=np.float32) for k in self.state_keys}, **extra}
+        request = {k: np.asarray(obs[k], dtype=np.float32) for k in self.state_keys}
+        request.update({k: np.asarray(obs[k], dtype=np.uint8) for k in self.camera_keys})  # [H, W, 3]
+        if self.prompt is not None:
+            request["prompt"] = self.prompt
+        return {**request, **extra}
 
     def run_episode(self, env, seed: int, max_steps: int) -> EpisodeLog:
         obs = env.reset(seed)
