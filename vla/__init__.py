@@ -13,14 +13,12 @@ _configure_gl()
 def _register_gym_envs() -> None:
     """gymnasium.make("vla/<Task>-v0") after `import vla`; the env class loads only when one is made."""
     try:
-        import gymnasium
+        import gymnasium  # noqa: F401  (only whether it is installed)
     except ImportError:  # gymnasium is a dependency, but a trimmed install keeps working without it
         return
-    from vla.envs.tasks import TASKS
+    from vla.envs.gym_ids import register_all
 
-    for task in TASKS:
-        if f"vla/{task}-v0" not in gymnasium.registry:
-            gymnasium.register(f"vla/{task}-v0", entry_point="vla.envs.gym:VLAEnv", kwargs={"task": task})
+    register_all()
 
 
 _register_gym_envs()

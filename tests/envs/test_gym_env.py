@@ -32,3 +32,27 @@ def test_every_task_is_registered() -> None:
     from vla.envs.tasks import TASKS
 
     assert {f"vla/{t}-v0" for t in TASKS} <= set(gymnasium.registry)
+
+
+def test_the_spec_carries_the_cap_and_lerobot_keys_are_an_option() -> None:
+    """lerobot-eval reads `_max_episode_steps` from the spec, and LeRobot's gym envs name their
+    observations `agent_pos` and `pixels`."""
+    from gymnasium.utils.env_checker import check_env
+
+    import vla  # noqa: F401
+    from vla.envs.tasks import TASKS
+
+    assert gymnasium.spec("vla/Lift-v0").max_episode_steps == TASKS["Lift"].horizon
+    env = gymnasium.make("vla/Lift-v0", obs_format="lerobot", cameras=("agentview",), image_size=32)
+    assert env.get_wrapper_attr("_max_episode_steps") == TASKS["Lift"].horizon
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=5)
+    assert set(obs) == {"agent_pos", "pixels"} and obs["pixels"]["agentview"].shape == (32, 32, 3)
+    plain, _ = gymnasium.make("vla/Lift-v0", cameras=("agentview",), image_size=32).reset(seed=5)
+    from vla.envs.gym import STATE_KEYS
+
+    np.testing.assert_array_equal(obs["agent_pos"], np.concatenate([plain[k] for k in STATE_KEYS]))
+    np.testing.assert_array_equal(obs["pixels"]["agentview"], plain["agentview_image"])
+    with pytest.raises(ValueError, match="obs_format must be one of"):
+        gymnasium.make("vla/Lift-v0", obs_format="aloha")
+    env.close()

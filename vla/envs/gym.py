@@ -6,7 +6,9 @@ the 7-D OSC delta in [-1, 1]. `reset(seed=s)` is `RobosuiteEnv.reset(s)`: the sa
 benchmark's episodes start from; without a seed one is drawn from the env's own generator.
 `options={"episode_seed": s}` takes any of our episode seeds, also the negative ones that start a LIBERO
 task from its official init states (`vla.envs.libero.official_seed`).
-`terminated` is task success, `truncated` the rollout cap.
+`terminated` is task success, `truncated` the rollout cap, which the registered spec also carries as
+`max_episode_steps` (`lerobot-eval` reads it). `obs_format="lerobot"` gives LeRobot's gym observation
+keys: `agent_pos` (the state keys concatenated) and `pixels` ({camera: image}).
 """
 
 from __future__ import annotations
@@ -17,11 +19,12 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from vla.envs.gym_ids import register_all
 from vla.envs.make import make_env
 from vla.envs.robosuite_env import EnvConfig
-from vla.envs.tasks import TASKS
 
 STATE_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state")
+OBS_FORMATS = ("vla", "lerobot")  # our keys, or LeRobot's gym keys (`agent_pos`, `pixels`)
 
 
 class VLAEnv(gymnasium.Env):
@@ -37,9 +40,13 @@ class VLAEnv(gymnasium.Env):
         render_mode: str | None = None,
         render_camera: str = "agentview",
         render_size: int = 128,
+        obs_format: str = "vla",
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if obs_format not in OBS_FORMATS:
+            raise ValueError(f"obs_format must be one of {OBS_FORMATS}, got {obs_format!r}")
+        self.obs_format = obs_format
         self.render_mode = render_mode
         cfg = EnvConfig(
             task=task,
@@ -60,13 +67,28 @@ class VLAEnv(gymnasium.Env):
             for k in self.state_keys
         }
         boxes |= {k: spaces.Box(0, 255, shape=np.shape(first[k]), dtype=np.uint8) for k in self.cameras}
+        if obs_format == "lerobot":  # LeRobot's gym envs: one `agent_pos` vector and the cameras as `pixels`
+            width = sum(int(np.prod(np.shape(first[k]))) for k in self.state_keys)
+            boxes = {"agent_pos": spaces.Box(-np.inf, np.inf, shape=(width,), dtype=np.float32)}
+            if self.cameras:
+                boxes["pixels"] = spaces.Dict(
+                    {
+                        c.removesuffix("_image"): spaces.Box(0, 255, np.shape(first[c]), np.uint8)
+                        for c in self.cameras
+                    }
+                )
         self.observation_space = spaces.Dict(boxes)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.env.action_dim,), dtype=np.float32)
 
-    def _observe(self, raw: dict) -> dict[str, np.ndarray]:
+    def _observe(self, raw: dict) -> dict:
         out = {k: np.asarray(raw[k], dtype=np.float32) for k in self.state_keys}
-        out |= {k: np.asarray(raw[k], dtype=np.uint8) for k in self.cameras}
-        return out
+        cameras = {k: np.asarray(raw[k], dtype=np.uint8) for k in self.cameras}
+        if self.obs_format == "lerobot":
+            lerobot: dict = {"agent_pos": np.concatenate([out[k].reshape(-1) for k in self.state_keys])}
+            if cameras:
+                lerobot["pixels"] = {k.removesuffix("_image"): v for k, v in cameras.items()}
+            return lerobot
+        return out | cameras
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -86,17 +108,6 @@ class VLAEnv(gymnasium.Env):
 
     def close(self) -> None:
         self.env.close()
-
-
-def register_all() -> list[str]:
-    """Register vla/<Task>-v0 for every task this package knows (idempotent)."""
-    ids = []
-    for task in TASKS:
-        env_id = f"vla/{task}-v0"
-        if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point="vla.envs.gym:VLAEnv", kwargs={"task": task})
-        ids.append(env_id)
-    return ids
 
 
 register_all()
