@@ -79,3 +79,37 @@ def test_a_pickle_in_place_of_the_weights_is_refused_unread(tmp_path: Path) -> N
     with pytest.raises(PretrainedError, match="unreadable safetensors"):
         from_pretrained(out)
     assert not marker.exists()
+
+
+def test_a_hub_id_loads_from_the_offline_cache_pinned_to_a_revision(tmp_path: Path, monkeypatch) -> None:
+    """`from_pretrained("user/repo")` as LeRobot does it: hf_hub_download of the three files, from the
+    cache only when offline; a revision pins the snapshot, and a repo not in the cache is named."""
+    import shutil
+
+    from huggingface_hub import constants
+
+    monkeypatch.setattr(constants, "HF_HUB_OFFLINE", True)
+    policy = tiny_policy()
+    saved = save_pretrained(policy, tmp_path / "saved")
+    cache = tmp_path / "hub"
+    repo = cache / "models--someone--tiny-vla"
+    old, new = "a" * 40, "b" * 40
+    for commit in (old, new):
+        shutil.copytree(saved, repo / "snapshots" / commit, ignore=shutil.ignore_patterns(".vla-output.json"))
+    (repo / "refs").mkdir()
+    (repo / "refs" / "main").write_text(new)
+    with torch.no_grad():  # the old revision's weights differ: the pin must pick them
+        w = repo / "snapshots" / old
+        other = from_pretrained(w)
+        for p in other.parameters():
+            p.add_(1.0)
+    save_pretrained(other, tmp_path / "other")
+    shutil.copy(tmp_path / "other" / "model.safetensors", repo / "snapshots" / old / "model.safetensors")
+    obs = {"a": torch.zeros(1, 3), "b": torch.zeros(1, 2)}
+    expected = policy.sample_chunks(obs, 2, seeds=[0]).raw
+    loaded = from_pretrained("someone/tiny-vla", cache_dir=cache)
+    torch.testing.assert_close(loaded.sample_chunks(obs, 2, seeds=[0]).raw, expected)
+    pinned = from_pretrained("someone/tiny-vla", revision=old, cache_dir=cache)
+    assert not torch.allclose(pinned.sample_chunks(obs, 2, seeds=[0]).raw, expected)
+    with pytest.raises(PretrainedError, match=r"someone/absent: neither a local directory nor a hub repo"):
+        from_pretrained("someone/absent", cache_dir=cache)

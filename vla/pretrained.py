@@ -15,6 +15,7 @@ previous pretrained directory and the caller passes overwrite=True (vla.utils.io
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import torch
@@ -106,13 +107,59 @@ def safetensors_shapes(path: Path) -> dict[str, tuple[int, ...]]:
         raise PretrainedError(f"{path}: unreadable safetensors ({err})") from None
 
 
-def from_pretrained(directory: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
-    """Rebuild an eval-mode policy from a pretrained directory (no pickle anywhere). The config is
-    checked against the weights' shapes before the model is built, and the weights must be finite."""
+HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")  # user/repo, as the Hugging Face hub names a repo
+
+
+def is_hub_id(name: str | Path) -> bool:
+    """`user/repo` that is not a local path: where LeRobot falls back to the hub, so do we."""
+    return isinstance(name, str) and bool(HUB_ID.match(name)) and not Path(name).exists()
+
+
+def resolve_pretrained(
+    path_or_id: str | Path, revision: str | None = None, cache_dir: str | Path | None = None
+) -> Path:
+    """A local pretrained directory, or a hub repo's three files fetched by `hf_hub_download` (from the
+    cache only when HF_HUB_OFFLINE is set, as on this machine), pinned to `revision` when given. Only the
+    config and the two safetensors files are ever fetched, so no code comes with them."""
+    if not is_hub_id(path_or_id):
+        return Path(path_or_id)
+    from huggingface_hub import constants, hf_hub_download
+    from huggingface_hub.errors import HfHubHTTPError, LocalEntryNotFoundError
+
+    paths = []
+    for name in (CONFIG_FILE, WEIGHTS_FILE, STATS_FILE):
+        try:
+            paths.append(
+                hf_hub_download(
+                    str(path_or_id),
+                    name,
+                    revision=revision,
+                    cache_dir=cache_dir,
+                    local_files_only=constants.HF_HUB_OFFLINE,
+                )
+            )
+        except (LocalEntryNotFoundError, HfHubHTTPError, OSError, ValueError) as err:
+            raise PretrainedError(
+                f"{path_or_id}: neither a local directory nor a hub repo with {name} "
+                f"(revision {revision or 'main'}; offline: {constants.HF_HUB_OFFLINE}): {err}"
+            ) from None
+    return Path(paths[0]).parent
+
+
+def from_pretrained(
+    path_or_id: str | Path,
+    map_location: str | torch.device = "cpu",
+    *,
+    revision: str | None = None,
+    cache_dir: str | Path | None = None,
+) -> FlowPolicy:
+    """Rebuild an eval-mode policy from a pretrained directory or hub repo id (no pickle anywhere). The
+    config is checked against the weights' shapes before the model is built, and the weights must be
+    finite."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
-    d = Path(directory)
+    d = resolve_pretrained(path_or_id, revision, cache_dir)
     for name in (CONFIG_FILE, WEIGHTS_FILE, STATS_FILE):
         if not (d / name).is_file():
             raise PretrainedError(
@@ -142,8 +189,8 @@ def from_pretrained(directory: str | Path, map_location: str | torch.device = "c
 
 
 def load_any(path: str | Path, map_location: str | torch.device = "cpu") -> FlowPolicy:
-    """A pretrained directory or a Lightning checkpoint (read with weights_only=True)."""
-    if is_pretrained_dir(path):
+    """A pretrained directory or hub repo id, or a Lightning checkpoint (read with weights_only=True)."""
+    if is_pretrained_dir(path) or is_hub_id(path):
         return from_pretrained(path, map_location)
     from vla.checkpoint import load_policy
 
