@@ -176,10 +176,21 @@ FLOORS = [
     ["vla.types", "vla.utils"],  # data types and helpers that know no robot
     ["vla.envs", "vla.models"],  # simulators and networks, each on its own
     ["vla.policy", "vla.load_checks", "vla.checkpoint", "vla.pretrained", "vla.data"],
-    ["vla.inference", "vla.deploy", "vla.scheduler"],  # strategies (kernels import torch alone), serving, jobs
+    [
+        "vla.inference",
+        "vla.deploy",
+        "vla.scheduler",
+    ],  # strategies (kernels import torch alone), serving, jobs
     ["vla.eval"],  # rollouts, statistics, records on disk
     ["vla.protocol", "vla.registration", "vla.report"],  # choices from records, registration, reports
-    ["vla.callbacks", "vla.evaluate", "vla.lit_module", "vla.grid", "vla.benchmark", "vla.perf"],  # orchestration
+    [
+        "vla.callbacks",
+        "vla.evaluate",
+        "vla.lit_module",
+        "vla.grid",
+        "vla.benchmark",
+        "vla.perf",
+    ],  # orchestration
     ["vla.train"],
 ]
 

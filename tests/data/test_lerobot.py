@@ -77,7 +77,7 @@ def test_round_trip_against_our_hdf5(tmp_path: Path) -> None:
         np.testing.assert_array_equal(a.dones, b.dones)
         assert b.obs["agentview_image"].shape == a.obs["agentview_image"].shape
         error = np.abs(b.obs["agentview_image"].astype(float) - a.obs["agentview_image"]).mean()
-        assert error < 4.0, error  # h264 is lossy; yuv444 at high quality keeps it within a few levels
+        assert error < 6.0, error  # h264 is lossy, yuv420p halves the chroma: a few levels (the ramp wraps)
 
 
 def test_bad_folders_are_named(tmp_path: Path) -> None:
@@ -135,3 +135,27 @@ def test_stats_carry_quantiles_per_dataset_and_per_episode(tmp_path: Path) -> No
     rows = pq.read_table(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()
     np.testing.assert_allclose(rows[1]["stats/action/max"], eps[1].actions.max(0), rtol=1e-6)
     assert rows[0]["stats/observation.state/count"] == [12]
+
+
+def test_video_is_yuv420p_with_a_keyframe_every_two_frames(tmp_path: Path) -> None:
+    """As LeRobot writes it: 4:2:0 plays in browsers, and a short GOP keeps random access cheap."""
+    import re
+    import subprocess
+
+    import imageio_ffmpeg
+
+    from vla.data.lerobot import VIDEO_GOP, export_lerobot
+
+    write_dataset(tmp_path / "demos.hdf5", episodes(), {"env_name": "Lift"})
+    root = export_lerobot(read_dataset(tmp_path / "demos.hdf5"), tmp_path / "ds", task="lift")
+    video = root / "videos" / "observation.images.agentview" / "chunk-000" / "file-000.mp4"
+    ffmpeg = imageio_ffmpeg.get_ffmpeg_exe()
+    probe = subprocess.run([ffmpeg, "-i", str(video)], capture_output=True, text=True).stderr
+    assert "yuv420p" in probe, probe
+    keys = subprocess.run(
+        [ffmpeg, "-skip_frame", "nokey", "-i", str(video), "-vf", "showinfo", "-f", "null", "-"],
+        capture_output=True,
+        text=True,
+    ).stderr
+    frames = sum(len(ep.actions) for ep in episodes())
+    assert len(re.findall(r"\bn:\s*\d+", keys)) == -(-frames // VIDEO_GOP)  # 27 frames: 14 keyframes

@@ -28,6 +28,7 @@ from vla.utils.io import atomic_dir
 
 CODEBASE_VERSION = "v3.0"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+VIDEO_PIX_FMT, VIDEO_GOP = "yuv420p", 2  # LeRobot's encoding defaults
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 IMAGE_SUFFIX = "_image"
@@ -207,8 +208,16 @@ def export_lerobot(
             frames = np.concatenate([ep.obs[cam] for ep in episodes])
             path = tmp / VIDEO_PATH.format(video_key=feature, chunk_index=0, file_index=0)
             path.parent.mkdir(parents=True)
+            # as LeRobot writes video: yuv420p (browsers play it) and a keyframe every GOP frames (random
+            # access decodes at most GOP - 1 frames before the one asked for)
             with imageio.get_writer(
-                path, fps=fps, codec="libx264", quality=9, macro_block_size=1, pixelformat="yuv444p"
+                path,
+                fps=fps,
+                codec="libx264",
+                quality=9,
+                macro_block_size=1,
+                pixelformat=VIDEO_PIX_FMT,
+                ffmpeg_params=["-g", str(VIDEO_GOP)],
             ) as w:
                 for f in frames:
                     w.append_data(f)
@@ -220,7 +229,8 @@ def export_lerobot(
                 "info": {
                     "video.fps": fps,
                     "video.codec": "h264",
-                    "video.pix_fmt": "yuv444p",
+                    "video.pix_fmt": VIDEO_PIX_FMT,
+                    "video.g": VIDEO_GOP,
                     "video.height": h,
                     "video.width": w_,
                 },
