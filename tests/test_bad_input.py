@@ -154,6 +154,7 @@ def test_unknown_strategy_from_the_command_line() -> None:
     assert out.returncode != 0 and "unknown strategy ['nope']: choose from aac" in out.stderr, out.stderr
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_ctrl_c_during_collection_prints_one_line_and_keeps_the_demos(tmp_path: Path) -> None:
     out = tmp_path / "Lift.hdf5"
     parts = tmp_path / "Lift.hdf5.parts"

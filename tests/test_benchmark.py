@@ -123,7 +123,7 @@ def executor_for(kind: str, root: Path):
     return executor
 
 
-@pytest.mark.parametrize("kind", ["threads", "submitit-local"])
+@pytest.mark.parametrize("kind", ["threads", pytest.param("submitit-local", marks=pytest.mark.slow)])
 def test_scheduler_resumes_and_isolates_failures(tmp_path: Path, monkeypatch, kind: str) -> None:
     jobs = [
         _fake("train_seed0", tmp_path),

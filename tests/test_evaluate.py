@@ -45,6 +45,7 @@ def run(checkpoint: Path, out: Path, *extra: str) -> dict:
     return evaluate(cfg)
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_results_do_not_depend_on_env_count_and_resume(checkpoint: Path, tmp_path: Path) -> None:
     one = run(checkpoint, tmp_path / "one", "num_envs=1")
     two = run(checkpoint, tmp_path / "two", "num_envs=2", "subprocess=true")

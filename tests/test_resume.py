@@ -134,6 +134,7 @@ def train_script(root: Path, demos: Path, *extra: str) -> subprocess.CompletedPr
     )
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_a_killed_run_resumes_with_bids_weak_policy(lift_demos: Path, tmp_path: Path) -> None:
     killed = train_script(
         tmp_path,

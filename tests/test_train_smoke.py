@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from tests.conftest import compose_train
 from vla.train import train
 
@@ -40,6 +42,7 @@ def test_fast_dev_run_end_to_end(tmp_path: Path, lift_demos: Path) -> None:
         assert (out / artifact).stat().st_size > 0, artifact
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_every_strategy_inside_fit(tmp_path: Path, lift_demos: Path) -> None:
     """The callback runs one tiny episode per strategy inside trainer.fit: keys logged, artifacts written."""
     cfg = compose_train(
@@ -77,6 +80,7 @@ def test_every_strategy_inside_fit(tmp_path: Path, lift_demos: Path) -> None:
     assert (tmp_path / "run" / "checkpoints" / "best_success.ckpt").exists()
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_train_script_cli(tmp_path: Path, lift_demos: Path) -> None:
     """scripts/train.py as a user runs it: Hydra CLI overrides, composed config printed."""
     env = dict(os.environ, VLA_ROOT=str(tmp_path))

@@ -57,6 +57,7 @@ def test_the_scripted_policy_both_succeeds_and_fails(uninterrupted) -> None:
     assert 0 < successes < len(SEEDS)  # so equal counts below mean something
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_a_worker_killed_mid_rollout_changes_nothing(uninterrupted) -> None:
     runner = RolloutRunner(ENV, num_envs=2, subprocess=True)
     try:
@@ -79,6 +80,7 @@ class DiesAtStartOnce(SubprocEnvs):
             self.procs[i].kill()
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_a_worker_killed_at_start_up_is_started_again(uninterrupted, monkeypatch) -> None:
     made = []
 
@@ -98,6 +100,7 @@ def test_a_worker_killed_at_start_up_is_started_again(uninterrupted, monkeypatch
     assert outcome(ev.results, ev.records["fixed_h4"]) == uninterrupted
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_an_episode_that_keeps_failing_is_left_out_then_retried(uninterrupted, tmp_path: Path) -> None:
     evaluator = StrategyEvaluator(
         [ENV],

@@ -13,9 +13,11 @@ from vla.data.experts.phases import PhasedExpert
 from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
 
 TASKS = ["Stack", "PickPlaceCan", "Door", "NutAssemblyRound"]
+# Stack in make test; the other experts' episodes (10-15 s each) in the slow tier
+PARAMS = [t if t == "Stack" else pytest.param(t, marks=pytest.mark.slow) for t in TASKS]
 
 
-@pytest.fixture(scope="module", params=TASKS)
+@pytest.fixture(scope="module", params=PARAMS)
 def env(request):
     env = RobosuiteEnv(EnvConfig(task=request.param))
     yield env

@@ -57,6 +57,7 @@ def test_official_state_zero_after_the_wait_steps_is_not_a_success(task: str) ->
     env.close()
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_sampled_states_are_repeatable_and_never_official() -> None:
     task = "libero_object-3"
     env = LiberoEnv(EnvConfig(task=task))
@@ -133,6 +134,7 @@ def test_nothing_is_written_under_site_packages_or_home() -> None:
     assert (config_dir() / "config.yaml").is_file()
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_a_gymnasium_id_passes_the_env_checker() -> None:
     import gymnasium
     from gymnasium.utils.env_checker import check_env

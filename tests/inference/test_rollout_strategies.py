@@ -5,6 +5,7 @@ from __future__ import annotations
 from functools import partial
 from pathlib import Path
 
+import pytest
 import torch
 
 from tests.conftest import fit_briefly
@@ -24,6 +25,7 @@ from vla.lit_module import VLALitModule
 KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_every_strategy_with_two_workers(lift_demos: Path, tmp_path: Path) -> None:
     dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=KEYS, horizon=16, num_demos=4, batch_size=64)
     module = VLALitModule(
