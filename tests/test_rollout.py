@@ -72,7 +72,6 @@ def test_wilson_interval_known_values() -> None:
         wilson_interval(11, 10)
 
 
-@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_subprocess_workers_match_in_process_and_survive_a_crash() -> None:
     from vla.envs.vector import SubprocEnvs
 

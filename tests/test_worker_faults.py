@@ -52,6 +52,7 @@ def uninterrupted() -> tuple[list, list]:
         runner.close()
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); the crash contract's fast test is tests/test_rollout.py
 def test_the_scripted_policy_both_succeeds_and_fails(uninterrupted) -> None:
     successes = sum(row[1] for row in uninterrupted[0])
     assert 0 < successes < len(SEEDS)  # so equal counts below mean something
