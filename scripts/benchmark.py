@@ -33,8 +33,12 @@ def main(cfg: DictConfig) -> None:
         chosen = pilot_choices(bench.root, record)
         print(yaml.safe_dump({"choices": {k: chosen[k] for k in CHOSEN}}, sort_keys=False), end="")
         caps = pilot_caps(bench.root, record["parts"])
-        print(f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}")
         censored = censored_pilots(bench.root, record["parts"], bench.horizons)
+        if bench.fixed_caps:  # the tasks' own caps: what the pilot says of them, nothing to refit
+            print(f"# fixed caps (the tasks' own); pilot successes in their last 10%: {json.dumps(censored)}")
+            censored = []
+        else:
+            print(f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}")
         if censored:  # register=true refuses these: the pilot's own cap may have cut longer successes off
             print(
                 f"# pilot successes in the last 10% of their cap, rerun with a higher cap: {json.dumps(censored)}"
