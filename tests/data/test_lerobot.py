@@ -159,3 +159,26 @@ def test_video_is_yuv420p_with_a_keyframe_every_two_frames(tmp_path: Path) -> No
     ).stderr
     frames = sum(len(ep.actions) for ep in episodes())
     assert len(re.findall(r"\bn:\s*\d+", keys)) == -(-frames // VIDEO_GOP)  # 27 frames: 14 keyframes
+
+
+def test_env_args_dropped_by_lerobots_tools_are_rebuilt_from_the_data(tmp_path: Path) -> None:
+    """LeRobot's merge / split / delete keep only the info.json fields they know, so our `vla` block goes;
+    a re-import then names the env from the episodes' task instruction instead of returning nothing."""
+    import json
+
+    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_import import import_lerobot
+    from vla.envs.tasks import TASKS
+
+    assert len({s.instruction for s in TASKS.values()}) == len(TASKS)  # an instruction names one task
+    write_dataset(tmp_path / "demos.hdf5", episodes(camera=False), {"env_name": "Lift"})
+    root = export_lerobot(
+        read_dataset(tmp_path / "demos.hdf5"), tmp_path / "ds", task=TASKS["Lift"].instruction
+    )
+    info_path = root / "meta" / "info.json"
+    info = json.loads(info_path.read_text())
+    del info["vla"]  # what merge_datasets writes
+    info_path.write_text(json.dumps(info))
+    back, env_args = import_lerobot(root)
+    assert env_args["env_name"] == "Lift" and len(back) == 2
+    assert set(back[0].obs) == {"robot0_eef_pos", "object-state"}  # the keys, from the state's names

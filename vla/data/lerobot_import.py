@@ -249,7 +249,18 @@ def import_lerobot(
                 {"instruction": (row.get("tasks") or [""])[0]},
             )
         )
-    return out, (info.get("vla") or {}).get("env_args") or {}
+    env_args = (info.get("vla") or {}).get("env_args") or rebuilt_env_args(out)
+    return out, env_args
+
+
+def rebuilt_env_args(episodes: list[Episode]) -> dict:
+    """The env args LeRobot's tools drop with our `vla` block of info.json (merge, split, delete), rebuilt
+    from the data: the task whose instruction the episodes carry. {} when no known task has it."""
+    from vla.envs.tasks import TASKS
+
+    instructions = {ep.attrs.get("instruction", "") for ep in episodes} if episodes else set()
+    names = sorted(name for name, spec in TASKS.items() if spec.instruction in instructions)
+    return {"env_name": names[0], "rebuilt_from": "the episodes' task instruction"} if len(names) == 1 else {}
 
 
 def as_hdf5(root: str | Path, cache_dir: str | Path | None = None) -> Path:
