@@ -38,7 +38,9 @@ def main(cfg: DictConfig) -> None:
             print(f"# fixed caps (the tasks' own); pilot successes in their last 10%: {json.dumps(censored)}")
             censored = []
         else:
-            print(f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}")
+            print(
+                f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}"
+            )
         if censored:  # register=true refuses these: the pilot's own cap may have cut longer successes off
             print(
                 f"# pilot successes in the last 10% of their cap, rerun with a higher cap: {json.dumps(censored)}"
@@ -73,8 +75,8 @@ def main(cfg: DictConfig) -> None:
     else:  # the report describes the grid as configured now (deviations from its registration listed)
         save_report_grid(bench)
     seed_set = cfg.get("report_seed_set")
-    print(
-        write_report(
+    try:
+        report = write_report(
             bench.root,
             cfg.report_dir,
             command=cfg.command,
@@ -82,7 +84,13 @@ def main(cfg: DictConfig) -> None:
             meta_dir=bench.meta,
             overwrite=True,
         )
-    )
+    except (
+        FileNotFoundError
+    ) as err:  # only the checkpoint sweep has run: no part the report tables has records
+        report = (
+            f"no report yet: {err}\n(the sweep's rates: python scripts/benchmark.py grid=<name> choose=true)"
+        )
+    print(report)
     print(f"benchmark: {time.time() - start:.0f} s in this invocation; report in {cfg.report_dir}")
 
 

@@ -88,4 +88,8 @@ primary:                  # stratified sign-flip over task x training-seed cells
   - {name: P1, comparison: aac_pilot - fixed_h16}
   - {name: P2, comparison: aac_pilot - best_fixed_pilot}
   - {name: P3, comparison: aac_pilot - ensemble}
-choices: {}               # STATUS: the pilot has not run; nothing is registered
+choices:                  # from `choose=true` on the pilot records (vla.protocol.pilot_choices); nothing registered yet
+  # the checkpoint sweep at h = 16 on 5 sampled states per task and seed, pooled per suite: libero_spatial
+  # 66% at epoch 39, 71% at epoch 59; libero_object 73% and 85%
+  checkpoints: {libero_spatial-0: epoch_059.ckpt, libero_spatial-1: epoch_059.ckpt, libero_spatial-2: epoch_059.ckpt, libero_spatial-3: epoch_059.ckpt, libero_spatial-4: epoch_059.ckpt, libero_spatial-5: epoch_059.ckpt, libero_spatial-6: epoch_059.ckpt, libero_spatial-7: epoch_059.ckpt, libero_spatial-8: epoch_059.ckpt, libero_spatial-9: epoch_059.ckpt, libero_object-0: epoch_059.ckpt, libero_object-1: epoch_059.ckpt, libero_object-2: epoch_059.ckpt, libero_object-3: epoch_059.ckpt, libero_object-4: epoch_059.ckpt, libero_object-5: epoch_059.ckpt, libero_object-6: epoch_059.ckpt, libero_object-7: epoch_059.ckpt, libero_object-8: epoch_059.ckpt, libero_object-9: epoch_059.ckpt}
+  dropped: {}
