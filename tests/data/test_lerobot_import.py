@@ -38,6 +38,7 @@ def set_rows(root: Path, rows: list[dict]) -> None:
 
 def test_an_episode_in_a_second_video_file_gets_its_own_frames(tmp_path: Path) -> None:
     eps = episodes(2)
+    eps[1].obs["agentview_image"] = 255 - eps[1].obs["agentview_image"]  # another episode's frames differ
     one = export_lerobot(eps[:1], tmp_path / "one", "lift")
     two = export_lerobot(eps[1:], tmp_path / "two", "lift")
     both = export_lerobot(eps, tmp_path / "both", "lift", overwrite=False)
@@ -51,7 +52,10 @@ def test_an_episode_in_a_second_video_file_gets_its_own_frames(tmp_path: Path) -
     back, _ = import_lerobot(both)
     for ours, theirs in zip(eps, back, strict=True):
         error = np.abs(theirs.obs["agentview_image"].astype(float) - ours.obs["agentview_image"]).mean()
-        assert error < 4.0, error
+        assert error < 6.0, error  # lossy yuv420p H.264: a few levels
+    n = len(eps[0].actions)
+    wrong = np.abs(back[1].obs["agentview_image"][:n].astype(float) - eps[0].obs["agentview_image"]).mean()
+    assert wrong > 50, wrong  # episode 0's frames would be far off: the check bites
 
 
 def test_another_fps_is_refused_not_trained_at_20_hz(tmp_path: Path) -> None:
