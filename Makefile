@@ -6,6 +6,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# pytest-xdist workers, one per core (on this 2-core machine: 464 s serial, 319 s with -n 2)
+TEST_WORKERS ?= auto
 MESA_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
@@ -36,14 +38,14 @@ install: $(STAMP) weights mesa  ## create .venv and install (done by demo and te
 demo: install  ## collect Lift demos, train the policy, run rollouts, print success rates
 	$(BIN)/python scripts/train.py $(ARGS)
 
-test: install  ## run the test suite (slow tests excluded)
-	$(BIN)/python -m pytest -q
+test: install  ## run the test suite (slow tests excluded), on every core (pytest-xdist)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 test-all: install  ## run every test, the slow ones included
-	$(BIN)/python -m pytest -q -m ""
+	$(BIN)/python -m pytest -q -m "" -n $(TEST_WORKERS)
 
 test-slow: install  ## only the slow tier (what .ci/run runs after make test)
-	$(BIN)/python -m pytest -q -m slow
+	$(BIN)/python -m pytest -q -m slow -n $(TEST_WORKERS)
 
 lint: install  ## ruff
 	$(BIN)/ruff check .

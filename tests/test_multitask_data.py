@@ -15,6 +15,7 @@ from vla.lit_module import VLALitModule
 KEYS = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
 
 
+@pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
 def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
     dm = DemoDataModule(
         dataset_path=str(tmp_path / "{task}.hdf5"),

@@ -76,7 +76,9 @@ def test_a_folder_of_other_files_survives_byte_for_byte(tmp_path: Path, kind: st
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]  # no temporaries left behind
 
 
-@pytest.mark.parametrize("kind", sorted(WRITERS))
+@pytest.mark.parametrize(
+    "kind", [pytest.param(k, marks=pytest.mark.slow) if k == "report" else k for k in sorted(WRITERS)]
+)  # the report writer runs a whole report (~12 s): slow tier
 def test_a_previous_output_is_replaced_only_with_overwrite(tmp_path: Path, kind: str) -> None:
     target = tmp_path / "out"
     WRITERS[kind](target)

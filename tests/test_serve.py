@@ -346,6 +346,7 @@ def test_idle_sessions_are_closed_so_a_good_client_is_served(server) -> None:
     assert client(s).infer(obs())["actions"].shape == (4, 7)
 
 
+@pytest.mark.slow  # rendered Lift episodes both ways (~25 s); make test keeps the in-process pixel request test
 def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_process(server) -> None:
     """A policy with a frozen image encoder and the instruction: seeded Lift episodes through openpi's
     client (cameras as uint8 [H, W, 3], the instruction as `prompt`) execute the actions the same policy
