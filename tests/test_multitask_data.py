@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from tests.conftest import fit_briefly
 from vla.data.collect import CollectConfig
 from vla.data.datamodule import DemoDataModule
