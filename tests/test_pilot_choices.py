@@ -35,6 +35,17 @@ def write(root: Path, part: str, task: str, rows: list[EpisodeResult], noise: in
     write_episodes_csv(rows, root / part / "nominal" / "seed0" / f"noise{noise}" / task / "episodes.csv")
 
 
+def write_sweep(root: Path, sweep: dict[str, dict[str, int]]) -> dict:
+    """The checkpoint sweep's records ({checkpoint: {task: successes of 10 at h = 16}}) and their parts."""
+    parts = {}
+    for checkpoint, rates in sweep.items():
+        name = f"pilot_{checkpoint}"
+        parts[name] = {"seed_set": "pilot", "checkpoint": f"{checkpoint}.ckpt", "tasks": list(rates)}
+        for task, k in rates.items():
+            write(root, name, task, outcomes(task, "fixed_h16", k))
+    return parts
+
+
 def pilot_root(root: Path, main_success: int) -> dict:
     """A benchmark root whose pilot says: Lift at epoch_040 (epoch_060 saturates), Door at epoch_060,
     Nut dropped; Lift best at h4, Door at h16; the tuned AAC candidate beats the paper's settings."""
@@ -43,12 +54,7 @@ def pilot_root(root: Path, main_success: int) -> dict:
         "epoch_040": {"Lift": 7, "Door": 7, "Nut": 2},
         "epoch_060": {"Lift": 10, "Door": 8, "Nut": 3},
     }
-    parts = {}
-    for checkpoint, rates in sweep.items():
-        name = f"pilot_{checkpoint}"
-        parts[name] = {"seed_set": "pilot", "checkpoint": f"{checkpoint}.ckpt", "tasks": list(rates)}
-        for task, k in rates.items():
-            write(root, name, task, outcomes(task, "fixed_h16", k))
+    parts = write_sweep(root, sweep)
     pilot = {
         "Lift": {"fixed_h4": 8, "fixed_h16": 7, "aac": 5, "aac_tune_a1p5_mean": 8},
         "Door": {"fixed_h4": 3, "fixed_h16": 8, "aac": 7, "aac_tune_a1p5_mean": 8},
@@ -209,12 +215,7 @@ def test_a_suite_policy_is_chosen_for_on_its_pooled_tasks(tmp_path: Path) -> Non
     episodes and hold for each of its tasks, even where one task alone would choose otherwise; the band
     [0, 1] takes the highest success, where the default band (50-90%) would refuse a saturated one."""
     sweep = {"epoch_039": {"a-0": 9, "a-1": 3, "b-0": 8}, "epoch_059": {"a-0": 6, "a-1": 7, "b-0": 10}}
-    parts = {}
-    for checkpoint, rates in sweep.items():
-        name = f"pilot_{checkpoint}"
-        parts[name] = {"seed_set": "pilot", "checkpoint": f"{checkpoint}.ckpt", "tasks": list(rates)}
-        for task, k in rates.items():
-            write(tmp_path, name, task, outcomes(task, "fixed_h16", k))
+    parts = write_sweep(tmp_path, sweep)
     pilot = {
         "a-0": {"fixed_h4": 10, "fixed_h16": 2},
         "a-1": {"fixed_h4": 2, "fixed_h16": 9},
