@@ -15,7 +15,7 @@ export WANDB_MODE ?= offline
 export HF_HUB_OFFLINE ?= 1
 export TOKENIZERS_PARALLELISM ?= false
 
-.PHONY: demo test test-all test-slow lint format install weights mesa clean help
+.PHONY: demo test test-all test-slow test-interop lint format install weights mesa clean help
 
 help:  ## list targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -46,6 +46,18 @@ test-all: install  ## run every test, the slow ones included
 
 test-slow: install  ## only the slow tier (what .ci/run runs after make test)
 	$(BIN)/python -m pytest -q -m slow -n $(TEST_WORKERS)
+
+LEROBOT_VENV := .venv-lerobot
+$(LEROBOT_VENV)/.installed: tests/interop/requirements-lerobot.txt
+	@test -x $(LEROBOT_VENV)/bin/python || $(PYTHON) -m venv $(LEROBOT_VENV)
+	@echo ">> installing lerobot 0.4.4 into $(LEROBOT_VENV) (first run only)"
+	@set -o pipefail; { $(LEROBOT_VENV)/bin/pip install -q -r tests/interop/requirements-lerobot.txt \
+		&& $(LEROBOT_VENV)/bin/pip install -q --no-deps lerobot==0.4.4; } 2>&1 \
+		| { grep -v "is ignored: it is neither a file nor a directory" || true; }
+	@touch $@
+
+test-interop: install $(LEROBOT_VENV)/.installed  ## real LeRobot (its own venv) reads, edits and writes datasets with us
+	$(BIN)/python scripts/check_lerobot_interop.py --lerobot-python $(LEROBOT_VENV)/bin/python
 
 lint: install  ## ruff
 	$(BIN)/ruff check .
