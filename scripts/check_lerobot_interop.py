@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+LEROBOT_OUTPUTS = ("deleted", "merged", "theirs", "ours_copy", "appended")  # what the LeRobot side writes
 
 
 def synthetic_episodes(n: int = 3):
@@ -124,15 +126,8 @@ def main() -> None:
             frames=np.concatenate([e.obs["agentview_image"] for e in episodes]),
         )
         theirs = work / "theirs"
-        for folder in (
-            "deleted",
-            "merged",
-            "theirs",
-            "ours_copy",
-        ):  # LeRobot refuses to write into an existing folder
+        for folder in LEROBOT_OUTPUTS:  # LeRobot refuses to write into an existing folder
             if (work / folder).exists():
-                import shutil
-
                 shutil.rmtree(work / folder)
         run = subprocess.run(
             [

@@ -93,6 +93,27 @@ def main() -> None:
     pixels = (last[camera].permute(1, 2, 0).numpy() * 255).round()
     assert float(np.abs(pixels - reference["frames"][-1]).mean()) < 8.0
     out["deleted_episodes"], out["merged_episodes"] = kept.num_episodes, merged.num_episodes
+    # append an episode to an export with LeRobot's writer, reopened on the folder, then reload it
+    shutil.copytree(ours, work / "appended")
+    grown = LeRobotDataset("vla/appended", root=work / "appended", video_backend="pyav")
+    for i in range(10):
+        grown.add_frame(
+            {
+                "observation.state": reference["state"][i],
+                "action": reference["action"][i],
+                camera: reference["frames"][i].astype(np.uint8),
+                "sim_state": np.zeros(grown.features["sim_state"]["shape"], np.float64),
+                "next.reward": np.zeros(1, np.float32),
+                "next.done": np.array([i == 9]),
+                "task": "lift the red cube",
+            }
+        )
+    grown.save_episode()
+    grown.finalize()
+    grown = LeRobotDataset("vla/appended", root=work / "appended", video_backend="pyav")
+    assert grown.num_episodes == ds.num_episodes + 1, grown.num_episodes
+    _ = grown[grown.num_frames - 1]
+    out["appended_episodes"] = grown.num_episodes
     # the other direction: a dataset written by LeRobot's own API, for our importer
     h, w = reference["frames"].shape[1:3]
     features = {

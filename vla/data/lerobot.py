@@ -60,6 +60,7 @@ def _image_stats(frames: np.ndarray) -> dict:
     """Per channel, in [0, 1], shaped [3, 1, 1] as LeRobot keeps image statistics."""
     x = frames.reshape(-1, 3).astype(np.float64) / 255.0
     per = {"min": x.min(0), "max": x.max(0), "mean": x.mean(0), "std": x.std(0)}
+    per |= {name: np.quantile(x, q, axis=0) for name, q in QUANTILES.items()}
     return {k: v.reshape(3, 1, 1).tolist() for k, v in per.items()} | {"count": [len(frames)]}
 
 
@@ -144,15 +145,24 @@ def export_lerobot(
                 "meta/episodes/chunk_index": 0,
                 "meta/episodes/file_index": 0,
             }
-            for feature, values in (
-                ("observation.state", columns["state"][-1]),
-                ("action", columns["action"][-1]),
-            ):
-                row |= {
-                    f"stats/{feature}/{k}": v for k, v in _stats(values).items()
-                }  # per episode, as LeRobot
+            steps = np.arange(t)
+            per_episode = {  # every feature LeRobot keeps per-episode stats of (an appended episode must match)
+                "observation.state": columns["state"][-1],
+                SIM_STATE: columns["sim"][-1],
+                "action": columns["action"][-1],
+                "next.reward": columns["reward"][-1][:, None],
+                "next.done": columns["done"][-1][:, None],
+                "timestamp": (steps / fps)[:, None],
+                "frame_index": steps[:, None],
+                "episode_index": np.full((t, 1), e),
+                "index": (start + steps)[:, None],
+                "task_index": np.zeros((t, 1)),
+            }
+            for feature, values in per_episode.items():
+                row |= {f"stats/{feature}/{k}": v for k, v in _stats(values).items()}
             for cam in cameras:
                 feature = _camera_feature(cam)
+                row |= {f"stats/{feature}/{k}": v for k, v in _image_stats(ep.obs[cam]).items()}
                 row |= {
                     f"videos/{feature}/chunk_index": 0,
                     f"videos/{feature}/file_index": 0,
