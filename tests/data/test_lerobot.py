@@ -130,8 +130,12 @@ def test_stats_carry_quantiles_per_dataset_and_per_episode(tmp_path: Path) -> No
     root = export_lerobot(eps, tmp_path / "ds", task="lift")
     stats = json.loads((root / "meta" / "stats.json").read_text())["action"]
     actions = np.concatenate([e.actions for e in eps]).astype(np.float64)
-    for name, q in (("q01", 0.01), ("q50", 0.5), ("q99", 0.99)):
-        np.testing.assert_allclose(stats[name], np.quantile(actions, q, axis=0))
+    for name, q in (
+        ("q01", 0.01),
+        ("q50", 0.5),
+        ("q99", 0.99),
+    ):  # an observed value, as LeRobot's histograms give
+        np.testing.assert_allclose(stats[name], np.quantile(actions, q, axis=0, method="inverted_cdf"))
     rows = pq.read_table(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()
     np.testing.assert_allclose(rows[1]["stats/action/max"], eps[1].actions.max(0), rtol=1e-6)
     assert rows[0]["stats/observation.state/count"] == [12]

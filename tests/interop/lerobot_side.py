@@ -69,6 +69,24 @@ def main() -> None:
     out["frames_checked"], out["worst_frame_error"] = ds.num_frames, round(worst, 2)
     for stat in ("min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"):
         assert stat in ds.meta.stats["action"], stat
+    # our per-episode stats against LeRobot's own computation on the same episode's data
+    import pyarrow.parquet as pq
+    from lerobot.datasets.compute_stats import compute_episode_stats
+
+    first = pq.read_table(ours / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()[0]
+    lo, hi = first["dataset_from_index"], first["dataset_to_index"]
+    data = {k: reference[r][lo:hi] for k, r in (("observation.state", "state"), ("action", "action"))}
+    theirs_stats = compute_episode_stats(data, {k: ds.meta.features[k] for k in data})
+    worst_stat = 0.0
+    for feature, stats in theirs_stats.items():
+        for stat, value in stats.items():
+            ours_value = np.asarray(first[f"stats/{feature}/{stat}"], np.float64)
+            tol = 0.005 if stat.startswith("q") else 1e-5  # LeRobot's quantiles come from 5000-bin histograms
+            np.testing.assert_allclose(
+                ours_value, np.asarray(value, np.float64), atol=tol, err_msg=f"{feature}/{stat}"
+            )
+            worst_stat = max(worst_stat, float(np.abs(ours_value - np.asarray(value)).max()))
+    out["episode_stats_worst_difference"] = round(worst_stat, 5)
     step = NormalizerProcessorStep(
         features={"action": PolicyFeature(FeatureType.ACTION, (reference["action"].shape[1],))},
         norm_map={FeatureType.ACTION: NormalizationMode.QUANTILES},

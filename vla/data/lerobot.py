@@ -52,7 +52,10 @@ def _stats(values: np.ndarray) -> dict:
         "mean": flat.mean(0).tolist(),
         "std": flat.std(0).tolist(),
         "count": [len(values)],
-        **{name: np.quantile(flat, q, axis=0).tolist() for name, q in QUANTILES.items()},
+        **{
+            name: np.quantile(flat, q, axis=0, method="inverted_cdf").tolist()
+            for name, q in QUANTILES.items()
+        },
     }
 
 
@@ -60,7 +63,7 @@ def _image_stats(frames: np.ndarray) -> dict:
     """Per channel, in [0, 1], shaped [3, 1, 1] as LeRobot keeps image statistics."""
     x = frames.reshape(-1, 3).astype(np.float64) / 255.0
     per = {"min": x.min(0), "max": x.max(0), "mean": x.mean(0), "std": x.std(0)}
-    per |= {name: np.quantile(x, q, axis=0) for name, q in QUANTILES.items()}
+    per |= {name: np.quantile(x, q, axis=0, method="inverted_cdf") for name, q in QUANTILES.items()}
     return {k: v.reshape(3, 1, 1).tolist() for k, v in per.items()} | {"count": [len(frames)]}
 
 
