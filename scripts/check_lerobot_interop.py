@@ -76,6 +76,7 @@ def train_one_step(episodes) -> float:
     from vla.policy import FlowPolicy, PolicyConfig
     from vla.types import DataSpec
 
+    torch.manual_seed(0)
     keys = [k for k in episodes[0].obs if not k.endswith("_image")]
     dims = {k: int(episodes[0].obs[k].shape[1]) for k in keys}
     horizon = 4
