@@ -74,7 +74,8 @@ def check_caps(
             problems.append(f"{task}: no rollout cap (horizons.{task})")
             continue
         if not lengths:
-            problems.append(f"{task}: no pilot success to set its cap from")
+            if strict:  # a fixed cap needs no pilot success; a fitted one is fitted to them
+                problems.append(f"{task}: no pilot success to set its cap from")
             continue
         median, longest, cap = statistics.median(lengths), max(lengths), caps[task]
         report[task] = {"cap": cap, "median_success_length": median, "longest_success": longest}
@@ -85,7 +86,7 @@ def check_caps(
                 f"{task}: cap {cap} is below {factor:g} x the pilots' median successful length {median:g} "
                 f"or not above their longest success {longest} (needs >= {max(factor * median, longest + 1):g})"
             )
-    if problems and (strict or any("no rollout cap" in p for p in problems)):
+    if problems:
         raise ValueError("rollout caps do not fit the pilot episodes:\n  " + "\n  ".join(problems))
     return report
 
@@ -323,7 +324,8 @@ def pilot_choices(
         e.result for name in pilot for e in _records_of(root, name) if e.result.task not in out["dropped"]
     ]
     fixed = {s: d["h"] for s, d in strategies.items() if d.get("kind") == "fixed" and d.get("role") == "main"}
-    out["best_fixed_h"] = expand_to_tasks(best_fixed_h(pool_by_policy(results, groups), fixed), groups)
+    pooled_results = pool_by_policy(results, groups)
+    out["best_fixed_h"] = expand_to_tasks(best_fixed_h(pooled_results, fixed), groups)
     chosen_variants = {}
     for arm, (kind, keys, prefer) in tuned.items():
         variants = {
@@ -348,7 +350,7 @@ def pilot_choices(
             c: {t: r for (t, s), r in success_rates(v).items() if s == base} for c, v in pooled.items()
         }
         out["evidence"]["pooled_pilot_rates"] = {
-            f"{t}/{s}": r for (t, s), r in success_rates(pool_by_policy(results, groups)).items()
+            f"{t}/{s}": r for (t, s), r in success_rates(pooled_results).items()
         }
     return out
 
