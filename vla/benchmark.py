@@ -52,7 +52,7 @@ def _training_jobs(cfg: BenchmarkConfig, python: str, tasks: set[str] | None = N
     wanted = None if tasks is None else {cfg.policy_of(t) for t in tasks}
     policies = {p: x for p, x in cfg.policies.items() if wanted is None or p in wanted}
     for policy, extra in policies.items() if cfg.policies else [(None, [])]:
-        experiment = next((a.partition("=")[2] for a in extra if a.startswith("experiment=")), cfg.experiment)
+        experiment = cfg.experiment_of(policy)
         extra = [a for a in extra if not a.startswith("experiment=")]
         single_task = policy is not None and policy not in cfg.policy_tasks
         for seed in cfg.train_seeds:
@@ -181,12 +181,10 @@ def policy_heads(cfg: BenchmarkConfig) -> dict[str, str | None]:
 
     out = {}
     for policy, extra in (cfg.policies or {"all": []}).items():
-        kind, model = None, _experiment_model(cfg.experiment)
+        kind, model = None, _experiment_model(cfg.experiment_of(policy))
         for arg in [*cfg.train_overrides, *extra]:
             key, _, value = arg.partition("=")
-            if key == "experiment":
-                model = _experiment_model(value)
-            elif key.lstrip("+") == "model":
+            if key.lstrip("+") == "model":
                 model = value
             elif key.lstrip("+") == "model.policy.head.kind":
                 kind = value

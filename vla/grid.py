@@ -150,6 +150,11 @@ class BenchmarkConfig:
         if self.jobs < 1 or self.num_envs < 1:
             raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
 
+    def experiment_of(self, policy: str | None) -> str:
+        """The experiment a policy trains: the last `experiment=` among its overrides, else the grid's."""
+        named = [a.partition("=")[2] for a in self.policies.get(policy, []) if a.startswith("experiment=")]
+        return named[-1] if named else self.experiment
+
     def policy_of(self, task: str) -> str | None:
         """The policy that serves `task` (None: the grid's one shared policy, or no policy serves it)."""
         for policy, tasks in self.policy_tasks.items():
