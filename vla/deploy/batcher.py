@@ -104,23 +104,24 @@ class InferenceBatcher:
             self._run(batch)
 
     def _run(self, batch: list[_Call]) -> None:
+        first = batch[0]
         try:
             with torch.inference_mode():
-                if len(batch) == 1:
-                    call = batch[0]
-                    out = self.policy.sample_chunks(call.obs, call.num_samples, **call.kwargs)
-                    self.passes, self.rows = self.passes + 1, self.rows + call.rows
-                    call.future.set_result(out)
-                    return
-                obs = {k: _stack([c.obs[k] for c in batch]) for k in batch[0].obs}
-                seeds = [int(s) for c in batch for s in c.kwargs["seeds"]]
-                out = self.policy.sample_chunks(obs, batch[0].num_samples, seeds=seeds)
+                if len(batch) == 1:  # alone: its own arguments (noise, inpainting) as given
+                    out = self.policy.sample_chunks(first.obs, first.num_samples, **first.kwargs)
+                else:
+                    obs = {k: _stack([c.obs[k] for c in batch]) for k in first.obs}
+                    seeds = [int(s) for c in batch for s in c.kwargs["seeds"]]
+                    out = self.policy.sample_chunks(obs, first.num_samples, seeds=seeds)
         except Exception as err:  # every waiting session gets the error, none hangs
             for call in batch:
                 if not call.future.done():
                     call.future.set_exception(err)
             return
         self.passes, self.rows = self.passes + 1, self.rows + sum(c.rows for c in batch)
+        if len(batch) == 1:
+            first.future.set_result(out)
+            return
         start = 0
         for call in batch:
             rows = slice(start, start + call.rows)
