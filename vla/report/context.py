@@ -4,7 +4,7 @@ grid, and the machine measurements. Renderers only, like vla.report.tables."""
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 
 def primary_table(results) -> list[str]:
@@ -150,40 +150,60 @@ def grid_table(grid: dict, actual: dict | None = None, reported: Iterable[str] |
     return [*lines, ""]
 
 
+def _rate_table(
+    title: str,
+    label: str,
+    rows: Sequence[str],
+    columns: Sequence[str],
+    rate: Callable[[str, str], float | None],
+    headers: Sequence[str] | None = None,
+    bold: Callable[[str], str | None] | None = None,
+    tail: tuple[str, Callable[[str], str]] | None = None,
+) -> list[str]:
+    """A table of success % (row x column, "—" where none), the column `bold(row)` names in bold, and an
+    optional last column (`tail`: its header and its cell per row)."""
+    headers = [*(headers or columns), *([tail[0]] if tail else [])]
+    lines = [title, "", f"| {label} | " + " | ".join(headers) + " |", "|---" * (len(headers) + 1) + "|"]
+    for row in rows:
+        pick = bold(row) if bold else None
+        cells = []
+        for column in columns:
+            r = rate(row, column)
+            text = "—" if r is None else f"{100 * r:.0f}"
+            cells.append(f"**{text}**" if column == pick else text)
+        lines.append(f"| {row} | " + " | ".join([*cells, *([tail[1](row)] if tail else [])]) + " |")
+    return [*lines, ""]
+
+
+def _strategy_rates(
+    rates: dict[str, float],
+) -> tuple[list[str], list[str], Callable[[str, str], float | None]]:
+    """Rows, columns and lookup of a {"<row>/<strategy>": rate} map."""
+    strategies = list(dict.fromkeys(k.split("/", 1)[1] for k in rates))
+    rows = sorted({k.split("/", 1)[0] for k in rates})
+    return rows, strategies, lambda row, s: rates.get(f"{row}/{s}")
+
+
+def _checkpoint_rates(sweep: dict[str, dict[str, float]]) -> tuple[list[str], list[str], Callable]:
+    """Rows, columns and lookup of a {checkpoint: {row: rate}} map."""
+    rows = sorted({r for rates in sweep.values() for r in rates})
+    return rows, sorted(sweep), lambda row, c: sweep[c].get(row)
+
+
 def _pooled_tables(evidence: dict) -> list[str]:
     """The pooled success of each policy that serves several tasks (what its choices rest on): per
     checkpoint at h = 16, and per strategy on the pilot part."""
     lines = []
     sweep = evidence.get("pooled_checkpoint_rates") or {}
     if sweep:
-        checkpoints = sorted(sweep)
-        lines += [
-            "Pooled over each policy's tasks, success % at h = 16 per checkpoint:",
-            "",
-            "| policy | " + " | ".join(c.removesuffix(".ckpt") for c in checkpoints) + " |",
-            "|---" * (len(checkpoints) + 1) + "|",
-        ]
-        for policy in sorted({p for rates in sweep.values() for p in rates}):
-            cells = [
-                "—" if sweep[c].get(policy) is None else f"{100 * sweep[c][policy]:.0f}" for c in checkpoints
-            ]
-            lines.append(f"| {policy} | " + " | ".join(cells) + " |")
-        lines.append("")
+        rows, checkpoints, rate = _checkpoint_rates(sweep)
+        title = "Pooled over each policy's tasks, success % at h = 16 per checkpoint:"
+        headers = [c.removesuffix(".ckpt") for c in checkpoints]
+        lines += _rate_table(title, "policy", rows, checkpoints, rate, headers)
     rates = evidence.get("pooled_pilot_rates") or {}
     if rates:
-        strategies = list(dict.fromkeys(k.split("/", 1)[1] for k in rates))
-        lines += [
-            "Pooled over each policy's tasks, pilot success % per strategy:",
-            "",
-            "| policy | " + " | ".join(strategies) + " |",
-            "|---" * (len(strategies) + 1) + "|",
-        ]
-        for policy in sorted({k.split("/", 1)[0] for k in rates}):
-            cells = [
-                f"{100 * rates[f'{policy}/{s}']:.0f}" if f"{policy}/{s}" in rates else "—" for s in strategies
-            ]
-            lines.append(f"| {policy} | " + " | ".join(cells) + " |")
-        lines.append("")
+        title = "Pooled over each policy's tasks, pilot success % per strategy:"
+        lines += _rate_table(title, "policy", *_strategy_rates(rates))
     return lines
 
 
@@ -195,48 +215,24 @@ def pilot_tables(chosen: dict, caps: dict | str | None = None, censored: Sequenc
     lines = []
     sweep = evidence["checkpoint_rates"]
     if sweep:
-        checkpoints = sorted(sweep)
-        tasks = sorted({t for rates in sweep.values() for t in rates})
         low, high = evidence.get("band") or (0.5, 0.9)
         per = "policy's pooled tasks" if evidence.get("pooled_checkpoint_rates") else "task"
-        lines += [
+        title = (
             f"Checkpoint sweep, success at fixed h = 16 on the pilot states (chosen per {per}: the highest "
-            f"within {100 * low:.0f}-{100 * high:.0f}%, in bold):",
-            "",
-            "| task | " + " | ".join(c.removesuffix(".ckpt") for c in checkpoints) + " | chosen |",
-            "|---" * (len(checkpoints) + 2) + "|",
-        ]
-        for t in tasks:
-            pick = chosen["checkpoints"].get(t)
-            cells = []
-            for c in checkpoints:
-                r = sweep[c].get(t)
-                text = "—" if r is None else f"{100 * r:.0f}"
-                cells.append(f"**{text}**" if c == pick else text)
-            lines.append(f"| {t} | " + " | ".join(cells) + f" | {pick or 'dropped'} |")
-        lines.append("")
+            f"within {100 * low:.0f}-{100 * high:.0f}%, in bold):"
+        )
+        rows, checkpoints, rate = _checkpoint_rates(sweep)
+        pick = chosen["checkpoints"].get
+        headers = [c.removesuffix(".ckpt") for c in checkpoints]
+        tail = ("chosen", lambda t: pick(t) or "dropped")
+        lines += _rate_table(title, "task", rows, checkpoints, rate, headers, pick, tail)
         lines += [f"- {t} dropped: {reason}" for t, reason in sorted(chosen["dropped"].items())]
         lines.append("")
     lines += _pooled_tables(evidence)
     rates = evidence["pilot_rates"]
     if rates:
-        strategies = list(dict.fromkeys(k.split("/", 1)[1] for k in rates))
-        tasks = sorted({k.split("/", 1)[0] for k in rates})
-        lines += [
-            "Pilot part (the chosen checkpoints, every strategy), success %; the best fixed h per task in bold:",
-            "",
-            "| task | " + " | ".join(strategies) + " |",
-            "|---" * (len(strategies) + 1) + "|",
-        ]
-        for t in tasks:
-            best = chosen["best_fixed_h"].get(t)
-            row = []
-            for s in strategies:
-                r = rates.get(f"{t}/{s}")
-                text = "—" if r is None else f"{100 * r:.0f}"
-                row.append(f"**{text}**" if s == best else text)
-            lines.append(f"| {t} | " + " | ".join(row) + " |")
-        lines.append("")
+        title = "Pilot part (the chosen checkpoints, every strategy), success %; the best fixed h per task in bold:"
+        lines += _rate_table(title, "task", *_strategy_rates(rates), bold=chosen["best_fixed_h"].get)
     variants = evidence.get("variants") or {}
     for arm, variant in sorted(variants.items()):
         means = ", ".join(f"{s} {100 * r:.1f}%" for s, r in sorted(variant["rates"].items()))
