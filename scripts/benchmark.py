@@ -32,12 +32,12 @@ def main(cfg: DictConfig) -> None:
         record = grid_record(dataclasses.replace(bench, registration=None))
         chosen = pilot_choices(bench.root, record)
         print(yaml.safe_dump({"choices": {k: chosen[k] for k in CHOSEN}}, sort_keys=False), end="")
-        caps = pilot_caps(bench.root, record["parts"])
         censored = censored_pilots(bench.root, record["parts"], bench.horizons)
         if bench.fixed_caps:  # the tasks' own caps: what the pilot says of them, nothing to refit
             print(f"# fixed caps (the tasks' own); pilot successes in their last 10%: {json.dumps(censored)}")
             censored = []
         else:
+            caps = pilot_caps(bench.root, record["parts"])
             print(
                 f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}"
             )
@@ -84,9 +84,7 @@ def main(cfg: DictConfig) -> None:
             meta_dir=bench.meta,
             overwrite=True,
         )
-    except (
-        FileNotFoundError
-    ) as err:  # only the checkpoint sweep has run: no part the report tables has records
+    except FileNotFoundError as err:  # only the sweep has run: nothing the report tables has records
         report = (
             f"no report yet: {err}\n(the sweep's rates: python scripts/benchmark.py grid=<name> choose=true)"
         )

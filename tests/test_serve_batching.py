@@ -140,10 +140,11 @@ def test_a_full_queue_says_busy_and_a_rate_limit_refuses_the_excess() -> None:
         first, second = (sync_client.connect(f"ws://127.0.0.1:{s.port}", compression=None) for _ in range(2))
         first.recv(timeout=30), second.recv(timeout=30)
         first.send(packb(obs(0)))  # waits on the slow policy
-        for _ in range(600):  # until the server has taken it in (no sleep decides the outcome)
+        for _ in range(1200):  # until the server has taken it in (no sleep decides the outcome)
             if s.waiting == 1:
                 break
             release.wait(0.05)
+        assert s.waiting == 1  # the first request is in, waiting on the held policy
         second.send(packb(obs(1)))
         assert "server busy" in second.recv(timeout=30)
         release.set()

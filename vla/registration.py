@@ -90,7 +90,8 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
 def register(root: str | Path, record: dict, caps: Mapping[str, int], path: str | Path) -> tuple[Path, dict]:
     """The register path (`scripts/benchmark.py register=true`): refuse a grid record whose caps do not fit
     the pilot's successes, whose pilot has a success in the last 10% of its own cap (censored; both only
-    for caps fitted to the pilot, not a grid's `fixed_caps`), whose choices are not the pilot's, or whose seed sets share an initial state; else write the registration.
+    for caps fitted to the pilot, not a grid's `fixed_caps`), whose choices are not the pilot's, or whose
+    seed sets share an initial state; else write the registration.
     Returns its path and the distinct initial states per seed set."""
     fitted = not record.get("fixed_caps")  # LIBERO's caps are the suite's: reported, never refitted
     record["cap_check"] = check_pilot_caps(root, record["parts"], caps, strict=fitted)

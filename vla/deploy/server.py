@@ -6,8 +6,9 @@ reason, and the connection stays open for the next one.
 Each connection has its own `Session` (strategy state, control step), freed when it disconnects.
 Inference runs off the event loop, so a slow request never blocks it; the sampling calls of concurrent
 sessions share forward passes (`vla.deploy.batcher`). At most `max_sessions` clients at once, each closed
-after `idle_timeout_s` without a request; at most `max_queue` requests wait for inference. Binds to 127.0.0.1 unless told otherwise; with an `api_key`, a client
-without the header `Authorization: Api-Key <key>` is refused with HTTP 401 before any frame.
+after `idle_timeout_s` without a request; at most `max_queue` requests wait for inference. Binds to
+127.0.0.1 unless told otherwise; with an `api_key`, a client without the header
+`Authorization: Api-Key <key>` is refused with HTTP 401 before any frame.
 """
 
 from __future__ import annotations

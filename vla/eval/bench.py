@@ -5,13 +5,11 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 
 import torch
 
 from vla.policy import FlowPolicy
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+from vla.utils.cli import CONFIG_DIR
 
 
 def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3, sync: bool = False) -> float:
@@ -50,7 +48,7 @@ def bench_policy(model: str = "flow_mlp", overrides: Sequence[str] = (), ckpt: s
     from vla.types import DataSpec
     from vla.utils.config import build_dataclass, to_plain
 
-    with initialize_config_dir(config_dir=str(CONFIGS), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("train", overrides=[f"model={model}", *overrides])
     env_cfg = build_dataclass(EnvConfig, to_plain(cfg.env), "env")
     env = make_env(env_cfg)
