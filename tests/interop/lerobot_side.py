@@ -37,6 +37,16 @@ class PyAVReader:
             yield {"data": data, "pts": float(frame.pts * self.stream.time_base)}
 
 
+def frame_of(reference, i: int, camera: str) -> dict:
+    """Frame i of the reference arrays as LeRobot's `add_frame` takes it (state, action, camera, task)."""
+    return {
+        "observation.state": reference["state"][i],
+        "action": reference["action"][i],
+        camera: reference["frames"][i].astype(np.uint8),
+        "task": "lift the red cube",
+    }
+
+
 def install_video_reader() -> None:
     import torchvision
 
@@ -117,13 +127,10 @@ def main() -> None:
     for i in range(10):
         grown.add_frame(
             {
-                "observation.state": reference["state"][i],
-                "action": reference["action"][i],
-                camera: reference["frames"][i].astype(np.uint8),
+                **frame_of(reference, i, camera),
                 "sim_state": np.zeros(grown.features["sim_state"]["shape"], np.float64),
                 "next.reward": np.zeros(1, np.float32),
                 "next.done": np.array([i == 9]),
-                "task": "lift the red cube",
             }
         )
     grown.save_episode()
@@ -144,14 +151,7 @@ def main() -> None:
     )
     for _ in range(2):  # two episodes
         for i in range(10):
-            theirs.add_frame(
-                {
-                    "observation.state": reference["state"][i],
-                    "action": reference["action"][i],
-                    camera: reference["frames"][i].astype(np.uint8),
-                    "task": "lift the red cube",
-                }
-            )
+            theirs.add_frame(frame_of(reference, i, camera))
         theirs.save_episode()
     theirs.finalize()
     out["theirs_episodes"] = LeRobotDataset(
