@@ -260,7 +260,8 @@ def test_what_a_strategy_is_comes_from_its_description(tmp_path: Path) -> None:
 def test_cells_count_their_pairs_when_an_arm_ran_in_one_condition_only() -> None:
     """`Analysis.by` is a defaultdict: looking up the tuned arm where it never ran (displaced) must not make
     that cell read 0 pairs; an episode with no outcome (its worker kept dying) leaves every strategy."""
-    from vla.report.analysis import Analysis, base_success, run_tests
+    from vla.report.analysis import Analysis, base_success
+    from vla.report.hypotheses import run_tests
     from vla.report.sources import Block, Episode, Run
 
     def episodes(condition: str, strategies: list[str], n: int, error_at: int | None = None) -> list[Episode]:

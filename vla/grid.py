@@ -88,6 +88,9 @@ class BenchmarkConfig:
     launcher: str = "local"
     slurm: dict = field(default_factory=dict)  # submitit executor parameters, e.g. {timeout_min: 240}
     reference_grid: str | None = "full"  # configs/grid/<name>.yaml that the report's grid table compares with
+    # a published table to set beside ours, per policy group: {source, note, rates: {policy: {arm: %}},
+    # average: {arm: %}} (arms fixed_h<N> and aac; the report's suite table, vla.report.suites)
+    published: dict = field(default_factory=dict)
     # where grid.json and invocations.json go (default: root). A grid on another grid's root (its policies
     # and pilot records) keeps them apart, so that neither overwrites the other's registration or wall time
     meta_dir: str | None = None
@@ -145,10 +148,25 @@ class BenchmarkConfig:
             raise ValueError(
                 f"benchmark checkpoint_band must be 0 <= low <= high <= 1, got {self.checkpoint_band}"
             )
+        self.check_published()
         if self.launcher not in ("local", "slurm"):
             raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
         if self.jobs < 1 or self.num_envs < 1:
             raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
+
+    def check_published(self) -> None:
+        if not self.published:
+            return
+        if not isinstance(self.published.get("source"), str):
+            raise ValueError("benchmark published.source: name where the published numbers come from")
+        for group, rates in (self.published.get("rates") or {}).items():
+            if group not in self.policy_tasks:
+                raise ValueError(
+                    f"benchmark published.rates.{group}: not among the policy groups {list(self.policy_tasks)}"
+                )
+            bad = {k: v for k, v in rates.items() if not isinstance(v, int | float) or not 0 <= v <= 100}
+            if bad:
+                raise ValueError(f"benchmark published.rates.{group}: rates must be percentages, got {bad}")
 
     def experiment_of(self, policy: str | None) -> str:
         """The experiment a policy trains: the last `experiment=` among its overrides, else the grid's."""
@@ -185,7 +203,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
     keys += ("reference_grid",)
     optional = ("primary", "choices", "registration", "launcher", "slurm", "policies", "meta_dir")
-    optional += ("policy_tasks", "checkpoint_band", "fixed_caps")
+    optional += ("policy_tasks", "checkpoint_band", "fixed_caps", "published")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
         for k in (*keys, *(k for k in optional if cfg.get(k) is not None))

@@ -85,11 +85,22 @@ parts:
     seed_set: main
     initial_states: official
 primary:                  # stratified sign-flip over task x training-seed cells (20 tasks x 2 seeds x 50)
-  - {name: P1, comparison: aac_pilot - fixed_h16}
-  - {name: P2, comparison: aac_pilot - best_fixed_pilot}
-  - {name: P3, comparison: aac_pilot - ensemble}
+  - {name: P1, comparison: aac_pilot - fixed_h16, cells: task_seed}
+  - {name: P2, comparison: aac_pilot - best_fixed_pilot, cells: task_seed}
+  - {name: P3, comparison: aac_pilot - ensemble, cells: task_seed}
 choices:                  # from `choose=true` on the pilot records (vla.protocol.pilot_choices); nothing registered yet
   # the checkpoint sweep at h = 16 on 5 sampled states per task and seed, pooled per suite: libero_spatial
   # 66% at epoch 39, 71% at epoch 59; libero_object 73% and 85%
   checkpoints: {libero_spatial-0: epoch_059.ckpt, libero_spatial-1: epoch_059.ckpt, libero_spatial-2: epoch_059.ckpt, libero_spatial-3: epoch_059.ckpt, libero_spatial-4: epoch_059.ckpt, libero_spatial-5: epoch_059.ckpt, libero_spatial-6: epoch_059.ckpt, libero_spatial-7: epoch_059.ckpt, libero_spatial-8: epoch_059.ckpt, libero_spatial-9: epoch_059.ckpt, libero_object-0: epoch_059.ckpt, libero_object-1: epoch_059.ckpt, libero_object-2: epoch_059.ckpt, libero_object-3: epoch_059.ckpt, libero_object-4: epoch_059.ckpt, libero_object-5: epoch_059.ckpt, libero_object-6: epoch_059.ckpt, libero_object-7: epoch_059.ckpt, libero_object-8: epoch_059.ckpt, libero_object-9: epoch_059.ckpt}
   dropped: {}
+published:                # the paper's Table 1, LIBERO columns (the report sets them beside ours)
+  source: "AAC paper (../shared/paper/adaptive-action-chunking.tex), Table 1, LIBERO columns"
+  note: >-
+    Theirs: GR00T N1.5 (Eagle-2 VLM, cameras) fine-tuned on LIBERO's 50 human demonstrations per task, all
+    four suites jointly, 50 rollouts per task, one policy. Ours: MiniLM instruction tokens plus low-dim state
+    (proprioception and the named objects' poses) into an MLP flow head, one policy per suite trained on 50
+    scripted demonstrations per task, 2 training seeds, the same 50 official initial states per task.
+  rates:
+    libero_spatial: {fixed_h2: 93.6, fixed_h4: 94.0, fixed_h8: 92.0, fixed_h12: 93.0, fixed_h16: 93.6, aac: 94.4}
+    libero_object: {fixed_h2: 93.6, fixed_h4: 95.4, fixed_h8: 97.8, fixed_h12: 97.6, fixed_h16: 97.2, aac: 98.6}
+  average: {fixed_h16: 94.1, fixed_h8 (best fixed): 94.7, aac: 95.0}   # over Spatial, Long, Object, Goal

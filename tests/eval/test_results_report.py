@@ -122,8 +122,8 @@ def test_per_cell_primary_p_values_carry_holm_over_the_distinct_cell_tests() -> 
     """P1 (aac - fixed_h16) and P2 (aac - the pilot's best fixed h) per cell: where P2's best fixed h is
     h = 16 the cell is one test, not two; each cell's Holm p is over the distinct tests, in the table."""
     from vla.eval.stats import holm_bonferroni
-    from vla.report.analysis import primary_results
     from vla.report.context import primary_table
+    from vla.report.hypotheses import primary_results
 
     rng = np.random.default_rng(7)
     tasks = ("Lift", "Stack")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vla.eval.stats import cluster_bootstrap_ci, holm_bonferroni, mcnemar_exact, minimum_detectable_difference
+from vla.eval.stats import cluster_bootstrap_ci, mcnemar_exact, minimum_detectable_difference
 from vla.report.figures import fixed_chunk_sizes
 from vla.report.sources import Episode, Run
 from vla.types import ReplanRecord
@@ -189,12 +189,27 @@ class Analysis:
     def task_mean(rows_by_task: Sequence[Sequence[Episode]]) -> float:
         return float(np.mean([np.mean([e.result.success for e in r]) for r in rows_by_task]))
 
-    def pairs(self, condition: str, a: str, b: str, tasks: Sequence[str] | None = None) -> dict:
-        """Paired outcomes of strategies a and b, pooled over tasks: counts, difference, intervals, p."""
+    def pairs(
+        self,
+        condition: str,
+        a: str,
+        b: str,
+        tasks: Sequence[str] | None = None,
+        train_seed: int | None = None,
+        parts: set[str] | None = None,
+    ) -> dict:
+        """Paired outcomes of strategies a and b, pooled over tasks (of one training seed, of some parts
+        only, when given): counts, difference, intervals, p."""
+
+        def keep(e: Episode) -> bool:
+            return (train_seed is None or e.block.train_seed == train_seed) and (
+                parts is None or e.block.part in parts
+            )
+
         diffs_by_task, block_keys, n, a_only, b_only = [], [], 0, 0, 0
         for t in tasks or self.tasks(condition):
-            ra = {e.key: e for e in self.by[(condition, t, a)]}
-            rb = {e.key: e for e in self.by[(condition, t, b)]}
+            ra = {e.key: e for e in self.by[(condition, t, a)] if keep(e)}
+            rb = {e.key: e for e in self.by[(condition, t, b)] if keep(e)}
             keys = sorted(set(ra) & set(rb))
             if not keys:
                 continue
@@ -210,6 +225,7 @@ class Analysis:
         if not n:
             return {"n": 0}
         mean = float(np.mean([np.mean(np.concatenate(blocks)) for blocks in diffs_by_task]))
+        flat = [d for blocks in diffs_by_task for block in blocks for d in block]
         shared = all(k == block_keys[0] for k in block_keys)
         low, high = cluster_bootstrap_ci(diffs_by_task, shared_blocks=shared)
         return {
@@ -220,6 +236,7 @@ class Analysis:
             "low": low,
             "high": high,
             "p": mcnemar_exact(a_only, b_only),
+            "diffs": flat,  # the paired differences, task by task, seed block by seed block
             # at the observed discordant rate; undefined when the two never disagreed
             "mdd": minimum_detectable_difference(n, (a_only + b_only) / n) if a_only + b_only else None,
         }
@@ -257,139 +274,6 @@ class Analysis:
                 if c.stats["n"]:
                     rows.append(c)
         return rows, against_best
-
-
-def holm_adjusted(comparisons: Sequence[Comparison]) -> list[float]:
-    """Holm-adjusted p over a family of comparisons (the order is kept)."""
-    return holm_bonferroni([c.stats["p"] for c in comparisons]) if comparisons else []
-
-
-@dataclass
-class Tests:
-    """Every test a report states, computed once for results.md and results.json alike."""
-
-    comparisons: list[Comparison]  # the secondary family: AAC against every other strategy
-    holm: list[float]  # Holm-adjusted p over that family, in its order
-    against_best: dict[str, Comparison]  # per condition, the comparison a verdict rests on
-    primary: list  # PrimaryResult of the registered primary tests
-
-
-def run_tests(a: Analysis) -> Tests:
-    comparisons, against_best = a.aac_comparisons()
-    return Tests(comparisons, holm_adjusted(comparisons), against_best, primary_results(a))
-
-
-@dataclass
-class PrimaryResult:
-    """A registered comparison `first - second` over the main cells: per cell and averaged over the cells."""
-
-    name: str
-    comparison: str
-    cells: list[dict]  # {task, condition, second, pairs, difference, low, high, p, p_holm}
-    pairs: int
-    difference: float
-    low: float
-    high: float
-    p: float
-    test: str = "stratified sign-flip"
-
-
-def resolve_second(second: str, task: str, choices: dict) -> str | None:
-    """`best_fixed_pilot` is the fixed h chosen per task on the pilot states (grid.json's choices)."""
-    if second == "best_fixed_pilot":
-        return (choices.get("best_fixed_h") or {}).get(task)
-    return second
-
-
-def held_out_parts(a: Analysis) -> set[str]:
-    """The tabled parts on a held-out seed set (main or confirm): what registered tests may read."""
-    from vla.protocol import HELD_OUT_SEED_SETS
-
-    parts = (a.run.grid or {}).get("parts") or {}
-    tabled = a.run.parts if a.run.parts is not None else list(parts)
-    return {n for n in tabled if (parts.get(n) or {}).get("seed_set") in HELD_OUT_SEED_SETS}
-
-
-def primary_results(a: Analysis) -> list[PrimaryResult]:
-    """The registered primary tests (grid.json's `primary`), on the cells of the tabled parts of a held-out
-    seed set (the main run's, or with report_seed_set=confirm the confirmatory run's):
-    per-cell paired differences with seed-block intervals and exact McNemar, the mean of the cells'
-    differences (each cell weighs the same) with its within-cell bootstrap interval and the sign-flip test
-    stratified by cell."""
-    from vla.eval.stats import bootstrap_ci, stratified_sign_flip
-
-    grid = a.run.grid or {}
-    main_parts = held_out_parts(a)
-    if not main_parts:  # a pilot (or a grid without seed sets) tests nothing it registered
-        return []
-    out = []
-    for spec in grid.get("primary") or []:
-        first, _, second = (s.strip() for s in spec["comparison"].partition(" - "))
-        cells, diffs = [], []
-        for condition in a.conditions():
-            for task in a.tasks(condition):
-                other = resolve_second(second, task, grid.get("choices") or {})
-                rows_a = {e.key: e for e in a.by[(condition, task, first)] if e.block.part in main_parts}
-                rows_b = {e.key: e for e in a.by[(condition, task, other)] if e.block.part in main_parts}
-                keys = sorted(set(rows_a) & set(rows_b))
-                if not keys:
-                    continue
-                d = [float(rows_a[k].result.success) - float(rows_b[k].result.success) for k in keys]
-                c = a.pairs(condition, first, other, [task])
-                cells.append(
-                    {
-                        "task": task,
-                        "condition": condition,
-                        "second": other,
-                        "pairs": len(keys),
-                        "difference": float(np.mean(d)),
-                        "low": c["low"],
-                        "high": c["high"],
-                        "p": c["p"],
-                    }
-                )
-                diffs.append(d)
-        if not diffs:  # registered, but no tabled cell ran both arms: said, never silently left out
-            out.append(PrimaryResult(spec["name"], spec["comparison"], [], 0, *[float("nan")] * 4))
-            continue
-        low, high = bootstrap_ci(diffs)  # resamples pairs within each cell, cells held fixed
-        out.append(
-            PrimaryResult(
-                spec["name"],
-                spec["comparison"],
-                cells,
-                sum(map(len, diffs)),
-                float(np.mean([np.mean(d) for d in diffs])),
-                low,
-                high,
-                stratified_sign_flip(diffs),
-            )
-        )
-    holm_over_cells(out)
-    return out
-
-
-def cell_tests(results: Sequence[PrimaryResult]) -> dict[tuple, float]:
-    """The distinct per-cell tests of the registered tests, (first, second, task, condition) -> exact
-    McNemar p: a cell where two registered tests compare the same arms (h = 16 is the best fixed h) is
-    one test, not two."""
-    out: dict[tuple, float] = {}
-    for r in results:
-        first = r.comparison.partition(" - ")[0].strip()
-        for c in r.cells:
-            out.setdefault((first, c["second"], c["task"], c["condition"]), c["p"])
-    return out
-
-
-def holm_over_cells(results: Sequence[PrimaryResult]) -> None:
-    """Each cell's `p_holm`: Holm over every distinct per-cell test of the registered tests (`cell_tests`),
-    since a reader quotes cells from all of them; only the cell means were registered as primary."""
-    tests = cell_tests(results)
-    adjusted = dict(zip(tests, holm_bonferroni(list(tests.values())), strict=True))
-    for r in results:
-        first = r.comparison.partition(" - ")[0].strip()
-        for c in r.cells:
-            c["p_holm"] = adjusted[(first, c["second"], c["task"], c["condition"])]
 
 
 def head_of(heads: dict, task: str) -> str | None:

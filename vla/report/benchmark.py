@@ -9,15 +9,7 @@ from pathlib import Path
 
 from vla.eval.stats import summarize
 from vla.protocol import CENSORED_SHARE
-from vla.report.analysis import (
-    Analysis,
-    Tests,
-    base_success,
-    cell_tests,
-    held_out_parts,
-    run_tests,
-    wall_seconds,
-)
+from vla.report.analysis import Analysis, base_success, wall_seconds
 from vla.report.checks import entropy_profiles, near_cap_counts
 from vla.report.context import (
     cells_table,
@@ -28,8 +20,10 @@ from vla.report.context import (
     primary_table,
     shortfall,
 )
-from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size
+from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size, success_vs_samples
+from vla.report.hypotheses import Tests, cell_tests, held_out_parts, run_tests
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
+from vla.report.suites import samples_points, suite_rows, suite_table
 from vla.report.tables import (
     aac_terms,
     ablation_table,
@@ -88,6 +82,13 @@ NEAR_CAP_NOTE = (
     "(the cap: the grid's `horizons` with the part's over them). Successes there say the cap may cut "
     "longer ones off, and a cut-off success is counted as a failure, against the slower strategies; "
     "`register=true` refuses a pilot with one (`vla.protocol.check_uncensored`)."
+)
+SUITE_NOTE = (
+    "One policy serves each suite's tasks: success averaged over its tasks (each task and training seed "
+    "weighing the same), with the seed-block bootstrap interval; `best_fixed_pilot` is the fixed h the "
+    "pilot chose for the suite, on sampled states only, while a published best fixed h is the best of its "
+    "fixed rows on its own test episodes. The ordering line reads AAC >= best fixed h >= h = 16 in each "
+    "column."
 )
 CELLS_NOTE = (
     "Success at fixed h = 16 of the policy each cell evaluates, on the tabled states; the protocol wants "
@@ -179,6 +180,28 @@ def figure_lines(a: Analysis, figures: Path) -> list[str]:
     return [*lines, ""]
 
 
+def suite_groups(a: Analysis) -> dict[str, list[str]]:
+    """The grid's policies that serve several tasks (a LIBERO suite each), tabled as groups."""
+    groups = (a.run.grid or {}).get("policy_tasks") or {}
+    return {g: list(tasks) for g, tasks in groups.items() if len(tasks) > 1}
+
+
+def samples_figures(a: Analysis, groups: dict[str, list[str]], figures: Path) -> list[str]:
+    """Success against samples per episode, per condition and suite (or over the compared tasks)."""
+    lines = []
+    for condition in a.conditions():
+        for name, tasks in (groups or {"compared tasks": a.compared_tasks(condition)}).items():
+            points = samples_points(a, condition, [t for t in tasks if t in a.tasks(condition)])
+            if not points:
+                continue
+            slug = name.replace(" ", "_")
+            path = success_vs_samples(
+                points, figures / f"success_vs_samples_{condition}_{slug}.png", f"{name} ({condition})"
+            )
+            lines.append(f"![{name} {condition} success vs samples](figures/{path.name})")
+    return [*lines, ""]
+
+
 def entropy_figures(profiles: list[dict], figures: Path) -> list[str]:
     lines = []
     for condition, task in dict.fromkeys((p["condition"], p["task"]) for p in profiles):
@@ -243,6 +266,14 @@ def build(
         if not a.tasks(condition):
             continue  # only ablation variants ran there
         lines += [f"## Success rate: `{condition}`", "", SUCCESS_NOTE, "", *success_table(a, condition)]
+    groups = suite_groups(a)
+    if groups:
+        published = (a.run.grid or {}).get("published") or {}
+        note = SUITE_NOTE + (
+            f" Published: {published['source']}. {published.get('note', '')}" if published else ""
+        )
+        lines += ["## Success per suite, beside the published row", "", note.strip(), ""]
+        lines += suite_table(suite_rows(a, groups, published), published)
     near = near_cap_table(near_cap_counts(a))
     if near:
         lines += ["## Successes near the cap", "", NEAR_CAP_NOTE.format(share=CENSORED_SHARE), "", *near]
@@ -255,6 +286,7 @@ def build(
         ]
         lines += ["Verdict, computed from the rows above:", "", *verdicts, ""]
     lines += ["## Success at equal compute (samples drawn per episode)", "", *equal_compute(a)]
+    lines += samples_figures(a, groups, out_dir / "figures")
     lines += [
         "## Seed blocks: success per training seed T and noise seed N",
         "",
@@ -323,6 +355,8 @@ def results_json(a: Analysis, tests: Tests) -> dict:
         for c, holm in zip(tests.comparisons, tests.holm, strict=True)
     ]
     short = incomplete_cells(a.run, a.cell_sizes())
+    groups = suite_groups(a)
+    extra = {"suites": suite_rows(a, groups, grid.get("published"))} if groups else {}
     return {
         "preregistration": grid.get("registration"),
         "deviations": grid.get("deviations", []),
@@ -331,6 +365,7 @@ def results_json(a: Analysis, tests: Tests) -> dict:
         "cells": base_success(a),
         "primary": primary,
         "secondary": secondary,
+        **extra,
     }
 
 

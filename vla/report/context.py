@@ -6,6 +6,8 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 
+from vla.report.hypotheses import cell_label
+
 
 def primary_table(results) -> list[str]:
     """The registered primary tests (`analysis.primary_results`): averaged over the cells (each (task,
@@ -27,7 +29,7 @@ def primary_table(results) -> list[str]:
         )
         for c in r.cells:
             lines.append(
-                f"| {r.name} | vs {c['second']} | {c['task']} / {c['condition']} | {c['pairs']} | "
+                f"| {r.name} | vs {c['second']} | {cell_label(c)} | {c['pairs']} | "
                 f"{100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | {c['p']:.3g} (exact McNemar) "
                 f"| {c['p_holm']:.3g} |"
             )

@@ -243,3 +243,27 @@ def entropy_profile(profiles: Sequence[Mapping], path: str | os.PathLike, title:
     ax.set_title(title or "AAC action entropy along the chunk")
     ax.legend(loc="best", fontsize="small")
     return _save(fig, path)
+
+
+def success_vs_samples(points: Sequence[Mapping], path: str | os.PathLike, title: str = "") -> Path:
+    """Success against samples drawn per episode (log x), one point per strategy with its 95% interval:
+    what each strategy bought with its inference budget (AAC draws N per replan, fixed h one)."""
+    if not points:
+        raise ValueError("success_vs_samples needs at least one strategy, got none")
+    samples = np.array([p["samples"] for p in points], dtype=float)
+    if samples.min() <= 0:
+        raise ValueError(f"samples per episode must be > 0 for a log axis, got {samples.min()}")
+    rates = np.array([p["success"] for p in points], dtype=float)
+    low = np.array([p["low"] for p in points], dtype=float)
+    high = np.array([p["high"] for p in points], dtype=float)
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    ax.errorbar(samples, rates, yerr=[rates - low, high - rates], fmt="o", color="black", capsize=4)
+    for p in points:
+        ax.annotate(p["strategy"], (p["samples"], p["success"]), xytext=(5, 4), textcoords="offset points")
+    ax.set_xscale("log")
+    ax.set_xlabel("samples drawn per episode (log)")
+    ax.set_ylabel("success rate (95% CI)")
+    ax.set_ylim(0.0, 1.05)
+    ax.set_title(title or "Success vs inference budget")
+    return _save(fig, path)

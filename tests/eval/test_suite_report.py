@@ -1,0 +1,153 @@
+"""The report of a grid whose policies serve suites (LIBERO): primary tests over task x training-seed cells,
+the per-suite table beside a published row with its ordering, and success against samples per episode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vla.report.analysis import Analysis
+from vla.report.sources import Block, Episode, Run
+from vla.types import EpisodeResult
+
+SUITES = {"suite_a": ["a-0", "a-1"], "suite_b": ["b-0", "b-1"]}
+STRATEGIES = {
+    "fixed_h16": {"role": "main", "kind": "fixed", "h": 16, "num_samples": 1},
+    "fixed_h4": {"role": "main", "kind": "fixed", "h": 4, "num_samples": 1},
+    "ensemble": {"role": "main", "kind": "ensemble", "num_samples": 1},
+    "aac_pilot": {"role": "main", "kind": "aac", "num_samples": 20, "alpha": 3.0, "execute": "first"},
+}
+RATES = {"fixed_h16": 0.5, "fixed_h4": 0.6, "ensemble": 0.7, "aac_pilot": 0.8}
+PUBLISHED = {
+    "source": "a paper, Table 1",
+    "rates": {"suite_a": {"fixed_h4": 94.0, "fixed_h16": 93.6, "aac": 94.4}},
+    "average": {"aac": 95.0},
+}
+
+
+def suite_run(states: int = 30) -> Run:
+    """Two suites of two tasks, two training seeds, the same `states` official states under both seeds."""
+    rng = np.random.default_rng(3)
+    episodes = []
+    for tasks in SUITES.values():
+        for task in tasks:
+            for seed in (0, 1):
+                block = Block("main", "nominal", seed, 0)
+                for s, p in RATES.items():
+                    samples = STRATEGIES[s]["num_samples"] * 10
+                    for i, ok in enumerate(rng.random(states) < p):
+                        episodes.append(
+                            Episode(block, EpisodeResult(task, s, i, i, bool(ok), 100, 10, samples))
+                        )
+    grid = {
+        "parts": {"main": {"seed_set": "main", "tasks": [t for ts in SUITES.values() for t in ts]}},
+        "policy_tasks": SUITES,
+        "primary": [{"name": "P1", "comparison": "aac_pilot - fixed_h16", "cells": "task_seed"}],
+        "choices": {"best_fixed_h": {t: "fixed_h4" for ts in SUITES.values() for t in ts}},
+        "published": PUBLISHED,
+    }
+    return Run(episodes, {}, STRATEGIES, 16, grid=grid, parts=["main"])
+
+
+def test_task_seed_cells_split_each_task_by_training_seed_and_keep_the_pooled_mean() -> None:
+    from vla.report.hypotheses import primary_results
+
+    run = suite_run()
+    (split,) = primary_results(Analysis(run))
+    assert len(split.cells) == 8 and split.pairs == 4 * 2 * 30
+    assert {(c["task"], c["train_seed"]) for c in split.cells} == {
+        (t, s) for t in ["a-0", "a-1", "b-0", "b-1"] for s in (0, 1)
+    }
+    assert all(c["pairs"] == 30 for c in split.cells)
+    run.grid["primary"] = [{"name": "P1", "comparison": "aac_pilot - fixed_h16"}]
+    (pooled,) = primary_results(Analysis(run))
+    assert len(pooled.cells) == 4 and all(c["train_seed"] is None for c in pooled.cells)
+    # equal cells: the mean of the cell means is the same either way, and so is the pair count
+    assert split.difference == pytest.approx(pooled.difference) and split.pairs == pooled.pairs
+    run.grid["primary"] = [{"name": "P1", "comparison": "aac_pilot - fixed_h16", "cells": "seed"}]
+    with pytest.raises(ValueError, match="cells must be task or task_seed"):
+        primary_results(Analysis(run))
+
+
+def test_the_suite_table_sets_ours_beside_the_published_row_and_reads_both_orderings() -> None:
+    from vla.report.suites import ordering, suite_rows, suite_table
+
+    a = Analysis(suite_run())
+    rows = suite_rows(a, SUITES, PUBLISHED)
+    first = [r for r in rows if r["group"] == "suite_a"]
+    assert [r["strategy"] for r in first] == [
+        "fixed_h16",
+        "fixed_h4",
+        "ensemble",
+        "aac_pilot",
+        "published fixed_h4",
+    ]
+    assert first[0]["role"] == "h = H" and first[1]["role"] == "best_fixed_pilot"
+    assert first[0]["episodes"] == 2 * 2 * 30 and first[0]["published"] == pytest.approx(0.936)
+    assert first[3]["published"] == pytest.approx(0.944)  # aac_pilot is held against the paper's aac
+    assert first[2]["published"] is None  # the paper has no ensembling row
+    for r in first[:4]:
+        assert r["low"] <= r["success"] <= r["high"]
+    mean = np.mean([a.rate("nominal", t, "aac_pilot") for t in SUITES["suite_a"]])
+    assert first[3]["success"] == pytest.approx(mean)
+    ours = ordering(rows, "nominal", "suite_a", "success")
+    assert ours.endswith("(holds)") and ours.startswith("AAC ")
+    assert (
+        ordering(rows, "nominal", "suite_a", "published") == "AAC 94.4 >= best fixed 94.0 >= h16 93.6 (holds)"
+    )
+    assert ordering(rows, "nominal", "suite_b", "published") is None  # nothing published for suite_b
+    text = "\n".join(suite_table(rows, PUBLISHED))
+    assert "| nominal | suite_a | aac_pilot | — | 120 |" in text and "| 94.4 |" in text
+    assert "published not given" in text and "The published average over its suites: aac 95.0" in text
+    # a reversed ordering is said so
+    flipped = [dict(r, success=1 - r["success"]) if "success" in r else r for r in rows]
+    assert ordering(flipped, "nominal", "suite_a", "success").endswith("(does not hold)")
+
+
+def test_success_against_samples_is_drawn_per_suite(tmp_path: Path) -> None:
+    from vla.report.benchmark import build
+    from vla.report.figures import success_vs_samples
+    from vla.report.hypotheses import run_tests
+
+    a = Analysis(suite_run(states=10))
+    text = build(a, run_tests(a), tmp_path, [], [])
+    assert "## Success per suite, beside the published row" in text and "Published: a paper, Table 1." in text
+    for suite in SUITES:
+        assert (tmp_path / "figures" / f"success_vs_samples_nominal_{suite}.png").stat().st_size > 0
+        assert f"figures/success_vs_samples_nominal_{suite}.png" in text
+    with pytest.raises(ValueError, match="at least one strategy"):
+        success_vs_samples([], tmp_path / "x.png")
+    with pytest.raises(ValueError, match="must be > 0"):
+        success_vs_samples(
+            [{"strategy": "s", "samples": 0, "success": 0.5, "low": 0.4, "high": 0.6}], tmp_path / "y.png"
+        )
+
+
+def test_a_published_row_is_checked_against_the_groups() -> None:
+    from vla.grid import BenchmarkConfig
+
+    part = {
+        "strategies": ["fixed_h16"],
+        "tasks": ["a-0"],
+        "conditions": ["nominal"],
+        "train_seeds": [0],
+        "noise_seeds": [0],
+        "episodes": 1,
+    }
+    base = dict(
+        root="r",
+        experiment="e",
+        parts={"p": part},
+        conditions={"nominal": None},
+        policies={"suite_a": []},
+        policy_tasks={"suite_a": ["a-0"]},
+    )
+    BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": {"aac": 94.4}}})
+    with pytest.raises(ValueError, match=r"published.rates.suite_b: not among the policy groups"):
+        BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_b": {"aac": 94.4}}})
+    with pytest.raises(ValueError, match="rates must be percentages"):
+        BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": {"aac": 944.0}}})
+    with pytest.raises(ValueError, match=r"published\.source"):
+        BenchmarkConfig(**base, published={"rates": {}})

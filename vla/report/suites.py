@@ -1,0 +1,153 @@
+"""Success per policy group (a LIBERO suite: one policy serving ten tasks), beside a published row: the
+numbers a reader holds against the paper's table, and whether its ordering (AAC >= best fixed h >= h = 16)
+reproduced. Computed from `Analysis`; the grid names the groups (`policy_tasks`) and the published row
+(`published`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from vla.report.analysis import Analysis
+
+BEST_FIXED = "best_fixed_pilot"
+
+
+def _best_fixed_arm(tasks: Sequence[str], choices: Mapping) -> str | None:
+    """The fixed arm the pilot chose for every task of a group (None when they differ or none was)."""
+    arms = {(choices.get("best_fixed_h") or {}).get(t) for t in tasks}
+    return arms.pop() if len(arms) == 1 else None
+
+
+def _published_best_fixed(rates: Mapping[str, float]) -> tuple[str | None, float | None]:
+    """The published best fixed arm: the highest of its fixed_h* rows, chosen on its own test episodes."""
+    fixed = {k: v for k, v in rates.items() if k.startswith("fixed_h")}
+    if not fixed:
+        return None, None
+    best = max(sorted(fixed), key=fixed.get)
+    return best, fixed[best]
+
+
+def suite_rows(
+    a: Analysis, groups: Mapping[str, Sequence[str]], published: Mapping | None = None
+) -> list[dict]:
+    """Per (condition, group, arm): task-averaged success with its seed-block bootstrap interval, the
+    episodes behind it and the published rate. Arms: h = H, the pilot-chosen best fixed h, every other
+    main strategy; the published row's `aac` is held against our AAC arms (the strategies of kind aac)."""
+    choices = (a.run.grid or {}).get("choices") or {}
+    published_rates = (published or {}).get("rates") or {}
+    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
+    rows = []
+    for condition in a.conditions():
+        for group, tasks in groups.items():
+            tasks = [t for t in tasks if t in a.tasks(condition)]
+            if not tasks:
+                continue
+            paper = published_rates.get(group) or {}
+            best = _best_fixed_arm(tasks, choices)
+            arms = [s for s in [full, best] if s] + [s for s in a.strategies() if s not in (full, best)]
+            for arm in arms:
+                avg = a.average(condition, arm, tasks)
+                if avg is None:
+                    continue
+                kind = a.describe(arm).get("kind")
+                role = "h = H" if arm == full else BEST_FIXED if arm == best else ""
+                if arm == best and arm == full:
+                    role = f"h = H and {BEST_FIXED}"
+                paper_arm = arm if arm in paper else "aac" if kind == "aac" and "aac" in paper else None
+                rows.append(
+                    {
+                        "condition": condition,
+                        "group": group,
+                        "strategy": arm,
+                        "role": role,
+                        "episodes": sum(len(a.by[(condition, t, arm)]) for t in tasks),
+                        "tasks": len(tasks),
+                        "success": avg[0],
+                        "low": avg[1],
+                        "high": avg[2],
+                        "published": None if paper_arm is None else paper[paper_arm] / 100,
+                    }
+                )
+            if best is not None:  # the published best fixed h, chosen on its own test episodes
+                name, rate = _published_best_fixed(paper)
+                if name is not None:
+                    rows.append(
+                        {
+                            "condition": condition,
+                            "group": group,
+                            "strategy": f"published {name}",
+                            "role": "published best fixed h (post hoc)",
+                            "published": rate / 100,
+                        }
+                    )
+    return rows
+
+
+def ordering(rows: Sequence[dict], condition: str, group: str, column: str) -> str | None:
+    """'AAC >= best fixed >= h16' of one group in `column` (success or published): which held."""
+    by = [r for r in rows if r["condition"] == condition and r["group"] == group]
+    full = next((r for r in by if r["role"].startswith("h = H")), None)
+    best = next((r for r in by if BEST_FIXED in r["role"]), None)
+    if column == "published":
+        best = next((r for r in by if r["role"].startswith("published best")), best)
+    aac = next((r for r in by if r["strategy"].startswith("aac")), None)
+    values = [None if r is None else r.get(column) for r in (aac, best, full)]
+    if any(v is None for v in values):
+        return None
+    aac_v, best_v, full_v = values
+    holds = [aac_v >= best_v, best_v >= full_v]
+    text = f"AAC {100 * aac_v:.1f} {'>=' if holds[0] else '<'} best fixed {100 * best_v:.1f} "
+    text += f"{'>=' if holds[1] else '<'} h16 {100 * full_v:.1f}"
+    return text + (" (holds)" if all(holds) else " (does not hold)")
+
+
+def suite_table(rows: Sequence[dict], published: Mapping | None = None) -> list[str]:
+    if not rows:
+        return []
+    lines = [
+        "| condition | suite | strategy | role | episodes | ours: success % [95% CI] | published % |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ours = (
+            "—"
+            if "success" not in r
+            else f"{100 * r['success']:.1f} [{100 * r['low']:.0f}, {100 * r['high']:.0f}]"
+        )
+        paper = "—" if r.get("published") is None else f"{100 * r['published']:.1f}"
+        lines.append(
+            f"| {r['condition']} | {r['group']} | {r['strategy']} | {r['role'] or '—'} | {r.get('episodes', '—')} | "
+            f"{ours} | {paper} |"
+        )
+    lines.append("")
+    for condition, group in dict.fromkeys((r["condition"], r["group"]) for r in rows):
+        ours, theirs = (ordering(rows, condition, group, c) for c in ("success", "published"))
+        if ours or theirs:
+            lines.append(
+                f"- {group} ({condition}): ours {ours or 'not measured'}; published {theirs or 'not given'}."
+            )
+    mean = (published or {}).get("average")
+    if mean:
+        lines.append(
+            f"- The published average over its suites: {', '.join(f'{k} {v}' for k, v in mean.items())}."
+        )
+    return [*lines, ""]
+
+
+def samples_points(a: Analysis, condition: str, tasks: Sequence[str]) -> list[dict]:
+    """Per main strategy on `tasks`: samples drawn per episode (the inference budget) and success."""
+    out = []
+    for s in a.strategies():
+        eps = [e.result for t in tasks for e in a.by[(condition, t, s)]]
+        avg = a.average(condition, s, tasks) if eps else None
+        if avg:
+            out.append(
+                {
+                    "strategy": s,
+                    "samples": float(np.mean([r.num_samples for r in eps])),
+                    **dict(zip(("success", "low", "high"), avg)),
+                }
+            )
+    return out
