@@ -20,6 +20,18 @@ def design(grid: Mapping) -> dict:
     return json.loads(json.dumps({k: grid.get(k) for k in REGISTERED}, sort_keys=True))
 
 
+PRIMARY_CELLS = {"task": "one cell per task", "task_seed": "one cell per task and training seed"}
+
+
+def policies_line(grid: Mapping, experiment: str) -> str:
+    """Which policies the design evaluates: the grid's one experiment, or a policy per task group."""
+    policies = grid.get("policies") or {}
+    if not policies:
+        return f"policy `experiment={experiment}`"
+    named = [f"`{name}` ({' '.join(args) or 'the grid experiment'})" for name, args in policies.items()]
+    return "policies " + ", ".join(named)
+
+
 def write_registration(grid: Mapping, path: str | Path) -> Path:
     """docs/preregistration.md: the design in words, then as JSON (what `read_registration` compares)."""
     d = design(grid)
@@ -33,11 +45,12 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
         "## Primary tests",
         "",
         *[
-            f"- **{p['name']}**: {p['comparison']} ({p.get('test', 'stratified sign-flip')})"
+            f"- **{p['name']}**: {p['comparison']} ({p.get('test', 'stratified sign-flip')}, "
+            f"{PRIMARY_CELLS[p.get('cells', 'task')]})"
             for p in d["primary"] or []
         ],
         "",
-        f"## Design (policy `experiment={d['experiment']}`)",
+        f"## Design ({policies_line(grid, d['experiment'])})",
         "",
     ]
     for name, part in (d["parts"] or {}).items():

@@ -67,7 +67,7 @@ parts:
     episodes: 5
     seed_set: pilot
   main_spatial:           # the official 50 init states of every task, under each training seed
-    strategies: [fixed_h16, ensemble, ema, bid, aac_pilot]
+    strategies: [fixed_h16, fixed_h8, ensemble, ema, bid, aac_pilot]   # fixed_h8: the pilot's best h
     tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
     conditions: [nominal]
     train_seeds: [0, 1]
@@ -76,7 +76,7 @@ parts:
     seed_set: main
     initial_states: official
   main_object:
-    strategies: [fixed_h16, ensemble, ema, bid, aac_pilot]
+    strategies: [fixed_h16, fixed_h8, ensemble, ema, bid, aac_pilot]   # fixed_h8: the pilot's best h
     tasks: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
     conditions: [nominal]
     train_seeds: [0, 1]
@@ -88,11 +88,18 @@ primary:                  # stratified sign-flip over task x training-seed cells
   - {name: P1, comparison: aac_pilot - fixed_h16, cells: task_seed}
   - {name: P2, comparison: aac_pilot - best_fixed_pilot, cells: task_seed}
   - {name: P3, comparison: aac_pilot - ensemble, cells: task_seed}
-choices:                  # from `choose=true` on the pilot records (vla.protocol.pilot_choices); nothing registered yet
+choices:                  # from `choose=true` on the pilot records (vla.protocol.pilot_choices); register=true checks them
   # the checkpoint sweep at h = 16 on 5 sampled states per task and seed, pooled per suite: libero_spatial
   # 66% at epoch 39, 71% at epoch 59; libero_object 73% and 85%
   checkpoints: {libero_spatial-0: epoch_059.ckpt, libero_spatial-1: epoch_059.ckpt, libero_spatial-2: epoch_059.ckpt, libero_spatial-3: epoch_059.ckpt, libero_spatial-4: epoch_059.ckpt, libero_spatial-5: epoch_059.ckpt, libero_spatial-6: epoch_059.ckpt, libero_spatial-7: epoch_059.ckpt, libero_spatial-8: epoch_059.ckpt, libero_spatial-9: epoch_059.ckpt, libero_object-0: epoch_059.ckpt, libero_object-1: epoch_059.ckpt, libero_object-2: epoch_059.ckpt, libero_object-3: epoch_059.ckpt, libero_object-4: epoch_059.ckpt, libero_object-5: epoch_059.ckpt, libero_object-6: epoch_059.ckpt, libero_object-7: epoch_059.ckpt, libero_object-8: epoch_059.ckpt, libero_object-9: epoch_059.ckpt}
   dropped: {}
+  # the pilot part at epoch 59, 10 sampled states per task (5 per training seed), pooled per suite: fixed h
+  # 2 / 4 / 8 / 16 = 89 / 88 / 91 / 72% on libero_spatial, 92 / 94 / 96 / 85% on libero_object
+  best_fixed_h: {libero_spatial-0: fixed_h8, libero_spatial-1: fixed_h8, libero_spatial-2: fixed_h8, libero_spatial-3: fixed_h8, libero_spatial-4: fixed_h8, libero_spatial-5: fixed_h8, libero_spatial-6: fixed_h8, libero_spatial-7: fixed_h8, libero_spatial-8: fixed_h8, libero_spatial-9: fixed_h8, libero_object-0: fixed_h8, libero_object-1: fixed_h8, libero_object-2: fixed_h8, libero_object-3: fixed_h8, libero_object-4: fixed_h8, libero_object-5: fixed_h8, libero_object-6: fixed_h8, libero_object-7: fixed_h8, libero_object-8: fixed_h8, libero_object-9: fixed_h8}
+  # AAC's candidates, task-averaged over all 20 tasks: alpha 1.5 first 92.0%, the paper's alpha 3 first
+  # 91.5%, alpha 1.5 mean 91.5%, alpha 3 mean 90.5%, alpha 6 first 90.5%
+  strategy_params:
+    aac_pilot: {alpha: 1.5, execute: first}
 published:                # the paper's Table 1, LIBERO columns (the report sets them beside ours)
   source: "AAC paper (../shared/paper/adaptive-action-chunking.tex), Table 1, LIBERO columns"
   note: >-
