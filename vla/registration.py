@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from vla.protocol import HELD_OUT_SEED_SETS, check_choices, check_disjoint, check_pilot_caps, check_uncensored
+from vla.report.context import policies_line
 from vla.utils.io import atomic_path
 
 REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "primary", "choices")
@@ -21,15 +22,6 @@ def design(grid: Mapping) -> dict:
 
 
 PRIMARY_CELLS = {"task": "one cell per task", "task_seed": "one cell per task and training seed"}
-
-
-def policies_line(grid: Mapping, experiment: str) -> str:
-    """Which policies the design evaluates: the grid's one experiment, or a policy per task group."""
-    policies = grid.get("policies") or {}
-    if not policies:
-        return f"policy `experiment={experiment}`"
-    named = [f"`{name}` ({' '.join(args) or 'the grid experiment'})" for name, args in policies.items()]
-    return "policies " + ", ".join(named)
 
 
 def write_registration(grid: Mapping, path: str | Path) -> Path:

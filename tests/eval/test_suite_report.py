@@ -27,11 +27,11 @@ PUBLISHED = {
 }
 
 
-def suite_run(states: int = 30) -> Run:
+def suite_run(states: int = 30, suites: dict[str, list[str]] = SUITES) -> Run:
     """Two suites of two tasks, two training seeds, the same `states` official states under both seeds."""
     rng = np.random.default_rng(3)
     episodes = []
-    for tasks in SUITES.values():
+    for tasks in suites.values():
         for task in tasks:
             for seed in (0, 1):
                 block = Block("main", "nominal", seed, 0)
@@ -42,10 +42,10 @@ def suite_run(states: int = 30) -> Run:
                             Episode(block, EpisodeResult(task, s, i, i, bool(ok), 100, 10, samples))
                         )
     grid = {
-        "parts": {"main": {"seed_set": "main", "tasks": [t for ts in SUITES.values() for t in ts]}},
-        "policy_tasks": SUITES,
+        "parts": {"main": {"seed_set": "main", "tasks": [t for ts in suites.values() for t in ts]}},
+        "policy_tasks": suites,
         "primary": [{"name": "P1", "comparison": "aac_pilot - fixed_h16", "cells": "task_seed"}],
-        "choices": {"best_fixed_h": {t: "fixed_h4" for ts in SUITES.values() for t in ts}},
+        "choices": {"best_fixed_h": {t: "fixed_h4" for ts in suites.values() for t in ts}},
         "published": PUBLISHED,
     }
     return Run(episodes, {}, STRATEGIES, 16, grid=grid, parts=["main"])
@@ -151,3 +151,17 @@ def test_a_published_row_is_checked_against_the_groups() -> None:
         BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": {"aac": 944.0}}})
     with pytest.raises(ValueError, match=r"published\.source"):
         BenchmarkConfig(**base, published={"rates": {}})
+
+
+def test_a_table_of_many_tasks_turns_to_a_row_per_task() -> None:
+    """Twenty LIBERO tasks as columns make a line no one reads: beyond WIDE_TABLE tasks, a row per task."""
+    from vla.report.tables import WIDE_TABLE, success_table
+
+    few = success_table(Analysis(suite_run(states=5)), "nominal")
+    assert few[0].startswith("| strategy | a-0 (n = 10) |")
+    many = {"suite_a": [f"a-{i}" for i in range(WIDE_TABLE + 1)]}
+    lines = success_table(Analysis(suite_run(states=5, suites=many)), "nominal")
+    assert lines[0] == "| task | fixed_h16 | fixed_h4 | ensemble | aac_pilot |"
+    rows = [line for line in lines if line.startswith("| a-")]
+    assert [r.split(" | ")[0] for r in rows] == [f"| a-{i} (n = 10)" for i in range(WIDE_TABLE + 1)]
+    assert any(line.startswith("| **average of") for line in lines)

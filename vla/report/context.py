@@ -4,7 +4,7 @@ grid, and the machine measurements. Renderers only, like vla.report.tables."""
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 from vla.report.hypotheses import cell_label
 
@@ -114,6 +114,16 @@ def shortfall(planned: dict, actual: dict | None) -> list[str]:
     ]
 
 
+def policies_line(grid: Mapping, experiment: str, capital: bool = False) -> str:
+    """Which policies the design evaluates: the grid's one experiment, or a policy per task group."""
+    policies = grid.get("policies") or {}
+    word = "P" if capital else "p"
+    if not policies:
+        return f"{word}olicy `experiment={experiment}`"
+    named = [f"`{name}` ({' '.join(args) or 'the grid experiment'})" for name, args in policies.items()]
+    return f"{word}olicies " + ", ".join(named)
+
+
 def grid_table(grid: dict, actual: dict | None = None, reported: Iterable[str] | None = None) -> list[str]:
     """What this run evaluated per (condition, task) cell, against the reference grid (grid.json's
     `reference_parts`): what it left out. `grid`: the run's grid.json; `reported`: the parts the report
@@ -121,7 +131,7 @@ def grid_table(grid: dict, actual: dict | None = None, reported: Iterable[str] |
     lines = [
         "## The grid",
         "",
-        f"Policy: `experiment={grid['experiment']}`, trained once per training seed.",
+        f"{policies_line(grid, grid['experiment'], capital=True)}, trained once per training seed.",
         "",
     ]
     reported = list(grid["parts"]) if reported is None else list(reported)

@@ -87,6 +87,9 @@ def success_table_markdown(
 
 
 # The benchmark's tables -----------------------------------------------------------------------------------
+WIDE_TABLE = 6  # tasks beyond which a table turns: a row per task instead of a column
+
+
 def _cell(rows: Sequence[Episode]) -> str:
     wins, n = sum(e.result.success for e in rows), len(rows)
     low, high = wilson_interval(wins, n)
@@ -107,8 +110,14 @@ def success_table(a: Analysis, condition: str) -> list[str]:
         counts = sorted({len(a.by[(condition, t, s)]) for s in strategies} - {0})
         n = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
         heads.append(f"{t} (n = {n})")
-    avg_head = "average of " + (", ".join(compared) if compared and compared != tasks else "all tasks")
-    lines = ["| strategy | " + " | ".join(heads) + f" | {avg_head} |", "|---" * (len(tasks) + 2) + "|"]
+    saturated = [t for t in tasks if t not in compared]
+    if compared and compared != tasks:
+        avg_head = "average of " + (
+            ", ".join(compared) if len(tasks) <= WIDE_TABLE else f"the {len(compared)} compared tasks"
+        )
+    else:
+        avg_head = "average of all tasks"
+    grid = {}  # strategy -> its cells, one per task, then the average
     for s in strategies:
         cells = []
         for t in tasks:
@@ -121,8 +130,14 @@ def success_table(a: Analysis, condition: str) -> list[str]:
             cells.append(f"**{text}**" if mean == best_avg else text)
         else:
             cells.append("—")
-        lines.append(f"| {s} | " + " | ".join(cells) + " |")
-    saturated = [t for t in tasks if t not in compared]
+        grid[s] = cells
+    if len(tasks) <= WIDE_TABLE:  # a column per task
+        lines = ["| strategy | " + " | ".join(heads) + f" | {avg_head} |", "|---" * (len(tasks) + 2) + "|"]
+        lines += [f"| {s} | " + " | ".join(cells) + " |" for s, cells in grid.items()]
+    else:  # many tasks (a LIBERO suite or two): a row per task, a column per strategy
+        lines = ["| task | " + " | ".join(strategies) + " |", "|---" * (len(strategies) + 1) + "|"]
+        for i, head in enumerate([*heads, f"**{avg_head}**"]):
+            lines.append(f"| {head} | " + " | ".join(grid[s][i] for s in strategies) + " |")
     lines.append("")
     if saturated:
         lines.append(
@@ -376,11 +391,18 @@ def near_cap_table(counts: Sequence[dict]) -> list[str]:
         k: sorted({x for c in counts if (c["condition"], c["task"]) == k for x in c["caps"]}) for k in cells
     }
     heads = [f"{t} / {cond} (cap {'/'.join(map(str, caps[(cond, t)]))})" for cond, t in cells]
-    lines = ["| strategy | " + " | ".join(heads) + " | total |", "|---" * (len(cells) + 2) + "|"]
     by = {(c["strategy"], c["condition"], c["task"]): c for c in counts}
+    table = {}  # strategy -> its cells, then the total
     for s in dict.fromkeys(c["strategy"] for c in counts):
         row = [by.get((s, cond, t)) for cond, t in cells]
         text = ["—" if c is None else f"{c['near_cap']} of {c['successes']}" for c in row]
         near, wins = sum(c["near_cap"] for c in row if c), sum(c["successes"] for c in row if c)
-        lines.append(f"| {s} | " + " | ".join(text) + f" | {near} of {wins} |")
+        table[s] = [*text, f"{near} of {wins}"]
+    if len(cells) <= WIDE_TABLE:
+        lines = ["| strategy | " + " | ".join(heads) + " | total |", "|---" * (len(cells) + 2) + "|"]
+        lines += [f"| {s} | " + " | ".join(row) + " |" for s, row in table.items()]
+    else:
+        lines = ["| cell | " + " | ".join(table) + " |", "|---" * (len(table) + 1) + "|"]
+        for i, head in enumerate([*heads, "**total**"]):
+            lines.append(f"| {head} | " + " | ".join(row[i] for row in table.values()) + " |")
     return [*lines, ""]
