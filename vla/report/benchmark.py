@@ -44,7 +44,7 @@ SUCCESS_NOTE = (
     "the tasks where a comparison is made, with a 95% bootstrap interval that resamples seed "
     "blocks (training seed x noise seed) and then episodes within them (one draw of blocks for all tasks "
     "when they share them). "
-    "Best per column in bold."
+    "The best of each task, and of the average, in bold."
 )
 COMPARISON_NOTE = (
     "Pooled over the tasks where a comparison is made. First the best fixed h of that condition "
