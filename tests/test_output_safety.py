@@ -186,7 +186,9 @@ def test_report_cli_names_the_folder_it_refuses(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="peak RSS is read from /proc (Linux)")
 @pytest.mark.parametrize(("edit", "key"), [("hidden", "head.net.0"), ("state", "head.net.0.weight")])
-def test_a_config_that_asks_for_gigabytes_is_refused_before_allocating(tmp_path: Path, edit: str, key: str) -> None:
+def test_a_config_that_asks_for_gigabytes_is_refused_before_allocating(
+    tmp_path: Path, edit: str, key: str
+) -> None:
     target = tmp_path / "policy"
     _write_pretrained(target)
     config = json.loads((target / "config.json").read_text())

@@ -165,3 +165,16 @@ def test_a_table_of_many_tasks_turns_to_a_row_per_task() -> None:
     rows = [line for line in lines if line.startswith("| a-")]
     assert [r.split(" | ")[0] for r in rows] == [f"| a-{i} (n = 10)" for i in range(WIDE_TABLE + 1)]
     assert any(line.startswith("| **average of") for line in lines)
+
+
+def test_the_grid_line_names_one_policy_a_policy_per_task_or_the_suites_policies() -> None:
+    from vla.report.context import policies_line
+
+    assert policies_line({}, "lift", capital=True) == "Policy `experiment=lift`"
+    per_task = {"policies": {"Lift": [], "Can": ["trainer.max_epochs=120"]}}
+    assert (
+        policies_line(per_task, "single")
+        == "policy per task `experiment=single`; overrides: Can: trainer.max_epochs=120"
+    )
+    suites = {"policies": {"suite_a": ["experiment=a"], "suite_b": []}, "policy_tasks": SUITES}
+    assert policies_line(suites, "a") == "policies `suite_a` (experiment=a), `suite_b` (the grid experiment)"

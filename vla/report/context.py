@@ -120,6 +120,10 @@ def policies_line(grid: Mapping, experiment: str, capital: bool = False) -> str:
     word = "P" if capital else "p"
     if not policies:
         return f"{word}olicy `experiment={experiment}`"
+    if not grid.get("policy_tasks"):  # a policy per task, each the grid's experiment with its overrides
+        extra = [f"{name}: {' '.join(args)}" for name, args in policies.items() if args]
+        more = f"; overrides: {', '.join(extra)}" if extra else ""
+        return f"{word}olicy per task `experiment={experiment}`{more}"
     named = [f"`{name}` ({' '.join(args) or 'the grid experiment'})" for name, args in policies.items()]
     return f"{word}olicies " + ", ".join(named)
 
