@@ -4,6 +4,7 @@ its parts, the policies and the tasks they serve, caps, choices. vla.benchmark p
 from __future__ import annotations
 
 import itertools
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -149,24 +150,44 @@ class BenchmarkConfig:
                 f"benchmark checkpoint_band must be 0 <= low <= high <= 1, got {self.checkpoint_band}"
             )
         self.check_published()
+        from vla.report.hypotheses import check_primary_cells
+
+        for spec in self.primary:
+            check_primary_cells(spec)
         if self.launcher not in ("local", "slurm"):
             raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
         if self.jobs < 1 or self.num_envs < 1:
             raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
 
     def check_published(self) -> None:
+        """`published`: a source, and per policy group {fixed_h<N> | aac: a percentage}."""
         if not self.published:
             return
         if not isinstance(self.published.get("source"), str):
             raise ValueError("benchmark published.source: name where the published numbers come from")
-        for group, rates in (self.published.get("rates") or {}).items():
+        rates_by_group = self.published.get("rates") or {}
+        if not isinstance(rates_by_group, dict):
+            raise ValueError(
+                f"benchmark published.rates: expected {{group: {{arm: %}}}}, got {rates_by_group!r}"
+            )
+        for group, rates in rates_by_group.items():
+            where = f"benchmark published.rates.{group}"
             if group not in self.policy_tasks:
-                raise ValueError(
-                    f"benchmark published.rates.{group}: not among the policy groups {list(self.policy_tasks)}"
-                )
-            bad = {k: v for k, v in rates.items() if not isinstance(v, int | float) or not 0 <= v <= 100}
+                raise ValueError(f"{where}: not among the policy groups {list(self.policy_tasks)}")
+            if not isinstance(rates, dict):
+                raise ValueError(f"{where}: expected {{arm: %}}, got {rates!r}")
+            arms = [k for k in rates if not re.fullmatch(r"fixed_h\d+|aac", str(k))]
+            if arms:
+                raise ValueError(f"{where}: arms {arms} are not fixed_h<N> or aac")
+            bad = {
+                k: v
+                for k, v in rates.items()
+                if isinstance(v, bool) or not isinstance(v, int | float) or not 0 <= v <= 100
+            }
             if bad:
-                raise ValueError(f"benchmark published.rates.{group}: rates must be percentages, got {bad}")
+                raise ValueError(f"{where}: rates must be percentages (0-100), got {bad}")
+            if rates and all(v <= 1 for v in rates.values()):
+                raise ValueError(f"{where}: every rate is at most 1, a fraction? Give percentages: {rates}")
 
     def experiment_of(self, policy: str | None) -> str:
         """The experiment a policy trains: the last `experiment=` among its overrides, else the grid's."""

@@ -9,8 +9,15 @@ import json
 from collections.abc import Mapping
 from pathlib import Path
 
-from vla.protocol import HELD_OUT_SEED_SETS, check_choices, check_disjoint, check_pilot_caps, check_uncensored
+from vla.protocol import (
+    HELD_OUT_SEED_SETS,
+    check_choices,
+    check_disjoint,
+    check_pilot_caps,
+    check_uncensored,
+)
 from vla.report.context import policies_line
+from vla.report.hypotheses import PRIMARY_CELLS
 from vla.utils.io import atomic_path
 
 REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "primary", "choices")
@@ -19,9 +26,6 @@ REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "pr
 def design(grid: Mapping) -> dict:
     """What a registration fixes, from a grid.json-shaped mapping (the rest is bookkeeping)."""
     return json.loads(json.dumps({k: grid.get(k) for k in REGISTERED}, sort_keys=True))
-
-
-PRIMARY_CELLS = {"task": "one cell per task", "task_seed": "one cell per task and training seed"}
 
 
 def write_registration(grid: Mapping, path: str | Path) -> Path:

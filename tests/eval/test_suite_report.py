@@ -67,7 +67,7 @@ def test_task_seed_cells_split_each_task_by_training_seed_and_keep_the_pooled_me
     # equal cells: the mean of the cell means is the same either way, and so is the pair count
     assert split.difference == pytest.approx(pooled.difference) and split.pairs == pooled.pairs
     run.grid["primary"] = [{"name": "P1", "comparison": "aac_pilot - fixed_h16", "cells": "seed"}]
-    with pytest.raises(ValueError, match="cells must be task or task_seed"):
+    with pytest.raises(ValueError, match="cells must be one of"):
         primary_results(Analysis(run))
 
 
@@ -84,7 +84,9 @@ def test_the_suite_table_sets_ours_beside_the_published_row_and_reads_both_order
         "aac_pilot",
         "published fixed_h4",
     ]
-    assert first[0]["role"] == "h = H" and first[1]["role"] == "best_fixed_pilot"
+    assert (
+        first[0]["role"] == "h = 16" and first[1]["role"] == "best_fixed_pilot" and first[3]["role"] == "AAC"
+    )
     assert first[0]["episodes"] == 2 * 2 * 30 and first[0]["published"] == pytest.approx(0.936)
     assert first[3]["published"] == pytest.approx(0.944)  # aac_pilot is held against the paper's aac
     assert first[2]["published"] is None  # the paper has no ensembling row
@@ -99,7 +101,7 @@ def test_the_suite_table_sets_ours_beside_the_published_row_and_reads_both_order
     )
     assert ordering(rows, "nominal", "suite_b", "published") is None  # nothing published for suite_b
     text = "\n".join(suite_table(rows, PUBLISHED))
-    assert "| nominal | suite_a | aac_pilot | — | 120 |" in text and "| 94.4 |" in text
+    assert "| nominal | suite_a | aac_pilot | AAC | 2 | 120 |" in text and "| 94.4 |" in text
     assert "published not given" in text and "The published average over its suites: aac 95.0" in text
     # a reversed ordering is said so
     flipped = [dict(r, success=1 - r["success"]) if "success" in r else r for r in rows]
@@ -151,11 +153,21 @@ def test_a_published_row_is_checked_against_the_groups() -> None:
         BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": {"aac": 944.0}}})
     with pytest.raises(ValueError, match=r"published\.source"):
         BenchmarkConfig(**base, published={"rates": {}})
+    with pytest.raises(ValueError, match=r"arms \['AAC'\] are not fixed_h<N> or aac"):
+        BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": {"AAC": 94.4}}})
+    with pytest.raises(ValueError, match="a fraction"):
+        BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": {"aac": 0.944}}})
+    with pytest.raises(ValueError, match="rates must be percentages"):
+        BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": {"aac": True}}})
+    with pytest.raises(ValueError, match=r"expected \{arm: %\}"):
+        BenchmarkConfig(**base, published={"source": "s", "rates": {"suite_a": [94.4]}})
+    with pytest.raises(ValueError, match=r"primary test P1: cells must be one of \['task', 'task_seed'\]"):
+        BenchmarkConfig(**base, primary=[{"name": "P1", "comparison": "a - b", "cells": "seeds"}])
 
 
 def test_a_table_of_many_tasks_turns_to_a_row_per_task() -> None:
     """Twenty LIBERO tasks as columns make a line no one reads: beyond WIDE_TABLE tasks, a row per task."""
-    from vla.report.tables import WIDE_TABLE, success_table
+    from vla.report.tables import WIDE_TABLE, _cell, success_table
 
     few = success_table(Analysis(suite_run(states=5)), "nominal")
     assert few[0].startswith("| strategy | a-0 (n = 10) |")
@@ -165,6 +177,26 @@ def test_a_table_of_many_tasks_turns_to_a_row_per_task() -> None:
     rows = [line for line in lines if line.startswith("| a-")]
     assert [r.split(" | ")[0] for r in rows] == [f"| a-{i} (n = 10)" for i in range(WIDE_TABLE + 1)]
     assert any(line.startswith("| **average of") for line in lines)
+    a = Analysis(suite_run(states=5, suites=many))
+    lines = success_table(a, "nominal")
+    a3 = next(line for line in lines if line.startswith("| a-3 ")).split(" | ")
+    assert a3[4].strip("*| ") == _cell(a.by[("nominal", "a-3", "aac_pilot")])  # the 4th strategy's column
+
+
+def test_the_near_cap_table_turns_too_and_keeps_its_totals() -> None:
+    from vla.report.tables import WIDE_TABLE, near_cap_table
+
+    cells = [f"t{i}" for i in range(WIDE_TABLE + 1)]
+    counts = [
+        {"strategy": s, "condition": "nominal", "task": t, "caps": [220], "near_cap": i % 2, "successes": 5}
+        for s in ("fixed_h16", "aac")
+        for i, t in enumerate(cells)
+    ]
+    lines = near_cap_table(counts)
+    assert lines[0] == "| cell | fixed_h16 | aac |"
+    assert lines[2] == "| t0 / nominal (cap 220) | 0 of 5 | 0 of 5 |"
+    assert lines[3] == "| t1 / nominal (cap 220) | 1 of 5 | 1 of 5 |"
+    assert lines[-2] == f"| **total** | 3 of {5 * len(cells)} | 3 of {5 * len(cells)} |"
 
 
 def test_the_grid_line_names_one_policy_a_policy_per_task_or_the_suites_policies() -> None:
@@ -178,3 +210,50 @@ def test_the_grid_line_names_one_policy_a_policy_per_task_or_the_suites_policies
     )
     suites = {"policies": {"suite_a": ["experiment=a"], "suite_b": []}, "policy_tasks": SUITES}
     assert policies_line(suites, "a") == "policies `suite_a` (experiment=a), `suite_b` (the grid experiment)"
+
+
+def test_edge_cases_of_the_suite_rows() -> None:
+    """h = 16 chosen as the best fixed h is one row with both roles; pilot-part episodes never enter a
+    primary cell; a perturbed condition gets no published numbers; an AAC arm is found by kind."""
+    from vla.report.hypotheses import primary_results
+    from vla.report.suites import ordering, suite_rows
+
+    run = suite_run(states=10)
+    run.grid["choices"]["best_fixed_h"] = {t: "fixed_h16" for ts in SUITES.values() for t in ts}
+    rows = [r for r in suite_rows(Analysis(run), SUITES, PUBLISHED) if r["group"] == "suite_a"]
+    assert [r["strategy"] for r in rows].count("fixed_h16") == 1
+    assert rows[0]["role"] == "h = 16 and best_fixed_pilot" and rows[0]["marks"] == ["base", "best"]
+    assert (
+        ordering(rows, "nominal", "suite_a", "published") == "AAC 94.4 >= best fixed 94.0 >= h16 93.6 (holds)"
+    )
+    # a pilot part's episodes (of the same tasks and states) are not main cells' pairs
+    pilot = [
+        Episode(
+            Block("pilot", "nominal", 0, 0), EpisodeResult("a-0", s, 100 + i, 100 + i, False, 100, 10, 10)
+        )
+        for s in ("aac_pilot", "fixed_h16")
+        for i in range(7)
+    ]
+    run.episodes += pilot
+    run.grid["parts"]["pilot"] = {"seed_set": "pilot", "tasks": ["a-0"]}
+    (p1,) = primary_results(Analysis(run))
+    assert {c["pairs"] for c in p1.cells} == {10}
+    # another condition: ours tabled, the published nominal numbers not set beside it
+    moved = [
+        Episode(Block("main", "moved", e.block.train_seed, 0), e.result)
+        for e in run.episodes
+        if e.block.part == "main"
+    ]
+    run.episodes += moved
+    rows = suite_rows(Analysis(run), SUITES, PUBLISHED)
+    assert {r["published"] for r in rows if r["condition"] == "moved"} == {None}
+    assert any(r["published"] for r in rows if r["condition"] == "nominal")
+    # an AAC arm under another name is the AAC of the ordering
+    run = suite_run(states=10)
+    run.strategies = {("adaptive" if k == "aac_pilot" else k): v for k, v in run.strategies.items()}
+    for e in run.episodes:
+        if e.result.strategy == "aac_pilot":
+            e.result = EpisodeResult(**{**e.result.__dict__, "strategy": "adaptive"})
+    rows = suite_rows(Analysis(run), SUITES, PUBLISHED)
+    assert ordering(rows, "nominal", "suite_a", "success") is not None
+    assert next(r for r in rows if r["strategy"] == "adaptive")["published"] == pytest.approx(0.944)

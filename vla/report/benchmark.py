@@ -273,7 +273,7 @@ def build(
             f" Published: {published['source']}. {published.get('note', '')}" if published else ""
         )
         lines += ["## Success per suite, beside the published row", "", note.strip(), ""]
-        lines += suite_table(suite_rows(a, groups, published), published)
+        lines += suite_table(suite_rows(a, groups, published), published, a.horizon)
     near = near_cap_table(near_cap_counts(a))
     if near:
         lines += ["## Successes near the cap", "", NEAR_CAP_NOTE.format(share=CENSORED_SHARE), "", *near]

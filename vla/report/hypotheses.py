@@ -3,7 +3,7 @@ and the registered primary tests on the held-out cells, with Holm over their per
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,13 +125,24 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
     return out
 
 
-def per_train_seed(spec: dict) -> bool:
+# A registered primary test's cells (`primary[i].cells`): the strata its sign-flip test and per-cell tests use
+PRIMARY_CELLS = {"task": "one cell per task", "task_seed": "one cell per task and training seed"}
+
+
+def check_primary_cells(spec: Mapping) -> str:
+    """A primary test's `cells` (default task), refused with the allowed values when unknown."""
+    cells = spec.get("cells", "task")
+    if cells not in PRIMARY_CELLS:
+        raise ValueError(
+            f"primary test {spec.get('name')}: cells must be one of {sorted(PRIMARY_CELLS)}, got {cells!r}"
+        )
+    return cells
+
+
+def per_train_seed(spec: Mapping) -> bool:
     """A registered test's cells: `task` (default; training seeds pooled within a task) or `task_seed`
     (one cell per task and training seed)."""
-    cells = spec.get("cells", "task")
-    if cells not in ("task", "task_seed"):
-        raise ValueError(f"primary test {spec.get('name')}: cells must be task or task_seed, got {cells!r}")
-    return cells == "task_seed"
+    return check_primary_cells(spec) == "task_seed"
 
 
 def cell_label(cell: dict) -> str:

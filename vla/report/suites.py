@@ -21,11 +21,12 @@ def _best_fixed_arm(tasks: Sequence[str], choices: Mapping) -> str | None:
 
 
 def _published_best_fixed(rates: Mapping[str, float]) -> tuple[str | None, float | None]:
-    """The published best fixed arm: the highest of its fixed_h* rows, chosen on its own test episodes."""
+    """The published best fixed arm: the highest of its fixed_h<N> rows (ties to the larger h), chosen on
+    its own test episodes."""
     fixed = {k: v for k, v in rates.items() if k.startswith("fixed_h")}
     if not fixed:
         return None, None
-    best = max(sorted(fixed), key=fixed.get)
+    best = max(fixed, key=lambda k: (fixed[k], int(k[len("fixed_h") :])))
     return best, fixed[best]
 
 
@@ -33,10 +34,12 @@ def suite_rows(
     a: Analysis, groups: Mapping[str, Sequence[str]], published: Mapping | None = None
 ) -> list[dict]:
     """Per (condition, group, arm): task-averaged success with its seed-block bootstrap interval, the
-    episodes behind it and the published rate. Arms: h = H, the pilot-chosen best fixed h, every other
-    main strategy; the published row's `aac` is held against our AAC arms (the strategies of kind aac)."""
+    episodes and tasks behind it, and the published rate (under the published condition only, nominal
+    unless it names another). Arms: h = H, the pilot-chosen best fixed h, every other main strategy; the
+    published `aac` row is held against our AAC arms (the strategies of kind aac). `mark` says which row
+    an ordering reads: base (h = H), best (the pilot's best fixed h), aac (the main AAC arm), published_best."""
     choices = (a.run.grid or {}).get("choices") or {}
-    published_rates = (published or {}).get("rates") or {}
+    published = published or {}
     full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
     rows = []
     for condition in a.conditions():
@@ -44,17 +47,24 @@ def suite_rows(
             tasks = [t for t in tasks if t in a.tasks(condition)]
             if not tasks:
                 continue
-            paper = published_rates.get(group) or {}
+            same = condition == published.get("condition", "nominal")
+            paper = ((published.get("rates") or {}).get(group) or {}) if same else {}
             best = _best_fixed_arm(tasks, choices)
-            arms = [s for s in [full, best] if s] + [s for s in a.strategies() if s not in (full, best)]
+            arms = list(dict.fromkeys(s for s in [full, best] if s))
+            arms += [s for s in a.strategies() if s not in arms]
             for arm in arms:
                 avg = a.average(condition, arm, tasks)
                 if avg is None:
                     continue
                 kind = a.describe(arm).get("kind")
-                role = "h = H" if arm == full else BEST_FIXED if arm == best else ""
-                if arm == best and arm == full:
-                    role = f"h = H and {BEST_FIXED}"
+                marks = [
+                    m
+                    for m, hit in (("base", arm == full), ("best", arm == best), ("aac", arm == a.aac))
+                    if hit
+                ]
+                role = " and ".join(
+                    {"base": f"h = {a.horizon}", "best": BEST_FIXED, "aac": "AAC"}[m] for m in marks
+                )
                 paper_arm = arm if arm in paper else "aac" if kind == "aac" and "aac" in paper else None
                 rows.append(
                     {
@@ -62,53 +72,55 @@ def suite_rows(
                         "group": group,
                         "strategy": arm,
                         "role": role,
+                        "marks": marks,
                         "episodes": sum(len(a.by[(condition, t, arm)]) for t in tasks),
-                        "tasks": len(tasks),
+                        "tasks": sum(bool(a.by[(condition, t, arm)]) for t in tasks),
                         "success": avg[0],
                         "low": avg[1],
                         "high": avg[2],
                         "published": None if paper_arm is None else paper[paper_arm] / 100,
                     }
                 )
-            if best is not None:  # the published best fixed h, chosen on its own test episodes
-                name, rate = _published_best_fixed(paper)
-                if name is not None:
-                    rows.append(
-                        {
-                            "condition": condition,
-                            "group": group,
-                            "strategy": f"published {name}",
-                            "role": "published best fixed h (post hoc)",
-                            "published": rate / 100,
-                        }
-                    )
+            name, rate = _published_best_fixed(paper)
+            if name is not None:  # the published best fixed h, chosen on its own test episodes
+                rows.append(
+                    {
+                        "condition": condition,
+                        "group": group,
+                        "strategy": f"published {name}",
+                        "role": "published best fixed h (post hoc)",
+                        "marks": ["published_best"],
+                        "published": rate / 100,
+                    }
+                )
     return rows
 
 
-def ordering(rows: Sequence[dict], condition: str, group: str, column: str) -> str | None:
-    """'AAC >= best fixed >= h16' of one group in `column` (success or published): which held."""
+def ordering(rows: Sequence[dict], condition: str, group: str, column: str, horizon: int = 16) -> str | None:
+    """'AAC >= best fixed >= h = H' of one group in `column` (success, or published with the published
+    best fixed h): which held; None when a term is missing."""
     by = [r for r in rows if r["condition"] == condition and r["group"] == group]
-    full = next((r for r in by if r["role"].startswith("h = H")), None)
-    best = next((r for r in by if BEST_FIXED in r["role"]), None)
-    if column == "published":
-        best = next((r for r in by if r["role"].startswith("published best")), best)
-    aac = next((r for r in by if r["strategy"].startswith("aac")), None)
-    values = [None if r is None else r.get(column) for r in (aac, best, full)]
+
+    def marked(mark: str) -> dict | None:
+        return next((r for r in by if mark in r["marks"] and r.get(column) is not None), None)
+
+    best = marked("published_best") if column == "published" else marked("best")
+    values = [None if r is None else r[column] for r in (marked("aac"), best, marked("base"))]
     if any(v is None for v in values):
         return None
     aac_v, best_v, full_v = values
     holds = [aac_v >= best_v, best_v >= full_v]
     text = f"AAC {100 * aac_v:.1f} {'>=' if holds[0] else '<'} best fixed {100 * best_v:.1f} "
-    text += f"{'>=' if holds[1] else '<'} h16 {100 * full_v:.1f}"
+    text += f"{'>=' if holds[1] else '<'} h{horizon} {100 * full_v:.1f}"
     return text + (" (holds)" if all(holds) else " (does not hold)")
 
 
-def suite_table(rows: Sequence[dict], published: Mapping | None = None) -> list[str]:
+def suite_table(rows: Sequence[dict], published: Mapping | None = None, horizon: int = 16) -> list[str]:
     if not rows:
         return []
     lines = [
-        "| condition | suite | strategy | role | episodes | ours: success % [95% CI] | published % |",
-        "|---|---|---|---|---|---|---|",
+        "| condition | suite | strategy | role | tasks | episodes | ours: success % [95% CI] | published % |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ours = (
@@ -118,12 +130,13 @@ def suite_table(rows: Sequence[dict], published: Mapping | None = None) -> list[
         )
         paper = "—" if r.get("published") is None else f"{100 * r['published']:.1f}"
         lines.append(
-            f"| {r['condition']} | {r['group']} | {r['strategy']} | {r['role'] or '—'} | {r.get('episodes', '—')} | "
+            f"| {r['condition']} | {r['group']} | {r['strategy']} | {r['role'] or '—'} | {r.get('tasks', '—')} | "
+            f"{r.get('episodes', '—')} | "
             f"{ours} | {paper} |"
         )
     lines.append("")
     for condition, group in dict.fromkeys((r["condition"], r["group"]) for r in rows):
-        ours, theirs = (ordering(rows, condition, group, c) for c in ("success", "published"))
+        ours, theirs = (ordering(rows, condition, group, c, horizon) for c in ("success", "published"))
         if ours or theirs:
             lines.append(
                 f"- {group} ({condition}): ours {ours or 'not measured'}; published {theirs or 'not given'}."
@@ -140,13 +153,14 @@ def samples_points(a: Analysis, condition: str, tasks: Sequence[str]) -> list[di
     """Per main strategy on `tasks`: samples drawn per episode (the inference budget) and success."""
     out = []
     for s in a.strategies():
-        eps = [e.result for t in tasks for e in a.by[(condition, t, s)]]
-        avg = a.average(condition, s, tasks) if eps else None
-        if avg:
+        per_task = [[e.result.num_samples for e in a.by[(condition, t, s)]] for t in tasks]
+        per_task = [v for v in per_task if v]
+        avg = a.average(condition, s, tasks) if per_task else None
+        if avg:  # samples averaged like success: over tasks, each task weighing the same
             out.append(
                 {
                     "strategy": s,
-                    "samples": float(np.mean([r.num_samples for r in eps])),
+                    "samples": float(np.mean([np.mean(v) for v in per_task])),
                     **dict(zip(("success", "low", "high"), avg)),
                 }
             )
