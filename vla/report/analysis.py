@@ -67,6 +67,7 @@ class Analysis:
         self.by = defaultdict(list)  # (condition, task, strategy) -> episodes
         for e in self.episodes:
             self.by[(e.block.condition, e.result.task, e.result.strategy)].append(e)
+        self._averages: dict[tuple, tuple[float, float, float]] = {}  # `average`'s whole-cell results
         self.records = defaultdict(list)  # (condition, task, strategy) -> [(block, record)]
         for (block, task, strategy), recs in run.records.items():
             self.records[(block.condition, task, strategy)] += [(block, r) for r in recs]
@@ -160,9 +161,14 @@ class Analysis:
         self, condition: str, strategy: str, tasks: Sequence[str] | None = None, blocks=None, keys=None
     ) -> tuple[float, float, float] | None:
         """Task-averaged success with its seed-block bootstrap interval (optionally on some blocks, or on
-        some initial states, `Episode.key`s, only)."""
+        some initial states, `Episode.key`s, only). The whole-cell averages are kept: the success table,
+        the suite table, results.json and the figures ask for the same ones, and each is a bootstrap."""
+        order = tuple(tasks or self.tasks(condition))
+        whole, memo = blocks is None and keys is None, (condition, strategy, order)
+        if whole and memo in self._averages:
+            return self._averages[memo]
         rows = []
-        for t in tasks or self.tasks(condition):
+        for t in order:
             r = [
                 e
                 for e in self.by[(condition, t, strategy)]
@@ -176,6 +182,8 @@ class Analysis:
         keys = [sorted({e.block.seeds for e in r}) for r in rows]
         shared = all(k == keys[0] for k in keys)
         low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows], shared_blocks=shared)
+        if whole:
+            self._averages[memo] = (mean, low, high)
         return mean, low, high
 
     def shared_keys(self, condition: str, tasks: Sequence[str], names: Sequence[str]) -> set[tuple]:

@@ -38,9 +38,9 @@ class PrimaryResult:
 
     name: str
     comparison: str
-    cells: list[
-        dict
-    ]  # {task, condition, train_seed (None: pooled), second, pairs, difference, low, high, p, p_holm}
+    # each cell: {task, condition, train_seed (None: seeds pooled), second, pairs, difference, low, high, p,
+    # p_holm}
+    cells: list[dict]
     pairs: int
     difference: float
     low: float
@@ -80,14 +80,14 @@ def primary_results(a: Analysis) -> list[PrimaryResult]:
     out = []
     for spec in grid.get("primary") or []:
         first, _, second = (s.strip() for s in spec["comparison"].partition(" - "))
+        split = per_train_seed(spec)  # `cells: task_seed`: one cell per (task, training seed)
         cells, diffs = [], []
         for condition in a.conditions():
             for task in a.tasks(condition):
                 other = resolve_second(second, task, grid.get("choices") or {})
-                rows_a = [e for e in a.by[(condition, task, first)] if e.block.part in main_parts]
-                # `cells: task_seed`: one cell per (task, training seed), where each seed is its own policy
-                seeds = sorted({e.block.train_seed for e in rows_a}) if per_train_seed(spec) else [None]
-                for seed in seeds:
+                rows_a = a.by[(condition, task, first)]
+                seeds = sorted({e.block.train_seed for e in rows_a if e.block.part in main_parts})
+                for seed in seeds if split else [None]:
                     cell = a.pairs(condition, first, other, [task], train_seed=seed, parts=main_parts)
                     if not cell["n"]:
                         continue
@@ -150,15 +150,19 @@ def cell_label(cell: dict) -> str:
     return f"{cell['task']} / {cell['condition']}" + ("" if seed is None else f" / T{seed}")
 
 
+def _cell_key(result: PrimaryResult, cell: dict) -> tuple:
+    """What makes a per-cell test distinct: (first, second, task, condition, training seed or None)."""
+    first = result.comparison.partition(" - ")[0].strip()
+    return (first, cell["second"], cell["task"], cell["condition"], cell.get("train_seed"))
+
+
 def cell_tests(results: Sequence[PrimaryResult]) -> dict[tuple, float]:
-    """The distinct per-cell tests of the registered tests, (first, second, task, condition) -> exact
-    McNemar p: a cell where two registered tests compare the same arms (h = 16 is the best fixed h) is
-    one test, not two."""
+    """The distinct per-cell tests of the registered tests (`_cell_key`) -> exact McNemar p: a cell where
+    two registered tests compare the same arms (h = 16 is the best fixed h) is one test, not two."""
     out: dict[tuple, float] = {}
     for r in results:
-        first = r.comparison.partition(" - ")[0].strip()
         for c in r.cells:
-            out.setdefault((first, c["second"], c["task"], c["condition"], c.get("train_seed")), c["p"])
+            out.setdefault(_cell_key(r, c), c["p"])
     return out
 
 
@@ -168,6 +172,5 @@ def holm_over_cells(results: Sequence[PrimaryResult]) -> None:
     tests = cell_tests(results)
     adjusted = dict(zip(tests, holm_bonferroni(list(tests.values())), strict=True))
     for r in results:
-        first = r.comparison.partition(" - ")[0].strip()
         for c in r.cells:
-            c["p_holm"] = adjusted[(first, c["second"], c["task"], c["condition"], c.get("train_seed"))]
+            c["p_holm"] = adjusted[_cell_key(r, c)]

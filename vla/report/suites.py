@@ -131,8 +131,7 @@ def suite_table(rows: Sequence[dict], published: Mapping | None = None, horizon:
         paper = "—" if r.get("published") is None else f"{100 * r['published']:.1f}"
         lines.append(
             f"| {r['condition']} | {r['group']} | {r['strategy']} | {r['role'] or '—'} | {r.get('tasks', '—')} | "
-            f"{r.get('episodes', '—')} | "
-            f"{ours} | {paper} |"
+            f"{r.get('episodes', '—')} | {ours} | {paper} |"
         )
     lines.append("")
     for condition, group in dict.fromkeys((r["condition"], r["group"]) for r in rows):

@@ -90,6 +90,18 @@ def success_table_markdown(
 WIDE_TABLE = 6  # tasks beyond which a table turns: a row per task instead of a column
 
 
+def _by_strategy(table: dict[str, list[str]], heads: Sequence[str], last: str, item: str) -> list[str]:
+    """A {strategy: a cell per head, then the `last` column's} table: a row per strategy while there are at
+    most WIDE_TABLE heads, else turned, a row per head (`item` names them) and the `last` row in bold."""
+    if len(heads) <= WIDE_TABLE:
+        lines = ["| strategy | " + " | ".join([*heads, last]) + " |", "|---" * (len(heads) + 2) + "|"]
+        return lines + [f"| {s} | " + " | ".join(cells) + " |" for s, cells in table.items()]
+    lines = [f"| {item} | " + " | ".join(table) + " |", "|---" * (len(table) + 1) + "|"]
+    for i, head in enumerate([*heads, f"**{last}**"]):
+        lines.append(f"| {head} | " + " | ".join(cells[i] for cells in table.values()) + " |")
+    return lines
+
+
 def _cell(rows: Sequence[Episode]) -> str:
     wins, n = sum(e.result.success for e in rows), len(rows)
     low, high = wilson_interval(wins, n)
@@ -131,14 +143,7 @@ def success_table(a: Analysis, condition: str) -> list[str]:
         else:
             cells.append("—")
         grid[s] = cells
-    if len(tasks) <= WIDE_TABLE:  # a column per task
-        lines = ["| strategy | " + " | ".join(heads) + f" | {avg_head} |", "|---" * (len(tasks) + 2) + "|"]
-        lines += [f"| {s} | " + " | ".join(cells) + " |" for s, cells in grid.items()]
-    else:  # many tasks (a LIBERO suite or two): a row per task, a column per strategy
-        lines = ["| task | " + " | ".join(strategies) + " |", "|---" * (len(strategies) + 1) + "|"]
-        for i, head in enumerate([*heads, f"**{avg_head}**"]):
-            lines.append(f"| {head} | " + " | ".join(grid[s][i] for s in strategies) + " |")
-    lines.append("")
+    lines = [*_by_strategy(grid, heads, avg_head, "task"), ""]
     if saturated:
         lines.append(
             f"Saturated (every strategy below {100 * SATURATION:.0f}% or every one above "
@@ -398,11 +403,4 @@ def near_cap_table(counts: Sequence[dict]) -> list[str]:
         text = ["—" if c is None else f"{c['near_cap']} of {c['successes']}" for c in row]
         near, wins = sum(c["near_cap"] for c in row if c), sum(c["successes"] for c in row if c)
         table[s] = [*text, f"{near} of {wins}"]
-    if len(cells) <= WIDE_TABLE:
-        lines = ["| strategy | " + " | ".join(heads) + " | total |", "|---" * (len(cells) + 2) + "|"]
-        lines += [f"| {s} | " + " | ".join(row) + " |" for s, row in table.items()]
-    else:
-        lines = ["| cell | " + " | ".join(table) + " |", "|---" * (len(table) + 1) + "|"]
-        for i, head in enumerate([*heads, "**total**"]):
-            lines.append(f"| {head} | " + " | ".join(row[i] for row in table.values()) + " |")
-    return [*lines, ""]
+    return [*_by_strategy(table, heads, "total", "cell"), ""]
