@@ -148,3 +148,23 @@ def test_rollout_videos_are_written(tmp_path) -> None:
         RolloutRunner(EnvConfig(task="Lift", horizon=5)).run(
             StepCounterPolicy(), FixedChunk(h=4), [1], video_episodes=1, video_dir=tmp_path
         )
+
+
+def test_a_resumed_evaluation_logs_each_block_it_runs_with_the_time_left(tmp_path, capsys) -> None:
+    from vla.eval.evaluation import BlockClock, StrategyEvaluator
+
+    cfg = EnvConfig(task="Lift", horizon=8)
+    strategies = {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}
+    evaluator = StrategyEvaluator([cfg], strategies, num_episodes=2)
+    evaluator.run(StepCounterPolicy(), resume_dir=tmp_path, progress=False)  # no block_log: silent
+    assert "block" not in capsys.readouterr().out
+    (tmp_path / "Lift__b.json").unlink()  # as if killed during block b
+    evaluator.run(StepCounterPolicy(), resume_dir=tmp_path, progress=False, block_log=True)
+    evaluator.close()
+    (line,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("block")]
+    assert line.startswith("block 2/2 done: Lift / b, 2 episodes in ") and line.endswith("; the last one")
+
+    clock = BlockClock(4, quiet=True)
+    clock.skipped()
+    assert clock.ran("t / a", 50, 300.0).endswith("; 2 left, about 10 min at this run's pace")
+    assert clock.ran("t / b", 50, 7500.0).endswith("; 1 left, about 1.1 h at this run's pace")

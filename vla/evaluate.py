@@ -93,7 +93,9 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     if resume_dir.exists():
         print(f"resuming the evaluation saved in {resume_dir}")
     try:
-        evaluation = evaluator.run(policy, resume_dir=resume_dir, progress=cfg.get("progress", True))
+        evaluation = evaluator.run(
+            policy, resume_dir=resume_dir, progress=cfg.get("progress", True), block_log=True
+        )
     finally:
         evaluator.close()
     metrics: dict[str, float] = {}

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -82,13 +83,15 @@ class StrategyEvaluator:
         shard: tuple[int, int] = (0, 1),
         video_episodes: int = 0,
         video_dir: str | Path | None = None,
+        block_log: bool = False,
     ) -> dict[str, TaskEvaluation]:
-        """{task: TaskEvaluation} for every task.
+        """{task: TaskEvaluation} for every task; `block_log` prints a line per finished block.
 
         `shard=(rank, world_size)` runs episodes rank, rank + world_size, ... only (DDP); gather the
         shards' results and records with `merge_shards`."""
         rank, world = shard
         out = {}
+        clock = BlockClock(len(self.env_cfgs) * len(self.strategies), quiet=not block_log or rank != 0)
         for cfg in self.env_cfgs:
             all_seeds = episode_seeds(cfg.task, self.num_episodes, self.seed)
             seeds = all_seeds[rank::world]
@@ -100,6 +103,7 @@ class StrategyEvaluator:
                 errored = {r.seed for r in episodes if r.error}  # a rerun tries those again
                 todo = [s for s in seeds if s in errored] if episodes else seeds
                 if todo:
+                    started = time.monotonic()
                     new, new_recs = self.runner(cfg).run(
                         policy,
                         strategy,
@@ -121,6 +125,9 @@ class StrategyEvaluator:
                     recs = [rec for rec in recs if rec.episode not in redone] + new_recs
                     if part is not None:
                         _save_part(part, episodes, recs)
+                    clock.ran(f"{cfg.task} / {name}", len(todo), time.monotonic() - started)
+                else:
+                    clock.skipped()
                 results += episodes
                 records[name] = recs
             out[cfg.task] = task_evaluation(cfg.task, results, records, self.reference)
@@ -132,6 +139,31 @@ class StrategyEvaluator:
         for runner in self._runners.values():
             runner.close()
         self._runners.clear()
+
+
+class BlockClock:
+    """One line per finished (task, strategy) block with the time left at this run's pace: a long
+    evaluation whose progress bars are off (a benchmark's job logs) still says where it is."""
+
+    def __init__(self, total: int, quiet: bool = False) -> None:
+        self.total, self.quiet = total, quiet
+        self.done, self.run_blocks, self.run_seconds = 0, 0, 0.0
+
+    def skipped(self) -> None:  # saved by an earlier run: counted, not timed
+        self.done += 1
+
+    def ran(self, block: str, episodes: int, seconds: float) -> str:
+        self.done += 1
+        self.run_blocks += 1
+        self.run_seconds += seconds
+        left = self.total - self.done
+        pace = self.run_seconds / self.run_blocks * left
+        eta = f"about {pace / 3600:.1f} h" if pace >= 3600 else f"about {pace / 60:.0f} min"
+        line = f"block {self.done}/{self.total} done: {block}, {episodes} episodes in {seconds:.0f} s"
+        line += f"; {left} left, {eta} at this run's pace" if left else "; the last one"
+        if not self.quiet:
+            print(line, flush=True)
+        return line
 
 
 def merge_shards(shards: Sequence[dict[str, TaskEvaluation]], reference: str) -> dict[str, TaskEvaluation]:
