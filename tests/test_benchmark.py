@@ -207,6 +207,39 @@ KINDS = {
 }
 
 
+def test_a_report_joins_a_folder_of_other_files_only_alongside_and_leaves_them_whole(tmp_path: Path) -> None:
+    """docs/libero: a README, the registration and the pilot's report stay byte for byte beside the main one."""
+    from tests.test_output_safety import snapshot, user_folder
+    from vla.utils.io import OutputExistsError, output_kind, write_output_marker
+
+    records, docs = tmp_path / "run", tmp_path / "libero"
+    _write_block(records, "main", "nominal", 0, 0, {"fixed_h16": [True, False] * 3, "aac": [True] * 6})
+    before = user_folder(docs)
+    with pytest.raises(OutputExistsError, match=r"holds notes\.txt"):
+        write_report(records, docs)  # not without alongside
+    assert snapshot(docs) == before and output_kind(docs) is None
+    write_report(records, docs, alongside=True)
+    after = snapshot(docs)
+    assert {k: after[k] for k in before} == before and output_kind(docs) == "report"
+    assert {"results.md", "results.json"} <= set(after) and (docs / "records" / "main").is_dir()
+    with pytest.raises(OutputExistsError, match="previous report"):
+        write_report(records, docs, alongside=True)  # joined once: a rebuild is an overwrite
+    write_report(records, docs, overwrite=True)
+    assert {k: snapshot(docs)[k] for k in before} == before
+
+    taken = tmp_path / "taken"
+    theirs = user_folder(taken)
+    (taken / "results.md").write_text("their results")
+    with pytest.raises(OutputExistsError, match=r"taken already holds results\.md, which a report writes"):
+        write_report(records, taken, alongside=True)
+    assert snapshot(taken) == {**theirs, "results.md": b"their results"} and output_kind(taken) is None
+    other = tmp_path / "other"
+    user_folder(other)
+    write_output_marker(other, "pretrained")
+    with pytest.raises(OutputExistsError, match="is a pretrained written by vla"):
+        write_report(records, other, alongside=True)
+
+
 def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     root = tmp_path / "run"

@@ -37,7 +37,7 @@ from vla.report.tables import (
     success_table,
     verdict,
 )
-from vla.utils.io import atomic_path, claim_output_dir
+from vla.utils.io import adopt_output_dir, atomic_path, claim_output_dir
 
 SUCCESS_NOTE = (
     "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
@@ -369,6 +369,9 @@ def results_json(a: Analysis, tests: Tests) -> dict:
     }
 
 
+REPORT_NAMES = ("results.md", "results.json", "figures", "records")  # what write_report writes
+
+
 def is_legacy_report(path: Path) -> bool:
     """A report written before output markers existed: results.md beside results.json or probe.json."""
     return (path / "results.md").is_file() and any(
@@ -384,14 +387,17 @@ def write_report(
     seed_set: str | None = None,
     meta_dir: str | Path | None = None,
     overwrite: bool = False,
+    alongside: bool = False,
 ) -> str:
     """results.md and results.json (and figures/, and for a benchmark records/ with its perf/) in
     `out_dir` from `root`; of a grid with seed sets, the tables cover `seed_set` (default: main once it
     has records, `sources.report_parts`); the grid's grid.json and invocations.json are in `meta_dir`
     (default: `root`, or its records/ copy). `out_dir` must be new, empty or a previous report (replaced
-    only with `overwrite`): a folder of other files is refused, never written into."""
+    only with `overwrite`): a folder of other files is refused, never written into, unless `alongside`
+    lets the report join them (docs/libero beside its README and registration) where its names are free."""
     root, out_dir = Path(root), Path(out_dir)
-    claim_output_dir(out_dir, "report", overwrite, recognise=is_legacy_report)
+    joined = alongside and adopt_output_dir(out_dir, "report", REPORT_NAMES)
+    claim_output_dir(out_dir, "report", overwrite or joined, recognise=is_legacy_report)
     in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
     if copy and not in_place and is_benchmark_root(root):
         root, meta_dir = copy_records(root, out_dir, meta_dir, seed_set), None  # the copy holds the meta

@@ -179,3 +179,23 @@ def claim_output_dir(
     if output_kind(p) != kind:
         write_output_marker(p, kind)
     return p
+
+
+def adopt_output_dir(path: str | os.PathLike, kind: str, own_names: tuple[str, ...]) -> bool:
+    """Make an existing folder of someone's files (a registration, a README) a `kind` output, its files
+    left as they are: refused where one of the writer's `own_names` is taken there or the folder is
+    another kind's output. True when it adopted the folder just now (a previous `kind` output, or a
+    missing or empty folder, is left to `claim_output_dir`)."""
+    p = Path(path)
+    if p.is_symlink() or not p.is_dir() or not any(p.iterdir()) or output_kind(p) == kind:
+        return False
+    if output_kind(p) is not None:
+        raise OutputExistsError(f"{p} is a {output_kind(p)} written by vla, not a folder a {kind} may join")
+    taken = sorted(n for n in own_names if (p / n).exists() or (p / n).is_symlink())
+    if taken:
+        raise OutputExistsError(
+            f"{p} already holds {', '.join(taken)}, which a {kind} writes and did not write there: "
+            "refusing to replace it. Move it away yourself, or choose another folder."
+        )
+    write_output_marker(p, kind)
+    return True
