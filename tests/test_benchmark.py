@@ -210,7 +210,7 @@ KINDS = {
 def test_a_report_joins_a_folder_of_other_files_only_alongside_and_leaves_them_whole(tmp_path: Path) -> None:
     """docs/libero: a README, the registration and the pilot's report stay byte for byte beside the main one."""
     from tests.test_output_safety import snapshot, user_folder
-    from vla.utils.io import OutputExistsError, output_kind, write_output_marker
+    from vla.utils.io import OUTPUT_MARKER, OutputExistsError, atomic_dir, output_kind, write_output_marker
 
     records, docs = tmp_path / "run", tmp_path / "libero"
     _write_block(records, "main", "nominal", 0, 0, {"fixed_h16": [True, False] * 3, "aac": [True] * 6})
@@ -236,8 +236,21 @@ def test_a_report_joins_a_folder_of_other_files_only_alongside_and_leaves_them_w
     other = tmp_path / "other"
     user_folder(other)
     write_output_marker(other, "pretrained")
-    with pytest.raises(OutputExistsError, match="is a pretrained written by vla"):
+    with pytest.raises(OutputExistsError, match=r"already exists and holds .* not a report"):
         write_report(records, other, alongside=True)
+    (other / OUTPUT_MARKER).write_text("{not json")  # a marker it cannot read is someone's file too
+    with pytest.raises(OutputExistsError, match=r"already holds \.vla-output\.json"):
+        write_report(records, other, alongside=True)
+
+    failing = tmp_path / "failing"
+    theirs = user_folder(failing)
+    with pytest.raises(FileNotFoundError):  # no records: what it wrote goes, the folder stays theirs
+        write_report(tmp_path / "no_such_run", failing, alongside=True)
+    assert snapshot(failing) == theirs and output_kind(failing) is None
+    whole = atomic_dir(docs, "report", overwrite=True)  # a whole-folder writer never replaces it
+    with pytest.raises(OutputExistsError, match="shares its folder with files vla did not write"), whole:
+        pass
+    assert {k: snapshot(docs)[k] for k in before} == before
 
 
 def test_report_numbers_come_from_the_records(tmp_path: Path) -> None:

@@ -160,11 +160,15 @@ def test_a_resumed_evaluation_logs_each_block_it_runs_with_the_time_left(tmp_pat
     assert "block" not in capsys.readouterr().out
     (tmp_path / "Lift__b.json").unlink()  # as if killed during block b
     evaluator.run(StepCounterPolicy(), resume_dir=tmp_path, progress=False, block_log=True)
-    evaluator.close()
     (line,) = [x for x in capsys.readouterr().out.splitlines() if x.startswith("block")]
     assert line.startswith("block 2/2 done: Lift / b, 2 episodes in ") and line.endswith("; the last one")
+    evaluator.run(StepCounterPolicy(), progress=False, shard=(1, 2), block_log=True)  # rank 1 stays quiet
+    evaluator.close()
+    assert "block" not in capsys.readouterr().out
 
-    clock = BlockClock(4, quiet=True)
+    clock = BlockClock(5, 50, quiet=True)
     clock.skipped()
-    assert clock.ran("t / a", 50, 300.0).endswith("; 2 left, about 10 min at this run's pace")
-    assert clock.ran("t / b", 50, 7500.0).endswith("; 1 left, about 1.1 h at this run's pace")
+    assert clock.ran("t / a", 50, 300.0).endswith("; 3 left, about 15 min at this run's pace")
+    assert clock.ran("t / b", 2, 12.0).endswith("; 2 left, about 10 min at this run's pace")  # a retry
+    assert clock.ran("t / c", 50, 7188.0).endswith("; 1 left, about 1.0 h at this run's pace")
+    assert BlockClock(2, 5).ran("t / a", 5, 3.0).endswith("; 1 left, about 3 s at this run's pace")

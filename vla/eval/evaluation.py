@@ -91,7 +91,9 @@ class StrategyEvaluator:
         shards' results and records with `merge_shards`."""
         rank, world = shard
         out = {}
-        clock = BlockClock(len(self.env_cfgs) * len(self.strategies), quiet=not block_log or rank != 0)
+        blocks = len(self.env_cfgs) * len(self.strategies)
+        per_block = len(range(self.num_episodes)[rank::world])
+        clock = BlockClock(blocks, per_block, quiet=not block_log or rank != 0)
         for cfg in self.env_cfgs:
             all_seeds = episode_seeds(cfg.task, self.num_episodes, self.seed)
             seeds = all_seeds[rank::world]
@@ -142,25 +144,32 @@ class StrategyEvaluator:
 
 
 class BlockClock:
-    """One line per finished (task, strategy) block with the time left at this run's pace: a long
-    evaluation whose progress bars are off (a benchmark's job logs) still says where it is."""
+    """One line per finished (task, strategy) block with the time left at this run's pace per episode (a
+    rerun that retries a few errored episodes does not pass for a whole block): a long evaluation whose
+    progress bars are off (a benchmark's job logs) still says where it is."""
 
-    def __init__(self, total: int, quiet: bool = False) -> None:
-        self.total, self.quiet = total, quiet
-        self.done, self.run_blocks, self.run_seconds = 0, 0, 0.0
+    def __init__(self, total: int, episodes_per_block: int, quiet: bool = False) -> None:
+        self.total, self.episodes_per_block, self.quiet = total, episodes_per_block, quiet
+        self.done, self.run_episodes, self.run_seconds = 0, 0, 0.0
 
     def skipped(self) -> None:  # saved by an earlier run: counted, not timed
         self.done += 1
 
     def ran(self, block: str, episodes: int, seconds: float) -> str:
         self.done += 1
-        self.run_blocks += 1
+        self.run_episodes += episodes
         self.run_seconds += seconds
         left = self.total - self.done
-        pace = self.run_seconds / self.run_blocks * left
-        eta = f"about {pace / 3600:.1f} h" if pace >= 3600 else f"about {pace / 60:.0f} min"
+        pace = self.run_seconds / max(self.run_episodes, 1) * left * self.episodes_per_block
+        eta = (
+            f"{pace / 3600:.1f} h"
+            if pace >= 3600
+            else f"{pace / 60:.0f} min"
+            if pace >= 60
+            else f"{pace:.0f} s"
+        )
         line = f"block {self.done}/{self.total} done: {block}, {episodes} episodes in {seconds:.0f} s"
-        line += f"; {left} left, {eta} at this run's pace" if left else "; the last one"
+        line += f"; {left} left, about {eta} at this run's pace" if left else "; the last one"
         if not self.quiet:
             print(line, flush=True)
         return line

@@ -37,7 +37,7 @@ from vla.report.tables import (
     success_table,
     verdict,
 )
-from vla.utils.io import adopt_output_dir, atomic_path, claim_output_dir
+from vla.utils.io import atomic_path, joined_output_dir
 
 SUCCESS_NOTE = (
     "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
@@ -396,24 +396,25 @@ def write_report(
     only with `overwrite`): a folder of other files is refused, never written into, unless `alongside`
     lets the report join them (docs/libero beside its README and registration) where its names are free."""
     root, out_dir = Path(root), Path(out_dir)
-    joined = alongside and adopt_output_dir(out_dir, "report", REPORT_NAMES)
-    claim_output_dir(out_dir, "report", overwrite or joined, recognise=is_legacy_report)
-    in_place = root.resolve() in (out_dir.resolve(), (out_dir / "records").resolve())  # rebuilt from the copy
-    if copy and not in_place and is_benchmark_root(root):
-        root, meta_dir = copy_records(root, out_dir, meta_dir, seed_set), None  # the copy holds the meta
-    run = load_run(root, seed_set, meta_dir)
-    seed_set = seed_set or (run.grid or {}).get("report_seed_set")
-    analysis = Analysis(run)
-    perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
-    tests = run_tests(analysis)
-    header = run_header(run, command, analysis.cell_sizes())
-    pilot, chosen = pilot_section(root, run, seed_set) if is_benchmark_root(root) else ([], None)
-    text = build(analysis, tests, out_dir, header, performance_tables(perf), pilot)
-    with atomic_path(out_dir / "results.md") as tmp:
-        tmp.write_text(text)
-    with atomic_path(out_dir / "results.json") as tmp:
-        summary = results_json(analysis, tests)
-        if chosen is not None:
-            summary["pilot"] = chosen
-        tmp.write_text(json.dumps(summary, indent=1) + "\n")
+    names = REPORT_NAMES if alongside else ()
+    with joined_output_dir(out_dir, "report", names, overwrite, recognise=is_legacy_report):
+        copies = (out_dir.resolve(), (out_dir / "records").resolve())
+        in_place = root.resolve() in copies  # rebuilt from the copy
+        if copy and not in_place and is_benchmark_root(root):
+            root, meta_dir = copy_records(root, out_dir, meta_dir, seed_set), None  # the copy holds the meta
+        run = load_run(root, seed_set, meta_dir)
+        seed_set = seed_set or (run.grid or {}).get("report_seed_set")
+        analysis = Analysis(run)
+        perf = read_performance(run.meta_dir / "perf" if run.meta_dir else None)
+        tests = run_tests(analysis)
+        header = run_header(run, command, analysis.cell_sizes())
+        pilot, chosen = pilot_section(root, run, seed_set) if is_benchmark_root(root) else ([], None)
+        text = build(analysis, tests, out_dir, header, performance_tables(perf), pilot)
+        with atomic_path(out_dir / "results.md") as tmp:
+            tmp.write_text(text)
+        with atomic_path(out_dir / "results.json") as tmp:
+            summary = results_json(analysis, tests)
+            if chosen is not None:
+                summary["pilot"] = chosen
+            tmp.write_text(json.dumps(summary, indent=1) + "\n")
     return text

@@ -65,8 +65,18 @@ def output_kind(path: str | os.PathLike) -> str | None:
     return found.get("kind") if isinstance(found, dict) and isinstance(found.get("kind"), str) else None
 
 
-def write_output_marker(directory: str | os.PathLike, kind: str) -> None:
-    (Path(directory) / OUTPUT_MARKER).write_text(json.dumps({"kind": kind, "written_by": "vla"}) + "\n")
+def write_output_marker(directory: str | os.PathLike, kind: str, joined: tuple[str, ...] = ()) -> None:
+    """`joined`: the names the output owns in a folder of other files (`joined_output_dir`)."""
+    marker = {"kind": kind, "written_by": "vla", **({"joined": list(joined)} if joined else {})}
+    (Path(directory) / OUTPUT_MARKER).write_text(json.dumps(marker) + "\n")
+
+
+def joins_other_files(path: str | os.PathLike) -> bool:
+    """Whether a vla output shares its folder with files it did not write (`joined_output_dir`)."""
+    try:
+        return bool(json.loads((Path(path) / OUTPUT_MARKER).read_text()).get("joined"))
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _describe_entries(path: Path, limit: int = 5) -> str:
@@ -137,6 +147,8 @@ def atomic_dir(
     `.<name>.tmp-<pid>` of its own)."""
     final = Path(path)
     check_output_target(final, kind, overwrite, recognise)
+    if joins_other_files(final):
+        raise OutputExistsError(f"{final} shares its folder with files vla did not write: not replaced whole")
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
     if tmp.exists():  # a leftover of an earlier process with this pid: ours only if it carries the marker
@@ -181,21 +193,35 @@ def claim_output_dir(
     return p
 
 
-def adopt_output_dir(path: str | os.PathLike, kind: str, own_names: tuple[str, ...]) -> bool:
-    """Make an existing folder of someone's files (a registration, a README) a `kind` output, its files
-    left as they are: refused where one of the writer's `own_names` is taken there or the folder is
-    another kind's output. True when it adopted the folder just now (a previous `kind` output, or a
-    missing or empty folder, is left to `claim_output_dir`)."""
+@contextlib.contextmanager
+def joined_output_dir(
+    path: str | os.PathLike,
+    kind: str,
+    own_names: tuple[str, ...],
+    overwrite: bool = False,
+    recognise: Callable[[Path], bool] | None = None,
+) -> Iterator[Path]:
+    """`claim_output_dir` for the block (all it is without `own_names`), except that an existing folder of someone's files (docs/libero:
+    a README, a registration) is joined rather than refused, its files left as they are. Refused where
+    one of the writer's `own_names` or a marker is there already; if the block fails, what it wrote of
+    `own_names` is removed; the folder is marked a joined `kind` only once it succeeds, so `atomic_dir`
+    never replaces it whole, and a rebuild is an overwrite."""
     p = Path(path)
-    if p.is_symlink() or not p.is_dir() or not any(p.iterdir()) or output_kind(p) == kind:
-        return False
-    if output_kind(p) is not None:
-        raise OutputExistsError(f"{p} is a {output_kind(p)} written by vla, not a folder a {kind} may join")
-    taken = sorted(n for n in own_names if (p / n).exists() or (p / n).is_symlink())
+    foreign = p.is_dir() and not p.is_symlink() and any(p.iterdir()) and output_kind(p) is None
+    if not own_names or not foreign or (recognise is not None and recognise(p)):
+        yield claim_output_dir(p, kind, overwrite, recognise)
+        return
+    taken = sorted(n for n in (*own_names, OUTPUT_MARKER) if (p / n).exists() or (p / n).is_symlink())
     if taken:
         raise OutputExistsError(
             f"{p} already holds {', '.join(taken)}, which a {kind} writes and did not write there: "
             "refusing to replace it. Move it away yourself, or choose another folder."
         )
-    write_output_marker(p, kind)
-    return True
+    try:
+        yield p
+    except BaseException:
+        for name in own_names:  # all free before the block: what is there now, the block wrote
+            target = p / name
+            shutil.rmtree(target) if target.is_dir() and not target.is_symlink() else target.unlink(True)
+        raise
+    write_output_marker(p, kind, joined=own_names)
