@@ -8,10 +8,6 @@ test that compares success counts compares something."""
 
 from __future__ import annotations
 
-import os
-import signal
-
-import lightning as L
 import numpy as np
 import torch
 
@@ -46,18 +42,6 @@ class ScriptedLiftPolicy:
 
     def train(self, mode: bool = True):
         return self
-
-
-class SigkillAtEpoch(L.Callback):
-    """SIGKILLs its own process when epoch `epoch` starts (the epochs before it, and their checkpoints, are
-    complete): a training run killed from outside, for resume tests."""
-
-    def __init__(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        if trainer.current_epoch == self.epoch:
-            os.kill(os.getpid(), signal.SIGKILL)
 
 
 def tiny_flow_policy(strategy_metadata: dict | None = None):

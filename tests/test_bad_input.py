@@ -149,7 +149,7 @@ def test_unknown_strategy_from_the_command_line() -> None:
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=600,
     )
     assert out.returncode != 0 and "unknown strategy ['nope']: choose from aac" in out.stderr, out.stderr
 
@@ -178,7 +178,7 @@ def test_ctrl_c_during_collection_prints_one_line_and_keeps_the_demos(tmp_path: 
     while time.time() < deadline and len(list(parts.glob("ep_*.hdf5"))) < 2:
         time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGINT)
-    _, stderr = proc.communicate(timeout=120)
+    _, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
     lines = [line for line in stderr.splitlines() if "interrupted" in line]

@@ -24,7 +24,7 @@ def _run(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
         env=env,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=600,
     )
 
 

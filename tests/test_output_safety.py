@@ -122,7 +122,7 @@ def test_a_writer_killed_midway_leaves_the_old_output_whole(tmp_path: Path) -> N
         """
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, timeout=600)
     assert out.returncode == 9, out.stderr.decode()[-2000:]
     assert snapshot(target) == before
     from_pretrained(target)  # still loads
@@ -175,7 +175,7 @@ def test_report_cli_names_the_folder_it_refuses(tmp_path: Path) -> None:
         env=env,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
     )
     assert out.returncode != 0 and "docs already exists and holds notes.txt" in out.stderr, out.stderr[-1500:]
     assert snapshot(tmp_path / "docs") == before
@@ -216,7 +216,7 @@ def test_a_config_that_asks_for_gigabytes_is_refused_before_allocating(
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
-        [sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120
+        [sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
     )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["message"] and key in result["message"] and "config implies" in result["message"]

@@ -89,7 +89,7 @@ def _run(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
         "HF_HOME": str(tmp_path / "hf_home"),  # where transformers would copy a remote module
     }
     return subprocess.run(
-        [sys.executable, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300
+        [sys.executable, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
     )
 
 

@@ -139,7 +139,7 @@ def test_a_killed_run_resumes_with_bids_weak_policy(lift_demos: Path, tmp_path: 
     killed = train_script(
         tmp_path,
         lift_demos,
-        "+callbacks.kill._target_=tests.helpers.SigkillAtEpoch",
+        "+callbacks.kill._target_=tests.kill_callback.SigkillAtEpoch",
         "+callbacks.kill.epoch=2",
     )
     assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]

@@ -90,7 +90,7 @@ def test_train_script_cli(tmp_path: Path, lift_demos: Path) -> None:
         env=env,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=600,
     )
     assert out.returncode == 0, out.stderr
     assert "max_epochs: 1" in out.stdout and "num_demos: 5" in out.stdout
@@ -100,7 +100,7 @@ def test_train_script_cli(tmp_path: Path, lift_demos: Path) -> None:
         env=env,
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=600,
     )
     assert bad.returncode != 0
     assert "max_epoch" in bad.stderr

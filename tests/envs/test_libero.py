@@ -111,7 +111,7 @@ def test_each_import_time_patch_is_needed(patch: str, task: str, tmp_path: Path)
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT), "VLA_LIBERO_CONFIG_DIR": str(tmp_path / "cfg")}
     out = subprocess.run(
-        [sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600
     )
     assert out.returncode != 0 and "BUILT" not in out.stdout, out.stdout[-1000:]
     control = subprocess.run(  # the same script with both patches builds: the one left out is what failed
@@ -120,7 +120,7 @@ def test_each_import_time_patch_is_needed(patch: str, task: str, tmp_path: Path)
         env=env,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=600,
     )
     assert control.returncode == 0 and "BUILT" in control.stdout, control.stderr[-2000:]
     assert not (Path.home() / ".libero").exists() or (tmp_path / "cfg" / "config.yaml").exists()

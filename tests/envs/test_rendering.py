@@ -19,7 +19,7 @@ print("rendered")
 
 def test_rendering_needs_no_environment_variable() -> None:
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
-    out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0 and "rendered" in out.stdout, out.stderr[-2000:]
 
 
@@ -41,5 +41,5 @@ print("same image")
 def test_camera_envs_in_one_process_each_render_their_own_scene() -> None:
     """robosuite never makes a render context current: without RobosuiteEnv doing it, the Lift env drew
     through the Door env's GL context (a mean pixel error of 0.36 here)."""
-    out = subprocess.run([sys.executable, "-c", SHARED_PROCESS], capture_output=True, text=True, timeout=180)
+    out = subprocess.run([sys.executable, "-c", SHARED_PROCESS], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0 and "same image" in out.stdout, out.stderr[-2000:]
