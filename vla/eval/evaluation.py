@@ -161,18 +161,17 @@ class BlockClock:
         self.run_seconds += seconds
         left = self.total - self.done
         pace = self.run_seconds / max(self.run_episodes, 1) * left * self.episodes_per_block
-        eta = (
-            f"{pace / 3600:.1f} h"
-            if pace >= 3600
-            else f"{pace / 60:.0f} min"
-            if pace >= 60
-            else f"{pace:.0f} s"
-        )
         line = f"block {self.done}/{self.total} done: {block}, {episodes} episodes in {seconds:.0f} s"
-        line += f"; {left} left, about {eta} at this run's pace" if left else "; the last one"
+        line += f"; {left} left, about {_duration(pace)} at this run's pace" if left else "; the last one"
         if not self.quiet:
             print(line, flush=True)
         return line
+
+
+def _duration(seconds: float) -> str:
+    if seconds >= 3600:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 60:.0f} min" if seconds >= 60 else f"{seconds:.0f} s"
 
 
 def merge_shards(shards: Sequence[dict[str, TaskEvaluation]], reference: str) -> dict[str, TaskEvaluation]:

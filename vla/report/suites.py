@@ -57,14 +57,10 @@ def suite_rows(
                 if avg is None:
                     continue
                 kind = a.describe(arm).get("kind")
-                marks = [
-                    m
-                    for m, hit in (("base", arm == full), ("best", arm == best), ("aac", arm == a.aac))
-                    if hit
-                ]
-                role = " and ".join(
-                    {"base": f"h = {a.horizon}", "best": BEST_FIXED, "aac": "AAC"}[m] for m in marks
-                )
+                roles = {"base": (arm == full, f"h = {a.horizon}"), "best": (arm == best, BEST_FIXED)}
+                roles["aac"] = (arm == a.aac, "AAC")
+                marks = [mark for mark, (hit, _) in roles.items() if hit]
+                role = " and ".join(roles[mark][1] for mark in marks)
                 paper_arm = arm if arm in paper else "aac" if kind == "aac" and "aac" in paper else None
                 rows.append(
                     {

@@ -55,14 +55,19 @@ class OutputExistsError(FileExistsError):
     overwrite=true) a previous output of the same kind."""
 
 
+def _marker(path: str | os.PathLike) -> dict:
+    """A directory's marker file as written by `write_output_marker` ({}: none, or not one we read)."""
+    try:
+        found = json.loads((Path(path) / OUTPUT_MARKER).read_text())
+    except (OSError, ValueError):
+        return {}
+    return found if isinstance(found, dict) else {}
+
+
 def output_kind(path: str | os.PathLike) -> str | None:
     """The kind of vla output a directory holds, from its marker file (None: not one we recognise)."""
-    marker = Path(path) / OUTPUT_MARKER
-    try:
-        found = json.loads(marker.read_text())
-    except (OSError, ValueError):
-        return None
-    return found.get("kind") if isinstance(found, dict) and isinstance(found.get("kind"), str) else None
+    kind = _marker(path).get("kind")
+    return kind if isinstance(kind, str) else None
 
 
 def write_output_marker(directory: str | os.PathLike, kind: str, joined: tuple[str, ...] = ()) -> None:
@@ -73,10 +78,7 @@ def write_output_marker(directory: str | os.PathLike, kind: str, joined: tuple[s
 
 def joins_other_files(path: str | os.PathLike) -> bool:
     """Whether a vla output shares its folder with files it did not write (`joined_output_dir`)."""
-    try:
-        return bool(json.loads((Path(path) / OUTPUT_MARKER).read_text()).get("joined"))
-    except (OSError, ValueError, AttributeError):
-        return False
+    return bool(_marker(path).get("joined"))
 
 
 def _describe_entries(path: Path, limit: int = 5) -> str:
@@ -201,8 +203,9 @@ def joined_output_dir(
     overwrite: bool = False,
     recognise: Callable[[Path], bool] | None = None,
 ) -> Iterator[Path]:
-    """`claim_output_dir` for the block (all it is without `own_names`), except that an existing folder of someone's files (docs/libero:
-    a README, a registration) is joined rather than refused, its files left as they are. Refused where
+    """`claim_output_dir` for the block (all it is without `own_names`), except that an existing folder
+    of someone's files (docs/libero: a README, a registration) is joined rather than refused, its files
+    left as they are. Refused where
     one of the writer's `own_names` or a marker is there already; if the block fails, what it wrote of
     `own_names` is removed; the folder is marked a joined `kind` only once it succeeds, so `atomic_dir`
     never replaces it whole, and a rebuild is an overwrite."""
@@ -222,6 +225,9 @@ def joined_output_dir(
     except BaseException:
         for name in own_names:  # all free before the block: what is there now, the block wrote
             target = p / name
-            shutil.rmtree(target) if target.is_dir() and not target.is_symlink() else target.unlink(True)
+            if target.is_dir() and not target.is_symlink():
+                shutil.rmtree(target)
+            else:
+                target.unlink(missing_ok=True)
         raise
     write_output_marker(p, kind, joined=own_names)
