@@ -3,7 +3,6 @@ connection, and the requests it refuses while it keeps serving the others."""
 
 from __future__ import annotations
 
-import time
 from typing import ClassVar
 
 import numpy as np
@@ -122,9 +121,8 @@ def test_garbage_text_oversized_frames_and_vanishing_clients(server) -> None:
     ws.recv()
     ws.send(packb(obs()))
     ws.close()  # gone before its reply
-    deadline = time.time() + 60  # patience for a loaded machine; the assertion below is unchanged
-    while len(s.sessions) > 1 and time.time() < deadline:
-        time.sleep(0.05)
+    assert s.wait_for_sessions(1, timeout=60)  # woken when the session ends; 60 s only bounds a hang
+    assert not s.wait_for_sessions(0, timeout=0.1)  # `other` is still open
     assert len(s.sessions) == 1  # only `other` is left
     assert other.infer(obs())["actions"].shape == (4, 7)
 

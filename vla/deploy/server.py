@@ -77,6 +77,7 @@ class PolicyServer:
     ) -> None:
         self.policy, self.cfg, self.make_strategy = policy, cfg, make_strategy
         self.sessions: set[Session] = set()
+        self._sessions_changed = threading.Condition()  # guards `sessions` for `wait_for_sessions`
         self.served = 0
         self.metadata = {
             "protocol": "openpi-websocket/msgpack-numpy",
@@ -120,7 +121,8 @@ class PolicyServer:
             return
         view = BatchedPolicy(self.policy, self.batcher) if self.batcher else self.policy
         session = Session(view, self.cfg.mode, self.make_strategy)
-        self.sessions.add(session)
+        with self._sessions_changed:
+            self.sessions.add(session)
         loop = asyncio.get_running_loop()
         bucket = RateLimit(self.cfg.max_requests_per_s) if self.cfg.max_requests_per_s else None
         try:
@@ -162,7 +164,15 @@ class PolicyServer:
         except ConnectionClosed:
             pass  # the client left, mid-request or not: its session goes below
         finally:
-            self.sessions.discard(session)
+            with self._sessions_changed:
+                self.sessions.discard(session)
+                self._sessions_changed.notify_all()
+
+    def wait_for_sessions(self, at_most: int, timeout: float) -> bool:
+        """Block until at most `at_most` sessions are open (a drain before shutdown, a test that a closed
+        client's session is gone): whether that happened within `timeout` seconds."""
+        with self._sessions_changed:
+            return self._sessions_changed.wait_for(lambda: len(self.sessions) <= at_most, timeout)
 
     # lifecycle -----------------------------------------------------------------------------------------
     async def start(self):
