@@ -16,14 +16,13 @@ from vla.report.context import (
     grid_table,
     performance_tables,
     pilot_tables,
-    planned_cells,
     primary_table,
-    shortfall,
 )
 from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size, success_vs_samples
 from vla.report.hypotheses import Tests, cell_tests, held_out_parts, run_tests
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.suites import samples_points, suite_rows, suite_table
+from vla.report.summary import incomplete_cells, results_json, suite_groups
 from vla.report.tables import (
     aac_terms,
     ablation_table,
@@ -105,17 +104,6 @@ SEED_NOTE = (
 )
 
 
-def incomplete_cells(run: Run, actual: dict) -> list[str]:
-    """The tabled cells short of the episodes their parts plan ('condition/task: run of planned'): a run
-    still in progress, or one whose jobs failed. Empty without a grid."""
-    if run.grid is None:
-        return []
-    parts = run.parts if run.parts is not None else list(run.grid["parts"])
-    return shortfall(
-        planned_cells([run.grid["parts"][n] for n in parts], run.grid.get("ablation_groups", [])), actual
-    )
-
-
 def run_header(run: Run, command: str = "", actual: dict | None = None) -> list[str]:
     """How to reproduce the run and how long it took (invocations.json), and its grid (grid.json); a run
     short of its plan says so first, because every number below it is then partial."""
@@ -178,12 +166,6 @@ def figure_lines(a: Analysis, figures: Path) -> list[str]:
                 )
                 lines.append(f"![{t} {condition} aac heatmap](figures/{path.name})")
     return [*lines, ""]
-
-
-def suite_groups(a: Analysis) -> dict[str, list[str]]:
-    """The grid's policies that serve several tasks (a LIBERO suite each), tabled as groups."""
-    groups = (a.run.grid or {}).get("policy_tasks") or {}
-    return {g: list(tasks) for g, tasks in groups.items() if len(tasks) > 1}
 
 
 def samples_figures(a: Analysis, groups: dict[str, list[str]], figures: Path) -> list[str]:
@@ -307,66 +289,6 @@ def build(
     lines += ["## Inference cost (measured inside the rollouts, two evaluations sharing 2 cores)", ""]
     lines += [*cost_table(a), *performance, "## Figures", "", *figure_lines(a, out_dir / "figures")]
     return "\n".join(lines) + "\n"
-
-
-def _pp(x: float | None) -> float | None:
-    return None if x is None else round(100 * x, 2)
-
-
-def results_json(a: Analysis, tests: Tests) -> dict:
-    """docs/results.json (../shared/docs/benchmark-protocol.md): the registration and its deviations, the
-    cells, the primary tests, and the secondary comparisons (Holm within that family)."""
-    grid = a.run.grid or {}
-
-    def entry(
-        name: str, comparison: str, pairs: int, diff: float, low: float, high: float, p: float, test: str
-    ):
-        if not pairs:  # registered but not run on these cells: no numbers, never NaN in the JSON
-            diff = low = high = p = None
-        return {
-            "name": name,
-            "comparison": comparison,
-            "pairs": pairs,
-            "difference_pp": _pp(diff),
-            "ci95_pp": [_pp(low), _pp(high)],
-            "p": p,
-            "test": test,
-        }
-
-    primary = [
-        {**entry(r.name, r.comparison, r.pairs, r.difference, r.low, r.high, r.p, r.test), "cells": r.cells}
-        for r in tests.primary
-    ]
-    secondary = [
-        {
-            **entry(
-                f"{c.condition}: {c.first} - {c.second}",
-                f"{c.first} - {c.second}",
-                c.stats["n"],
-                c.stats["difference"],
-                c.stats["low"],
-                c.stats["high"],
-                c.stats["p"],
-                "exact McNemar, pooled over the compared tasks",
-            ),
-            "condition": c.condition,
-            "p_holm": holm,
-        }
-        for c, holm in zip(tests.comparisons, tests.holm, strict=True)
-    ]
-    short = incomplete_cells(a.run, a.cell_sizes())
-    groups = suite_groups(a)
-    extra = {"suites": suite_rows(a, groups, grid.get("published"))} if groups else {}
-    return {
-        "preregistration": grid.get("registration"),
-        "deviations": grid.get("deviations", []),
-        "complete": not short,
-        "incomplete_cells": short,
-        "cells": base_success(a),
-        "primary": primary,
-        "secondary": secondary,
-        **extra,
-    }
 
 
 REPORT_NAMES = ("results.md", "results.json", "figures", "records")  # what write_report writes
