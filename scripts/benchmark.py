@@ -22,7 +22,7 @@ from vla.protocol import CHOSEN, censored_pilots, pilot_caps, pilot_choices
 from vla.registration import register
 from vla.report.benchmark import write_report
 from vla.utils.cli import run_cli
-from vla.utils.io import atomic_path
+from vla.utils.invocations import recorded_invocation
 
 
 @hydra.main(version_base="1.3", config_path="../configs", config_name="benchmark")
@@ -61,17 +61,12 @@ def main(cfg: DictConfig) -> None:
     start = time.time()
     command = (cfg.command or shlex.join(["python", "scripts/benchmark.py", *sys.argv[1:]])).strip()
     if not cfg.report_only:
-        try:
+        # the report's wall time sums these, failed, interrupted and killed invocations included
+        with recorded_invocation(bench.meta / "invocations.json", command):
             only = list(cfg.only) if cfg.get("only") else None
             run(bench, allow_deviations=bool(cfg.get("allow_deviations")), only=only)
             if cfg.get("perf", True):
                 run_perf(bench)
-        finally:  # the report's wall time sums these, failed or interrupted invocations included
-            log = bench.meta / "invocations.json"
-            invocations = json.loads(log.read_text()) if log.exists() else []
-            invocations.append({"command": command, "started": start, "seconds": round(time.time() - start)})
-            with atomic_path(log) as tmp:
-                tmp.write_text(json.dumps(invocations, indent=1))
     else:  # the report describes the grid as configured now (deviations from its registration listed)
         save_report_grid(bench)
     seed_set = cfg.get("report_seed_set")

@@ -115,6 +115,14 @@ def make_executor(launcher: str, jobs: int, root: Path, slurm: dict | None = Non
     return executor
 
 
+def save_timing(root: Path, job: str, seconds: float) -> None:
+    """Add a finished job's seconds to root/timings.json at once, so a run killed later keeps them."""
+    timing_file = root / "timings.json"
+    previous = json.loads(timing_file.read_text()) if timing_file.exists() else {}
+    with atomic_path(timing_file) as tmp:
+        tmp.write_text(json.dumps({**previous, job: seconds}, indent=1))
+
+
 def run_jobs(jobs: list[Job], root: Path, max_running: int, pool) -> dict[str, float]:
     """Every job not yet done, at most `max_running` at once, each after those it depends on; one failed
     job stops only those that depend on it. {job: seconds} of those run; raises at the end on failures."""
@@ -152,16 +160,13 @@ def run_jobs(jobs: list[Job], root: Path, max_running: int, pool) -> dict[str, f
             try:
                 timings[job.name] = finished.result()
                 done.add(job.name)
+                save_timing(root, job.name, timings[job.name])
                 tqdm.write(f"done {job.name} in {timings[job.name]:.0f} s")
             except Exception as err:  # one failed job does not stop the independent ones
                 failed[job.name] = str(err)
                 tqdm.write(f"FAILED {job.name}: {err}")
             bar.update(1)
     bar.close()
-    timing_file = root / "timings.json"
-    previous = json.loads(timing_file.read_text()) if timing_file.exists() else {}
-    with atomic_path(timing_file) as tmp:
-        tmp.write_text(json.dumps({**previous, **timings}, indent=1))
     if failed:
         raise RuntimeError("benchmark jobs failed:\n" + "\n".join(f"  {k}: {v}" for k, v in failed.items()))
     return timings

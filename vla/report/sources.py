@@ -24,6 +24,7 @@ from vla.eval.benchmark_records import (
     load_benchmark,
 )
 from vla.eval.records import DESCRIPTION, read_description, read_episodes_csv, read_records_csv
+from vla.utils.invocations import read_invocations
 from vla.utils.io import atomic_dir, atomic_path
 
 
@@ -89,7 +90,7 @@ def load_run(root: str | Path, seed_set: str | None = None, meta_dir: str | Path
     parts = report_parts(root, grid["parts"], seed_set) if grid else None
     episodes, records = load_benchmark(root, parts)
     log = meta / "invocations.json"
-    invocations = json.loads(log.read_text()) if log.exists() else []
+    invocations = read_invocations(log)
     strategies, horizon = dict((grid or {}).get("strategies") or {}), (grid or {}).get("horizon")
     for found in sorted(root.glob(f"*/*/seed*/noise*/{DESCRIPTION}")):  # what each evaluation job wrote
         description = read_description(found)
