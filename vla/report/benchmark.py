@@ -125,8 +125,8 @@ def run_header(run: Run, command: str = "", actual: dict | None = None) -> list[
             f"{i['seconds'] / 60:.0f} min{': ' + i['note'] if i.get('note') else ''}" for i in invocations
         )
         lines.append(
-            f"Wall time of the run: {hours:.2f} h from the first start to the last end, over "
-            f"{len(invocations)} invocation(s), overlapping ones counted once ({notes})."
+            f"Wall time of the run: {hours:.2f} h while at least one invocation ran (overlaps counted once, "
+            f"the gaps between invocations not at all), over {len(invocations)} invocation(s) ({notes})."
         )
     lines.append("")
     if run.grid is not None and "deviations" in run.grid:  # a run that named its registration
