@@ -108,6 +108,47 @@ def test_the_suite_table_sets_ours_beside_the_published_row_and_reads_both_order
     assert ordering(flipped, "nominal", "suite_a", "success").endswith("(does not hold)")
 
 
+def test_all_suites_set_ours_over_every_task_beside_the_published_average_of_the_same_suites() -> None:
+    from vla.report.suites import ALL_SUITES, ordering, suite_rows, suite_table
+
+    published = {
+        **PUBLISHED,
+        "rates": {
+            "suite_a": {"fixed_h4": 94.0, "fixed_h16": 93.6, "aac": 94.4},
+            "suite_b": {"fixed_h4": 95.4, "fixed_h16": 97.2, "aac": 98.6},
+        },
+    }
+    a = Analysis(suite_run())
+    rows = suite_rows(a, SUITES, published)
+    every = [r for r in rows if r["group"] == ALL_SUITES]
+    assert [r["strategy"] for r in every] == [
+        "fixed_h16",
+        "fixed_h4",
+        "ensemble",
+        "aac_pilot",
+        "published fixed_h16",  # the best of the two suites' averages: 95.4 against fixed_h4's 94.7
+    ]
+    tasks = [t for ts in SUITES.values() for t in ts]
+    for r in every[:4]:
+        assert r["tasks"] == 4 and r["episodes"] == 4 * 2 * 30
+        mean = np.mean([a.rate("nominal", t, r["strategy"]) for t in tasks])
+        assert r["success"] == pytest.approx(mean) and r["low"] <= r["success"] <= r["high"]
+    assert every[0]["published"] == pytest.approx(0.954) and every[3]["published"] == pytest.approx(0.965)
+    assert every[1]["published"] == pytest.approx(0.947) and every[2]["published"] is None
+    assert every[4]["published"] == pytest.approx(0.954)
+    assert ordering(rows, "nominal", ALL_SUITES, "published") == (
+        "AAC 96.5 >= best fixed 95.4 >= h16 95.4 (holds)"
+    )
+    assert "- all suites (nominal): ours AAC " in "\n".join(suite_table(rows, published))
+    # one suite published, the other not: no published average of the two
+    rows = suite_rows(a, SUITES, PUBLISHED)
+    assert {r["published"] for r in rows if r["group"] == ALL_SUITES} == {None}
+    # one suite tabled: no all-suites rows
+    assert not [
+        r for r in suite_rows(a, {"suite_a": SUITES["suite_a"]}, published) if r["group"] == ALL_SUITES
+    ]
+
+
 def test_success_against_samples_is_drawn_per_suite(tmp_path: Path) -> None:
     from vla.report.benchmark import build
     from vla.report.figures import success_vs_samples

@@ -30,6 +30,69 @@ def _published_best_fixed(rates: Mapping[str, float]) -> tuple[str | None, float
     return best, fixed[best]
 
 
+ALL_SUITES = "all suites"
+
+
+def _combined_rates(groups: Sequence[str], rates: Mapping) -> dict[str, float]:
+    """The published rates of the arms every group has, averaged over the groups: the published row of
+    the suites we ran, beside ours over the same suites ({} unless every group was published)."""
+    tables = [rates.get(g) or {} for g in groups]
+    if not all(tables):
+        return {}
+    return {
+        arm: float(np.mean([t[arm] for t in tables])) for arm in tables[0] if all(arm in t for t in tables)
+    }
+
+
+def _group_rows(
+    a: Analysis, condition: str, group: str, tasks: Sequence[str], paper: Mapping, choices: Mapping
+) -> list[dict]:
+    """One group's rows under `condition`: ours per arm (h = H, the pilot's best fixed h, then the rest),
+    then the published best fixed h."""
+    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
+    best = _best_fixed_arm(tasks, choices)
+    arms = list(dict.fromkeys(s for s in [full, best] if s))
+    arms += [s for s in a.strategies() if s not in arms]
+    rows = []
+    for arm in arms:
+        avg = a.average(condition, arm, tasks)
+        if avg is None:
+            continue
+        kind = a.describe(arm).get("kind")
+        roles = {"base": (arm == full, f"h = {a.horizon}"), "best": (arm == best, BEST_FIXED)}
+        roles["aac"] = (arm == a.aac, "AAC")
+        marks = [mark for mark, (hit, _) in roles.items() if hit]
+        paper_arm = arm if arm in paper else "aac" if kind == "aac" and "aac" in paper else None
+        rows.append(
+            {
+                "condition": condition,
+                "group": group,
+                "strategy": arm,
+                "role": " and ".join(roles[mark][1] for mark in marks),
+                "marks": marks,
+                "episodes": sum(len(a.by[(condition, t, arm)]) for t in tasks),
+                "tasks": sum(bool(a.by[(condition, t, arm)]) for t in tasks),
+                "success": avg[0],
+                "low": avg[1],
+                "high": avg[2],
+                "published": None if paper_arm is None else paper[paper_arm] / 100,
+            }
+        )
+    name, rate = _published_best_fixed(paper)
+    if name is not None:  # the published best fixed h, chosen on its own test episodes
+        rows.append(
+            {
+                "condition": condition,
+                "group": group,
+                "strategy": f"published {name}",
+                "role": "published best fixed h (post hoc)",
+                "marks": ["published_best"],
+                "published": rate / 100,
+            }
+        )
+    return rows
+
+
 def suite_rows(
     a: Analysis, groups: Mapping[str, Sequence[str]], published: Mapping | None = None
 ) -> list[dict]:
@@ -37,58 +100,22 @@ def suite_rows(
     episodes and tasks behind it, and the published rate (under the published condition only, nominal
     unless it names another). Arms: h = H, the pilot-chosen best fixed h, every other main strategy; the
     published `aac` row is held against our AAC arms (the strategies of kind aac). `mark` says which row
-    an ordering reads: base (h = H), best (the pilot's best fixed h), aac (the main AAC arm), published_best."""
+    an ordering reads: base (h = H), best (the pilot's best fixed h), aac (the main AAC arm), published_best.
+    With several groups, `ALL_SUITES` follows: ours over all their tasks (each task weighing the same)
+    beside the published rates averaged over the same groups, since a paper's headline is an average."""
     choices = (a.run.grid or {}).get("choices") or {}
     published = published or {}
-    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
     rows = []
     for condition in a.conditions():
-        for group, tasks in groups.items():
-            tasks = [t for t in tasks if t in a.tasks(condition)]
-            if not tasks:
-                continue
-            same = condition == published.get("condition", "nominal")
-            paper = ((published.get("rates") or {}).get(group) or {}) if same else {}
-            best = _best_fixed_arm(tasks, choices)
-            arms = list(dict.fromkeys(s for s in [full, best] if s))
-            arms += [s for s in a.strategies() if s not in arms]
-            for arm in arms:
-                avg = a.average(condition, arm, tasks)
-                if avg is None:
-                    continue
-                kind = a.describe(arm).get("kind")
-                roles = {"base": (arm == full, f"h = {a.horizon}"), "best": (arm == best, BEST_FIXED)}
-                roles["aac"] = (arm == a.aac, "AAC")
-                marks = [mark for mark, (hit, _) in roles.items() if hit]
-                role = " and ".join(roles[mark][1] for mark in marks)
-                paper_arm = arm if arm in paper else "aac" if kind == "aac" and "aac" in paper else None
-                rows.append(
-                    {
-                        "condition": condition,
-                        "group": group,
-                        "strategy": arm,
-                        "role": role,
-                        "marks": marks,
-                        "episodes": sum(len(a.by[(condition, t, arm)]) for t in tasks),
-                        "tasks": sum(bool(a.by[(condition, t, arm)]) for t in tasks),
-                        "success": avg[0],
-                        "low": avg[1],
-                        "high": avg[2],
-                        "published": None if paper_arm is None else paper[paper_arm] / 100,
-                    }
-                )
-            name, rate = _published_best_fixed(paper)
-            if name is not None:  # the published best fixed h, chosen on its own test episodes
-                rows.append(
-                    {
-                        "condition": condition,
-                        "group": group,
-                        "strategy": f"published {name}",
-                        "role": "published best fixed h (post hoc)",
-                        "marks": ["published_best"],
-                        "published": rate / 100,
-                    }
-                )
+        same = condition == published.get("condition", "nominal")
+        rates = (published.get("rates") or {}) if same else {}
+        ran = {g: [t for t in tasks if t in a.tasks(condition)] for g, tasks in groups.items()}
+        ran = {g: tasks for g, tasks in ran.items() if tasks}
+        for group, tasks in ran.items():
+            rows += _group_rows(a, condition, group, tasks, rates.get(group) or {}, choices)
+        if len(ran) > 1:
+            every = [t for tasks in ran.values() for t in tasks]
+            rows += _group_rows(a, condition, ALL_SUITES, every, _combined_rates(list(ran), rates), choices)
     return rows
 
 
