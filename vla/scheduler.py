@@ -159,12 +159,16 @@ def run_jobs(jobs: list[Job], root: Path, max_running: int, pool) -> dict[str, f
             job = running.pop(finished)
             try:
                 timings[job.name] = finished.result()
-                done.add(job.name)
-                save_timing(root, job.name, timings[job.name])
-                tqdm.write(f"done {job.name} in {timings[job.name]:.0f} s")
             except Exception as err:  # one failed job does not stop the independent ones
                 failed[job.name] = str(err)
                 tqdm.write(f"FAILED {job.name}: {err}")
+            else:
+                done.add(job.name)
+                tqdm.write(f"done {job.name} in {timings[job.name]:.0f} s")
+                try:  # bookkeeping: a timings file that cannot be written fails no job
+                    save_timing(root, job.name, timings[job.name])
+                except (OSError, ValueError) as err:
+                    tqdm.write(f"warning: {root / 'timings.json'}: {job.name}'s seconds not saved ({err})")
             bar.update(1)
     bar.close()
     if failed:

@@ -9,10 +9,12 @@ import pytest
 
 from vla.eval.stats import (
     bootstrap_ci,
+    cluster_bootstrap_ci,
     holm_bonferroni,
     mcnemar_exact,
     minimum_detectable_difference,
     paired_comparison,
+    stratified_bootstrap_ci,
     wilson_interval,
 )
 from vla.types import EpisodeResult
@@ -210,3 +212,23 @@ def test_a_pair_errored_in_any_strategy_leaves_every_comparison() -> None:
     ev = task_evaluation("Lift", results, {}, "a")
     assert ev.comparisons["b"]["n_pairs"] == 2 and ev.comparisons["b"]["a_only"] == 0  # seed 11 left out
     assert all(row["episodes"] == 2 and row["dropped_pairs"] == 1 for row in ev.summary.values())
+
+
+def test_strata_are_bootstrapped_apart_so_seed_labels_they_share_pair_nothing() -> None:
+    # two suites' policies whose seed 0 and seed 1 are opposite: drawing one set of blocks for both (the
+    # shared-blocks bootstrap) pairs them and hides each suite's seed spread; strata drawn apart keep it
+    suite_a = [[[1.0] * 20, [0.0] * 20]]
+    suite_b = [[[0.0] * 20, [1.0] * 20]]
+    paired = cluster_bootstrap_ci(suite_a + suite_b, shared_blocks=True)
+    apart = stratified_bootstrap_ci([(suite_a, True), (suite_b, True)])
+    assert paired == (0.5, 0.5)
+    assert apart[0] <= 0.25 and apart[1] >= 0.75
+    # one stratum is the plain interval
+    assert stratified_bootstrap_ci([(suite_a, True)]) == cluster_bootstrap_ci(suite_a, shared_blocks=True)
+    assert stratified_bootstrap_ci([(suite_b + suite_b, False)], seed=3) == cluster_bootstrap_ci(
+        suite_b + suite_b, seed=3
+    )
+    with pytest.raises(ValueError, match="at least one stratum"):
+        stratified_bootstrap_ci([])
+    with pytest.raises(ValueError, match="level"):
+        stratified_bootstrap_ci([(suite_a, True)], level=1.5)

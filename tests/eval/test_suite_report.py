@@ -149,6 +149,38 @@ def test_all_suites_set_ours_over_every_task_beside_the_published_average_of_the
     ]
 
 
+def test_all_suites_weigh_each_suite_the_same_and_keep_each_suites_own_best_fixed_h() -> None:
+    from vla.report.suites import ALL_SUITES, ordering, suite_rows
+
+    suites = {"suite_a": ["a-0", "a-1", "a-2"], "suite_b": ["b-0"]}
+    run = suite_run(states=20, suites=suites)
+    run.grid["choices"]["best_fixed_h"]["b-0"] = "fixed_h16"  # the suites' pilots chose differently
+    run.episodes = [
+        e for e in run.episodes if not (e.result.task == "b-0" and e.result.strategy == "ensemble")
+    ]
+    a = Analysis(run)
+    every = {r["strategy"]: r for r in suite_rows(a, suites, PUBLISHED) if r["group"] == ALL_SUITES}
+    composite = "best_fixed_pilot (suite_a fixed_h4, suite_b fixed_h16)"
+    assert list(every) == ["fixed_h16", composite, "fixed_h4", "aac_pilot"]  # no ensemble: suite_b lacks it
+    rate = a.rate
+    for arm in ("fixed_h16", "aac_pilot"):  # the mean of the suites' means, not of the four tasks
+        per_suite = [
+            np.mean([rate("nominal", t, arm) for t in suites["suite_a"]]),
+            rate("nominal", "b-0", arm),
+        ]
+        assert every[arm]["success"] == pytest.approx(np.mean(per_suite))
+    own = [
+        np.mean([rate("nominal", t, "fixed_h4") for t in suites["suite_a"]]),
+        rate("nominal", "b-0", "fixed_h16"),
+    ]
+    row = every[composite]
+    assert row["success"] == pytest.approx(np.mean(own)) and row["marks"] == ["best"]
+    assert row["tasks"] == 4 and row["episodes"] == 4 * 2 * 20 and row["low"] <= row["success"] <= row["high"]
+    assert every["fixed_h4"]["marks"] == [] and every["fixed_h16"]["marks"] == ["base"]
+    rows = suite_rows(a, suites, PUBLISHED)
+    assert f"best fixed {100 * row['success']:.1f}" in ordering(rows, "nominal", ALL_SUITES, "success")
+
+
 def test_success_against_samples_is_drawn_per_suite(tmp_path: Path) -> None:
     from vla.report.benchmark import build
     from vla.report.figures import success_vs_samples

@@ -207,26 +207,15 @@ def bootstrap_ci(
     return (float(low), float(high))
 
 
-def cluster_bootstrap_ci(
+def cluster_bootstrap_draws(
     outcomes: Sequence[Sequence[Sequence[float]]],
     num_resamples: int = 2000,
     seed: int = 0,
-    level: float = 0.95,
     shared_blocks: bool = False,
-) -> tuple[float, float]:
-    """Percentile interval of a task-averaged mean from outcomes[task][block][episode]: each resample draws
-    seed blocks (a training seed x noise seed each) with replacement, then episodes within each drawn block.
-
-    Seeds are sampled, tasks chosen: the interval widens when one seed's policy is much better than another's,
-    which an episode-only bootstrap would hide. `shared_blocks=True` (every task has the same blocks, in the
-    same order) draws one set of blocks per resample for all tasks, so a seed effect common to every task
-    stays in the task average's variance. Outcomes may be successes (0/1) or paired differences (-1/0/1).
-    With a handful of blocks the block-level variance is itself poorly estimated: read the interval as a
-    rough guide, not an exact coverage statement."""
+) -> np.ndarray:
+    """The `num_resamples` resampled task-averaged means behind `cluster_bootstrap_ci` (which see)."""
     if num_resamples < 1:
         raise ValueError(f"num_resamples must be >= 1, got {num_resamples}")
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level must lie in (0, 1), got {level}")
     if not outcomes:
         raise ValueError("cluster_bootstrap_ci needs at least one task, got none")
     tasks = [[np.asarray(b, dtype=np.float64) for b in blocks] for blocks in outcomes]
@@ -251,10 +240,55 @@ def cluster_bootstrap_ci(
                 sums[picked] += draws
                 counts[picked] += a.size
         total += sums / counts
-    total /= len(tasks)
+    return total / len(tasks)
+
+
+def cluster_bootstrap_ci(
+    outcomes: Sequence[Sequence[Sequence[float]]],
+    num_resamples: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+    shared_blocks: bool = False,
+) -> tuple[float, float]:
+    """Percentile interval of a task-averaged mean from outcomes[task][block][episode]: each resample draws
+    seed blocks (a training seed x noise seed each) with replacement, then episodes within each drawn block.
+
+    Seeds are sampled, tasks chosen: the interval widens when one seed's policy is much better than another's,
+    which an episode-only bootstrap would hide. `shared_blocks=True` (every task has the same blocks, in the
+    same order) draws one set of blocks per resample for all tasks, so a seed effect common to every task
+    stays in the task average's variance. Outcomes may be successes (0/1) or paired differences (-1/0/1).
+    With a handful of blocks the block-level variance is itself poorly estimated: read the interval as a
+    rough guide, not an exact coverage statement."""
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    return _percentiles(cluster_bootstrap_draws(outcomes, num_resamples, seed, shared_blocks), level)
+
+
+def _percentiles(draws: np.ndarray, level: float) -> tuple[float, float]:
     tail = (1.0 - level) / 2
-    low, high = np.quantile(total, [tail, 1.0 - tail])
+    low, high = np.quantile(draws, [tail, 1.0 - tail])
     return (float(low), float(high))
+
+
+def stratified_bootstrap_ci(
+    strata: Sequence[tuple[Sequence[Sequence[Sequence[float]]], bool]],
+    num_resamples: int = 2000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float]:
+    """Percentile interval of the mean over strata of each stratum's task-averaged mean; each stratum is
+    (outcomes[task][block][episode], shared_blocks) as in `cluster_bootstrap_ci`. Strata are resampled
+    independently (stratum i with seed + i): separately trained policies (a suite's policy each) share no
+    seed effect even where their seed blocks carry the same labels, so pairing their blocks would be wrong."""
+    if not strata:
+        raise ValueError("stratified_bootstrap_ci needs at least one stratum, got none")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must lie in (0, 1), got {level}")
+    draws = [
+        cluster_bootstrap_draws(outcomes, num_resamples, seed + i, shared)
+        for i, (outcomes, shared) in enumerate(strata)
+    ]
+    return _percentiles(np.mean(draws, axis=0), level)
 
 
 def minimum_detectable_difference(

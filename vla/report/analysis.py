@@ -6,12 +6,17 @@ descriptions, never from its name. Nothing here writes or formats."""
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from vla.eval.stats import cluster_bootstrap_ci, mcnemar_exact, minimum_detectable_difference
+from vla.eval.stats import (
+    cluster_bootstrap_ci,
+    mcnemar_exact,
+    minimum_detectable_difference,
+    stratified_bootstrap_ci,
+)
 from vla.report.figures import fixed_chunk_sizes
 from vla.report.sources import Episode, Run
 from vla.types import ReplanRecord
@@ -185,6 +190,25 @@ class Analysis:
         if whole:
             self._averages[memo] = (mean, low, high)
         return mean, low, high
+
+    def average_of_groups(
+        self, condition: str, arms: Mapping[str, tuple[str, Sequence[str]]]
+    ) -> tuple[float, float, float] | None:
+        """The mean over groups of each group's task-averaged success, for {group: (strategy, tasks)} (a
+        LIBERO suite each, with its own policy and the arm it runs): each group weighs the same whatever its
+        task count, and groups are bootstrapped independently (`stratified_bootstrap_ci`), since the same
+        seed labels name separately trained policies. None unless every group has episodes."""
+        means, strata = [], []
+        for strategy, tasks in arms.values():
+            rows = [r for t in tasks if (r := self.by[(condition, t, strategy)])]
+            if not rows:
+                return None
+            means.append(self.task_mean(rows))
+            keys = [sorted({e.block.seeds for e in r}) for r in rows]
+            strata.append(([self.blocks(r) for r in rows], all(k == keys[0] for k in keys)))
+        if not strata:
+            return None
+        return (float(np.mean(means)), *stratified_bootstrap_ci(strata))
 
     def shared_keys(self, condition: str, tasks: Sequence[str], names: Sequence[str]) -> set[tuple]:
         """The initial states (`Episode.key`s) on `tasks` that every strategy in `names` that ran there has:

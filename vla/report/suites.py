@@ -44,53 +44,108 @@ def _combined_rates(groups: Sequence[str], rates: Mapping) -> dict[str, float]:
     }
 
 
+def _row(
+    a: Analysis,
+    condition: str,
+    group: str,
+    strategy: str,
+    marks: dict[str, bool],
+    arms: Mapping[str, str],
+    avg: tuple[float, float, float],
+    published: float | None,
+) -> dict:
+    """One of our rows: `arms` {task: the arm run there} (one arm, or each suite's own), the roles it has
+    among `marks` (base, best, aac)."""
+    names = {"base": f"h = {a.horizon}", "best": BEST_FIXED, "aac": "AAC"}
+    hits = [m for m, hit in marks.items() if hit]
+    return {
+        "condition": condition,
+        "group": group,
+        "strategy": strategy,
+        "role": " and ".join(names[m] for m in hits),
+        "marks": hits,
+        "episodes": sum(len(a.by[(condition, t, arm)]) for t, arm in arms.items()),
+        "tasks": sum(bool(a.by[(condition, t, arm)]) for t, arm in arms.items()),
+        "success": avg[0],
+        "low": avg[1],
+        "high": avg[2],
+        "published": published,
+    }
+
+
+def _paper_rate(a: Analysis, arm: str, paper: Mapping) -> float | None:
+    """The published rate held against `arm`: its own row, or the paper's aac row for an AAC arm."""
+    kind = a.describe(arm).get("kind")
+    paper_arm = arm if arm in paper else "aac" if kind == "aac" and "aac" in paper else None
+    return None if paper_arm is None else paper[paper_arm] / 100
+
+
+def _published_best_row(condition: str, group: str, paper: Mapping) -> list[dict]:
+    """The published best fixed h, chosen on its own test episodes ([] without fixed rows)."""
+    name, rate = _published_best_fixed(paper)
+    if name is None:
+        return []
+    return [
+        {
+            "condition": condition,
+            "group": group,
+            "strategy": f"published {name}",
+            "role": "published best fixed h (post hoc)",
+            "marks": ["published_best"],
+            "published": rate / 100,
+        }
+    ]
+
+
+def _arm_order(a: Analysis, first: Sequence[str | None]) -> list[str]:
+    """h = H and the pilot's best fixed h first, then every other main strategy."""
+    arms = list(dict.fromkeys(s for s in first if s))
+    return arms + [s for s in a.strategies() if s not in arms]
+
+
 def _group_rows(
     a: Analysis, condition: str, group: str, tasks: Sequence[str], paper: Mapping, choices: Mapping
 ) -> list[dict]:
-    """One group's rows under `condition`: ours per arm (h = H, the pilot's best fixed h, then the rest),
-    then the published best fixed h."""
+    """One group's rows under `condition`: ours per arm, then the published best fixed h."""
     full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
     best = _best_fixed_arm(tasks, choices)
-    arms = list(dict.fromkeys(s for s in [full, best] if s))
-    arms += [s for s in a.strategies() if s not in arms]
     rows = []
-    for arm in arms:
+    for arm in _arm_order(a, [full, best]):
         avg = a.average(condition, arm, tasks)
-        if avg is None:
-            continue
-        kind = a.describe(arm).get("kind")
-        roles = {"base": (arm == full, f"h = {a.horizon}"), "best": (arm == best, BEST_FIXED)}
-        roles["aac"] = (arm == a.aac, "AAC")
-        marks = [mark for mark, (hit, _) in roles.items() if hit]
-        paper_arm = arm if arm in paper else "aac" if kind == "aac" and "aac" in paper else None
-        rows.append(
-            {
-                "condition": condition,
-                "group": group,
-                "strategy": arm,
-                "role": " and ".join(roles[mark][1] for mark in marks),
-                "marks": marks,
-                "episodes": sum(len(a.by[(condition, t, arm)]) for t in tasks),
-                "tasks": sum(bool(a.by[(condition, t, arm)]) for t in tasks),
-                "success": avg[0],
-                "low": avg[1],
-                "high": avg[2],
-                "published": None if paper_arm is None else paper[paper_arm] / 100,
-            }
-        )
-    name, rate = _published_best_fixed(paper)
-    if name is not None:  # the published best fixed h, chosen on its own test episodes
-        rows.append(
-            {
-                "condition": condition,
-                "group": group,
-                "strategy": f"published {name}",
-                "role": "published best fixed h (post hoc)",
-                "marks": ["published_best"],
-                "published": rate / 100,
-            }
-        )
-    return rows
+        if avg is not None:
+            marks = {"base": arm == full, "best": arm == best, "aac": arm == a.aac}
+            arms = dict.fromkeys(tasks, arm)
+            rows.append(_row(a, condition, group, arm, marks, arms, avg, _paper_rate(a, arm, paper)))
+    return rows + _published_best_row(condition, group, paper)
+
+
+def _all_suites_rows(
+    a: Analysis, condition: str, ran: Mapping[str, Sequence[str]], paper: Mapping, choices: Mapping
+) -> list[dict]:
+    """The `ALL_SUITES` rows: per arm that ran in every suite, the mean of the suites' means (each suite
+    weighing the same, as the published average does), suites bootstrapped independently
+    (`Analysis.average_of_groups`). The pilot's best fixed h is each suite's own choice: one arm's row
+    where the suites agree, else a row of its own."""
+    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
+    best = {g: _best_fixed_arm(tasks, choices) for g, tasks in ran.items()}
+    agreed = next(iter(best.values())) if len(set(best.values())) == 1 else None
+    rows = []
+    for arm in _arm_order(a, [full, agreed]):
+        avg = a.average_of_groups(condition, {g: (arm, tasks) for g, tasks in ran.items()})
+        if avg is not None:  # an arm some suite did not run has no all-suites row
+            marks = {"base": arm == full, "best": arm == agreed, "aac": arm == a.aac}
+            arms = {t: arm for tasks in ran.values() for t in tasks}
+            rows.append(_row(a, condition, ALL_SUITES, arm, marks, arms, avg, _paper_rate(a, arm, paper)))
+    if agreed is None and all(best.values()):  # each suite's own best fixed h, averaged
+        avg = a.average_of_groups(condition, {g: (best[g], tasks) for g, tasks in ran.items()})
+        if avg is not None:
+            label = f"{BEST_FIXED} ({', '.join(f'{g} {arm}' for g, arm in best.items())})"
+            arms = {t: best[g] for g, tasks in ran.items() for t in tasks}
+            rows.insert(
+                int(bool(rows) and "base" in rows[0]["marks"]),
+                _row(a, condition, ALL_SUITES, label, {"best": True}, arms, avg, None),
+            )
+    return rows + _published_best_row(condition, ALL_SUITES, paper)
 
 
 def suite_rows(
@@ -114,8 +169,7 @@ def suite_rows(
         for group, tasks in ran.items():
             rows += _group_rows(a, condition, group, tasks, rates.get(group) or {}, choices)
         if len(ran) > 1:
-            every = [t for tasks in ran.values() for t in tasks]
-            rows += _group_rows(a, condition, ALL_SUITES, every, _combined_rates(list(ran), rates), choices)
+            rows += _all_suites_rows(a, condition, ran, _combined_rates(list(ran), rates), choices)
     return rows
 
 

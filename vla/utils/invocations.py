@@ -8,10 +8,12 @@ session that ends): a record written only on exit would lose them, and the wall 
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -37,15 +39,32 @@ class InvocationRecord:
     re-reads the file under a lock, so invocations running side by side on one root keep each other's
     entries."""
 
-    def __init__(self, log: Path, command: str, clock: Callable[[], float] = time.time) -> None:
-        self.log, self.command, self.clock = Path(log), command, clock
+    def __init__(
+        self,
+        log: Path,
+        command: str,
+        clock: Callable[[], float] = time.time,
+        timer: Callable[[], float] = time.monotonic,
+    ) -> None:
+        # `clock` dates the start; `timer` measures the seconds, which a clock step must not skew
+        self.log, self.command, self.clock, self.timer = Path(log), command, clock, timer
         self.started: float | None = None
+        self._t0 = 0.0
 
     @contextlib.contextmanager
     def _locked(self) -> Iterator[list[dict]]:
+        """The records, read and written back under a lock. The lock is a file of its own because the
+        atomic rename that writes the log replaces the log's inode, and a lock on that would not hold."""
         self.log.parent.mkdir(parents=True, exist_ok=True)
         with open(self.log.with_name(f".{self.log.name}.lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+            except OSError as err:  # a file system without locks (Lustre mounted noflock): go on unlocked
+                if err.errno not in (errno.ENOLCK, errno.ENOSYS, errno.EOPNOTSUPP):
+                    raise
+                warnings.warn(
+                    f"{self.log}: no file lock here ({err}); invocations side by side may race", stacklevel=2
+                )
             records = read_invocations(self.log)
             yield records
             with atomic_path(self.log) as tmp:
@@ -55,13 +74,15 @@ class InvocationRecord:
         return record.get("started") == self.started and record.get("command") == self.command
 
     def start(self) -> None:
-        self.started = self.clock()
+        self.started, self._t0 = self.clock(), self.timer()
         with self._locked() as records:
             records.append({"command": self.command, "started": self.started, "seconds": 0})
 
     def beat(self) -> None:
         """Rewrite this invocation's seconds (restoring its entry if someone removed it)."""
-        seconds = round(self.clock() - self.started)
+        if self.started is None:
+            raise RuntimeError("InvocationRecord.beat() before start()")
+        seconds = round(self.timer() - self._t0)
         with self._locked() as records:
             mine = next((r for r in records if self._is_mine(r)), None)
             if mine is None:
@@ -73,20 +94,33 @@ class InvocationRecord:
 @contextlib.contextmanager
 def recorded_invocation(log: Path, command: str, every_s: float = 60.0) -> Iterator[InvocationRecord]:
     """Record the body's run in `log`, current to within `every_s` seconds whenever the process dies, and
-    exact once the body ends (normally or by an exception, Ctrl-C included)."""
+    exact once the body ends (normally or by an exception, Ctrl-C included). A failed write of the record
+    warns and is retried at the next beat; it never stops the body or hides the body's own exception."""
     record = InvocationRecord(log, command)
     record.start()
     stop = threading.Event()
 
     def heartbeat() -> None:
         while not stop.wait(every_s):
-            record.beat()
+            try:
+                record.beat()
+            except Exception as err:
+                warnings.warn(f"{log}: this invocation's record not updated ({err}); retrying", stacklevel=2)
 
     thread = threading.Thread(target=heartbeat, name="invocation-heartbeat", daemon=True)
     thread.start()
+
+    def finish() -> None:
+        stop.set()
+        thread.join(timeout=30)
+        record.beat()
+
     try:
         yield record
-    finally:
-        stop.set()
-        thread.join()
-        record.beat()
+    except BaseException:
+        try:
+            finish()
+        except Exception as err:
+            warnings.warn(f"{log}: this invocation's end not recorded ({err})", stacklevel=2)
+        raise
+    finish()
