@@ -54,9 +54,10 @@ def test_a_record_is_written_at_the_start_and_kept_current_beside_other_invocati
 
 def test_an_invocation_that_raises_is_recorded_to_its_end(tmp_path: Path) -> None:
     log = tmp_path / "meta" / "invocations.json"
-    with pytest.raises(KeyboardInterrupt), recorded_invocation(log, "cmd", every_s=3600):
+    timer = Clock(50.0)
+    with pytest.raises(KeyboardInterrupt), recorded_invocation(log, "cmd", every_s=3600, timer=timer):
         assert read_invocations(log)[0]["seconds"] == 0  # there before the body runs
-        time.sleep(1.2)
+        timer.now += 1.2  # the body's time, on the injected timer
         raise KeyboardInterrupt
     (entry,) = read_invocations(log)
     assert entry["command"] == "cmd" and entry["seconds"] >= 1

@@ -92,11 +92,17 @@ class InvocationRecord:
 
 
 @contextlib.contextmanager
-def recorded_invocation(log: Path, command: str, every_s: float = 60.0) -> Iterator[InvocationRecord]:
+def recorded_invocation(
+    log: Path,
+    command: str,
+    every_s: float = 60.0,
+    clock: Callable[[], float] = time.time,
+    timer: Callable[[], float] = time.monotonic,
+) -> Iterator[InvocationRecord]:
     """Record the body's run in `log`, current to within `every_s` seconds whenever the process dies, and
     exact once the body ends (normally or by an exception, Ctrl-C included). A failed write of the record
     warns and is retried at the next beat; it never stops the body or hides the body's own exception."""
-    record = InvocationRecord(log, command)
+    record = InvocationRecord(log, command, clock, timer)
     record.start()
     stop = threading.Event()
 
