@@ -184,12 +184,16 @@ class Analysis:
         if not rows:
             return None
         mean = self.task_mean(rows)
-        keys = [sorted({e.block.seeds for e in r}) for r in rows]
-        shared = all(k == keys[0] for k in keys)
-        low, high = cluster_bootstrap_ci([self.blocks(r) for r in rows], shared_blocks=shared)
+        outcomes, shared = self._stratum(rows)
+        low, high = cluster_bootstrap_ci(outcomes, shared_blocks=shared)
         if whole:
             self._averages[memo] = (mean, low, high)
         return mean, low, high
+
+    def _stratum(self, rows: Sequence[Sequence[Episode]]) -> tuple[list[list[list[float]]], bool]:
+        """Per-task outcomes by seed block, and whether every task has the same blocks (shared_blocks)."""
+        keys = [sorted({e.block.seeds for e in r}) for r in rows]
+        return [self.blocks(r) for r in rows], all(k == keys[0] for k in keys)
 
     def average_of_groups(
         self, condition: str, arms: Mapping[str, tuple[str, Sequence[str]]]
@@ -204,8 +208,7 @@ class Analysis:
             if not rows:
                 return None
             means.append(self.task_mean(rows))
-            keys = [sorted({e.block.seeds for e in r}) for r in rows]
-            strata.append(([self.blocks(r) for r in rows], all(k == keys[0] for k in keys)))
+            strata.append(self._stratum(rows))
         if not strata:
             return None
         return (float(np.mean(means)), *stratified_bootstrap_ci(strata))
