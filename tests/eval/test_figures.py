@@ -121,3 +121,21 @@ def test_a_failed_plot_leaves_the_old_file(tmp_path, monkeypatch):
         plots.success_bars(summary(aac=(1, 2)), target)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["bars.png"]
+
+
+def test_point_labels_do_not_cover_each_other():
+    """The robosuite report's budgets: BID (938) and AAC (960) printed their names over each other."""
+    samples = np.array([15.0, 29.0, 36.0, 93.0, 207.0, 262.0, 938.0, 960.0, 1140.0])
+    rates = np.array([0.74, 0.79, 0.69, 0.58, 0.50, 0.76, 0.77, 0.71, 0.70])
+    fig = plots._new_figure()
+    ax = fig.add_subplot()
+    ax.errorbar(samples, rates, yerr=0.04, fmt="o")
+    ax.set_xscale("log")
+    ax.set_ylim(0.0, 1.05)
+    names = ["fixed_h16", "ema", "fixed_h8", "fixed_h4", "fixed_h2", "ensemble", "bid", "aac", "aac_pilot"]
+    labels = plots.place_point_labels(ax, samples, rates, rates - 0.04, rates + 0.04, names)
+    renderer = fig.canvas.get_renderer()
+    boxes = [label.get_window_extent(renderer) for label in labels]
+    assert sorted(label.get_text() for label in labels) == sorted(names)
+    for i, box in enumerate(boxes):
+        assert not any(box.overlaps(other) for other in boxes[i + 1 :]), labels[i].get_text()

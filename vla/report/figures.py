@@ -16,10 +16,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.transforms import Bbox
 
 from vla.utils.io import atomic_path
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.text import Text
+
     from vla.types import ReplanRecord
 
 
@@ -245,6 +249,53 @@ def entropy_profile(profiles: Sequence[Mapping], path: str | os.PathLike, title:
     return _save(fig, path)
 
 
+# where a strategy's name may go beside its point (offset in points, alignment), in order of preference
+LABEL_SIDES = ((5, 4, "left"), (5, -12, "left"), (-5, 4, "right"), (-5, -12, "right"), (5, 14, "left"))
+
+
+def place_point_labels(
+    ax: Axes,
+    xs: Sequence[float],
+    ys: Sequence[float],
+    lows: Sequence[float],
+    highs: Sequence[float],
+    names: Sequence[str],
+) -> list[Text]:
+    """Each name beside its point, on the first side (LABEL_SIDES) where it covers no name placed before
+    it and no other point's interval: strategies with nearly equal budgets (BID and AAC both draw about
+    500 samples per episode) otherwise print their names over each other. Placed in x order, with the
+    axes' final scale (the caller sets scale and limits first)."""
+    fig = ax.get_figure()
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    to_display = ax.transData.transform
+    bars = []
+    for x, low, high in zip(xs, lows, highs, strict=True):
+        (left, bottom), (right, top) = to_display((x, low)), to_display((x, high))
+        bars.append(Bbox([[left - 6, bottom - 4], [right + 6, top + 4]]))
+    placed: list[Text] = []
+    taken: list[Bbox] = []
+    for index in sorted(range(len(xs)), key=lambda i: (xs[i], ys[i])):
+        others = [bar for i, bar in enumerate(bars) if i != index]
+        for dx, dy, align in LABEL_SIDES:
+            label = ax.annotate(
+                names[index], (xs[index], ys[index]), xytext=(dx, dy), textcoords="offset points", ha=align
+            )
+            box = label.get_window_extent(renderer)
+            if not any(box.overlaps(other) for other in taken + others):
+                break
+            label.remove()
+        else:  # crowded on every side: the first, as before
+            dx, dy, align = LABEL_SIDES[0]
+            label = ax.annotate(
+                names[index], (xs[index], ys[index]), xytext=(dx, dy), textcoords="offset points", ha=align
+            )
+            box = label.get_window_extent(renderer)
+        placed.append(label)
+        taken.append(box)
+    return placed
+
+
 def success_vs_samples(points: Sequence[Mapping], path: str | os.PathLike, title: str = "") -> Path:
     """Success against samples drawn per episode (log x), one point per strategy with its 95% interval:
     what each strategy bought with its inference budget (AAC draws N per replan, fixed h one)."""
@@ -259,11 +310,10 @@ def success_vs_samples(points: Sequence[Mapping], path: str | os.PathLike, title
     fig = _new_figure()
     ax = fig.add_subplot()
     ax.errorbar(samples, rates, yerr=[rates - low, high - rates], fmt="o", color="black", capsize=4)
-    for p in points:
-        ax.annotate(p["strategy"], (p["samples"], p["success"]), xytext=(5, 4), textcoords="offset points")
     ax.set_xscale("log")
     ax.set_xlabel("samples drawn per episode (log)")
     ax.set_ylabel("success rate (95% CI)")
     ax.set_ylim(0.0, 1.05)
     ax.set_title(title or "Success vs inference budget")
+    place_point_labels(ax, samples, rates, low, high, [p["strategy"] for p in points])
     return _save(fig, path)
