@@ -139,3 +139,16 @@ def test_point_labels_do_not_cover_each_other():
     assert sorted(label.get_text() for label in labels) == sorted(names)
     for i, box in enumerate(boxes):
         assert not any(box.overlaps(other) for other in boxes[i + 1 :]), labels[i].get_text()
+
+
+def test_suite_success_marks_the_published_rate_of_each_bar(tmp_path):
+    """Rows with a published rate, without one (None), and published-only rows (the paper's post hoc
+    best fixed h, which has no bar of ours) draw into one valid PNG, written atomically."""
+    rows = [
+        {"group": "s1", "strategy": "fixed_h16", "success": 0.7, "low": 0.6, "high": 0.8, "published": 0.9},
+        {"group": "s1", "strategy": "aac", "success": 0.8, "low": 0.7, "high": 0.9, "published": 0.95},
+        {"group": "s1", "strategy": "published fixed_h4", "published": 0.93},
+        {"group": "s2", "strategy": "aac", "success": 0.5, "low": 0.4, "high": 0.6, "published": None},
+    ]
+    path = plots.suite_success(rows, tmp_path / "suites.png")
+    assert path.read_bytes()[:8] == PNG_MAGIC and not list(tmp_path.glob("*.tmp*"))

@@ -181,9 +181,9 @@ def test_all_suites_weigh_each_suite_the_same_and_keep_each_suites_own_best_fixe
     assert f"best fixed {100 * row['success']:.1f}" in ordering(rows, "nominal", ALL_SUITES, "success")
 
 
-def test_success_against_samples_is_drawn_per_suite(tmp_path: Path) -> None:
+def test_success_against_samples_and_per_suite_are_drawn(tmp_path: Path) -> None:
     from vla.report.benchmark import build
-    from vla.report.figures import success_vs_samples
+    from vla.report.figures import success_vs_samples, suite_success
     from vla.report.hypotheses import run_tests
 
     a = Analysis(suite_run(states=10))
@@ -192,6 +192,10 @@ def test_success_against_samples_is_drawn_per_suite(tmp_path: Path) -> None:
     for suite in SUITES:
         assert (tmp_path / "figures" / f"success_vs_samples_nominal_{suite}.png").stat().st_size > 0
         assert f"figures/success_vs_samples_nominal_{suite}.png" in text
+    suite_figure = tmp_path / "figures" / "suite_success_nominal.png"  # the suite table as bars
+    assert suite_figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"figures/{suite_figure.name}" in text
+    with pytest.raises(ValueError, match="at least one row with our success"):
+        suite_success([{"group": "g", "strategy": "aac", "published": 0.9}], tmp_path / "z.png")
     with pytest.raises(ValueError, match="at least one strategy"):
         success_vs_samples([], tmp_path / "x.png")
     with pytest.raises(ValueError, match="must be > 0"):

@@ -18,7 +18,13 @@ from vla.report.context import (
     pilot_tables,
     primary_table,
 )
-from vla.report.figures import chunk_size_heatmap, entropy_profile, success_vs_chunk_size, success_vs_samples
+from vla.report.figures import (
+    chunk_size_heatmap,
+    entropy_profile,
+    success_vs_chunk_size,
+    success_vs_samples,
+    suite_success,
+)
 from vla.report.hypotheses import Tests, cell_tests, held_out_parts, run_tests
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.suites import samples_points, suite_rows, suite_table
@@ -185,6 +191,19 @@ def samples_figures(a: Analysis, groups: dict[str, list[str]], figures: Path) ->
     return [*lines, ""]
 
 
+def suite_figures(rows: list[dict], figures: Path) -> list[str]:
+    """The suite table as bars, one figure per condition, the published rates marked on their bars."""
+    lines = []
+    for condition in dict.fromkeys(r["condition"] for r in rows):
+        mine = [r for r in rows if r["condition"] == condition]
+        if any("success" in r for r in mine):
+            path = suite_success(
+                mine, figures / f"suite_success_{condition}.png", f"success per suite ({condition})"
+            )
+            lines.append(f"![{condition} success per suite](figures/{path.name})")
+    return [*lines, ""] if lines else []
+
+
 def entropy_figures(profiles: list[dict], figures: Path) -> list[str]:
     lines = []
     for condition, task in dict.fromkeys((p["condition"], p["task"]) for p in profiles):
@@ -256,7 +275,8 @@ def build(
             f" Published: {published['source']}. {published.get('note', '')}" if published else ""
         )
         lines += ["## Success per suite, beside the published row", "", note.strip(), ""]
-        lines += suite_table(suite_rows(a, groups, published), published, a.horizon)
+        rows = suite_rows(a, groups, published)
+        lines += [*suite_table(rows, published, a.horizon), *suite_figures(rows, out_dir / "figures")]
     near = near_cap_table(near_cap_counts(a))
     if near:
         lines += ["## Successes near the cap", "", NEAR_CAP_NOTE.format(share=CENSORED_SHARE), "", *near]

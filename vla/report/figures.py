@@ -317,3 +317,54 @@ def success_vs_samples(points: Sequence[Mapping], path: str | os.PathLike, title
     ax.set_title(title or "Success vs inference budget")
     place_point_labels(ax, samples, rates, low, high, [p["strategy"] for p in points])
     return _save(fig, path)
+
+
+def suite_success(rows: Sequence[Mapping], path: str | os.PathLike, title: str = "") -> Path:
+    """Our success per suite and strategy (bars, seed-block 95% intervals) with the published rate of the
+    same strategy marked on its bar: the suite table beside the paper's row, where a reader wants to see
+    at a glance how far apart the two are and whether the ordering of the arms is the same.
+
+    `rows` are vla.report.suites rows of one condition: `group`, `strategy`, and `success` / `low` /
+    `high` where we ran it, `published` where the paper gives it (rows with only the latter are skipped:
+    the paper's post hoc best fixed h, which has no bar of ours)."""
+    ours = [r for r in rows if "success" in r]
+    if not ours:
+        raise ValueError("suite_success needs at least one row with our success, got none")
+    groups = list(dict.fromkeys(r["group"] for r in ours))
+    arms = list(dict.fromkeys(r["strategy"] for r in ours))
+    width = 0.8 / len(arms)
+    fig = _new_figure(max(6.0, 1.0 + 0.45 * len(groups) * len(arms)), 4.2)
+    ax = fig.add_subplot()
+    marked = False
+    for k, arm in enumerate(arms):
+        colour = f"C{k % 10}"
+        for g, group in enumerate(groups):
+            row = next((r for r in ours if (r["group"], r["strategy"]) == (group, arm)), None)
+            if row is None:
+                continue
+            x = g - 0.4 + width * (k + 0.5)
+            ax.bar(x, row["success"], width * 0.9, color=colour, label=arm if g == 0 else None)
+            ax.errorbar(
+                x,
+                row["success"],
+                yerr=[[row["success"] - row["low"]], [row["high"] - row["success"]]],
+                fmt="none",
+                ecolor="black",
+                capsize=2,
+                lw=1.0,
+            )
+            if row.get("published") is not None:
+                ax.plot(
+                    [x - width * 0.45, x + width * 0.45],
+                    [row["published"]] * 2,
+                    color="black",
+                    lw=2.5,
+                    label=None if marked else "published (same strategy)",
+                )
+                marked = True
+    ax.set_xticks(range(len(groups)), groups)
+    ax.set_ylim(0.0, 1.05)
+    ax.set_ylabel("success rate (95% CI)")
+    ax.set_title(title or "Success per suite")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")  # outside: bars reach 1
+    return _save(fig, path)
