@@ -275,22 +275,23 @@ def place_point_labels(
         bars.append(Bbox([[left - 6, bottom - 4], [right + 6, top + 4]]))
     placed: list[Text] = []
     taken: list[Bbox] = []
+
+    def label_at(index: int, side: tuple[int, int, str]) -> tuple[Text, Bbox]:
+        dx, dy, align = side
+        label = ax.annotate(
+            names[index], (xs[index], ys[index]), xytext=(dx, dy), textcoords="offset points", ha=align
+        )
+        return label, label.get_window_extent(renderer)
+
     for index in sorted(range(len(xs)), key=lambda i: (xs[i], ys[i])):
         others = [bar for i, bar in enumerate(bars) if i != index]
-        for dx, dy, align in LABEL_SIDES:
-            label = ax.annotate(
-                names[index], (xs[index], ys[index]), xytext=(dx, dy), textcoords="offset points", ha=align
-            )
-            box = label.get_window_extent(renderer)
+        for side in LABEL_SIDES:
+            label, box = label_at(index, side)
             if not any(box.overlaps(other) for other in taken + others):
                 break
             label.remove()
         else:  # crowded on every side: the first, as before
-            dx, dy, align = LABEL_SIDES[0]
-            label = ax.annotate(
-                names[index], (xs[index], ys[index]), xytext=(dx, dy), textcoords="offset points", ha=align
-            )
-            box = label.get_window_extent(renderer)
+            label, box = label_at(index, LABEL_SIDES[0])
         placed.append(label)
         taken.append(box)
     return placed
