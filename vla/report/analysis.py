@@ -73,6 +73,7 @@ class Analysis:
         for e in self.episodes:
             self.by[(e.block.condition, e.result.task, e.result.strategy)].append(e)
         self._averages: dict[tuple, tuple[float, float, float]] = {}  # `average`'s whole-cell results
+        self._group_averages: dict[tuple, tuple[float, float, float]] = {}  # `average_of_groups`'s
         self.records = defaultdict(list)  # (condition, task, strategy) -> [(block, record)]
         for (block, task, strategy), recs in run.records.items():
             self.records[(block.condition, task, strategy)] += [(block, r) for r in recs]
@@ -92,6 +93,11 @@ class Analysis:
     def fixed_strategies(self) -> dict[str, int]:
         """Fixed-chunk strategies and their h."""
         return fixed_chunk_sizes({s: self.describe(s) for s in self.strategies()})
+
+    @property
+    def base(self) -> str | None:
+        """The fixed strategy at h = H, the base policy's own chunk (None where none ran)."""
+        return next((s for s, h in self.fixed_strategies().items() if h == self.horizon), None)
 
     @property
     def aac(self) -> str | None:
@@ -202,6 +208,9 @@ class Analysis:
         LIBERO suite each, with its own policy and the arm it runs): each group weighs the same whatever its
         task count, and groups are bootstrapped independently (`stratified_bootstrap_ci`), since the same
         seed labels name separately trained policies. None unless every group has episodes."""
+        memo = (condition, tuple((strategy, tuple(tasks)) for strategy, tasks in arms.values()))
+        if memo in self._group_averages:  # the suite table and results.json both ask
+            return self._group_averages[memo]
         means, strata = [], []
         for strategy, tasks in arms.values():
             rows = [r for t in tasks if (r := self.by[(condition, t, strategy)])]
@@ -211,7 +220,8 @@ class Analysis:
             strata.append(self._stratum(rows))
         if not strata:
             return None
-        return (float(np.mean(means)), *stratified_bootstrap_ci(strata))
+        self._group_averages[memo] = (float(np.mean(means)), *stratified_bootstrap_ci(strata))
+        return self._group_averages[memo]
 
     def shared_keys(self, condition: str, tasks: Sequence[str], names: Sequence[str]) -> set[tuple]:
         """The initial states (`Episode.key`s) on `tasks` that every strategy in `names` that ran there has:
@@ -289,7 +299,7 @@ class Analysis:
         """AAC against every other strategy per condition (the best fixed h first, then h = H, then the
         rest), and per condition the comparison with the best fixed h that its verdict rests on."""
         rows, against_best = [], {}
-        aac, fixed = self.aac, self.fixed_strategies()
+        aac, full = self.aac, self.base
         for condition in self.conditions():
             best = self.best_fixed(condition)
             if (
@@ -298,7 +308,6 @@ class Analysis:
                 or not any(self.by[(condition, t, aac)] for t in self.tasks(condition))
             ):
                 continue
-            full = next((s for s, h in fixed.items() if h == self.horizon), None)
             others = [best] + [s for s in [full] if s and s != best]
             others += [s for s in self.strategies() if s not in (*others, aac)]
             tasks = self.compared_tasks(condition)
@@ -318,7 +327,7 @@ def head_of(heads: dict, task: str) -> str | None:
 
 def base_success(a: Analysis) -> list[dict]:
     """Per (task, condition) cell: pairs and the base policy's success at h = H (what the regime is)."""
-    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
+    full = a.base
     out = []
     for condition in a.conditions():
         for task in a.tasks(condition):

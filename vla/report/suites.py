@@ -107,7 +107,7 @@ def _group_rows(
     a: Analysis, condition: str, group: str, tasks: Sequence[str], paper: Mapping, choices: Mapping
 ) -> list[dict]:
     """One group's rows under `condition`: ours per arm, then the published best fixed h."""
-    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
+    full = a.base
     best = _best_fixed_arm(tasks, choices)
     rows = []
     for arm in _arm_order(a, [full, best]):
@@ -126,7 +126,7 @@ def _all_suites_rows(
     weighing the same, as the published average does), suites bootstrapped independently
     (`Analysis.average_of_groups`). The pilot's best fixed h is each suite's own choice: one arm's row
     where the suites agree, else a row of its own."""
-    full = next((s for s, h in a.fixed_strategies().items() if h == a.horizon), None)
+    full = a.base
     best = {g: _best_fixed_arm(tasks, choices) for g, tasks in ran.items()}
     agreed = next(iter(best.values())) if len(set(best.values())) == 1 else None
     rows = []
@@ -156,8 +156,9 @@ def suite_rows(
     unless it names another). Arms: h = H, the pilot-chosen best fixed h, every other main strategy; the
     published `aac` row is held against our AAC arms (the strategies of kind aac). `mark` says which row
     an ordering reads: base (h = H), best (the pilot's best fixed h), aac (the main AAC arm), published_best.
-    With several groups, `ALL_SUITES` follows: ours over all their tasks (each task weighing the same)
-    beside the published rates averaged over the same groups, since a paper's headline is an average."""
+    With several groups, `ALL_SUITES` follows: ours, the mean of the groups' means (each group weighing
+    the same), beside the published rates averaged over the same groups, since a paper's headline is an
+    average over its suites."""
     choices = (a.run.grid or {}).get("choices") or {}
     published = published or {}
     rows = []
