@@ -93,8 +93,9 @@ SUITE_NOTE = (
     "weighing the same), with the seed-block bootstrap interval; `best_fixed_pilot` is the fixed h the "
     "pilot chose for the suite, on sampled states only, while a published best fixed h is the best of its "
     "fixed rows on its own test episodes. The ordering line reads AAC >= best fixed h >= h = 16 in each "
-    "column. `all suites`: ours over every tabled suite's tasks, beside the published rates averaged over "
-    "the same suites (the published best fixed h is then the best of those averages)."
+    "column. `all suites`: ours, the mean of the tabled suites' rates (each suite weighing the same), "
+    "beside the published rates averaged over the same suites (the published best fixed h is then the best "
+    "of those averages)."
 )
 CELLS_NOTE = (
     "Success at fixed h = 16 of the policy each cell evaluates, on the tabled states; the protocol wants "
