@@ -174,8 +174,8 @@ def test_ctrl_c_during_collection_prints_one_line_and_keeps_the_demos(tmp_path: 
         text=True,
         start_new_session=True,  # its own process group: Ctrl-C reaches the workers too, as in a terminal
     )
-    deadline = time.time() + 240
-    while time.time() < deadline and len(list(parts.glob("ep_*.hdf5"))) < 2:
+    deadline = time.monotonic() + 240  # a guard against a hang: it waits on the collector, not on a clock
+    while time.monotonic() < deadline and len(list(parts.glob("ep_*.hdf5"))) < 2:
         time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGINT)
     _, stderr = proc.communicate(timeout=600)

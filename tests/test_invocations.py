@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -110,22 +111,22 @@ def test_each_finished_jobs_seconds_are_saved_at_once(tmp_path: Path) -> None:
 
 def test_a_failed_write_is_retried_and_never_hides_the_bodys_own_error(tmp_path: Path, monkeypatch) -> None:
     log = tmp_path / "invocations.json"
-    real_beat, calls = InvocationRecord.beat, []
+    real_beat, calls, third = InvocationRecord.beat, [], threading.Event()
 
     def flaky_beat(self) -> None:
         calls.append(1)
         if len(calls) == 1:
             raise OSError("disk full")
         real_beat(self)
+        if len(calls) >= 3:
+            third.set()
 
     monkeypatch.setattr(InvocationRecord, "beat", flaky_beat)
     with (
         pytest.warns(UserWarning, match="record not updated .*disk full"),
         recorded_invocation(log, "c", 0.05),
     ):
-        deadline = time.monotonic() + 120  # a guard against a hang
-        while len(calls) < 3 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        assert third.wait(timeout=120), "the heartbeat stopped after the failed write"  # a hang guard
     assert len(calls) >= 3 and read_invocations(log)[0]["command"] == "c"  # beating again after the failure
 
     def failing_beat(self) -> None:
