@@ -11,6 +11,7 @@ ckpt_path: ???           # path/to/last.ckpt (required)
 allow_remote_code: false   # true lets a model folder's own Python run (transformers trust_remote_code): only on the command line, never from a file
 name: default            # evaluations of the same name share a directory and resume there
 output_dir: ${paths.log_dir}/evaluate/${name}
+overwrite: false         # true: replace another run's results (metrics file, task folders) in output_dir
 tasks: null              # a list of task names; null = env.task
 num_episodes: 20
 num_envs: 4

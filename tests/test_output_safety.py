@@ -315,9 +315,9 @@ def test_non_finite_weights_and_zero_scales_are_refused(tmp_path: Path, where: s
 
 
 def test_a_truncated_partial_evaluation_is_named(tmp_path: Path) -> None:
-    from vla.eval.evaluation import _load_part
+    from vla.eval.evaluation import PartOf, _load_part
 
     part = tmp_path / "partial_fixed.json"
     part.write_text('{"results": [{"task": "Lift", "strat')
     with pytest.raises(ValueError, match=r"partial_fixed\.json: a saved part .* not valid JSON.*delete"):
-        _load_part(part)
+        _load_part(part, PartOf(None, "Lift", "fixed"), [0])

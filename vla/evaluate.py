@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import re
 import time
 from pathlib import Path
 
@@ -12,14 +13,16 @@ from omegaconf import DictConfig, OmegaConf
 
 from vla.checkpoint import policy_fingerprint
 from vla.envs import EnvConfig
-from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
-from vla.eval.records import write_description
+from vla.eval.evaluation import StrategyEvaluator, check_num_envs, flatten_metrics
+from vla.eval.records import DESCRIPTION, write_description
 from vla.pretrained import load_any
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.utils.build import build  # also registers the config resolvers
 from vla.utils.config import build_dataclass, positive_int
-from vla.utils.io import atomic_path
+from vla.utils.io import OutputExistsError, atomic_path, check_output_target, claim_output_dir, inside
+
+KIND = "evaluation"  # the output marker's kind of an evaluate.py folder
 
 
 def evaluation_key(cfg: DictConfig) -> str:
@@ -57,14 +60,67 @@ def perturbation_of(cfg: DictConfig) -> dict | None:
     return OmegaConf.to_container(cfg.perturbation, resolve=True) if cfg.get("perturbation") else None
 
 
+def is_legacy_evaluation(path: Path) -> bool:
+    """An evaluate.py folder written before output markers existed: its evaluation.json, or a partial/
+    that holds nothing but evaluation keys' folders."""
+    if (path / DESCRIPTION).is_file():
+        return True
+    partial = path / "partial"
+    if not partial.is_dir() or partial.is_symlink():
+        return False
+    runs = list(partial.iterdir())
+    return bool(runs) and all(re.fullmatch("[0-9a-f]{12}", p.name) and p.is_dir() for p in runs)
+
+
+def hydra_files(out_dir: Path) -> set[str]:
+    """What Hydra wrote into `out_dir` just before the job started (its .hydra/ and the job's log), when
+    `out_dir` is Hydra's run directory: not contents that make the folder someone else's."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return set()
+    hydra = HydraConfig.get()
+    if Path(hydra.runtime.output_dir).resolve() != out_dir.resolve():
+        return set()
+    return {name for name in (hydra.output_subdir, f"{hydra.job.name}.log") if name}
+
+
+def claim_evaluation_dir(cfg: DictConfig, key: str) -> tuple[Path, Path]:
+    """Claim `output_dir` before anything is written into it; returns it and the metrics file's path.
+
+    A folder of someone else's files is refused (`check_output_target`). A previous evaluation is joined
+    (one `name` resumes there; a benchmark block's per-task evaluations share it), except that replacing
+    its results (the metrics file, a task's folder) of a different run needs `overwrite=true`. Every name
+    the config gives must stay inside the folder."""
+    out_dir = Path(cfg.output_dir)
+    metrics = inside(out_dir, cfg.get("metrics_file", "metrics.json"), "metrics_file")
+    tasks = list(cfg.get("tasks") or [cfg.env.task])
+    for task in tasks:
+        inside(out_dir, str(task), "tasks")
+    inside(out_dir, f"partial/{key}", "output_dir")  # where the partials go: no link out either
+    ignore = hydra_files(out_dir)
+    check_output_target(out_dir, KIND, True, is_legacy_evaluation, ignore)
+    results = (metrics, *(out_dir / str(t) for t in tasks))
+    taken = [str(p.relative_to(out_dir)) for p in results if p.exists() or p.is_symlink()]
+    resuming = (out_dir / "partial" / key).is_dir()
+    if taken and not resuming and not cfg.get("overwrite", False):
+        raise OutputExistsError(
+            f"{out_dir} holds the results ({', '.join(taken)}) of another evaluation run: pass "
+            "overwrite=true to replace them, or choose another output_dir (or name)"
+        )
+    return claim_output_dir(out_dir, KIND, True, is_legacy_evaluation, ignore), metrics
+
+
 def evaluate(cfg: DictConfig) -> dict[str, float]:
     if not cfg.get("ckpt_path"):
         raise ValueError("ckpt_path is required: python scripts/evaluate.py ckpt_path=path/to/last.ckpt")
     if not Path(cfg.ckpt_path).exists():
         raise FileNotFoundError(f"ckpt_path={cfg.ckpt_path} does not exist")
-    for key in ("num_episodes", "num_envs"):  # before anything slow starts
-        positive_int(cfg.get(key), key)
+    positive_int(cfg.get("num_episodes"), "num_episodes")  # before anything slow starts
+    check_num_envs(cfg.get("num_envs"))
     start = time.time()
+    key = evaluation_key(cfg)
+    out_dir, metrics_path = claim_evaluation_dir(cfg, key)
     policy = load_any(cfg.ckpt_path).to(cfg.get("device", "cpu"))  # a .ckpt or a pretrained directory
     base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
     if cfg.get("horizon") is not None:  # 0 is an error, never "unset"
@@ -87,14 +143,12 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         perturbation=perturbation_of(cfg),
         noise_seed=cfg.get("noise_seed", 0),
     )
-    out_dir = Path(cfg.output_dir)
-    key = evaluation_key(cfg)
     resume_dir = out_dir / "partial" / key
     if resume_dir.exists():
         print(f"resuming the evaluation saved in {resume_dir}")
     try:
         evaluation = evaluator.run(
-            policy, resume_dir=resume_dir, progress=cfg.get("progress", True), block_log=True
+            policy, resume_dir=resume_dir, progress=cfg.get("progress", True), block_log=True, run_key=key
         )
     finally:
         evaluator.close()
@@ -112,7 +166,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
             )
         )
     write_description(out_dir, policy.horizon, describe, evaluator.reference)
-    with atomic_path(out_dir / cfg.get("metrics_file", "metrics.json")) as tmp:
+    with atomic_path(metrics_path) as tmp:
         tmp.write_text(json.dumps(metrics, indent=1))
     print(f"evaluated in {time.time() - start:.0f} s; artifacts in {out_dir}")
     return metrics

@@ -5,10 +5,12 @@ saved, so an interrupted evaluation picks up where it stopped."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -20,6 +22,25 @@ from vla.inference.base import RolloutStrategy
 from vla.types import EpisodeResult, ReplanRecord, TaskEvaluation
 from vla.utils.config import positive_int
 from vla.utils.io import atomic_path
+
+MAX_NUM_ENVS = 64  # envs stepped together: each is a simulator in memory (50 LIBERO envs took 21 GB)
+PART_FORMAT = "vla.partial/1"
+
+
+def check_num_envs(num_envs: int, key: str = "num_envs") -> int:
+    """A whole number of envs in [1, MAX_NUM_ENVS], or a ValueError naming `key`, before any env exists."""
+    positive_int(num_envs, key)
+    if num_envs > MAX_NUM_ENVS:
+        raise ValueError(
+            f"{key}={num_envs} is more envs than one evaluation steps: at most {MAX_NUM_ENVS} "
+            "(vla.eval.evaluation.MAX_NUM_ENVS), each one a simulator in memory"
+        )
+    return num_envs
+
+
+def env_workers(num_envs: int, episodes: int) -> int:
+    """How many envs to build for `episodes` episodes: an env beyond one per episode would never run."""
+    return max(1, min(num_envs, episodes))
 
 
 class StrategyEvaluator:
@@ -44,7 +65,7 @@ class StrategyEvaluator:
         if not strategies:
             raise ValueError("no strategies to evaluate: select at least one strategy=...")
         positive_int(num_episodes, "num_episodes")
-        positive_int(num_envs, "num_envs")
+        check_num_envs(num_envs)
         if seed != OFFICIAL_STATES_SEED:  # -1: LIBERO's official init states (vla.utils.seeding)
             positive_int(seed, "seed", minimum=0)
         positive_int(noise_seed, "noise_seed", minimum=0)
@@ -64,11 +85,13 @@ class StrategyEvaluator:
         self.num_envs, self.subprocess, self.torch_threads = num_envs, subprocess, torch_threads
         self._runners: dict[str, RolloutRunner] = {}
 
-    def runner(self, cfg: EnvConfig) -> RolloutRunner:
-        if cfg.task not in self._runners:  # envs are made on first use and shared by all strategies
+    def runner(self, cfg: EnvConfig, episodes: int | None = None) -> RolloutRunner:
+        """The envs of `cfg.task`, made on first use and shared by all strategies: as many as `num_envs`,
+        but never more than the `episodes` each strategy runs there (default: all of them)."""
+        if cfg.task not in self._runners:
             self._runners[cfg.task] = RolloutRunner(
                 cfg,
-                self.num_envs,
+                env_workers(self.num_envs, self.num_episodes if episodes is None else episodes),
                 subprocess=self.subprocess,
                 torch_threads=self.torch_threads,
                 perturbation=self.perturbation,
@@ -84,11 +107,14 @@ class StrategyEvaluator:
         video_episodes: int = 0,
         video_dir: str | Path | None = None,
         block_log: bool = False,
+        run_key: str | None = None,
     ) -> dict[str, TaskEvaluation]:
         """{task: TaskEvaluation} for every task; `block_log` prints a line per finished block.
 
         `shard=(rank, world_size)` runs episodes rank, rank + world_size, ... only (DDP); gather the
-        shards' results and records with `merge_shards`."""
+        shards' results and records with `merge_shards`. `run_key` names the run whose parts `resume_dir`
+        holds (scripts/evaluate.py's evaluation key): each saved part carries it in its digest, and a part
+        of another run, or one edited since, is refused rather than resumed."""
         rank, world = shard
         out = {}
         blocks = len(self.env_cfgs) * len(self.strategies)
@@ -101,12 +127,14 @@ class StrategyEvaluator:
             records: dict[str, list[ReplanRecord]] = {}
             for name, strategy in self.strategies.items():
                 part = None if resume_dir is None else Path(resume_dir) / f"{cfg.task}__{name}.json"
-                episodes, recs = _load_part(part) if part is not None and part.exists() else ([], [])
+                block = PartOf(run_key, cfg.task, name)
+                saved = part is not None and part.exists()
+                episodes, recs = _load_part(part, block, seeds) if saved else ([], [])
                 errored = {r.seed for r in episodes if r.error}  # a rerun tries those again
                 todo = [s for s in seeds if s in errored] if episodes else seeds
                 if todo:
                     started = time.monotonic()
-                    new, new_recs = self.runner(cfg).run(
+                    new, new_recs = self.runner(cfg, per_block).run(
                         policy,
                         strategy,
                         todo,
@@ -126,7 +154,7 @@ class StrategyEvaluator:
                     redone = {all_seeds.index(s) for s in errored}
                     recs = [rec for rec in recs if rec.episode not in redone] + new_recs
                     if part is not None:
-                        _save_part(part, episodes, recs)
+                        _save_part(part, block, episodes, recs)
                     clock.ran(f"{cfg.task} / {name}", len(todo), time.monotonic() - started)
                 else:
                     clock.skipped()
@@ -213,31 +241,100 @@ def flatten_metrics(ev: TaskEvaluation, prefix: str = "val") -> dict[str, float]
     return metrics
 
 
-def _save_part(path: Path, results: list[EpisodeResult], records: list[ReplanRecord]) -> None:
-    payload = {
-        "results": [dataclasses.asdict(r) for r in results],
-        "records": [dataclasses.asdict(r) for r in records],
-    }
+class PartOf(NamedTuple):
+    """The run (its key, None where the caller names none) and block a saved part belongs to."""
+
+    key: str | None
+    task: str
+    strategy: str
+
+
+def _part_digest(block: PartOf, results: object, records: object) -> str:
+    """sha256 over the part's run key, block and rows: ties the rows to the run that wrote them."""
+    body = {**block._asdict(), "results": results, "records": records}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _save_part(path: Path, block: PartOf, results: list[EpisodeResult], records: list[ReplanRecord]) -> None:
+    rows = json.loads(  # as they read back, so the digest is over what a reader sees
+        json.dumps(
+            {
+                "results": [dataclasses.asdict(r) for r in results],
+                "records": [dataclasses.asdict(r) for r in records],
+            }
+        )
+    )
+    digest = _part_digest(block, rows["results"], rows["records"])
+    payload = {"format": PART_FORMAT, **block._asdict(), "digest": digest, **rows}
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(payload))
 
 
-def _load_part(path: Path) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
-    """A saved part of an interrupted evaluation; a damaged one is named, with what to do about it."""
+def _load_part(
+    path: Path, block: PartOf, seeds: Sequence[int]
+) -> tuple[list[EpisodeResult], list[ReplanRecord]]:
+    """A saved part of an interrupted evaluation, only if it is this run's block, unedited, with this
+    block's seeds; a damaged, foreign or forged one is named, with what to do about it."""
     hint = f"delete {path} and rerun the same command to run those episodes again"
+    payload = _read_part(path, hint)
+    _check_part_origin(path, payload, block, hint)
+    try:
+        episodes = [EpisodeResult(**r) for r in payload["results"]]
+        records = [ReplanRecord(**r) for r in payload["records"]]
+    except (KeyError, TypeError) as err:
+        raise ValueError(
+            f"{path}: a saved part of an evaluation that lacks or mistypes {err} (expected 'results' and "
+            f"'records' lists of episode and replan rows); {hint}"
+        ) from None
+    _check_part_episodes(path, episodes, block, seeds, hint)
+    return episodes, records
+
+
+def _read_part(path: Path, hint: str) -> dict:
     try:
         payload = json.loads(path.read_bytes().decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ValueError(
             f"{path}: a saved part of an evaluation that is not valid JSON ({err}); {hint}"
         ) from None
-    try:
-        return (
-            [EpisodeResult(**r) for r in payload["results"]],
-            [ReplanRecord(**r) for r in payload["records"]],
-        )
-    except (KeyError, TypeError) as err:
+    if not isinstance(payload, dict):
         raise ValueError(
-            f"{path}: a saved part of an evaluation that lacks or mistypes {err} (expected 'results' and "
-            f"'records' lists of episode and replan rows); {hint}"
-        ) from None
+            f"{path}: a saved part of an evaluation holds a JSON {type(payload).__name__}, expected an "
+            f"object; {hint}"
+        )
+    return payload
+
+
+def _check_part_origin(path: Path, payload: dict, block: PartOf, hint: str) -> None:
+    """The part names this run and block, and its digest matches its rows: else it is refused."""
+    if payload.get("format") != PART_FORMAT or "digest" not in payload:
+        raise ValueError(
+            f"{path}: a saved part without the {PART_FORMAT} digest that ties it to its run (written by "
+            f"an older vla, or not by vla): refusing to resume from it; {hint}"
+        )
+    found = PartOf(payload.get("key"), payload.get("task"), payload.get("strategy"))
+    if found != block:
+        raise ValueError(
+            f"{path}: a saved part of another run (key {found.key!r}, {found.task} / {found.strategy}), "
+            f"not of this one (key {block.key!r}, {block.task} / {block.strategy}): refusing to resume "
+            f"from it; {hint}"
+        )
+    if payload["digest"] != _part_digest(block, payload.get("results"), payload.get("records")):
+        raise ValueError(
+            f"{path}: a saved part whose rows do not match its digest (edited since it was written): "
+            f"refusing to resume from it; {hint}"
+        )
+
+
+def _check_part_episodes(
+    path: Path, episodes: list[EpisodeResult], block: PartOf, seeds: Sequence[int], hint: str
+) -> None:
+    """One episode per seed of this block, each of its task and strategy: a part of another run (a
+    different seed or episode count, where no run key says so) is refused."""
+    rows = sorted((r.seed, r.task, r.strategy) for r in episodes)
+    if rows != sorted((s, block.task, block.strategy) for s in seeds):
+        raise ValueError(
+            f"{path}: a saved part of another run: it holds episodes of seeds "
+            f"{sorted(r.seed for r in episodes)} of {sorted({(r.task, r.strategy) for r in episodes})}, "
+            f"this run's {block.task} / {block.strategy} has seeds {sorted(seeds)}; {hint}"
+        )

@@ -18,7 +18,30 @@ from vla.report.figures import (
 )
 from vla.report.tables import success_table_markdown
 from vla.types import TaskEvaluation
-from vla.utils.io import atomic_path
+from vla.utils.io import OutputExistsError, atomic_path
+
+# what write_evaluation_artifacts writes into a task's folder (and what a killed atomic_path leaves there)
+ARTIFACT_NAME = re.compile(
+    r"(episodes|records)\.csv|success\.md|(success_bars|success_vs_chunk_size|(heatmap|entropy)_[\w.-]+)\.png"
+    r"|\..+\.tmp-[0-9]+"
+)
+
+
+def check_artifact_dir(out: Path) -> None:
+    """A task's artifact folder is new, or a folder of earlier artifacts: never a link (writes would land
+    wherever it leads), a file, or a folder of someone's files that episodes.csv would be put among."""
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise OutputExistsError(
+            f"{out} is a {'link' if out.is_symlink() else 'file'}, not a folder of evaluation artifacts: "
+            "refusing to write into it; choose another output folder, or move it away"
+        )
+    foreign = sorted(n for n in os.listdir(out) if not ARTIFACT_NAME.fullmatch(n)) if out.is_dir() else []
+    if foreign:
+        raise OutputExistsError(
+            f"{out} holds {', '.join(foreign[:5])}{' and more' if len(foreign) > 5 else ''}, which are not "
+            "evaluation artifacts: refusing to write episodes.csv and the rest beside them; choose another "
+            "output folder, or move them away"
+        )
 
 
 # Everything at once --------------------------------------------------------------------------------------
@@ -45,6 +68,7 @@ def write_evaluation_artifacts(
     table = success_table_markdown(summary, ev.reference, ev.comparisons, title=f"{task}: success rate")
 
     out = Path(out_dir)
+    check_artifact_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {
         "episodes": write_episodes_csv(results, out / "episodes.csv"),

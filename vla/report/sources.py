@@ -142,9 +142,19 @@ def copy_records(
     (`report_seed_set`), so a rebuild from the copy tables the same parts."""
     root, final = Path(root), Path(out_dir) / "records"
     meta = Path(meta_dir) if meta_dir is not None else root
-    with atomic_dir(final, "report records", overwrite=True, recognise=_is_records_copy) as dest:
+    with atomic_dir(
+        final, "report records", overwrite=True, recognise=_is_records_copy, produces=_is_records_file
+    ) as dest:
         _fill_records(root, dest, meta, seed_set)
     return final
+
+
+def _is_records_file(name: str) -> bool:
+    """A path a records copy writes (`_fill_records`): what a rebuild may replace of the previous copy,
+    whose parts or seed set may differ from this one's."""
+    parts = name.split("/")
+    in_block = len(parts) >= 5 and parts[2].startswith("seed") and parts[3].startswith("noise")
+    return name in ("grid.json", "invocations.json") or parts[0] == "perf" or in_block
 
 
 def _is_records_copy(path: Path) -> bool:

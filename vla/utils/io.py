@@ -6,8 +6,10 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import shutil
-from collections.abc import Callable, Iterator
+import socket
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
 
@@ -70,9 +72,23 @@ def output_kind(path: str | os.PathLike) -> str | None:
     return kind if isinstance(kind, str) else None
 
 
-def write_output_marker(directory: str | os.PathLike, kind: str, joined: tuple[str, ...] = ()) -> None:
-    """`joined`: the names the output owns in a folder of other files (`joined_output_dir`)."""
-    marker = {"kind": kind, "written_by": "vla", **({"joined": list(joined)} if joined else {})}
+def write_output_marker(
+    directory: str | os.PathLike,
+    kind: str,
+    joined: tuple[str, ...] = (),
+    owns: list[str] | None = None,
+    in_progress: bool = False,
+) -> None:
+    """`joined`: the names the output owns in a folder of other files (`joined_output_dir`); `owns`: every
+    file a whole-folder output wrote (the most a later overwrite may remove); `in_progress`: a temporary
+    being filled, with the writer's pid and host, so a later run knows when its writer is gone."""
+    marker: dict = {"kind": kind, "written_by": "vla"}
+    if joined:
+        marker["joined"] = list(joined)
+    if owns is not None:
+        marker["owns"] = owns
+    if in_progress:
+        marker |= {"pid": os.getpid(), "host": socket.gethostname()}
     (Path(directory) / OUTPUT_MARKER).write_text(json.dumps(marker) + "\n")
 
 
@@ -92,10 +108,12 @@ def check_output_target(
     kind: str,
     overwrite: bool = False,
     recognise: Callable[[Path], bool] | None = None,
+    ignore: Collection[str] = (),
 ) -> bool:
     """Whether `path` may become a `kind` directory: missing or empty (True), a previous `kind` output
     and `overwrite` (True); anything else raises OutputExistsError naming the path and what it holds.
-    `recognise` identifies a previous output written before markers existed."""
+    `recognise` identifies a previous output written before markers existed; `ignore`: entry names that
+    do not count as contents (what a launcher wrote there moments ago, e.g. Hydra's .hydra/)."""
     p = Path(path)
     if not p.exists() and not p.is_symlink():
         return True
@@ -104,7 +122,7 @@ def check_output_target(
             f"{p} exists and is a {'link' if p.is_symlink() else 'file'}, not a {kind} directory: refusing to "
             "replace it. Choose another path, or move it away yourself."
         )
-    if not any(p.iterdir()):
+    if all(name in ignore for name in os.listdir(p)):
         return True
     ours = output_kind(p) == kind or (output_kind(p) is None and recognise is not None and recognise(p))
     if not ours:
@@ -119,6 +137,92 @@ def check_output_target(
             "replace it, or choose another path"
         )
     return True
+
+
+def inside(folder: str | os.PathLike, name: str | os.PathLike, key: str) -> Path:
+    """`folder / name`, refused (naming `key`) unless it stays inside `folder`: no absolute path, no `..`,
+    no link on the way that leads out, so a config value cannot make a writer write elsewhere."""
+    relative = Path(str(name))
+    if not relative.parts or relative.is_absolute() or ".." in relative.parts:
+        raise ValueError(
+            f"{key}={name!s} must be a relative path inside the output folder {folder} (no absolute path, "
+            "no '..')"
+        )
+    target = Path(folder) / relative
+    base = Path(folder).resolve()
+    if not target.resolve().is_relative_to(base):
+        raise ValueError(
+            f"{key}={name!s} must stay inside the output folder {folder}, but a link on the way leads to "
+            f"{target.resolve()}"
+        )
+    return target
+
+
+def _files(path: Path) -> list[str]:
+    """Every entry under `path` that is not a directory (links included, never followed), as sorted
+    relative POSIX paths, the output marker left out: what removing `path` would delete."""
+    found = []
+    for top, dirs, names in os.walk(path):
+        here = Path(top)
+        links = [d for d in dirs if (here / d).is_symlink()]  # a link to a folder: one name, not its contents
+        found += [(here / n).relative_to(path).as_posix() for n in (*names, *links)]
+    return sorted(f for f in found if f != OUTPUT_MARKER)
+
+
+def _owned(path: Path) -> Callable[[str], bool]:
+    """Which files of a previous output its marker says it wrote. A marker without that list (older than
+    the list, or a legacy output that `recognise` vouched for) leaves the answer to what the new output
+    writes; a list that is not a list of names grants nothing."""
+    owns = _marker(path).get("owns")
+    if owns is None:
+        return lambda name: True
+    listed = set(owns) if isinstance(owns, list) and all(isinstance(n, str) for n in owns) else set()
+    return listed.__contains__
+
+
+def _refuse_unowned(final: Path, kind: str, produces: Callable[[str], bool] | None) -> None:
+    """An overwrite removes a file only when the old marker lists it and this writer produces it (a forged
+    marker cannot widen that): anything else in the old output makes it refuse, naming those files."""
+    if not final.is_dir() or final.is_symlink():
+        return
+    owned = _owned(final)
+    foreign = [f for f in _files(final) if not (owned(f) and (produces is None or produces(f)))]
+    if foreign:
+        more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+        raise OutputExistsError(
+            f"{final} holds {', '.join(foreign[:5])}{more}, which this {kind} did not write: refusing to "
+            "replace the folder, which would delete them. Move them away yourself, or choose another path."
+        )
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether a process with this pid runs on this machine (one of another user's counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # someone else's process, or a number no pid reaches: never ours to clean after
+    return True
+
+
+def clean_leftovers(final: Path, kind: str) -> list[Path]:
+    """Remove what killed writers of `final` left beside it: `.<name>.tmp-<pid>` and `.<name>.old-<pid>`
+    directories that carry a `kind` marker, whose pid runs no process here and whose marker (when it names
+    one) names this host. Anything else with such a name is someone's, and stays. Returns what went."""
+    pattern = re.compile(rf"\.{re.escape(final.name)}\.(?:tmp|old)-([0-9]+)")
+    removed = []
+    for sibling in final.parent.iterdir() if final.parent.is_dir() else ():
+        match = pattern.fullmatch(sibling.name)
+        if match is None or int(match[1]) in (0, os.getpid()) or sibling.is_symlink() or not sibling.is_dir():
+            continue
+        marker = _marker(sibling)
+        if marker.get("kind") != kind or marker.get("host", socket.gethostname()) != socket.gethostname():
+            continue
+        if not _pid_alive(int(match[1])):
+            shutil.rmtree(sibling, ignore_errors=True)
+            removed.append(sibling)
+    return removed
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -140,38 +244,39 @@ def atomic_dir(
     kind: str,
     overwrite: bool = False,
     recognise: Callable[[Path], bool] | None = None,
+    produces: Callable[[str], bool] | None = None,
 ) -> Iterator[Path]:
     """Yield a temporary sibling directory to fill; publish it onto `path` only if the block succeeds.
 
     The target is checked first (`check_output_target`), so a directory vla did not write is never
     touched, and a previous output is swapped out in one step and removed only after the new one is in
     place: a writer killed at any moment leaves the old output whole (and at worst a hidden
-    `.<name>.tmp-<pid>` of its own)."""
+    `.<name>.tmp-<pid>` of its own, which the next run removes: `clean_leftovers`). The old output goes
+    only if every file in it is one its marker lists and this writer produces (`produces`: a relative
+    path test for writers whose file set varies between runs; default: the files this run wrote), so an
+    overwrite never deletes a file put there since, nor the writer's own input kept in the old folder."""
     final = Path(path)
     check_output_target(final, kind, overwrite, recognise)
     if joins_other_files(final):
         raise OutputExistsError(f"{final} shares its folder with files vla did not write: not replaced whole")
+    _refuse_unowned(final, kind, None)  # before any work: what the old marker does not list
     final.parent.mkdir(parents=True, exist_ok=True)
+    clean_leftovers(final, kind)
     tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
     if tmp.exists():  # a leftover of an earlier process with this pid: ours only if it carries the marker
         if output_kind(tmp) != kind:
             raise OutputExistsError(f"{tmp} exists and is not a temporary {kind} of vla's: move it away")
         shutil.rmtree(tmp)
     tmp.mkdir()
-    write_output_marker(tmp, kind)
+    write_output_marker(tmp, kind, in_progress=True)
     replaced: Path | None = None  # where the previous output went once the new one is in place
     try:
         yield tmp
         check_output_target(final, kind, overwrite, recognise)  # nothing else appeared meanwhile
-        if final.is_dir() and any(final.iterdir()):
-            if _exchange(tmp, final):
-                replaced = tmp
-            else:
-                replaced = final.with_name(f".{final.name}.old-{os.getpid()}")
-                os.replace(final, replaced)
-                os.replace(tmp, final)
-        else:
-            os.replace(tmp, final)  # onto a missing or empty directory
+        written = _files(tmp)
+        _refuse_unowned(final, kind, produces or set(written).__contains__)
+        write_output_marker(tmp, kind, owns=written)
+        replaced = _publish(tmp, final)
     finally:
         if replaced is not None:
             shutil.rmtree(replaced, ignore_errors=True)
@@ -179,16 +284,30 @@ def atomic_dir(
             shutil.rmtree(tmp)
 
 
+def _publish(tmp: Path, final: Path) -> Path | None:
+    """Put `tmp` in place of `final`; returns where a previous non-empty `final` went (to be removed)."""
+    if not (final.is_dir() and any(final.iterdir())):
+        os.replace(tmp, final)  # onto a missing or empty directory
+        return None
+    if _exchange(tmp, final):
+        return tmp
+    old = final.with_name(f".{final.name}.old-{os.getpid()}")
+    os.replace(final, old)
+    os.replace(tmp, final)
+    return old
+
+
 def claim_output_dir(
     path: str | os.PathLike,
     kind: str,
     overwrite: bool = False,
     recognise: Callable[[Path], bool] | None = None,
+    ignore: Collection[str] = (),
 ) -> Path:
     """For writers that fill a directory file by file (each file atomic): refuse a directory that is
     not theirs, as `atomic_dir` does, then mark it as a `kind` output. Returns the directory."""
     p = Path(path)
-    check_output_target(p, kind, overwrite, recognise)
+    check_output_target(p, kind, overwrite, recognise, ignore)
     p.mkdir(parents=True, exist_ok=True)
     if output_kind(p) != kind:
         write_output_marker(p, kind)
