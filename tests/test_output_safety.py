@@ -126,7 +126,10 @@ def test_a_writer_killed_midway_leaves_the_old_output_whole(tmp_path: Path) -> N
     assert out.returncode == 9, out.stderr.decode()[-2000:]
     assert snapshot(target) == before
     from_pretrained(target)  # still loads
+    (leftover,) = [p.name for p in tmp_path.iterdir() if p.name != "policy"]
+    assert leftover.startswith(".policy.tmp-")
     _write_pretrained(target, overwrite=True)  # and the leftover temporary does not block the next write
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy"]  # which removes the dead writer's
 
 
 def test_atomic_dir_failure_keeps_the_old_output(tmp_path: Path) -> None:
