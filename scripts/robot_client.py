@@ -15,7 +15,7 @@ import json
 
 import numpy as np
 
-from vla.deploy.runner import AsyncRunner
+from vla.deploy.runner import AsyncRunner, bounds_from_metadata
 from vla.envs.initial_states import episode_seeds
 from vla.envs.make import make_env
 from vla.envs.robosuite_env import EnvConfig
@@ -40,7 +40,9 @@ def main() -> None:
     client = WebsocketClientPolicy(host=args.host, port=args.port, api_key=args.api_key)
     meta = client.get_server_metadata()
     env = make_env(EnvConfig(task=args.task, horizon=args.horizon))
-    runner = AsyncRunner(client.infer, list(meta["state_keys"]), args.hz)
+    runner = AsyncRunner(
+        client.infer, list(meta["state_keys"]), args.hz, action_bounds=bounds_from_metadata(meta)
+    )
     logs = []
     for seed in episode_seeds(args.task, args.episodes, args.seed):
         log = runner.run_episode(env, seed, env.cfg.max_steps)

@@ -22,7 +22,10 @@ class ScriptedLiftPolicy:
     def __init__(self, noise: float = 0.2) -> None:
         self.noise = noise
 
-    def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None):
+    def action_bounds(self):
+        return np.full(7, -1.0, np.float32), np.full(7, 1.0, np.float32)
+
+    def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None, deadline=None):
         eef, cube, grip = (np.asarray(obs[k]) for k in ("robot0_eef_pos", "cube_pos", "robot0_gripper_qpos"))
         out = np.zeros((len(eef), num_samples, self.horizon, 7))
         for b in range(len(eef)):
@@ -57,4 +60,12 @@ def tiny_flow_policy(strategy_metadata: dict | None = None):
     )
     policy.fit_normalizers(torch.randn(100, 5), torch.rand(100, 7) * 2 - 1)
     policy.strategy_metadata = dict(strategy_metadata or {})
-    return policy.eval()
+    return untrained(policy).eval()
+
+
+def untrained(policy):
+    """`policy`, its served bounds widened for a test: untrained, its chunks are about its noise, N(0, 1) in
+    normalized units, out to 5 sd over many samples, which the bounds that hold a trained policy (twice the
+    training range) refuse."""
+    policy.action_margin = 6.0
+    return policy

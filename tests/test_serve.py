@@ -219,18 +219,19 @@ class LateReply:
         return self.value
 
 
-def fake_runner(infer, latency: float, **kwargs):
+def fake_runner(infer, latency: float, first_latency: float = 0.0, **kwargs):
+    """A runner on fake time whose requests take `latency` s to answer (the first: `first_latency`)."""
     from vla.deploy.runner import AsyncRunner
 
     clock = FakeClock()
+    sent = []
+
+    def launch(call):
+        sent.append(call)
+        return LateReply(clock, call(), first_latency if len(sent) == 1 else latency)
+
     runner = AsyncRunner(
-        infer,
-        ["a", "b"],
-        control_hz=100,
-        clock=clock,
-        sleep=clock.sleep,
-        launch=lambda call: LateReply(clock, call(), latency),
-        **kwargs,
+        infer, ["a", "b"], control_hz=100, clock=clock, sleep=clock.sleep, launch=launch, **kwargs
     )
     return runner, clock
 

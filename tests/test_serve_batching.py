@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import tiny_flow_policy
-from vla.deploy.batcher import BatchedPolicy, InferenceBatcher
+from vla.deploy.batcher import InferenceBatcher, ServedPolicy
 from vla.deploy.server import PolicyServer, RateLimit, ServeConfig
 from vla.deploy.session import Session
 from vla.deploy.wire import packb, unpackb
@@ -54,7 +54,7 @@ def test_batched_sessions_act_as_they_do_alone(make_strategy) -> None:
     alone = run_sessions(policy, make_strategy, k, rounds)
     batcher = InferenceBatcher(policy, window_s=30.0, max_rows=k)
     try:
-        batched = run_sessions(BatchedPolicy(policy, batcher), make_strategy, k, rounds)
+        batched = run_sessions(ServedPolicy(policy, batcher), make_strategy, k, rounds)
     finally:
         batcher.close()
     for mine, theirs in zip(alone, batched, strict=True):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from tests.helpers import tiny_flow_policy
+from tests.helpers import tiny_flow_policy, untrained
 from vla.deploy.session import RequestError, Session
 from vla.inference.strategies import FixedChunk
 
@@ -85,7 +85,7 @@ def vision_policy():
         PolicyConfig(state_keys=["a"], horizon=8, head=head, encoder=encoder), DataSpec({"a": 3}, 7)
     )
     policy.fit_normalizers(torch.randn(50, 3), torch.rand(50, 7) * 2 - 1)
-    return policy.eval()
+    return untrained(policy).eval()
 
 
 def test_a_pixel_and_language_policy_is_served_as_it_runs_in_process() -> None:

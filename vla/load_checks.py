@@ -18,6 +18,7 @@ from torch import nn
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.types import DataSpec
 from vla.utils.config import build_dataclass
+from vla.utils.limits import MAX_NORMALIZER_OFFSET, MAX_NORMALIZER_SCALE, MIN_NORMALIZER_SCALE
 
 Shapes = Mapping[str, tuple[int, ...]]
 
@@ -109,17 +110,24 @@ def build_checked(payload: Mapping, shapes: Shapes, source: str, error: type[Exc
 
 
 def check_finite(policy: FlowPolicy, source: str, error: type[Exception]) -> None:
-    """Refuse NaN/inf weights and normalizer scales that are zero or not finite."""
+    """Refuse NaN/inf weights, and normalizer statistics outside the stated range (vla.utils.limits)."""
     for key, value in policy.state_dict().items():
         if value.is_floating_point() and not bool(torch.isfinite(value).all()):
             bad = int((~torch.isfinite(value)).sum())
             raise error(f"{source}: weight {key!r} holds {bad} non-finite value(s) (NaN or inf)")
     for name in ("state_normalizer", "action_normalizer"):
         norm = getattr(policy, name)
-        if not bool(torch.isfinite(norm.offset).all()):
-            raise error(f"{source}: {name}.offset is not finite")
-        if not bool((norm.scale.abs() > 0).all()):
+        if not bool((norm.offset.abs() <= MAX_NORMALIZER_OFFSET).all()):
             raise error(
-                f"{source}: {name}.scale has {int((norm.scale == 0).sum())} zero entries, which would make "
-                "every normalized value infinite; expected the positive scales fitted on training data"
+                f"{source}: {name}.offset holds values beyond +-{MAX_NORMALIZER_OFFSET:g} or not finite "
+                f"(largest {norm.offset.abs().max().item():.3g}); expected the statistics of training data"
+            )
+        inside = (norm.scale >= MIN_NORMALIZER_SCALE) & (norm.scale <= MAX_NORMALIZER_SCALE)
+        if not bool(inside.all()):
+            bad = norm.scale[~inside]
+            raise error(
+                f"{source}: {name}.scale has {bad.numel()} entries outside [{MIN_NORMALIZER_SCALE:g}, "
+                f"{MAX_NORMALIZER_SCALE:g}] (e.g. {bad[0].item():.3g}): zero or negative scales make "
+                "normalized values infinite or flipped, huge ones send huge actions; expected the positive "
+                "scales fitted on training data"
             )

@@ -6,6 +6,7 @@ evaluation can never pair a checkpoint with the wrong statistics.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import NamedTuple
@@ -21,6 +22,7 @@ from vla.models.mlp_head import MLPHeadConfig
 from vla.models.normalizer import Normalizer
 from vla.types import DataSpec
 from vla.utils.config import build_dataclass
+from vla.utils.limits import MAX_EMBODIMENTS, MAX_HORIZON, MAX_INFERENCE_STEPS, check_count
 
 
 @dataclass
@@ -45,10 +47,9 @@ class PolicyConfig:
         self.state_keys = list(self.state_keys)
         if not self.state_keys:
             raise ValueError("PolicyConfig.state_keys must name at least one observation key")
-        if self.horizon < 1:
-            raise ValueError(f"PolicyConfig.horizon must be >= 1, got {self.horizon}")
-        if self.num_inference_steps < 1:
-            raise ValueError(f"PolicyConfig.num_inference_steps must be >= 1, got {self.num_inference_steps}")
+        check_count("PolicyConfig", "horizon", self.horizon, MAX_HORIZON)
+        check_count("PolicyConfig", "num_inference_steps", self.num_inference_steps, MAX_INFERENCE_STEPS)
+        check_count("PolicyConfig", "embodiment_id", self.embodiment_id, MAX_EMBODIMENTS - 1, minimum=0)
         if self.norm_mode not in ("min_max", "mean_std"):
             raise ValueError(
                 f"PolicyConfig.norm_mode must be 'min_max' or 'mean_std', got {self.norm_mode!r}"
@@ -83,6 +84,16 @@ class Inpainting:
         return x0, weights
 
 
+# how far past the training actions' range an executed action may go, in half-widths of that range (1: the
+# range doubled about its centre): a trained flow head's chunks overshoot it a little; an action beyond this
+# comes from a policy gone wrong (an edited checkpoint, a diverged training)
+ACTION_MARGIN = 1.0
+
+
+class InferenceDeadline(RuntimeError):
+    """Sampling ran past the deadline its caller set (a server's inference deadline)."""
+
+
 class ChunkSamples(NamedTuple):
     normalized: Tensor  # [B, N, H, D] in the head's output space
     raw: Tensor  # [B, N, H, D] in the env's action space
@@ -113,6 +124,7 @@ class FlowPolicy(nn.Module):
         # weights in the checkpoint; the policy only carries it
         self.strategy_metadata: dict[str, float] = {}
         self.action_normalizer = Normalizer(spec.action_dim, cfg.norm_mode)
+        self.action_margin = ACTION_MARGIN  # of the bounds a server holds replies to (`action_bounds`)
         self.encoder = None
         if cfg.encoder is not None:
             from vla.models.encoders import build_encoder
@@ -131,6 +143,13 @@ class FlowPolicy(nn.Module):
     @property
     def action_dim(self) -> int:
         return self.spec.action_dim
+
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The raw actions the robot may be sent (float32 low, high): the training actions' range widened by
+        `action_margin` (`Normalizer.bounds`). The server checks every reply against them and announces them,
+        so the robot side can check again before it executes."""
+        low, high = self.action_normalizer.bounds(self.action_margin)
+        return low.cpu().numpy().astype(np.float32), high.cpu().numpy().astype(np.float32)
 
     def fit_normalizers(self, states: Tensor, actions: Tensor) -> None:
         """Statistics of the training data."""
@@ -202,11 +221,14 @@ class FlowPolicy(nn.Module):
         noise: Tensor | None = None,
         seeds: Sequence[int] | None = None,
         inpaint: Inpainting | None = None,
+        deadline: float | None = None,
     ) -> ChunkSamples:
         """N candidate chunks per observation; encoder, adapter and cross-attention keys run once.
 
         Reproducibility: pass `seeds` (one per batch row) or explicit `noise` [B, N, H, D].
         `inpaint` fixes a prefix of known (normalized) actions, for real-time chunking.
+        `deadline` (a `time.monotonic()` instant): past it, the next Euler step raises InferenceDeadline
+        instead of running, so a server's inference thread is never held by one call.
         """
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
@@ -228,6 +250,11 @@ class FlowPolicy(nn.Module):
             x0, weights = inpaint.apply(x0)
 
         def velocity(x: Tensor, t: Tensor) -> Tensor:
+            if deadline is not None and time.monotonic() > deadline:
+                raise InferenceDeadline(
+                    f"sampling ran past its deadline at flow time {float(t[0]):.3f} "
+                    f"({self.cfg.num_inference_steps} Euler steps): stopped, no chunk"
+                )
             v = self.head.velocity(x, t, ctx)
             return v if weights is None else v * weights
 

@@ -463,3 +463,24 @@ def test_instruction_features_are_cached_exactly() -> None:
     torch.testing.assert_close(inside, first[:1], **F32_TOL)  # a batch of 1 vs a batch of 3
     assert len(text._cache) == 3
     assert not encoder({}, texts[:1]).tokens.is_inference()
+
+
+def test_the_instruction_cache_is_bounded_in_bytes_and_keeps_the_recent_ones() -> None:
+    """A served policy's clients choose the prompts: the cache holds at most CACHE_BYTES of texts and
+    features (evicting the least recently used), not one entry per distinct prompt ever seen."""
+    encoder = build_encoder({"kind": "text", "max_text_tokens": 8})
+    text = encoder.text
+    encoder({}, ["warm up"])
+    entry = text.cache_bytes  # one short prompt's features
+    text.CACHE_BYTES = 3 * entry + 3 * 1000  # room for about three entries of 1000-character prompts
+    prompts = [f"{i:04d}" + "x" * 996 for i in range(12)]
+    for i, prompt in enumerate(prompts):
+        encoder({}, [prompt])
+        if i >= 1:
+            encoder({}, [prompts[0]])  # kept recent: never evicted
+        assert text.cache_bytes <= text.CACHE_BYTES
+    kept = [key[0] for key in text._cache]
+    assert prompts[0] in kept and prompts[1] not in kept and len(kept) <= 3
+    assert text.cache_bytes == sum(
+        len(k[0]) + v[0].numel() * 4 + v[1].numel() for k, v in text._cache.items()
+    )

@@ -54,14 +54,21 @@ def _stack(values: Sequence) -> object:
 
 
 class InferenceBatcher:
-    """The only thread that runs the policy; sessions call `sample_chunks` on a `BatchedPolicy` view."""
+    """The only thread that runs the policy; sessions call `sample_chunks` on a `ServedPolicy` view."""
 
-    def __init__(self, policy: FlowPolicy, window_s: float = 0.002, max_rows: int = 64) -> None:
+    def __init__(
+        self,
+        policy: FlowPolicy,
+        window_s: float = 0.002,
+        max_rows: int = 64,
+        deadline_s: float | None = None,
+    ) -> None:
         if window_s < 0 or max_rows < 1:
             raise ValueError(
                 f"serve: batch window must be >= 0 s and max rows >= 1, got {window_s}, {max_rows}"
             )
         self.policy, self.window_s, self.max_rows = policy, window_s, max_rows
+        self.deadline_s = deadline_s  # each forward pass gets this long (FlowPolicy.sample_chunks' deadline)
         self.calls: queue.SimpleQueue[_Call | None] = queue.SimpleQueue()
         self.passes = 0  # forward passes run, and the rows they carried (batching's effect, for benchmarks)
         self.rows = 0
@@ -105,14 +112,15 @@ class InferenceBatcher:
 
     def _run(self, batch: list[_Call]) -> None:
         first = batch[0]
+        timing = deadline_kwargs(self.deadline_s)
         try:
             with torch.inference_mode():
                 if len(batch) == 1:  # alone: its own arguments (noise, inpainting) as given
-                    out = self.policy.sample_chunks(first.obs, first.num_samples, **first.kwargs)
+                    out = self.policy.sample_chunks(first.obs, first.num_samples, **first.kwargs, **timing)
                 else:
                     obs = {k: _stack([c.obs[k] for c in batch]) for k in first.obs}
                     seeds = [int(s) for c in batch for s in c.kwargs["seeds"]]
-                    out = self.policy.sample_chunks(obs, first.num_samples, seeds=seeds)
+                    out = self.policy.sample_chunks(obs, first.num_samples, seeds=seeds, **timing)
         except Exception as err:  # every waiting session gets the error, none hangs
             for call in batch:
                 if not call.future.done():
@@ -129,15 +137,24 @@ class InferenceBatcher:
             start += call.rows
 
 
-class BatchedPolicy:
-    """The policy as a session's strategy sees it: every attribute is the policy's, but sampling goes
-    through the shared batcher."""
+def deadline_kwargs(deadline_s: float | None) -> dict:
+    """`sample_chunks`' deadline `deadline_s` from now, or nothing (no deadline: policies need not take one)."""
+    return {} if deadline_s is None else {"deadline": time.monotonic() + deadline_s}
 
-    def __init__(self, policy: FlowPolicy, batcher: InferenceBatcher) -> None:
-        self._policy, self._batcher = policy, batcher
+
+class ServedPolicy:
+    """The policy as a session's strategy sees it: every attribute is the policy's, but sampling goes
+    through the shared batcher when there is one, and each call runs under the inference deadline."""
+
+    def __init__(
+        self, policy: FlowPolicy, batcher: InferenceBatcher | None, deadline_s: float | None = None
+    ) -> None:
+        self._policy, self._batcher, self._deadline_s = policy, batcher, deadline_s
 
     def sample_chunks(self, obs: Mapping, num_samples: int = 1, **kwargs) -> ChunkSamples:
-        return self._batcher.sample_chunks(obs, num_samples, **kwargs)
+        if self._batcher is not None:  # the batcher times its passes itself
+            return self._batcher.sample_chunks(obs, num_samples, **kwargs)
+        return self._policy.sample_chunks(obs, num_samples, **kwargs, **deadline_kwargs(self._deadline_s))
 
     def __getattr__(self, name: str):
         return getattr(self._policy, name)

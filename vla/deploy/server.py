@@ -6,7 +6,9 @@ reason, and the connection stays open for the next one.
 Each connection has its own `Session` (strategy state, control step), freed when it disconnects.
 Inference runs off the event loop, so a slow request never blocks it; the sampling calls of concurrent
 sessions share forward passes (`vla.deploy.batcher`). At most `max_sessions` clients at once, each closed
-after `idle_timeout_s` without a request; at most `max_queue` requests wait for inference. Binds to
+after `idle_timeout_s` without a request served (refused frames do not count); at most `max_queue` requests
+wait for inference, at most `max_requests_per_s` come from one client address, and a sampling call past
+`inference_deadline_s` fails its request and frees the thread. Binds to
 127.0.0.1 unless told otherwise; with an `api_key`, a client without the header
 `Authorization: Api-Key <key>` is refused with HTTP 401 before any frame.
 """
@@ -22,11 +24,11 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from http import HTTPStatus
 
-from vla.deploy.batcher import BatchedPolicy, InferenceBatcher
+from vla.deploy.batcher import InferenceBatcher, ServedPolicy
 from vla.deploy.session import MODES, RequestError, Session, camera_keys
 from vla.deploy.wire import WireError, packb, unpackb
 from vla.inference.base import RolloutStrategy
-from vla.policy import FlowPolicy
+from vla.policy import ACTION_MARGIN, FlowPolicy
 
 
 @dataclass
@@ -47,9 +49,13 @@ class ServeConfig:
     batch_window_ms: float = 2.0
     batch_rows: int = 64
     # fairness: requests waiting for inference across all sessions (beyond: "server busy" for that request),
-    # and optionally a per-connection rate (requests/s, a token bucket with a burst of 2 s worth)
+    # and a rate per client address, shared by all its connections (requests/s, a token bucket with a burst
+    # of 2 s worth; a 50 Hz robot replanning every step needs 50); null: no limit
     max_queue: int = 64
-    max_requests_per_s: float | None = None
+    max_requests_per_s: float | None = 100.0
+    # a sampling call that runs longer fails its request ("server error: InferenceDeadline") and frees the
+    # inference thread for the next one; null: no deadline
+    inference_deadline_s: float | None = 10.0
 
     def __post_init__(self) -> None:
         if not self.idle_timeout_s > 0:
@@ -58,6 +64,10 @@ class ServeConfig:
             raise ValueError(f"serve: batch_window_ms must be >= 0, got {self.batch_window_ms}")
         if self.max_requests_per_s is not None and not self.max_requests_per_s > 0:
             raise ValueError(f"serve: max_requests_per_s must be > 0 or null, got {self.max_requests_per_s}")
+        if self.inference_deadline_s is not None and not self.inference_deadline_s > 0:
+            raise ValueError(
+                f"serve: inference_deadline_s must be > 0 seconds or null, got {self.inference_deadline_s}"
+            )
         if self.mode not in MODES:
             raise ValueError(f"serve: mode must be one of {MODES}, got {self.mode!r}")
         for name in ("max_sessions", "max_request_bytes", "workers", "batch_rows", "max_queue"):
@@ -85,6 +95,12 @@ class PolicyServer:
             "horizon": policy.horizon,
             "action_dim": policy.action_dim,
             "state_keys": {k: int(d) for k, d in policy.state_dims.items()},
+            # what every reply's actions lie within (the robot side checks again before executing)
+            "action_bounds": {
+                "low": policy.action_bounds()[0].tolist(),
+                "high": policy.action_bounds()[1].tolist(),
+                "margin": float(getattr(policy, "action_margin", ACTION_MARGIN)),
+            },
             "inputs": {  # every key a request carries, with its shape and dtype
                 **{k: {"shape": [int(d)], "dtype": "float32"} for k, d in policy.state_dims.items()},
                 **{k: {"shape": ["H", "W", 3], "dtype": "uint8"} for k in camera_keys(policy)},
@@ -93,8 +109,11 @@ class PolicyServer:
             **(metadata or {}),
         }
         self.batcher = (
-            InferenceBatcher(policy, cfg.batch_window_ms / 1000, cfg.batch_rows) if cfg.batching else None
+            InferenceBatcher(policy, cfg.batch_window_ms / 1000, cfg.batch_rows, cfg.inference_deadline_s)
+            if cfg.batching
+            else None
         )
+        self._rates: dict[str, tuple[RateLimit, int]] = {}  # per client address: its bucket, its connections
         self.waiting = 0  # requests handed to inference and not yet answered, over all sessions
         # batched: each session's thread waits on the batcher, which alone runs the policy
         threads = cfg.max_sessions if self.batcher else cfg.workers
@@ -119,19 +138,27 @@ class PolicyServer:
         if len(self.sessions) >= self.cfg.max_sessions:
             await ws.close(1013, f"server busy: {self.cfg.max_sessions} sessions already")
             return
-        view = BatchedPolicy(self.policy, self.batcher) if self.batcher else self.policy
+        view = ServedPolicy(self.policy, self.batcher, self.cfg.inference_deadline_s)
         session = Session(view, self.cfg.mode, self.make_strategy)
         with self._sessions_changed:
             self.sessions.add(session)
         loop = asyncio.get_running_loop()
-        bucket = RateLimit(self.cfg.max_requests_per_s) if self.cfg.max_requests_per_s else None
+        address = client_address(ws)
+        bucket = self._join_rate(address)
+        active = loop.time()  # the last request served: refused frames never count as activity
         try:
             await ws.send(packb(self.metadata))
             while True:
                 try:
-                    message = await asyncio.wait_for(ws.recv(), self.cfg.idle_timeout_s)
+                    left = self.cfg.idle_timeout_s - (loop.time() - active)
+                    if left <= 0:
+                        raise asyncio.TimeoutError
+                    message = await asyncio.wait_for(ws.recv(), left)
                 except asyncio.TimeoutError:
-                    await ws.close(1008, f"idle for {self.cfg.idle_timeout_s:g} s: closed to free the slot")
+                    await ws.close(
+                        1008,
+                        f"idle for {self.cfg.idle_timeout_s:g} s (no request served): closed to free the slot",
+                    )
                     return
                 if isinstance(message, str):
                     await ws.send("bad request: expected a binary msgpack frame, got text")
@@ -141,7 +168,7 @@ class PolicyServer:
                     continue
                 if bucket is not None and not bucket.take():
                     await ws.send(
-                        f"rate limited: at most {self.cfg.max_requests_per_s:g} requests/s per connection"
+                        f"rate limited: at most {self.cfg.max_requests_per_s:g} requests/s per client address"
                     )
                     continue
                 if self.waiting >= self.cfg.max_queue:
@@ -155,18 +182,39 @@ class PolicyServer:
                     await ws.send(f"bad request: {err}")
                     continue
                 except Exception as err:  # the policy failed on this request: say so, keep serving
+                    active = loop.time()  # a valid request, the server's failure
                     await ws.send(f"server error: {type(err).__name__}: {err}")
                     continue
                 finally:
                     self.waiting -= 1
                 self.served += 1
+                active = loop.time()
                 await ws.send(packb(reply))
         except ConnectionClosed:
             pass  # the client left, mid-request or not: its session goes below
         finally:
+            self._leave_rate(address)
             with self._sessions_changed:
                 self.sessions.discard(session)
                 self._sessions_changed.notify_all()
+
+    def _join_rate(self, address: str) -> RateLimit | None:
+        """The address's shared bucket (made by its first connection), or None without a rate limit."""
+        if not self.cfg.max_requests_per_s:
+            return None
+        bucket, count = self._rates.get(address) or (RateLimit(self.cfg.max_requests_per_s), 0)
+        self._rates[address] = (bucket, count + 1)
+        return bucket
+
+    def _leave_rate(self, address: str) -> None:
+        """Forget an address's bucket with its last connection: the table stays as small as the sessions."""
+        if address not in self._rates:
+            return
+        bucket, count = self._rates[address]
+        if count <= 1:
+            del self._rates[address]
+        else:
+            self._rates[address] = (bucket, count - 1)
 
     def wait_for_sessions(self, at_most: int, timeout: float) -> bool:
         """Block until at most `at_most` sessions are open (a drain before shutdown, a test that a closed
@@ -229,6 +277,12 @@ class PolicyServer:
         self._pool.shutdown(wait=False)
         if self.batcher is not None:
             self.batcher.close()
+
+
+def client_address(ws) -> str:
+    """The peer's host (its port differs per connection, so it cannot key a per-client limit)."""
+    peer = getattr(ws, "remote_address", None)
+    return str(peer[0]) if isinstance(peer, tuple) and peer else str(peer)
 
 
 class RateLimit:

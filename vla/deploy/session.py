@@ -2,7 +2,7 @@
 and the checks an observation passes before it meets the policy. No networking here: the server feeds
 requests in and sends replies out, so every rule is testable on plain dicts.
 
-A request is one observation (the policy's state keys, each [dim] or [1, dim], finite numbers), plus
+A request is one observation (the policy's state keys, each exactly [dim] or [1, dim], finite numbers), plus
 optional controls: `reset` (a new episode; `episode_seed` seeds its sampling noise) and `delay` (control
 steps the robot measured during the last inference, for RTC and AAC's delay-aware queue). A policy with a
 frozen encoder also needs its cameras (uint8 [H, W, 3], row 0 at the top) and the instruction, as
@@ -16,6 +16,9 @@ openpi's `prompt` (or `instruction`).
 With a delay d > 0 (RTC, AAC's delay-aware queue), the last `overlap` = d actions of a reply are the ones
 to execute while the next inference runs: the robot sends its next observation when it reaches them, and
 the next reply starts after them (the strategy joins its new chunk there, as in the in-process rollouts).
+
+Every reply's actions are checked before they leave: finite and inside the policy's `action_bounds` (the
+training actions' range, widened by `vla.policy.ACTION_MARGIN`), which the server announces too.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 
 from vla.inference.base import ChunkQueueStrategy, RolloutStrategy
 from vla.policy import FlowPolicy
+from vla.utils.limits import MAX_PROMPT_CHARS
 
 CONTROLS = ("reset", "episode_seed", "delay", "prompt")
 MAX_EPISODE_SEED = 2**40  # chunk mode seeds request k with episode_seed * 1_000_003 + k: kept below 2**63
@@ -71,6 +75,7 @@ class Session:
         if mode == "strategy" and make_strategy is None:
             raise ValueError("serve: mode=strategy needs a strategy")
         self.policy, self.mode = policy, mode
+        self.bounds = policy.action_bounds()  # what every reply is checked against (announced in metadata)
         self.strategy = make_strategy() if make_strategy else None
         self.requests = 0
         self._new_episode(0)
@@ -107,13 +112,15 @@ class Session:
                 raise RequestError(
                     "this policy is language-conditioned: send the instruction as `prompt` (str)"
                 )
+            if len(text) > MAX_PROMPT_CHARS:
+                raise RequestError(f"prompt: {len(text)} characters, at most {MAX_PROMPT_CHARS}")
             obs["instruction"] = [text]
         for key, dim in expected.items():
             value = request[key]
             if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiu":
                 raise RequestError(f"observation {key!r}: expected a numeric array of shape [{dim}]")
             value = value.reshape(-1) if value.ndim == 2 and value.shape[0] == 1 else value
-            if value.ndim != 1 or not 1 <= value.shape[0] <= dim:
+            if value.ndim != 1 or value.shape[0] != dim:  # exactly: a narrower state is never padded here
                 raise RequestError(f"observation {key!r}: shape {list(value.shape)}, expected [{dim}]")
             with np.errstate(over="ignore"):
                 value = value.astype(np.float32)  # checked after the cast: 1e300 is finite as float64 only
@@ -138,6 +145,21 @@ class Session:
             if self.strategy is not None:
                 self.strategy.delay = int(delay)
 
+    def checked(self, actions: np.ndarray) -> np.ndarray:
+        """`actions` if every one is finite and inside the announced bounds; else an error frame instead:
+        a robot is never sent NaN, nor an action far beyond anything it was trained on."""
+        if not np.all(np.isfinite(actions)):
+            raise RequestError("the policy produced non-finite actions for this observation; none were sent")
+        low, high = self.bounds
+        outside = (actions < low) | (actions > high)
+        if outside.any():
+            step, dim = (int(i) for i in np.argwhere(outside)[0])
+            raise RequestError(
+                f"the policy produced actions outside the announced bounds (action {step}, dim {dim}: "
+                f"{actions[step, dim]:.4g} not in [{low[dim]:.4g}, {high[dim]:.4g}]); none were sent"
+            )
+        return actions
+
     # the reply -----------------------------------------------------------------------------------------
     def handle(self, request: Mapping) -> dict:
         obs = self.observation(request)
@@ -150,9 +172,7 @@ class Session:
         else:
             actions, record = self._execute(obs)
         self.requests += 1
-        actions = np.asarray(actions, dtype=np.float32)
-        if not np.all(np.isfinite(actions)):  # never send a robot NaN: an error frame instead
-            raise RequestError("the policy produced non-finite actions for this observation; none were sent")
+        actions = self.checked(np.asarray(actions, dtype=np.float32))
         return {
             "actions": actions,
             "step": self.step,

@@ -26,6 +26,7 @@ from torch import Tensor
 
 from vla.policy import ChunkSamples, FlowPolicy
 from vla.types import ReplanRecord
+from vla.utils.limits import MAX_SAMPLES, check_count
 from vla.utils.seeding import derive_seed
 
 
@@ -53,8 +54,7 @@ class RolloutStrategy(ABC):
         return {"kind": self.kind, **{k: getattr(self, k) for k in DESCRIBED if hasattr(self, k)}}
 
     def __init__(self, num_samples: int = 1, delay: int = 0) -> None:
-        if num_samples < 1:
-            raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        check_count(type(self).__name__, "num_samples", num_samples, MAX_SAMPLES)
         if delay < 0:
             raise ValueError(f"delay must be >= 0 control steps, got {delay}")
         self.num_samples, self.delay = num_samples, delay

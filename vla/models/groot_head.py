@@ -21,6 +21,7 @@ from vla.models.attention import DiTBlock, TransformerBlock, expand_samples
 from vla.models.embeddings import TimestepEncoder, sinusoidal_embedding
 from vla.models.embodiment import EmbodimentLinear, EmbodimentMLP
 from vla.models.flow_matching import timestep_buckets
+from vla.utils.limits import MAX_EMBODIMENTS, MAX_HEADS, MAX_LAYERS, MAX_TOKENS, MAX_WIDTH, check_count
 
 
 @dataclass
@@ -48,27 +49,26 @@ class GrootHeadConfig:
     vl_position_embedding: bool = False
 
     def __post_init__(self) -> None:
-        for name in (
-            "hidden_dim",
-            "num_layers",
-            "num_heads",
-            "output_dim",
-            "encoder_hidden_dim",
-            "vl_adapter_heads",
-            "max_state_dim",
-            "max_action_dim",
-            "num_embodiments",
-            "max_seq_len",
+        for name, maximum, minimum in (
+            ("hidden_dim", MAX_WIDTH, 1),
+            ("num_layers", MAX_LAYERS, 1),
+            ("num_heads", MAX_HEADS, 1),
+            ("output_dim", MAX_WIDTH, 1),
+            ("encoder_hidden_dim", MAX_WIDTH, 1),
+            ("vl_adapter_layers", MAX_LAYERS, 0),
+            ("vl_adapter_heads", MAX_HEADS, 1),
+            ("num_future_tokens", MAX_TOKENS, 0),
+            ("max_state_dim", MAX_WIDTH, 1),
+            ("max_action_dim", MAX_WIDTH, 1),
+            ("num_embodiments", MAX_EMBODIMENTS, 1),
+            ("max_seq_len", MAX_TOKENS, 1),
         ):
-            if getattr(self, name) < 1:
-                raise ValueError(f"GrootHeadConfig.{name} must be >= 1, got {getattr(self, name)}")
+            check_count("GrootHeadConfig", name, getattr(self, name), maximum, minimum)
         if self.hidden_dim % self.num_heads or self.hidden_dim % self.vl_adapter_heads:
             raise ValueError(
                 f"GrootHeadConfig.hidden_dim={self.hidden_dim} must be divisible by num_heads={self.num_heads} "
                 f"and vl_adapter_heads={self.vl_adapter_heads}"
             )
-        if self.vl_adapter_layers < 0 or self.num_future_tokens < 0:
-            raise ValueError("GrootHeadConfig.vl_adapter_layers and num_future_tokens must be >= 0")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"GrootHeadConfig.dropout must be in [0, 1), got {self.dropout}")
 

@@ -11,6 +11,7 @@ from torch import Tensor, nn
 from vla.models.attention import expand_samples
 from vla.models.embeddings import TimestepEncoder
 from vla.models.flow_matching import timestep_buckets
+from vla.utils.limits import MAX_LAYERS, MAX_WIDTH, check_count
 
 
 @dataclass
@@ -22,8 +23,9 @@ class MLPHeadConfig:
     dropout: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.hidden_dim < 1 or self.num_layers < 1 or self.time_dim < 2:
-            raise ValueError(f"MLPHeadConfig needs hidden_dim>=1, num_layers>=1, time_dim>=2; got {self}")
+        check_count("MLPHeadConfig", "hidden_dim", self.hidden_dim, MAX_WIDTH)
+        check_count("MLPHeadConfig", "num_layers", self.num_layers, MAX_LAYERS)
+        check_count("MLPHeadConfig", "time_dim", self.time_dim, MAX_WIDTH, minimum=2)
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"MLPHeadConfig.dropout must be in [0, 1), got {self.dropout}")
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 import torch
 from torch import Tensor, nn
@@ -40,6 +40,16 @@ class Normalizer(nn.Module):
         self.scale.copy_(scale.float())
         self.fitted.fill_(True)
         return self
+
+    # how far from the offset, in scales, the training data reaches: exactly 1 for min_max; for mean_std,
+    # 4 standard deviations, past which almost no training value lies
+    EXTENT: ClassVar[dict[str, float]] = {"min_max": 1.0, "mean_std": 4.0}
+
+    def bounds(self, margin: float) -> tuple[Tensor, Tensor]:
+        """The raw range the training data spans, widened by `margin` of its half-width at each end."""
+        self._check()
+        half = self.scale * self.EXTENT[self.mode] * (1.0 + margin)
+        return self.offset - half, self.offset + half
 
     def _check(self) -> None:
         if not bool(self.fitted):

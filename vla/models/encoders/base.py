@@ -27,6 +27,7 @@ import torch
 from torch import Tensor, nn
 
 from vla.utils.config import to_plain
+from vla.utils.limits import MAX_IMAGE_SIZE, MAX_LAYERS, MAX_TOKENS, MAX_WIDTH, check_count
 
 SPEC_VERSION = 1
 KINDS = ("hf", "timm", "tiny", "text", "mobilenet")
@@ -98,20 +99,18 @@ class EncoderConfig:
             isinstance(self.select_layer, bool) or not isinstance(self.select_layer, int)
         ):
             raise ValueError(f"EncoderConfig.select_layer must be an int or None, got {self.select_layer!r}")
-        if self.image_size is not None and (not isinstance(self.image_size, int) or self.image_size < 8):
-            raise ValueError(f"EncoderConfig.image_size must be None or an int >= 8, got {self.image_size!r}")
+        if self.image_size is not None:
+            check_count("EncoderConfig", "image_size", self.image_size, MAX_IMAGE_SIZE, minimum=8)
         if self.dtype not in DTYPES:
             raise ValueError(f"EncoderConfig.dtype must be one of {list(DTYPES)}, got {self.dtype!r}")
-        if self.max_text_tokens < 1:
-            raise ValueError(f"EncoderConfig.max_text_tokens must be >= 1, got {self.max_text_tokens}")
+        check_count("EncoderConfig", "max_text_tokens", self.max_text_tokens, MAX_TOKENS)
         if self.hf_mode not in HF_MODES:
             raise ValueError(f"EncoderConfig.hf_mode must be one of {list(HF_MODES)}, got {self.hf_mode!r}")
-        if self.tiny_dim < 2 or self.tiny_dim % 2:
+        check_count("EncoderConfig", "tiny_dim", self.tiny_dim, MAX_WIDTH, minimum=2)
+        if self.tiny_dim % 2:
             raise ValueError(f"EncoderConfig.tiny_dim must be an even int >= 2, got {self.tiny_dim}")
-        if self.tiny_layers < 1:
-            raise ValueError(f"EncoderConfig.tiny_layers must be >= 1, got {self.tiny_layers}")
-        if self.patch_size < 1:
-            raise ValueError(f"EncoderConfig.patch_size must be >= 1, got {self.patch_size}")
+        check_count("EncoderConfig", "tiny_layers", self.tiny_layers, MAX_LAYERS)
+        check_count("EncoderConfig", "patch_size", self.patch_size, MAX_IMAGE_SIZE)
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"EncoderConfig.dropout must be in [0, 1), got {self.dropout}")
         if self.kind == "tiny" and (self.image_size or 32) % self.patch_size:
