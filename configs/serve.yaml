@@ -16,14 +16,15 @@ api_key: null            # clients must send `Authorization: Api-Key <key>`
 mode: strategy           # strategy: the actions the strategy executes; chunk: the model's chunk [H, D]
 strategy_name: null      # which of `strategies` (default: the group's first)
 max_sessions: 16
-idle_timeout_s: 60       # a session that sends nothing for this long is closed, so idle clients free their slots
+idle_timeout_s: 60       # a session with no request served for this long is closed (refused frames do not count)
 max_request_bytes: 1048576
 workers: 1               # inference threads shared by the sessions
 batching: true           # concurrent sessions' sampling calls share one forward pass (vla.deploy.batcher)
 batch_window_ms: 2.0     # how long the first call of a batch waits for company
 batch_rows: 64           # observations per forward pass at most
 max_queue: 64            # requests waiting for inference, all sessions together; beyond: "server busy"
-max_requests_per_s: null # per connection (token bucket); null: no limit
+max_requests_per_s: 100  # per client address, all its connections together (token bucket); null: no limit
+inference_deadline_s: 10 # a sampling call that runs longer fails its request and frees the inference thread
 device: cpu
 torch_threads: 1
 strategies: {}
