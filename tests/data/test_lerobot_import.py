@@ -48,6 +48,7 @@ def test_an_episode_in_a_second_video_file_gets_its_own_frames(tmp_path: Path) -
     shutil.copyfile(two / "videos" / cam / "chunk-000" / "file-000.mp4", video / "file-001.mp4")
     rows = pq.read_table(rows_path(both)).to_pylist()
     rows[1] |= {f"videos/{cam}/file_index": 1, f"videos/{cam}/from_timestamp": 0.0}
+    rows[1] |= {f"videos/{cam}/to_timestamp": len(eps[1].actions) / 20}
     set_rows(both, rows)
     back, _ = import_lerobot(both)
     for ours, theirs in zip(eps, back, strict=True):
@@ -122,7 +123,10 @@ def test_bad_row_ranges_are_refused(tmp_path: Path, bounds: list[tuple[int, int]
     for row, (lo, hi) in zip(rows, bounds, strict=True):
         row |= {"dataset_from_index": lo, "dataset_to_index": hi}
     set_rows(root, rows)
-    with pytest.raises(DatasetError, match=r"meta/episodes episode \d: rows \[.*\) must be in order"):
+    with pytest.raises(
+        DatasetError,
+        match=r"meta/episodes/chunk-000/file-000\.parquet episode \d: rows \[.*\) must be in order",
+    ):
         import_lerobot(root)
 
 
