@@ -314,3 +314,25 @@ def test_a_records_copy_with_fewer_parts_replaces_the_previous_copy(tmp_path: Pa
     shutil.rmtree(root / "pilot")
     copy_records(root, tmp_path / "report")
     assert sorted(p.name for p in (tmp_path / "report" / "records").iterdir()) == [OUTPUT_MARKER, "main"]
+
+
+@pytest.mark.parametrize("what", ["their files", "a link"])
+def test_task_artifacts_are_not_written_among_someones_files_or_through_a_link(
+    tmp_path: Path, what: str
+) -> None:
+    from tests.eval.test_artifacts import DESCRIBE, H, records, results
+    from vla.eval.stats import task_evaluation
+    from vla.report.artifacts import write_evaluation_artifacts
+
+    out, elsewhere = tmp_path / "Lift", tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    if what == "a link":
+        out.symlink_to(elsewhere, target_is_directory=True)
+    else:
+        out.mkdir()
+        (out / "notes.txt").write_text("my notes")
+        (out / "episodes.csv").write_text("their episodes")
+    before = snapshot(tmp_path)
+    with pytest.raises(OutputExistsError, match=r"Lift (is a link|holds .*notes\.txt)"):
+        write_evaluation_artifacts(out, task_evaluation("Lift", results(), records(), "fixed"), H, DESCRIBE)
+    assert snapshot(tmp_path) == before

@@ -97,6 +97,11 @@ def joins_other_files(path: str | os.PathLike) -> bool:
     return bool(_marker(path).get("joined"))
 
 
+def _a(kind: str) -> str:
+    """`kind` with its article: "an evaluation", "a report"."""
+    return f"{'an' if kind[:1] in 'aeiou' else 'a'} {kind}"
+
+
 def _describe_entries(path: Path, limit: int = 5) -> str:
     names = sorted(p.name + ("/" if p.is_dir() else "") for p in path.iterdir())
     more = f" and {len(names) - limit} more" if len(names) > limit else ""
@@ -119,7 +124,7 @@ def check_output_target(
         return True
     if p.is_symlink() or not p.is_dir():
         raise OutputExistsError(
-            f"{p} exists and is a {'link' if p.is_symlink() else 'file'}, not a {kind} directory: refusing to "
+            f"{p} exists and is a {'link' if p.is_symlink() else 'file'}, not {_a(kind)} directory: refusing to "
             "replace it. Choose another path, or move it away yourself."
         )
     if all(name in ignore for name in os.listdir(p)):
@@ -127,7 +132,7 @@ def check_output_target(
     ours = output_kind(p) == kind or (output_kind(p) is None and recognise is not None and recognise(p))
     if not ours:
         raise OutputExistsError(
-            f"{p} already exists and holds {_describe_entries(p)}, which is not a {kind} written by vla (it "
+            f"{p} already exists and holds {_describe_entries(p)}, which is not {_a(kind)} written by vla (it "
             f"has no {OUTPUT_MARKER} of that kind): refusing to replace it. Choose another path, or move it "
             "away yourself."
         )
@@ -190,8 +195,9 @@ def _refuse_unowned(final: Path, kind: str, produces: Callable[[str], bool] | No
     if foreign:
         more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
         raise OutputExistsError(
-            f"{final} holds {', '.join(foreign[:5])}{more}, which this {kind} did not write: refusing to "
-            "replace the folder, which would delete them. Move them away yourself, or choose another path."
+            f"{final} holds {', '.join(foreign[:5])}{more}, files that vla's {kind} writer did not put there: "
+            "refusing to replace the folder, which would delete them. Move them away yourself, or choose "
+            "another path."
         )
 
 
