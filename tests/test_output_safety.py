@@ -196,7 +196,9 @@ def test_a_config_that_asks_for_gigabytes_is_refused_before_allocating(
     _write_pretrained(target)
     config = json.loads((target / "config.json").read_text())
     if edit == "hidden":
-        config["policy"]["head"]["hidden_dim"] = 10**7
+        config["policy"]["head"]["hidden_dim"] = (
+            30_000  # inside MLPHeadConfig's bound (32768), and 3.6 GB of weights
+        )
     else:
         config["spec"]["state_dims"]["a"] = 10**9
     (target / "config.json").write_text(json.dumps(config))
@@ -307,7 +309,9 @@ def test_non_finite_weights_and_zero_scales_are_refused(tmp_path: Path, where: s
             policy.head.net[0].weight[0, 0] = float("nan")
         else:
             policy.action_normalizer.scale[2] = 0.0
-    match = r"non-finite" if defect == "nan_weight" else r"action_normalizer\.scale has 1 zero"
+    match = (
+        r"non-finite" if defect == "nan_weight" else r"action_normalizer\.scale has 1 entries outside \[1e-07"
+    )
     if where == "pretrained":
         save_pretrained(policy, tmp_path / "p")
         with pytest.raises(PretrainedError, match=match):
