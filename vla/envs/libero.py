@@ -9,6 +9,9 @@ protocol of the AAC authors' LIBERO client (Adaptive-Action-Chunking/libero).
 - The fixtures LIBERO places through the model (the spatial scenes' cabinet and stove) follow the global
   numpy RNG of the reset before `set_init_state`; it is seeded from the episode seed, so a state is the
   same on every run and for every strategy.
+- A start is a function of the seed alone, whatever the env ran before: LIBERO's samplers are cut back
+  to those of a fresh env (each reset used to add more, issue #44), the simulator data is cleared
+  before the state is set, and `tests/envs/test_reset_determinism.py` resets seeds in two orders.
 - Each episode starts with 10 steps of the dummy action `[0]*6 + [-1]` while objects settle; they count
   in the suite's cap (220 spatial, 280 object). Success is LIBERO's `done` (`_check_success`).
 - Observations: robosuite's proprioception, `robot0_eef_axisangle` (the authors' rotation state), and
@@ -125,6 +128,7 @@ class LiberoEnv:
             ignore_done=True,  # capped here
         )
         self.env = self.control.env  # the robosuite env underneath, which the experts read poses from
+        self._property_samplers = len(self.env.object_property_initializers)  # see _forget_history
         self.steps = 0
         self.perturber = None
 
@@ -143,27 +147,49 @@ class LiberoEnv:
 
     def reset(self, seed: int) -> dict[str, np.ndarray]:
         make_gl_current(self.env.sim)
-        index = official_index(seed)
-        if index is None:  # a fresh placement from LIBERO's sampler, a function of the seed
-            np.random.seed(seed % 2**32)
-            self.control.reset()
-            if matches_official(self.cfg.task, self.get_state()):  # pilot and demo states stay apart
-                raise RuntimeError(f"{self.cfg.task}: seed {seed} drew one of the official init states")
-        else:  # the official state; the fixtures' jitter (not in the state) seeded from the episode
-            states = official_states(self.cfg.task)
-            if index >= len(states):
-                raise ValueError(
-                    f"{self.cfg.task} has {len(states)} official init states, asked for #{index}"
-                )
-            np.random.seed(derive_seed("libero-fixtures", self.cfg.task, index))
-            self.control.reset()
-            self.control.set_init_state(states[index])
+        self._restart_from(self._initial_state(seed))
         self.steps = 0
         obs = None
         for _ in range(WAIT_STEPS):
             obs, _, _, _ = self.control.step(np.asarray(DUMMY_ACTION))
             self.steps += 1
         return self._obs(obs)
+
+    def _initial_state(self, seed: int) -> np.ndarray:
+        """The (time, qpos, qvel) an episode starts from, after a fresh scene (fixtures placed) for `seed`."""
+        self._forget_history(seed)
+        index = official_index(seed)
+        if index is None:  # a fresh placement from LIBERO's sampler, a function of the seed
+            np.random.seed(seed % 2**32)
+            self.control.reset()
+            state = self.get_state()
+            if matches_official(self.cfg.task, state):  # pilot and demo states stay apart
+                raise RuntimeError(f"{self.cfg.task}: seed {seed} drew one of the official init states")
+            return state
+        states = official_states(self.cfg.task)  # the fixtures' jitter (not in the state) from the episode
+        if index >= len(states):
+            raise ValueError(f"{self.cfg.task} has {len(states)} official init states, asked for #{index}")
+        np.random.seed(derive_seed("libero-fixtures", self.cfg.task, index))
+        self.control.reset()
+        return states[index]
+
+    def _forget_history(self, seed: int) -> None:
+        """Undo what earlier resets left behind. Each LIBERO hard reset appends the scene's open/close and
+        on/off samplers to `object_property_initializers` once more and every one of them draws, so the
+        k-th reset of an env drew k numbers more than its first: the rest of the placement came from a
+        shifted stream, the fixtures (not in a state) landed elsewhere and a sampled state was another
+        (issue #44). Cut back to the length a fresh env's first reset sees, so its starts stay those.
+        robosuite's own rng (the robot's init noise, zero here) is seeded from the episode too."""
+        del self.env.object_property_initializers[self._property_samplers :]
+        self.env.rng.bit_generator.state = np.random.default_rng(
+            derive_seed("libero-rng", seed)
+        ).bit_generator.state
+
+    def _restart_from(self, state: np.ndarray) -> None:
+        """All simulator data cleared (`mj_resetData`: warm start, ctrl, act, applied forces, mocap,
+        userdata), then `state` set and forwarded once, with LIBERO's object-state bookkeeping."""
+        self.env.sim.reset()
+        self.control.set_init_state(state)
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
         make_gl_current(self.env.sim)
