@@ -27,22 +27,22 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_our_table_is_the_installed_suites() -> None:
     from vla.envs.libero import _task_files
 
+    assert {t.suite for t in LIBERO_TASKS.values()} == set(SUITE_CAPS)
     for name, task in LIBERO_TASKS.items():
         bddl, init, language = _task_files(name)
         assert language == task.instruction, name
-        text = Path(bddl).read_text()
-        assert task.target in text and task.goal in text, name
         assert official_states(name).shape[0] == 50, init
+    assert len(LIBERO_TASKS) == 40 and SUITE_CAPS["libero_goal"] == 300 and SUITE_CAPS["libero_10"] == 520
 
 
-@pytest.mark.parametrize("task", ["libero_spatial-0", "libero_object-0"])
+@pytest.mark.parametrize("task", ["libero_spatial-0", "libero_object-0", "libero_goal-0", "libero_10-0"])
 def test_official_state_zero_after_the_wait_steps_is_not_a_success(task: str) -> None:
     env = LiberoEnv(EnvConfig(task=task))
     obs = env.reset(official_seed(0))
     assert env.steps == WAIT_STEPS and not env.is_success()
     state = env.get_state()
     assert matches_official(task, official_states(task)[0])
-    assert obs["object-state"].shape == (20,) and obs["robot0_eef_axisangle"].shape == (3,)
+    assert obs["object-state"].shape == (env.layout.dim,) and obs["robot0_eef_axisangle"].shape == (3,)
     again = env.reset(official_seed(0))  # the same state again: fixtures' jitter seeded too
     np.testing.assert_allclose(env.get_state(), state, atol=1e-9)
     np.testing.assert_allclose(again["object-state"], obs["object-state"], atol=1e-9)
@@ -175,3 +175,41 @@ def test_both_env_families_implement_the_env_interface() -> None:
         with pytest.raises(ValueError, match="action is not finite"):
             env.step(np.full(7, np.nan))
         env.close()
+
+
+def test_one_state_of_the_goal_scene_gives_every_task_the_same_observation() -> None:
+    """LIBERO-Goal's ten tasks share one scene: from one simulator state, two of them observe the same
+    state, so the instruction alone says which goal to reach (nothing in the state is the task's)."""
+    first, second = (LiberoEnv(EnvConfig(task=t)) for t in ("libero_goal-1", "libero_goal-7"))
+    first.reset(3)
+    for _ in range(5):
+        first.step(np.r_[0.3, -0.2, 0.1, 0.0, 0.0, 0.0, -1.0])  # a moment of an episode, not a start
+    state = first.get_state()
+    a = first.reset(3, options={"sim_state": state})
+    b = second.reset(3, options={"sim_state": state})
+    assert a.keys() == b.keys() and first.instruction != second.instruction
+    for key in ("object-state", "robot0_eef_pos", "robot0_eef_axisangle", "robot0_gripper_qpos"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    np.testing.assert_array_equal(second.get_state(), state)
+    with pytest.raises(ValueError, match=r"options\['sim_state'\] has shape \[3\]"):
+        first.reset(3, options={"sim_state": np.zeros(3)})
+    for env in (first, second):
+        env.close()
+
+
+@pytest.mark.slow  # six official states; make test keeps the one-scene observation test
+def test_identical_bowls_fill_their_slots_by_position_not_by_name() -> None:
+    """The spatial target is always `akita_black_bowl_1`: the two bowls' slots follow where they stand
+    (y, then x), so the state never says which of them the instruction means."""
+    from vla.envs.libero_scene import Slot
+
+    env = LiberoEnv(EnvConfig(task="libero_spatial-0"))
+    for index in range(6):
+        env.reset(official_seed(index))
+        bowls = [env._filled[Slot("akita_black_bowl", r, ())] for r in (0, 1)]
+        y = [env.env.sim.data.body_xpos[env._bodies[b]][1] for b in bowls]
+        assert y[0] <= y[1]
+        names = env.layout.feature_names()
+        assert names[:2] == ["akita_black_bowl#0.present", "akita_black_bowl#0.x"]
+    env.close()
+    assert len(names) == env.layout.dim

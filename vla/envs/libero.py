@@ -13,11 +13,15 @@ protocol of the AAC authors' LIBERO client (Adaptive-Action-Chunking/libero).
   to those of a fresh env (each reset used to add more, issue #44), the simulator data is cleared
   before the state is set, and `tests/envs/test_reset_determinism.py` resets seeds in two orders.
 - Each episode starts with 10 steps of the dummy action `[0]*6 + [-1]` while objects settle; they count
-  in the suite's cap (220 spatial, 280 object). Success is LIBERO's `done` (`_check_success`).
+  in the suite's cap (220 spatial, 280 object, 300 goal, 520 libero_10). Success is LIBERO's `done`.
+- `reset(seed, options={"sim_state": s})` starts from a simulator state `get_state()` returned (no wait
+  steps: it is a moment of an episode), in the scene (fixtures) of `seed`.
 - Observations: robosuite's proprioception, `robot0_eef_axisangle` (the authors' rotation state), and
-  `object-state`: the moved object's and the goal's poses and two offsets, one fixed layout for every
-  task of a suite. Cameras `agentview` and `robot0_eye_in_hand`, flipped on both axes as the authors
-  do (LIBERO renders bottom-up), so row 0 is the top as everywhere in this package.
+  `object-state`: every object and fixture of the suite's scenes in one fixed layout per suite, with the
+  drawers', the stove knob's and the microwave door's joints (`vla.envs.libero_scene`). Nothing in it is
+  chosen by the task: the instruction alone says what to do. Cameras `agentview` and
+  `robot0_eye_in_hand`, flipped on both axes as the authors do (LIBERO renders bottom-up), so row 0 is
+  the top as everywhere in this package.
 """
 
 from __future__ import annotations
@@ -29,20 +33,15 @@ from pathlib import Path
 import numpy as np
 
 from vla.envs.base import checked_action, make_gl_current, render_video_frame
-from vla.envs.libero_tasks import (
-    DUMMY_ACTION,
-    LIBERO_TASKS,
-    WAIT_STEPS,
-    LiberoTask,
-    official_index,
-)
+from vla.envs.libero_bddl import Instance, Predicate, read_bddl
+from vla.envs.libero_scene import SceneLayout, check_articulation, scene_layout
+from vla.envs.libero_tasks import DUMMY_ACTION, LIBERO_TASKS, WAIT_STEPS, official_index, suite_tasks
 from vla.envs.rendering import check_offscreen_gl, configure_gl
 from vla.envs.robosuite_env import EnvConfig
 from vla.envs.tasks import get_task
 from vla.utils.seeding import derive_seed
 
 CAMERAS = ("agentview", "robot0_eye_in_hand")  # observation keys <camera>_image
-OBJECT_STATE_DIM = 20
 
 
 def quat2axisangle(quat: np.ndarray) -> np.ndarray:
@@ -96,6 +95,17 @@ def official_states(name: str) -> np.ndarray:
     return read_init_states(_task_files(name)[1])
 
 
+@cache
+def suite_layout(suite: str) -> SceneLayout:
+    """The fixed layout of `object-state` for every task of `suite` (`vla.envs.libero_scene`)."""
+    return scene_layout(suite, [_task_files(name)[0] for name in suite_tasks(suite)])
+
+
+def task_goal(name: str) -> tuple[Predicate, ...]:
+    """The task's BDDL goal: what its scripted expert plans from (never part of the state)."""
+    return read_bddl(_task_files(name)[0])[1]
+
+
 class LiberoEnv:
     """A LIBERO task behind RobosuiteEnv's interface (reset(seed), step, success, frames, state)."""
 
@@ -129,6 +139,14 @@ class LiberoEnv:
         )
         self.env = self.control.env  # the robosuite env underneath, which the experts read poses from
         self._property_samplers = len(self.env.object_property_initializers)  # see _forget_history
+        self.instances: tuple[Instance, ...] = read_bddl(bddl)[0]
+        self.layout = suite_layout(self.task.suite)
+        check_articulation(self.env.sim, self.instances)
+        models = {**self.env.fixtures_dict, **self.env.objects_dict}
+        self._bodies = {
+            i.name: self.env.sim.model.body_name2id(models[i.name].root_body) for i in self.instances
+        }
+        self._filled = self.layout.assign(self.instances, self._positions())
         self.steps = 0
         self.perturber = None
 
@@ -145,15 +163,31 @@ class LiberoEnv:
         if cfg is not None:
             raise ValueError(f"{self.cfg.task}: perturbations are not implemented for LIBERO envs")
 
-    def reset(self, seed: int) -> dict[str, np.ndarray]:
+    def reset(self, seed: int, options: dict | None = None) -> dict[str, np.ndarray]:
         make_gl_current(self.env.sim)
-        self._restart_from(self._initial_state(seed))
+        start = self._initial_state(seed)
+        given = (options or {}).get("sim_state")
+        if given is not None:
+            given = np.asarray(given, dtype=np.float64)
+            if given.shape != start.shape:
+                raise ValueError(
+                    f"{self.cfg.task}: options['sim_state'] has shape {list(given.shape)}, expected "
+                    f"{list(start.shape)} (what get_state() returns)"
+                )
+        self._restart_from(start if given is None else given)
         self.steps = 0
+        if given is not None:  # a moment of an episode: no settling, the slots as the state places them
+            self._filled = self.layout.assign(self.instances, self._positions())
+            return self._obs(self.env._get_observations(force_update=True))
         obs = None
         for _ in range(WAIT_STEPS):
             obs, _, _, _ = self.control.step(np.asarray(DUMMY_ACTION))
             self.steps += 1
+        self._filled = self.layout.assign(self.instances, self._positions())  # fixed for the episode
         return self._obs(obs)
+
+    def _positions(self) -> dict[str, np.ndarray]:
+        return {name: np.array(self.env.sim.data.body_xpos[body]) for name, body in self._bodies.items()}
 
     def _initial_state(self, seed: int) -> np.ndarray:
         """The (time, qpos, qvel) an episode starts from, after a fresh scene (fixtures placed) for `seed`."""
@@ -220,27 +254,13 @@ class LiberoEnv:
     def _obs(self, raw: dict) -> dict[str, np.ndarray]:
         out = {k: np.asarray(v) for k, v in raw.items() if not k.endswith("_image")}
         out["robot0_eef_axisangle"] = quat2axisangle(out["robot0_eef_quat"])
-        out["object-state"] = object_state(self.task, out)
+        out["object-state"] = self.layout.state(
+            self.env.sim, self._filled, self._bodies, out["robot0_eef_pos"]
+        )
         for camera in self.cfg.cameras:
             key = f"{camera}_image"
             out[key] = np.ascontiguousarray(np.asarray(raw[key])[::-1, ::-1])
         return out
-
-
-def object_state(task: LiberoTask, obs: dict[str, np.ndarray]) -> np.ndarray:
-    """[target pos 3, target quat 4, goal pos 3, goal quat 4, target - eef 3, goal - target 3]: the poses
-    of the two objects the instruction names, in one layout for every task of a suite."""
-    target, goal = obs[f"{task.target}_pos"], obs[f"{task.goal}_pos"]
-    return np.concatenate(
-        [
-            target,
-            obs[f"{task.target}_quat"],
-            goal,
-            obs[f"{task.goal}_quat"],
-            target - obs["robot0_eef_pos"],
-            goal - target,
-        ]
-    ).astype(np.float64)
 
 
 def matches_official(task: str, state: np.ndarray, atol: float = 1e-4) -> bool:

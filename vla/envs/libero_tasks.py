@@ -1,16 +1,17 @@
 """The LIBERO tasks this package runs, as plain data (no simulator import): each task's instruction (the
-suite's `task.language`), the object it moves and where to, and the suite's rollout cap.
+suite's `task.language`) and the suite's rollout cap. What a task asks (which object goes where) is in its
+BDDL goal (`vla.envs.libero_bddl`), read by the scripted experts and never by the env's state.
 
 Caps follow the authors' LIBERO client (Adaptive-Action-Chunking/libero): 220 control steps for
-libero_spatial and 280 for libero_object, the 10 settle steps included. `tests/envs/test_libero.py`
-checks this table against the installed benchmark.
+libero_spatial, 280 for libero_object, 300 for libero_goal and 520 for libero_10, the 10 settle steps
+included. `tests/envs/test_libero.py` checks this table against the installed benchmark.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-SUITE_CAPS = {"libero_spatial": 220, "libero_object": 280}
+SUITE_CAPS = {"libero_spatial": 220, "libero_object": 280, "libero_goal": 300, "libero_10": 520}
 WAIT_STEPS = 10  # steps of the dummy action while objects settle, counted in the cap
 DUMMY_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)  # no motion, gripper open
 NUM_OFFICIAL_STATES = 50
@@ -22,8 +23,6 @@ class LiberoTask:
     suite: str
     index: int
     instruction: str
-    target: str  # the object the task moves (its bddl instance name: also its observation-key prefix)
-    goal: str  # where it goes: the plate (spatial) or the basket (object)
 
     @property
     def name(self) -> str:
@@ -47,35 +46,55 @@ _SPATIAL = [
     "on the wooden cabinet",
 ]
 _OBJECT = [
-    ("alphabet soup", "alphabet_soup_1"),
-    ("cream cheese", "cream_cheese_1"),
-    ("salad dressing", "salad_dressing_1"),
-    ("bbq sauce", "bbq_sauce_1"),
-    ("ketchup", "ketchup_1"),
-    ("tomato sauce", "tomato_sauce_1"),
-    ("butter", "butter_1"),
-    ("milk", "milk_1"),
-    ("chocolate pudding", "chocolate_pudding_1"),
-    ("orange juice", "orange_juice_1"),
+    "alphabet soup",
+    "cream cheese",
+    "salad dressing",
+    "bbq sauce",
+    "ketchup",
+    "tomato sauce",
+    "butter",
+    "milk",
+    "chocolate pudding",
+    "orange juice",
+]
+_GOAL = [
+    "open the middle drawer of the cabinet",
+    "put the bowl on the stove",
+    "put the wine bottle on top of the cabinet",
+    "open the top drawer and put the bowl inside",
+    "put the bowl on top of the cabinet",
+    "push the plate to the front of the stove",
+    "put the cream cheese in the bowl",
+    "turn on the stove",
+    "put the bowl on the plate",
+    "put the wine bottle on the rack",
+]
+_LONG = [
+    "put both the alphabet soup and the tomato sauce in the basket",
+    "put both the cream cheese box and the butter in the basket",
+    "turn on the stove and put the moka pot on it",
+    "put the black bowl in the bottom drawer of the cabinet and close it",
+    "put the white mug on the left plate and put the yellow and white mug on the right plate",
+    "pick up the book and place it in the back compartment of the caddy",
+    "put the white mug on the plate and put the chocolate pudding to the right of the plate",
+    "put both the alphabet soup and the cream cheese box in the basket",
+    "put both moka pots on the stove",
+    "put the yellow and white mug in the microwave and close it",
 ]
 
 LIBERO_TASKS: dict[str, LiberoTask] = {
     t.name: t
     for t in [
         *(
-            LiberoTask(
-                "libero_spatial",
-                i,
-                f"pick up the black bowl {where} and place it on the plate",
-                "akita_black_bowl_1",
-                "plate_1",
-            )
+            LiberoTask("libero_spatial", i, f"pick up the black bowl {where} and place it on the plate")
             for i, where in enumerate(_SPATIAL)
         ),
         *(
-            LiberoTask("libero_object", i, f"pick up the {what} and place it in the basket", obj, "basket_1")
-            for i, (what, obj) in enumerate(_OBJECT)
+            LiberoTask("libero_object", i, f"pick up the {what} and place it in the basket")
+            for i, what in enumerate(_OBJECT)
         ),
+        *(LiberoTask("libero_goal", i, text) for i, text in enumerate(_GOAL)),
+        *(LiberoTask("libero_10", i, text) for i, text in enumerate(_LONG)),
     ]
 }
 

@@ -29,7 +29,7 @@ TASKS: dict[str, TaskSpec] = {
 def _libero_specs() -> dict[str, TaskSpec]:
     from vla.envs.libero_tasks import LIBERO_TASKS
 
-    return {n: TaskSpec(n, t.instruction, t.cap, f"{t.target}_pos") for n, t in LIBERO_TASKS.items()}
+    return {n: TaskSpec(n, t.instruction, t.cap, None) for n, t in LIBERO_TASKS.items()}  # no perturbations
 
 
 TASKS.update(_libero_specs())  # LIBERO tasks are named <suite>-<index>, e.g. libero_spatial-0

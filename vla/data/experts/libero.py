@@ -18,7 +18,16 @@ import numpy as np
 from vla.data.experts.base import CLOSE, register_expert
 from vla.data.experts.geometry import gripper_yaw, nearest_yaw, rotate_towards, top_down, within, yaw_error
 from vla.data.experts.phases import GRASP_PHASES, PhasedExpert
+from vla.envs.libero import task_goal
 from vla.envs.libero_tasks import LIBERO_TASKS
+
+
+def owner(place: str, instances) -> str:
+    """The instance a BDDL place belongs to: itself, or the one whose region it is (basket_1_contain_region)."""
+    names = sorted((n for n in instances if place == n or place.startswith(f"{n}_")), key=len)
+    if not names:
+        raise ValueError(f"no instance owns the place {place!r} (instances: {sorted(instances)})")
+    return names[-1]
 
 
 def body_geoms(sim, root_body: str) -> list[int]:
@@ -83,7 +92,8 @@ class LiberoPickPlaceExpert(PhasedExpert):
 
     def plan(self, env, obs: dict) -> None:
         task = LIBERO_TASKS[self.task]
-        self.target, self.goal = task.target, task.goal
+        (move,) = task_goal(self.task)  # (On bowl plate) or (In item basket_1_contain_region)
+        self.target, self.goal = move.args[0], owner(move.args[1], env.objects_dict)
         self.is_bowl = task.suite == "libero_spatial"
         sim = env.sim
         self.target_geoms = body_geoms(sim, env.objects_dict[self.target].root_body)
@@ -160,5 +170,6 @@ def _register(name: str) -> None:
     _Expert.__name__ = _Expert.__qualname__ = f"LiberoExpert_{name.replace('-', '_')}"
 
 
-for _name in LIBERO_TASKS:
-    _register(_name)
+for _name, _task in LIBERO_TASKS.items():
+    if _task.suite in ("libero_spatial", "libero_object"):
+        _register(_name)
