@@ -29,7 +29,7 @@ def test_our_table_is_the_installed_suites() -> None:
 
     assert {t.suite for t in LIBERO_TASKS.values()} == set(SUITE_CAPS)
     for name, task in LIBERO_TASKS.items():
-        bddl, init, language = _task_files(name)
+        _, init, language = _task_files(name)
         assert language == task.instruction, name
         assert official_states(name).shape[0] == 50, init
     assert len(LIBERO_TASKS) == 40 and SUITE_CAPS["libero_goal"] == 300 and SUITE_CAPS["libero_10"] == 520
