@@ -25,6 +25,7 @@ from vla.envs.determinism import (
     official_starts,
     save_starts,
 )
+from vla.envs.libero import official_states
 from vla.envs.libero_tasks import NUM_OFFICIAL_STATES, suite_tasks
 
 
@@ -39,8 +40,9 @@ def record(out: str, suites: list[str], count: int, reverse: bool) -> None:
 
 def compare(a: str, b: str) -> None:
     first, second = load_starts(a), load_starts(b)
+    sizes = {task: official_states(task).shape[1] for task in first}  # (time, qpos, qvel) per task
     counts = {len(by_seed) for by_seed in first.values()}
-    print(format_rows(difference_rows(first, second), max(counts, default=0)))
+    print(format_rows(difference_rows(first, second, sizes), max(counts, default=0)))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from vla.envs.determinism import (
+    Row,
     Start,
     difference,
     difference_rows,
@@ -67,9 +68,10 @@ def test_starts_survive_a_file_and_the_rows_name_the_moved_states(tmp_path: Path
     path = tmp_path / "starts.npz"
     save_starts(path, old)
     again = load_starts(path)
-    assert difference_rows(old, again) == [("libero_spatial-4", [], 0.0)]
-    new = {"libero_spatial-4": {-1: start([1.0], eef=[2.0]), -2: start([3.5], eef=[4.0])}}
-    assert difference_rows(again, new) == [("libero_spatial-4", [1], 0.5)]
+    assert difference_rows(old, again) == [Row("libero_spatial-4", [], 0.0, None)]
+    new = {"libero_spatial-4": {-1: start([1.0, 5.0], eef=[2.0]), -2: start([3.0, 6.0], eef=[4.5])}}
+    wider = {"libero_spatial-4": {-1: start([1.0, 5.0], eef=[2.0]), -2: start([3.0, 6.25], eef=[4.0])}}
+    assert difference_rows(new, wider, {"libero_spatial-4": 1}) == [Row("libero_spatial-4", [1], 0.5, 0.0)]
     with pytest.raises(ValueError, match=r"no task \['libero_spatial-4'\]"):
         difference_rows(old, {})
 

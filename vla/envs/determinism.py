@@ -13,7 +13,7 @@ the script also runs on code from before the fix.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,11 +142,24 @@ def official_starts(task: str, count: int, reverse: bool = False) -> dict[int, S
         env.close()
 
 
+@dataclass(frozen=True)
+class Row:
+    """One task's comparison: the official state indices whose starts differ, the largest difference
+    over the whole start, and over its (time, qpos, qvel) head alone when its size is known."""
+
+    task: str
+    indices: list[int]
+    largest: float
+    largest_in_state: float | None
+
+
 def difference_rows(
-    a: dict[str, dict[int, Start]], b: dict[str, dict[int, Start]]
-) -> list[tuple[str, list[int], float]]:
-    """(task, official state indices whose starts differ, the largest difference) for every task of `a`,
-    which `b` must hold with the same seeds."""
+    a: dict[str, dict[int, Start]],
+    b: dict[str, dict[int, Start]],
+    state_sizes: Mapping[str, int] | None = None,
+) -> list[Row]:
+    """A Row for every task of `a`, which `b` must hold with the same seeds. `state_sizes[task]` is the
+    length of the task's (time, qpos, qvel), which leads MuJoCo's integration state."""
     from vla.envs.libero_tasks import official_index
 
     missing = sorted(set(a) - set(b))
@@ -156,14 +169,27 @@ def difference_rows(
     for task in a:
         gaps = differing(a[task], b[task])
         indices = sorted(index for index in map(official_index, gaps) if index is not None)
-        rows.append((task, indices, max(gaps.values(), default=0.0)))
+        size = None if state_sizes is None else state_sizes[task]
+        in_state = None
+        if size is not None:
+            in_state = max(
+                (_gap(a[task][s].state[:size], b[task][s].state[:size]) for s in gaps), default=0.0
+            )
+        rows.append(Row(task, indices, max(gaps.values(), default=0.0), in_state))
     return rows
 
 
-def format_rows(rows: list[tuple[str, list[int], float]], count: int) -> str:
-    """A markdown table: task, the states that differ (of `count`), their largest difference."""
-    lines = ["| task | states differing | which (indices) | max abs difference |", "|---|---|---|---|"]
-    for task, indices, gap in rows:
-        which = ", ".join(map(str, indices)) or "-"
-        lines.append(f"| {task} | {len(indices)} / {count} | {which} | {gap:.3g} |")
+def format_rows(rows: list[Row], count: int) -> str:
+    """A markdown table: task, the states that differ (of `count`), their largest differences."""
+    lines = [
+        "| task | states differing | which (indices) | max abs difference: (time, qpos, qvel) | "
+        "whole start (+ body poses, observation) |",
+        "|---|---|---|---|---|",
+    ]
+    for row in rows:
+        which = ", ".join(map(str, row.indices)) or "-"
+        in_state = "-" if row.largest_in_state is None else f"{row.largest_in_state:.3g}"
+        lines.append(
+            f"| {row.task} | {len(row.indices)} / {count} | {which} | {in_state} | {row.largest:.3g} |"
+        )
     return "\n".join(lines)
