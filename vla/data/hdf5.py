@@ -12,10 +12,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from vla.utils.fingerprint import array_digest, combine, dataset_fingerprint
 from vla.utils.io import OutputExistsError, atomic_path
 
 IMAGE_COMPRESSION = {"compression": "gzip", "compression_opts": 4}
 ACTION_TOLERANCE = 0.05  # relative slack on the controller range: clipping noise, not garbage
+PROVENANCE_ATTR = "vla_provenance"  # data.attrs: JSON of the dataset's fingerprint and what made it
 
 
 class DatasetError(ValueError):
@@ -66,20 +68,39 @@ class Episode:
         return len(self.actions)
 
 
-def _write_episode(group: h5py.Group, ep: Episode) -> None:
+def _stored_arrays(ep: Episode) -> dict[str, np.ndarray]:
+    """An episode's arrays as the file stores them (its dtypes), by their names in the file."""
+    arrays = {
+        "actions": ep.actions.astype(np.float32),
+        "rewards": ep.rewards.astype(np.float32),
+        "dones": ep.dones.astype(np.int64),
+        "states": ep.states.astype(np.float64),
+    }
+    return arrays | {f"obs/{k}": np.asarray(v) for k, v in ep.obs.items()}
+
+
+def _write_episode(group: h5py.Group, ep: Episode) -> str:
+    """Write `ep` into `group`; the digest of what was written (`episode_digest`)."""
     group.attrs["num_samples"] = len(ep)
     for key, value in ep.attrs.items():
         group.attrs[key] = value
-    group.create_dataset("actions", data=ep.actions.astype(np.float32))
-    group.create_dataset("rewards", data=ep.rewards.astype(np.float32))
-    group.create_dataset("dones", data=ep.dones.astype(np.int64))
-    group.create_dataset("states", data=ep.states.astype(np.float64))
-    obs = group.create_group("obs")
-    for key, value in ep.obs.items():
-        if value.dtype == np.uint8 and value.ndim == 4:  # images [T, H, W, C]: chunk per frame
-            obs.create_dataset(key, data=value, chunks=(1, *value.shape[1:]), **IMAGE_COMPRESSION)
+    arrays = _stored_arrays(ep)
+    group.create_group("obs")
+    for name, value in arrays.items():
+        if name.startswith("obs/") and value.dtype == np.uint8 and value.ndim == 4:  # images: chunk per frame
+            group.create_dataset(name, data=value, chunks=(1, *value.shape[1:]), **IMAGE_COMPRESSION)
         else:
-            obs.create_dataset(key, data=value)
+            group.create_dataset(name, data=value)
+    return array_digest(arrays)
+
+
+def episode_digest(group: h5py.Group) -> str:
+    """The content hash of one stored episode: actions, rewards, dones, states and every observation,
+    by name, with dtypes and shapes (`vla.utils.fingerprint.array_digest`); attributes are not content."""
+    arrays = {name: group[name][()] for name in ("actions", "rewards", "dones", "states") if name in group}
+    if "obs" in group:
+        arrays |= {f"obs/{k}": group["obs"][k][()] for k in group["obs"]}
+    return array_digest(arrays)
 
 
 def _read_episode(group: h5py.Group, obs_keys: Sequence[str] | None = None) -> Episode:
@@ -184,25 +205,64 @@ def write_dataset(
     env_args: dict,
     valid_fraction: float = 0.0,
     overwrite: bool = False,
+    provenance: dict | None = None,
 ) -> int:
     """Write a robomimic-layout file atomically; returns the number of demos written. An existing file is
-    replaced only when it is a dataset and `overwrite` is set (`check_dataset_target`)."""
+    replaced only when it is a dataset and `overwrite` is set (`check_dataset_target`). With `provenance`
+    ({config, code, ...}: what made the episodes), data.attrs[PROVENANCE_ATTR] records it with the
+    episodes' digests and the dataset's fingerprint (`provenance_record`)."""
     check_dataset_target(path, overwrite)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         data = f.create_group("data")
         data.attrs["env_args"] = json.dumps(env_args)
-        names, total = [], 0
+        names, digests, total = [], [], 0
         for i, ep in enumerate(episodes):
             name = f"demo_{i}"
-            _write_episode(data.create_group(name), ep)
+            digests.append(_write_episode(data.create_group(name), ep))
             names.append(name)
             total += len(ep)
         data.attrs["total"] = total
+        if provenance is not None:
+            data.attrs[PROVENANCE_ATTR] = json.dumps(provenance_record(digests, provenance))
         n_valid = round(len(names) * valid_fraction)
         mask = f.create_group("mask")
         mask.create_dataset("train", data=np.array(names[n_valid:], dtype="S"))
         mask.create_dataset("valid", data=np.array(names[:n_valid], dtype="S"))
     return len(names)
+
+
+def provenance_record(digests: list[str], made_by: dict) -> dict:
+    """What data.attrs[PROVENANCE_ATTR] holds: `made_by` (config, code, ...), the episodes' digests in
+    order, their combined content hash and the fingerprint over content, config and code."""
+    content = combine(digests)
+    config, code = made_by.get("config") or {}, made_by.get("code") or {}
+    fingerprint = dataset_fingerprint(content, config, code)
+    return {**made_by, "fingerprint": fingerprint, "content": content, "episodes": digests}
+
+
+def read_provenance(path: str | Path) -> dict | None:
+    """The dataset's recorded provenance (`write_dataset(provenance=...)`); None for a file without one
+    (written before fingerprints existed, or by another tool)."""
+    with open_hdf5(path) as f:
+        if "data" not in f:
+            raise DatasetError(f"{path} has no 'data' group: not a robomimic-format file")
+        text = f["data"].attrs.get(PROVENANCE_ATTR)
+    if text is None:
+        return None
+    try:
+        record = json.loads(text)
+    except ValueError as err:
+        raise DatasetError(f"{path}: data.attrs['{PROVENANCE_ATTR}'] is not JSON ({err})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("fingerprint"), str):
+        raise DatasetError(f"{path}: data.attrs['{PROVENANCE_ATTR}'] must be a mapping with a 'fingerprint'")
+    return record
+
+
+def content_digests(path: str | Path) -> list[str]:
+    """Every demo's `episode_digest`, recomputed from the file in robomimic's order: a recorded
+    fingerprint checked against the bytes, or the content of a file that records none."""
+    with open_hdf5(path) as f:
+        return [episode_digest(f["data"][name]) for name in demo_names(f)]
 
 
 def demo_names(f: h5py.File) -> list[str]:
