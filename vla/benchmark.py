@@ -27,6 +27,7 @@ from vla.grid import BenchmarkConfig, GridPart, benchmark_config  # noqa: F401 (
 from vla.protocol import block_seed
 from vla.registration import deviations, read_registration
 from vla.scheduler import Job, make_executor, run_jobs
+from vla.utils.fingerprint import portable_path
 from vla.utils.io import atomic_path
 
 ROOT = Path(__file__).resolve().parents[1]  # the repository: scripts/ and configs/
@@ -61,7 +62,7 @@ def _training_jobs(cfg: BenchmarkConfig, python: str, tasks: set[str] | None = N
             argv += [f"hydra.run.dir={out}", *([f"env.task={policy}"] if single_task else [])]
             argv += cfg.train_overrides
             name = f"train_{policy}_seed{seed}" if policy else f"train_seed{seed}"
-            jobs.append(Job(name, [*argv, *extra], out / "done.json"))
+            jobs.append(Job(name, [*argv, *extra], out / "done.json", root=root))
     return jobs
 
 
@@ -153,7 +154,7 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
                     f"train_{policy}_seed{seed}",
                 )
                 argv.append(f"metrics_file={metrics}")
-            jobs.append(Job(name, argv, out / metrics, after=[after], inputs=[ckpt]))
+            jobs.append(Job(name, argv, out / metrics, after=[after], inputs=[ckpt], root=root))
     return jobs
 
 
@@ -221,6 +222,7 @@ def grid_record(cfg: BenchmarkConfig) -> dict:
     """The grid as run (what grid.json holds), with `describe_grid` and, when a registration is named, the
     deviations from it."""
     record = {**dataclasses.asdict(cfg), **describe_grid(cfg)}
+    record["root"] = portable_path(cfg.root)  # relative to the checkout: the same on every clone
     if cfg.registration:
         path = Path(cfg.registration)
         if not path.exists():

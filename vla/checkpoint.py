@@ -24,6 +24,10 @@ from vla.policy import FlowPolicy
 from vla.utils.io import content_fingerprint
 
 CHECKPOINT_KEY = "vla"
+# what made the weights (vla.lit_module): datasets' fingerprints, training config and command, commit, and
+# the checkpoint's own fingerprint. Beside CHECKPOINT_KEY, not in it: the fingerprint covers the weights and
+# the policy's config only, so a retraining on another commit or machine can still match
+PROVENANCE_KEY = "vla_provenance"
 
 
 class CheckpointError(ValueError):
@@ -41,6 +45,12 @@ def policy_fingerprint(path: str | Path) -> str:
         ckpt = read_checkpoint(path)
     except CheckpointError:
         return content_fingerprint(path)
+    return checkpoint_fingerprint(ckpt)
+
+
+def checkpoint_fingerprint(ckpt: dict[str, Any]) -> str:
+    """`policy_fingerprint` of a checkpoint's contents (in memory, as Lightning is about to save them, or
+    as read): its state_dict's tensors by name, dtype and shape, and its vla entry."""
     digest = hashlib.sha256()
     for key in sorted(ckpt["state_dict"]):
         tensor = ckpt["state_dict"][key].detach().cpu().contiguous()
@@ -48,6 +58,34 @@ def policy_fingerprint(path: str | Path) -> str:
         digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes())
     digest.update(json.dumps(ckpt[CHECKPOINT_KEY], sort_keys=True, default=str).encode())
     return digest.hexdigest()
+
+
+def cite_checkpoint(path: str | Path) -> dict[str, Any]:
+    """What a record of an evaluation cites of its checkpoint: its fingerprint and, for a vla checkpoint
+    that records them, the fingerprints it was made from (datasets, code, training command), not the
+    full training config; {"fingerprint"} alone for other files or older checkpoints."""
+    path = Path(path)
+    try:
+        ckpt = read_checkpoint(path) if path.is_file() and path.suffix == ".ckpt" else None
+    except CheckpointError:
+        ckpt = None
+    if ckpt is None:
+        return {"fingerprint": policy_fingerprint(path)}
+    record = ckpt.get(PROVENANCE_KEY)
+    cited = {"fingerprint": checkpoint_fingerprint(ckpt)}
+    if isinstance(record, dict):
+        training = record.get("training") or {}
+        cited["made_from"] = {
+            "datasets": [
+                {k: d.get(k) for k in ("task", "name", "fingerprint", "content", "demos_used")}
+                for d in record.get("datasets") or []
+                if isinstance(d, dict)
+            ],
+            "code": record.get("code"),
+            "command": training.get("command"),
+            "config": training.get("config_digest"),
+        }
+    return cited
 
 
 def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:

@@ -1,19 +1,25 @@
-"""The LightningModule: flow-matching loss, optimizer and schedule from config, checkpoint payload."""
+"""The LightningModule: flow-matching loss, optimizer and schedule from config, checkpoint payload and the
+checkpoint's record of what made it (datasets' fingerprints, training config and command, commit)."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 
 import lightning as L
 import torch
 
-from vla.checkpoint import CHECKPOINT_KEY
+from vla.checkpoint import CHECKPOINT_KEY, PROVENANCE_KEY, checkpoint_fingerprint
+from vla.data.hdf5 import cite_dataset
 from vla.inference.aac import calibrate_alpha
 from vla.models.encoders import build_encoder
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.utils.config import build_dataclass
+from vla.utils.fingerprint import code_version, digest_json, portable_argv, portable_tree
 
 
 def cosine_with_warmup(step: int, total: int, warmup: int, min_ratio: float = 0.0) -> float:
@@ -58,6 +64,53 @@ def strategy_metadata(chunks: torch.Tensor) -> dict[str, float]:
     return {"aac_alpha": float(calibrate_alpha(chunks))}
 
 
+def describe_factory(factory: Callable) -> dict:
+    """An optimizer or scheduler partial as data: its target's dotted name and its arguments."""
+    func = getattr(factory, "func", factory)
+    name = f"{getattr(func, '__module__', '')}.{getattr(func, '__qualname__', type(func).__name__)}"
+    return {"target": name, "args": list(getattr(factory, "args", ())), **getattr(factory, "keywords", {})}
+
+
+def hydra_run() -> dict:
+    """The command and composed config of the scripts/train.py run in progress (Hydra's overrides and its
+    saved .hydra/config.yaml, unresolved: interpolations keep paths clone-independent); {} outside Hydra."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from omegaconf import OmegaConf
+    except ImportError:
+        return {}
+    if not HydraConfig.initialized():
+        return {}
+    hydra = HydraConfig.get()
+    out = {"command": portable_argv(["python", "scripts/train.py", *hydra.overrides.task])}
+    run_dir, subdir = OmegaConf.select(hydra, "runtime.output_dir"), OmegaConf.select(hydra, "output_subdir")
+    saved = Path(run_dir) / subdir / "config.yaml" if run_dir and subdir else None
+    if saved is not None and saved.is_file():
+        config = portable_tree(OmegaConf.to_container(OmegaConf.load(saved), resolve=False))
+        out |= {"config": config, "config_digest": digest_json(config)}
+    return out
+
+
+def training_record(module: VLALitModule) -> dict:
+    """What a checkpoint records of the run that made it: the datasets it trained on (`cite_dataset`),
+    the training config (the module's settings, the data config and, under scripts/train.py, the command
+    and composed config) and the commit of the code (`vla.utils.fingerprint.code_version`)."""
+    datamodule = module.trainer.datamodule
+    data_cfg = getattr(datamodule, "cfg", None)
+    used = getattr(data_cfg, "num_demos", None)
+    datasets = [cite_dataset(path, task, used) for task, path in getattr(datamodule, "dataset_paths", [])]
+    training = {
+        "seed": module.seed,
+        "ema_decay": module.ema_decay,
+        "optimizer": describe_factory(module.optimizer_factory),
+        "scheduler": describe_factory(module.scheduler_factory),
+        "data": portable_tree(dataclasses.asdict(data_cfg)) if dataclasses.is_dataclass(data_cfg) else None,
+        **hydra_run(),
+    }
+    record = {"datasets": datasets, "training": training, "code": code_version()}
+    return json.loads(json.dumps(record, default=str))  # plain data: read back with weights_only=True
+
+
 class VLALitModule(L.LightningModule):
     """The policy is built in `setup` because its input dims and normalizer come from the data."""
 
@@ -86,6 +139,7 @@ class VLALitModule(L.LightningModule):
         self.seed = seed
         self.policy: FlowPolicy | None = None
         self.ema: torch.optim.swa_utils.AveragedModel | None = None
+        self.provenance: dict | None = None  # training_record, once the data is known
 
     def setup(self, stage: str) -> None:
         if self.policy is not None:
@@ -95,6 +149,7 @@ class VLALitModule(L.LightningModule):
         self.policy = FlowPolicy(self.policy_cfg, inputs.spec, encoder=encoder)
         self.policy.fit_normalizers(inputs.states, inputs.actions)
         self.policy.strategy_metadata = strategy_metadata(inputs.chunks)
+        self.provenance = training_record(self)
         if self.ema_decay is not None:
             from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
@@ -139,3 +194,8 @@ class VLALitModule(L.LightningModule):
         if self.policy.encoder is not None:  # to detect a changed local model folder at load time
             payload["encoder_spec"] = self.policy.encoder.spec()
         checkpoint[CHECKPOINT_KEY] = payload
+        if self.provenance is not None:  # the fingerprint of exactly what is being saved
+            checkpoint[PROVENANCE_KEY] = {
+                **self.provenance,
+                "fingerprint": checkpoint_fingerprint(checkpoint),
+            }

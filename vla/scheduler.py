@@ -14,6 +14,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from vla.utils.fingerprint import portable_argv, portable_path, resolve_portable
 from vla.utils.io import atomic_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,6 +27,7 @@ class Job:
     done: Path  # exists once the job has finished
     after: list[str] = field(default_factory=list)  # jobs that must finish first
     inputs: list[Path] = field(default_factory=list)  # files it reads (a checkpoint): rewritten -> run again
+    root: Path | None = None  # the grid's output root: its job file writes paths under it as <root>/...
 
 
 def _job_file(job: Job) -> Path:
@@ -41,10 +43,28 @@ def _fingerprints(paths: list[Path]) -> dict[str, str]:
     return {str(p): policy_fingerprint(p) for p in paths if p.exists()}
 
 
-def _same_inputs(recorded: dict, paths: list[Path]) -> bool:
+def _same_inputs(recorded: dict, root: Path | None) -> bool:
+    """The recorded inputs (paths as written, absolute in older job files) still hold what they held."""
+    paths = {key: resolve_portable(key, root) for key in recorded}
     if all(isinstance(v, int) for v in recorded.values()):  # job files that kept mtimes (older runs)
-        return recorded == {str(p): p.stat().st_mtime_ns for p in paths if p.exists()}
-    return recorded == _fingerprints(paths)
+        return recorded == {k: p.stat().st_mtime_ns for k, p in paths.items() if p.exists()}
+    now = _fingerprints([p for p in paths.values() if p.exists()])
+    return recorded == {k: now[str(p)] for k, p in paths.items() if str(p) in now}
+
+
+def job_record(job: Job, seconds: float) -> dict:
+    """A finished job's file: its command and inputs with paths under the root and the checkout relative
+    (never this machine's absolute paths), each input's fingerprint and what that input cites of its own
+    making (`vla.checkpoint.cite_checkpoint`: datasets, commit, training command)."""
+    from vla.checkpoint import cite_checkpoint  # torch: only when a job has inputs
+
+    cited = {portable_path(p, job.root): cite_checkpoint(p) for p in job.inputs if p.exists()}
+    return {
+        "argv": portable_argv(job.argv, job.root),
+        "seconds": round(seconds),
+        "inputs": {k: c["fingerprint"] for k, c in cited.items()},
+        "cites": cited,
+    }
 
 
 def is_done(job: Job) -> bool:
@@ -57,9 +77,9 @@ def is_done(job: Job) -> bool:
     if not recorded.exists():  # finished before job files were kept
         return True
     info = json.loads(recorded.read_text())
-    if info["argv"][1:] != job.argv[1:]:  # the interpreter may differ
+    if portable_argv(info["argv"], job.root)[1:] != portable_argv(job.argv, job.root)[1:]:  # any interpreter
         return False
-    return "inputs" not in info or _same_inputs(info["inputs"], [Path(p) for p in info["inputs"]])
+    return "inputs" not in info or _same_inputs(info["inputs"], job.root)
 
 
 def _resume_training(job: Job) -> list[str]:
@@ -86,9 +106,7 @@ def run_job(job: Job, log_dir: Path) -> float:
     if not job.done.exists():
         raise RuntimeError(f"benchmark job {job.name} exited 0 but left no {job.done}; see {log}")
     with atomic_path(_job_file(job)) as tmp:
-        tmp.write_text(
-            json.dumps({"argv": job.argv, "seconds": round(seconds), "inputs": _fingerprints(job.inputs)})
-        )
+        tmp.write_text(json.dumps(job_record(job, seconds)))
     return seconds
 
 

@@ -265,6 +265,19 @@ def content_digests(path: str | Path) -> list[str]:
         return [episode_digest(f["data"][name]) for name in demo_names(f)]
 
 
+def cite_dataset(path: str | Path, task: str | None = None, demos_used: int | None = None) -> dict:
+    """What a checkpoint's record cites of a dataset it trained on: its file name, task, fingerprint,
+    content hash and episodes' digests, and what made it; for a file that records no provenance the content
+    is recomputed from its bytes and the fingerprint is None (nothing says which code or config made it)."""
+    record = read_provenance(path)
+    cited = {"task": task, "name": Path(path).name, "demos_used": demos_used}
+    if record is None:
+        digests = content_digests(path)
+        return {**cited, "fingerprint": None, "content": combine(digests), "episodes": digests}
+    keys = ("fingerprint", "content", "episodes", "config", "code")
+    return {**cited, **{k: record.get(k) for k in keys}}
+
+
 def demo_names(f: h5py.File) -> list[str]:
     """Demo groups sorted by index (robomimic's order), not lexicographically."""
     if "data" not in f:

@@ -146,6 +146,15 @@ def portable_argv(argv: Sequence[str], root: str | os.PathLike | None = None) ->
     return ["python", *(one(a) for a in argv[1:])] if argv else []
 
 
+def portable_tree(value, root: str | os.PathLike | None = None):
+    """A config as a record writes it: every string that is an absolute path through `portable_path`."""
+    if isinstance(value, Mapping):
+        return {k: portable_tree(v, root) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [portable_tree(v, root) for v in value]
+    return portable_path(value, root) if isinstance(value, str) and os.path.isabs(value) else value
+
+
 def resolve_portable(text: str, root: str | os.PathLike | None) -> Path:
     """The path a record's `portable_path` stands for on this machine: <root>/x under `root`, a relative
     path under the checkout."""
