@@ -16,6 +16,7 @@ tasks: null              # list of task names; null = [env.task]
 out_path: ${paths.data_dir}/demos/${env.task}.hdf5   # resolved per task
 max_attempts_factor: 2.0 # give up after num_demos * this many attempts
 progress: true
+mix_versions: false      # true: resume from shards of other expert/env code or settings (each one named)
 noise:                   # ExpertNoise: how varied the demonstrations are (all zeros: deterministic)
   action_std: 0.05
   speed_range: [0.5, 1.0]

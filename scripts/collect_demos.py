@@ -21,7 +21,7 @@ from vla.envs import get_task
 from vla.utils.cli import run_cli
 from vla.utils.config import build_dataclass, to_plain
 
-COLLECT_KEYS = ("num_demos", "out_path", "workers", "seed", "noise", "max_attempts_factor")
+COLLECT_KEYS = ("num_demos", "out_path", "workers", "seed", "noise", "max_attempts_factor", "mix_versions")
 TOP_LEVEL_KEYS = {"env", "paths", "task_name", "tasks", "progress", *COLLECT_KEYS}
 
 
