@@ -12,7 +12,7 @@ import argparse
 import sys
 
 from vla.data.datamodule import episode_instruction
-from vla.data.hdf5 import DatasetError, read_dataset, read_env_args, write_dataset
+from vla.data.hdf5 import DatasetError, read_dataset, read_env_args, read_provenance, write_dataset
 from vla.data.lerobot import export_lerobot
 from vla.data.lerobot_import import import_lerobot
 from vla.policy import PolicyConfig
@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> None:
             state_keys=keys,
             env_args=read_env_args(args.hdf5),
             overwrite=args.overwrite,
+            source=read_provenance(args.hdf5),
         )
         print(f"wrote {len(episodes)} episodes to {root}")
     else:

@@ -79,6 +79,11 @@ def _stored_arrays(ep: Episode) -> dict[str, np.ndarray]:
     return arrays | {f"obs/{k}": np.asarray(v) for k, v in ep.obs.items()}
 
 
+def episode_content(ep: Episode) -> str:
+    """The `episode_digest` `ep` gets once written: a copy elsewhere (an export) cites the same content."""
+    return array_digest(_stored_arrays(ep))
+
+
 def _write_episode(group: h5py.Group, ep: Episode) -> str:
     """Write `ep` into `group`; the digest of what was written (`episode_digest`)."""
     group.attrs["num_samples"] = len(ep)

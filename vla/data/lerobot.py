@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vla.data.hdf5 import DatasetError, Episode
+from vla.data.hdf5 import DatasetError, Episode, episode_content
+from vla.utils.fingerprint import code_version, combine
 from vla.utils.io import atomic_dir
 
 CODEBASE_VERSION = "v3.0"
@@ -108,10 +109,12 @@ def export_lerobot(
     robot_type: str = "panda",
     env_args: dict | None = None,
     overwrite: bool = False,
+    source: dict | None = None,
 ) -> Path:
     """Write `episodes` as a LeRobotDataset v3.0 at `out_dir`, swapped in once complete. An existing
     `out_dir` is replaced only when it is a previous export and `overwrite` is set (never a folder vla did
-    not write: vla.utils.io.atomic_dir)."""
+    not write: vla.utils.io.atomic_dir). info.json's `vla.provenance` (`export_provenance`) cites the
+    episodes' content and the `source` dataset's recorded provenance (vla.data.hdf5.read_provenance)."""
     import imageio.v2 as imageio
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -263,11 +266,28 @@ def export_lerobot(
             "data_path": DATA_PATH,
             "video_path": VIDEO_PATH if cameras else None,
             "features": features,
-            "vla": {"state_keys": keys, "cameras": cameras, "env_args": env_args or {}},
+            "vla": {
+                "state_keys": keys,
+                "cameras": cameras,
+                "env_args": env_args or {},
+                "provenance": export_provenance(episodes, source),
+            },
         }
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2) + "\n")
         (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
     return final
+
+
+def export_provenance(episodes: Sequence[Episode], source: dict | None) -> dict:
+    """What an export records of its making: the episodes' content hash (equal to the source file's
+    `content` when every demo of it is exported), the source's fingerprint and what made it (None for a
+    source that records none), and the code that exported it."""
+    made = {k: source.get(k) for k in ("fingerprint", "content", "config", "code")} if source else None
+    return {
+        "content": combine(episode_content(ep) for ep in episodes),
+        "source": made,
+        "code": code_version(),
+    }
 
 
 def _is_our_export(path: Path) -> bool:
