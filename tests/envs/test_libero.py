@@ -141,14 +141,20 @@ def test_a_gymnasium_id_passes_the_env_checker() -> None:
 
     import vla  # noqa: F401  (registers the ids)
 
-    env = gymnasium.make("vla/libero_spatial-0-v0")
-    check_env(env.unwrapped, skip_render_check=True)
-    _, info = env.reset(options={"episode_seed": official_seed(3)})
-    assert (
-        info["seed"] == official_seed(3)
-        and info["instruction"] == LIBERO_TASKS["libero_spatial-0"].instruction
-    )
-    env.close()
+    for task in ("libero_spatial-0", "libero_goal-5", "libero_10-8"):
+        env = gymnasium.make(f"vla/{task}-v0")
+        check_env(env.unwrapped, skip_render_check=True)
+        first, info = env.reset(options={"episode_seed": official_seed(3)})
+        assert info["seed"] == official_seed(3) and info["instruction"] == LIBERO_TASKS[task].instruction
+        state = env.unwrapped.get_state()  # a start taken again, in the same scene (its fixtures)
+        options = {"episode_seed": official_seed(3), "sim_state": state}
+        again, twice = env.reset(options=options)[0], env.reset(options=options)[0]
+        np.testing.assert_array_equal(again["object-state"], twice["object-state"])
+        np.testing.assert_array_equal(env.unwrapped.get_state(), state)
+        # after a step MuJoCo's body poses are those before the step's integration; after a set, those of
+        # the state: the same state's observation differs by one step of motion at most
+        np.testing.assert_allclose(again["object-state"], first["object-state"], atol=1e-5)
+        env.close()
 
 
 @pytest.mark.slow

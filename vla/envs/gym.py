@@ -5,7 +5,8 @@ Observations are a Dict of float32 state arrays (and uint8 camera images when `c
 the 7-D OSC delta in [-1, 1]. `reset(seed=s)` is `RobosuiteEnv.reset(s)`: the same initial state the
 benchmark's episodes start from; without a seed one is drawn from the env's own generator.
 `options={"episode_seed": s}` takes any of our episode seeds, also the negative ones that start a LIBERO
-task from its official init states (`vla.envs.libero.official_seed`).
+task from its official init states (`vla.envs.libero.official_seed`). On a LIBERO task,
+`options={"sim_state": s}` starts from a simulator state that `get_state()` returned.
 `terminated` is task success, `truncated` the rollout cap, which the registered spec also carries as
 `max_episode_steps` (`lerobot-eval` reads it). `obs_format="lerobot"` gives LeRobot's gym observation
 keys: `agent_pos` (the state keys concatenated) and `pixels` ({camera: image}).
@@ -93,10 +94,15 @@ class VLAEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
-        if options and "episode_seed" in options:  # any of our seeds, e.g. a LIBERO official state's (< 0)
-            episode_seed = int(options["episode_seed"])
-        obs = self._observe(self.env.reset(episode_seed))
-        return obs, {"seed": episode_seed, "instruction": self.env.instruction}
+        options = dict(options or {})
+        if "episode_seed" in options:  # any of our seeds, e.g. a LIBERO official state's (< 0)
+            episode_seed = int(options.pop("episode_seed"))
+        raw = self.env.reset(episode_seed, options=options or None)  # a start state: LIBERO kinds only
+        return self._observe(raw), {"seed": episode_seed, "instruction": self.env.instruction}
+
+    def get_state(self) -> np.ndarray:
+        """The simulator state now: what `reset(options={"sim_state": ...})` takes (LIBERO tasks)."""
+        return self.env.get_state()
 
     def step(self, action) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         raw, reward, _, info = self.env.step(np.asarray(action, dtype=np.float64))

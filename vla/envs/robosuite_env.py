@@ -92,8 +92,13 @@ class RobosuiteEnv:
     def instruction(self) -> str:
         return self.spec.instruction
 
-    def reset(self, seed: int) -> dict[str, np.ndarray]:
+    def reset(self, seed: int, options: dict | None = None) -> dict[str, np.ndarray]:
         from vla.envs.perturb import Perturber
+
+        if options:
+            raise ValueError(
+                f"{self.cfg.task}: reset takes no options {sorted(options)} (a robosuite task starts from its seed)"
+            )
 
         # drawn from the episode seed alone: every strategy meets the same perturbations
         self.perturber = Perturber(self.perturb_cfg, seed)
