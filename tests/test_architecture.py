@@ -190,6 +190,7 @@ FLOORS = [
         "vla.grid",
         "vla.benchmark",
         "vla.perf",
+        "vla.provenance",
     ],  # orchestration
     ["vla.train"],
 ]

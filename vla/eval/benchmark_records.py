@@ -13,6 +13,7 @@ from vla.eval.records import read_episodes_csv, read_records_csv
 from vla.types import EpisodeResult, ReplanRecord
 
 BLOCK_GLOB = "*/*/seed*/noise*/*/episodes.csv*"
+JOB_GLOB = "*/*/seed*/noise*/metrics*.job.json"  # an evaluation's job file (vla.scheduler.job_record)
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,23 @@ RecordsByCell = dict[tuple[Block, str, str], list[ReplanRecord]]  # (block, task
 
 def is_benchmark_root(root: str | Path) -> bool:
     return any(Path(root).glob(BLOCK_GLOB))
+
+
+def job_files(root: str | Path) -> dict[str, dict]:
+    """Every evaluation's job file under `root` (a benchmark root or its records copy), by its path
+    relative to `root`: the command it ran, and the fingerprint and making of each checkpoint it read
+    (`inputs`, `cites`; absolute paths and mtimes in files written before fingerprints were portable)."""
+    root = Path(root)
+    found = {}
+    for path in sorted(root.glob(JOB_GLOB)):
+        try:
+            record = json.loads(path.read_text())
+        except ValueError as err:
+            raise ValueError(f"{path}: not a job file (not JSON: {err})") from None
+        if not isinstance(record, dict) or not isinstance(record.get("argv"), list):
+            raise ValueError(f"{path}: not a job file (expected a mapping with an 'argv' list)")
+        found[path.relative_to(root).as_posix()] = record
+    return found
 
 
 def load_benchmark(
