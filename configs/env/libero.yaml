@@ -1,7 +1,8 @@
 # A LIBERO task (vla.envs.libero) under the AAC authors' protocol: official init states for the main set
-# (negative episode seeds), 10 settle steps, the suite's cap (220 spatial, 280 object), success = LIBERO's done.
+# (negative episode seeds), 10 settle steps, the suite's cap (220 spatial, 280 object, 300 goal, 520 libero_10,
+# the settle steps included), success = LIBERO's done.
 _target_: vla.envs.EnvConfig
-task: libero_spatial-0   # <suite>-<index>: libero_spatial-0..9, libero_object-0..9
+task: libero_spatial-0   # <suite>-<index>: libero_spatial, libero_object, libero_goal, libero_10; 0..9
 robot: Panda
 controller: BASIC        # unused: LIBERO builds its own OSC_POSE controller
 horizon: null            # the suite's cap

@@ -1,7 +1,8 @@
 # @package _global_
 # One language-conditioned policy for the 10 tasks of libero_spatial, as the paper trains one per suite:
-# the frozen, pretrained MiniLM instruction tokens plus low-dim state (proprioception, and the poses of
-# the object the instruction names and of its goal), the MLP flow head. 50 scripted demonstrations per
+# the frozen, pretrained MiniLM instruction tokens plus low-dim state (proprioception, and every object and
+# fixture of the suite's scenes in one fixed layout: vla.envs.libero_scene; nothing in it names the task,
+# so the instruction alone says what to do), the MLP flow head. 50 scripted demonstrations per
 # task (LIBERO's count), collected from sampled placements, never the official init states.
 defaults:
   - override /env: libero
