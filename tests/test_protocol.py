@@ -331,3 +331,32 @@ def test_fixed_caps_are_reported_against_the_pilot_not_refused(tmp_path: Path) -
         register(tmp_path, {"parts": parts}, caps, path)
     register(tmp_path, {"parts": parts, "fixed_caps": True}, caps, path)
     assert "| Stack | 600 | 449.5 | 599 | 1 |" in path.read_text()
+
+
+def test_near_cap_counts_lengths_in_the_steps_the_cap_counts() -> None:
+    """A LIBERO episode's recorded length leaves out its 10 wait steps, which the suite's cap counts (a
+    failure stops at 210 of 220): the last 10% of a cap of 220 is the last 22 steps with them, recorded
+    lengths 189-210. A robosuite length is the whole episode (no wait steps): 91-100 of a cap of 100."""
+    from vla.protocol import cap_steps, wait_steps
+
+    assert (
+        wait_steps("libero_spatial-8") == 10 and wait_steps("libero_10-3") == 10 and wait_steps("Lift") == 0
+    )
+    late = episodes("libero_spatial-8", "fixed_h16", [(True, 189), (True, 188), (False, 210)])
+    assert [cap_steps(r) for r in late] == [199, 198, 220]
+    report = check_caps(late, {"libero_spatial-8": 220}, strict=False)["libero_spatial-8"]
+    assert report["near_cap"] == 1 and report["longest_success"] == 199  # 189 + 10 > 198; 188 + 10 is not
+    robosuite = episodes("Lift", "fixed_h16", [(True, 91), (True, 90), (False, 100)])
+    assert check_caps(robosuite, {"Lift": 100}, strict=False)["Lift"]["near_cap"] == 1
+
+
+def test_a_libero_pilot_success_in_the_last_22_steps_with_its_wait_steps_is_censored(tmp_path: Path) -> None:
+    from vla.eval.records import write_episodes_csv
+    from vla.protocol import censored_pilots
+
+    block = tmp_path / "pilot" / "nominal" / "seed0" / "noise0"
+    task = "libero_spatial-8"
+    write_episodes_csv(episodes(task, "fixed_h16", [(True, 120), (True, 195)]), block / task / "episodes.csv")
+    parts = {"pilot": {"seed_set": "pilot"}, "main": {"seed_set": "main", "tasks": [task]}}
+    (found,) = censored_pilots(tmp_path, parts, {task: 220})
+    assert found["longest_success"] == 205 and found["cap"] == 220  # recorded 195, 10 wait steps before it

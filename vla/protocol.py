@@ -5,7 +5,8 @@
 - Registration (vla.registration): the design written before the main run, and its deviations.
 - Caps: a task's rollout cap must be at least twice the pilots' median successful length and above
   every pilot success, and no pilot success may lie in the last 10% of the cap the pilot ran under (that
-  cap may have cut longer successes off: raise it and rerun the pilot block before registering).
+  cap may have cut longer successes off: raise it and rerun the pilot block before registering). Lengths
+  are held against caps in the steps the cap counts (`cap_steps`: LIBERO's 10 wait steps included).
 - Choices made on pilot records only: the best fixed h per task and the checkpoint per task.
 """
 
@@ -18,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from vla.envs.initial_states import episode_seeds
+from vla.envs.libero_tasks import WAIT_STEPS, is_libero
 from vla.eval.benchmark_records import load_benchmark
 from vla.types import EpisodeResult
 from vla.utils.seeding import derive_seed
@@ -64,12 +66,13 @@ def check_disjoint(
 def check_caps(
     pilot: Sequence[EpisodeResult], caps: Mapping[str, int], factor: float = 2.0, strict: bool = True
 ) -> dict[str, dict]:
-    """Per task: the pilots' successful lengths against its cap. Raises, naming every task whose cap is
+    """Per task: the pilots' successful lengths (in the steps the cap counts, `cap_steps`) against its
+    cap. Raises, naming every task whose cap is
     below `factor` x the median successful length or not above the longest pilot success; `strict=False`
     (caps that are the task's own, not fitted: LIBERO's) only reports, with the successes near the cap."""
     report, problems = {}, []
     for task in sorted({r.task for r in pilot}):
-        lengths = [r.length for r in pilot if r.task == task and r.success and not r.error]
+        lengths = [cap_steps(r) for r in pilot if r.task == task and r.success and not r.error]
         if task not in caps:
             problems.append(f"{task}: no rollout cap (horizons.{task})")
             continue
@@ -97,7 +100,7 @@ def suggest_caps(pilot: Sequence[EpisodeResult], factor: float = 2.0, margin: fl
     far above every success only costs time."""
     out = {}
     for task in sorted({r.task for r in pilot}):
-        lengths = [r.length for r in pilot if r.task == task and r.success and not r.error]
+        lengths = [cap_steps(r) for r in pilot if r.task == task and r.success and not r.error]
         if lengths:
             need = max(factor * statistics.median(lengths), margin * max(lengths), max(lengths) + 1)
             out[task] = int(-(-need // 10) * 10)
@@ -107,16 +110,30 @@ def suggest_caps(pilot: Sequence[EpisodeResult], factor: float = 2.0, margin: fl
 CENSORED_SHARE = 0.10  # a success in the last 10% of its cap: the cap may have cut longer ones off
 
 
-def near_cap(length: int, cap: int, share: float = CENSORED_SHARE) -> bool:
-    """Whether an episode of `length` steps ended in the last `share` of its cap."""
-    return length > (1.0 - share) * cap
+def wait_steps(task: str) -> int:
+    """The steps an episode of `task` runs before its recorded `length` starts counting: LIBERO's settle
+    steps (`WAIT_STEPS` of the dummy action), which its cap counts (a failure stops at length 210 of a cap
+    of 220); none on robosuite, whose recorded length is the whole episode (a failure stops at the cap)."""
+    return WAIT_STEPS if is_libero(task) else 0
+
+
+def cap_steps(result: EpisodeResult) -> int:
+    """An episode's length in the steps its cap counts: the recorded length plus the task's wait steps."""
+    return int(result.length) + wait_steps(result.task)
+
+
+def near_cap(steps: int, cap: int, share: float = CENSORED_SHARE) -> bool:
+    """Whether an episode of `steps` steps, counted as its cap counts them (`cap_steps`), ended in the last
+    `share` of its cap: with LIBERO's caps of 220 / 280 / 300 / 520, the last 22 / 28 / 30 / 52 steps."""
+    return steps > (1.0 - share) * cap
 
 
 def censored_pilots(
     root: str | Path, parts: Mapping[str, Mapping], caps: Mapping[str, int], share: float = CENSORED_SHARE
 ) -> list[dict]:
-    """Per pilot block and task, the longest success when it lies in the last `share` of the cap that part
-    ran under (`caps` with the part's `horizons` over them): that cap may have cut longer successes off,
+    """Per pilot block and task, the longest success (in the steps the cap counts, `cap_steps`) when it
+    lies in the last `share` of the cap that part ran under (`caps` with the part's `horizons` over them):
+    that cap may have cut longer successes off,
     so caps fitted to the pilot's successes would be fitted to a censored maximum. Only the tasks the
     held-out parts evaluate (every task when none is held out)."""
     held_out = [p for p in parts.values() if (p or {}).get("seed_set") in HELD_OUT_SEED_SETS]
@@ -129,7 +146,7 @@ def censored_pilots(
             r = e.result
             if r.success and not r.error and (not evaluated or r.task in evaluated):
                 key = (name, e.block.condition, e.block.train_seed, e.block.noise_seed, r.task)
-                longest[key] = max(longest.get(key, 0), r.length)
+                longest[key] = max(longest.get(key, 0), cap_steps(r))
     out = []
     for (name, condition, t, n, task), length in sorted(longest.items()):
         cap = {**caps, **(parts[name].get("horizons") or {})}.get(task)

@@ -199,3 +199,22 @@ def test_the_report_counts_successes_in_the_last_tenth_of_the_cap() -> None:
     assert table[0] == "| strategy | Lift / nominal (cap 100) | total |"
     assert "| fixed | 2 of 3 | 2 of 3 |" in table
     assert near_cap_counts(Analysis(run_of({("main", "fixed"): [True]}))) == []  # no grid: no caps known
+
+
+def test_the_near_cap_table_counts_a_libero_episodes_wait_steps_like_its_cap() -> None:
+    """libero_spatial's cap of 220 counts the 10 wait steps that a recorded length leaves out: recorded
+    lengths 189-210 lie in its last 22 steps (10%), so 195 and 189 count, 188 does not."""
+    import dataclasses
+
+    from vla.report.checks import near_cap_counts
+
+    task = "libero_spatial-3"
+    run = run_of(
+        {("main", "fixed"): [True, True, True, False]}, lengths={("main", "fixed"): [195, 189, 188, 210]}
+    )
+    run.episodes = [
+        dataclasses.replace(e, result=dataclasses.replace(e.result, task=task)) for e in run.episodes
+    ]
+    run.grid = {"horizons": {task: 220}, "parts": {"main": {}}}
+    (count,) = near_cap_counts(Analysis(run))
+    assert (count["near_cap"], count["successes"], count["longest"]) == (2, 3, 205)

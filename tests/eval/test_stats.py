@@ -232,3 +232,72 @@ def test_strata_are_bootstrapped_apart_so_seed_labels_they_share_pair_nothing() 
         stratified_bootstrap_ci([])
     with pytest.raises(ValueError, match="level"):
         stratified_bootstrap_ci([(suite_a, True)], level=1.5)
+
+
+# Inference over tasks ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("means", "expected"),
+    [
+        # 8 patterns of +-0.1 +-0.2 +-0.05: |sum| >= 0.25 for +++, ++-, --+, --- only
+        ([0.1, 0.2, -0.05], 4 / 8),
+        # 16 patterns; |sum| = 0.65 - 2 x (the flipped values' sum) >= 0.55 for the empty flip and {0.05}
+        ([0.3, 0.1, 0.2, -0.05], 4 / 16),
+        ([1.0, 2.0, 3.0], 2 / 8),  # only all-plus and all-minus reach |6|
+        ([0.0, 0.0], 1.0),  # nothing to flip: every pattern ties
+    ],
+)
+def test_the_sign_flip_over_task_means_is_the_hand_count(means, expected) -> None:
+    from vla.eval.stats import sign_flip_test
+
+    p, method = sign_flip_test(means)
+    assert p == pytest.approx(expected, abs=1e-12) and method.startswith("exact over all")
+
+
+def test_beyond_the_exact_limit_the_sign_flip_is_a_seeded_monte_carlo_near_the_exact_p() -> None:
+    from vla.eval.stats import sign_flip_test
+
+    means = list(np.random.default_rng(4).normal(0.03, 0.1, size=12))
+    exact, _ = sign_flip_test(means)
+    approx, method = sign_flip_test(means, max_exact=5, num_resamples=40_000, seed=7)
+    assert (
+        approx == pytest.approx(exact, abs=0.01) and "Monte Carlo over 40000" in method and "seed 7" in method
+    )
+    assert sign_flip_test(means, max_exact=5, num_resamples=40_000, seed=7)[0] == approx
+    with pytest.raises(ValueError, match="non-empty"):
+        sign_flip_test([])
+    with pytest.raises(ValueError, match="non-finite"):
+        sign_flip_test([0.1, float("nan")])
+
+
+def test_opposite_task_effects_are_significant_pooled_over_pairs_and_not_over_tasks() -> None:
+    from vla.eval.stats import sign_flip_test, stratified_sign_flip, task_bootstrap_ci
+
+    # 10 tasks of 100 pairs: 6 gain 30 pp, 4 lose 25 pp; pooled that is +8 pp on 1000 pairs
+    gain, loss = [1] * 30 + [0] * 70, [-1] * 25 + [0] * 75
+    tasks = [gain] * 6 + [loss] * 4
+    assert stratified_sign_flip(tasks) < 1e-3  # every pair its own unit
+    means = [float(np.mean(t)) for t in tasks]
+    p, _ = sign_flip_test(means)
+    assert p > 0.2  # 10 task means, 4 of them against
+    low, high = task_bootstrap_ci(means)
+    assert low < 0 < high and np.mean(means) == pytest.approx(0.08)
+
+
+def test_the_task_bootstrap_resamples_within_each_stratum() -> None:
+    from vla.eval.stats import task_bootstrap_ci, task_bootstrap_draws
+
+    values, suites = [0.0] * 5 + [1.0] * 5, ["a"] * 5 + ["b"] * 5
+    # within a suite every task is the same: each draw keeps 5 of each, the mean never moves
+    assert task_bootstrap_ci(values, suites) == (0.5, 0.5)
+    low, high = task_bootstrap_ci(values)  # unstratified, the draws mix the suites
+    assert low < 0.35 and high > 0.65
+    # unequal suites: tasks weigh the same, or (weigh_strata) suites do
+    values, suites = [0.0] * 2 + [1.0] * 6, ["a"] * 2 + ["b"] * 6
+    assert set(task_bootstrap_draws(values, suites, num_resamples=50)) == {0.75}
+    assert set(task_bootstrap_draws(values, suites, num_resamples=50, weigh_strata=True)) == {0.5}
+    # a draw resamples tasks with replacement: varied values inside a stratum do move it
+    draws = task_bootstrap_draws([0.0, 1.0, 0.2, 0.8], ["a", "a", "b", "b"], num_resamples=2000, seed=1)
+    assert draws.min() < 0.5 < draws.max() and np.all((draws >= 0.1) & (draws <= 0.9))
+    assert np.array_equal(draws, task_bootstrap_draws([0.0, 1.0, 0.2, 0.8], ["a", "a", "b", "b"], 2000, 1))
+    with pytest.raises(ValueError, match="one stratum per task"):
+        task_bootstrap_draws([0.1, 0.2], ["a"])

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from vla.protocol import CENSORED_SHARE, near_cap
+from vla.protocol import CENSORED_SHARE, cap_steps, near_cap
 from vla.report.analysis import Analysis
 from vla.report.sources import Episode
 
@@ -75,7 +75,8 @@ def part_caps(grid: Mapping | None) -> dict[str, dict[str, int]]:
 
 def near_cap_counts(a: Analysis, share: float = CENSORED_SHARE) -> list[dict]:
     """Per (condition, task, main strategy): the successes, and those in the last `share` of the cap the
-    episode ran under (`vla.protocol.near_cap`). Many there say the cap may cut longer successes off, which
+    episode ran under (`vla.protocol.near_cap`), lengths counted as the cap counts them (`cap_steps`: a
+    LIBERO episode's 10 wait steps, which its recorded length leaves out, included). Many there say the cap may cut longer successes off, which
     counts against the slower strategies. Cells whose cap the records do not name are left out."""
     caps = part_caps(a.run.grid)
     out = []
@@ -99,6 +100,6 @@ def near_cap_row(
         "strategy": strategy,
         "caps": sorted({c for _, c in capped}),
         "successes": len(capped),
-        "near_cap": sum(near_cap(e.result.length, c, share) for e, c in capped),
-        "longest": max(e.result.length for e, _ in capped),
+        "near_cap": sum(near_cap(cap_steps(e.result), c, share) for e, c in capped),
+        "longest": max(cap_steps(e.result) for e, _ in capped),
     }
