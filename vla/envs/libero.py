@@ -174,7 +174,8 @@ class LiberoEnv:
                     f"{self.cfg.task}: options['sim_state'] has shape {list(given.shape)}, expected "
                     f"{list(start.shape)} (what get_state() returns)"
                 )
-        self._restart_from(start if given is None else given)
+        if given is not None or official_index(seed) is not None:  # a sampled start is the scene just built
+            self._restart_from(start if given is None else given)
         self.steps = 0
         if given is not None:  # a moment of an episode: no settling, the slots as the state places them
             self._filled = self.layout.assign(self.instances, self._positions())
@@ -221,7 +222,11 @@ class LiberoEnv:
 
     def _restart_from(self, state: np.ndarray) -> None:
         """All simulator data cleared (`mj_resetData`: warm start, ctrl, act, applied forces, mocap,
-        userdata), then `state` set and forwarded once, with LIBERO's object-state bookkeeping."""
+        userdata), then `state` set and forwarded once, with LIBERO's object-state bookkeeping.
+
+        Not for a sampled start: LIBERO's hard reset has just built a new MjSim, robots and controllers,
+        so nothing of an earlier episode is left, and the forced observable update in `set_init_state`
+        would shift robosuite's sampling clocks a substep, making every observation one substep old."""
         self.env.sim.reset()
         self.control.set_init_state(state)
 
