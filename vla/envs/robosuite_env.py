@@ -104,6 +104,9 @@ class RobosuiteEnv:
         self.perturber = Perturber(self.perturb_cfg, seed)
         self.perturber.before_reset(self)
         # The placement sampler shares env.rng: reseeding it in place makes the reset a function of seed.
+        # Nothing else survives an episode: robosuite's reset starts with mj_resetData (warm start, ctrl,
+        # act, applied forces, mocap, userdata) and builds new controllers and gripper state (issue #44;
+        # tests/envs/test_reset_determinism.py resets seeds in two orders).
         self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
         self.steps = 0
         make_gl_current(self.env.sim)
