@@ -1,7 +1,12 @@
 """The statistics of a report, computed once from a `Run`: which cells exist, rates, task averages with
-seed-block bootstrap intervals, paired comparisons, the best fixed h, and the family of tests that Holm's
-correction runs over. What a strategy is (fixed and its h, AAC, an ablation variant) comes from the run's
-descriptions, never from its name. Nothing here writes or formats."""
+their intervals, paired comparisons, the best fixed h, and the family of tests that Holm's correction runs
+over. What a strategy is (fixed and its h, AAC, an ablation variant) comes from the run's descriptions,
+never from its name. Nothing here writes or formats.
+
+Intervals (../shared/docs/benchmark-protocol.md): an interval over seed blocks needs more than two blocks
+(`MIN_SEED_BLOCKS`). With two, an average over several tasks takes the bootstrap over tasks (stratified by
+suite), one task resamples its episodes within each block, and the tables show each block's value beside;
+a suite's and the all-suites average always take the bootstrap over tasks."""
 
 from __future__ import annotations
 
@@ -12,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from vla.eval.stats import (
+    bootstrap_ci,
     cluster_bootstrap_ci,
     mcnemar_exact,
     minimum_detectable_difference,
-    stratified_bootstrap_ci,
+    task_bootstrap_ci,
 )
 from vla.report.figures import fixed_chunk_sizes
 from vla.report.sources import Episode, Run
@@ -23,6 +29,13 @@ from vla.types import ReplanRecord
 
 BAND = (0.5, 0.9)  # the paper's regime: base success at h = H on the main states (issue #13)
 SATURATION = 0.10  # a task is compared unless every strategy is below 10% or every one above 90%
+MIN_SEED_BLOCKS = 3  # an interval over seed blocks needs more than two: with two it is about their range
+# how an interval was drawn (`Analysis.interval_kind`), as the report's notes name it
+INTERVALS = {
+    "blocks": "seed blocks, then episodes within them",
+    "tasks": "tasks, stratified by suite",
+    "episodes": "episodes within each seed block",
+}
 
 
 def ordered(values) -> list:
@@ -169,16 +182,23 @@ class Analysis:
 
     # statistics -------------------------------------------------------------------------------------
     def average(
-        self, condition: str, strategy: str, tasks: Sequence[str] | None = None, blocks=None, keys=None
+        self,
+        condition: str,
+        strategy: str,
+        tasks: Sequence[str] | None = None,
+        blocks=None,
+        keys=None,
+        over_tasks: bool = False,
     ) -> tuple[float, float, float] | None:
-        """Task-averaged success with its seed-block bootstrap interval (optionally on some blocks, or on
-        some initial states, `Episode.key`s, only). The whole-cell averages are kept: the success table,
-        the suite table, results.json and the figures ask for the same ones, and each is a bootstrap."""
+        """Task-averaged success with its interval (`interval_kind`; `over_tasks`: the bootstrap over
+        tasks whatever the blocks, as a suite's average takes), optionally on some blocks, or on some
+        initial states (`Episode.key`s), only. The whole-cell averages are kept: the success table, the
+        suite table, results.json and the figures ask for the same ones, and each is a bootstrap."""
         order = tuple(tasks or self.tasks(condition))
-        whole, memo = blocks is None and keys is None, (condition, strategy, order)
+        whole, memo = blocks is None and keys is None, (condition, strategy, order, over_tasks)
         if whole and memo in self._averages:
             return self._averages[memo]
-        rows = []
+        rows, names = [], []
         for t in order:
             r = [
                 e
@@ -187,14 +207,59 @@ class Analysis:
             ]
             if r:
                 rows.append(r)
+                names.append(t)
         if not rows:
             return None
         mean = self.task_mean(rows)
-        outcomes, shared = self._stratum(rows)
-        low, high = cluster_bootstrap_ci(outcomes, shared_blocks=shared)
+        low, high = self._interval(rows, names, over_tasks)
         if whole:
             self._averages[memo] = (mean, low, high)
         return mean, low, high
+
+    def _interval(self, rows: Sequence[Sequence[Episode]], names: Sequence[str], over_tasks: bool) -> tuple:
+        """The interval of a task average of successes (`interval_kind` says which)."""
+        kind = self.interval_kind([len({e.block.seeds for e in r}) for r in rows], over_tasks)
+        if kind == "tasks":
+            return task_bootstrap_ci(
+                [np.mean([e.result.success for e in r]) for r in rows], [self.suite_of(t) for t in names]
+            )
+        if kind == "episodes":
+            return bootstrap_ci(self.blocks(rows[0]))
+        outcomes, shared = self._stratum(rows)
+        return cluster_bootstrap_ci(outcomes, shared_blocks=shared)
+
+    @staticmethod
+    def interval_kind(block_counts: Sequence[int], over_tasks: bool = False) -> str:
+        """How the interval of an average over tasks with `block_counts` seed blocks each is drawn (a key of
+        INTERVALS): over seed blocks where every task has more than two (`MIN_SEED_BLOCKS`); with two, over
+        tasks (stratified by suite) where there are several, else one task's episodes within each block.
+        One block is resampled as the seed-block bootstrap does: its episodes, tasks held fixed.
+        `over_tasks`: over tasks wherever there are several."""
+        few = 1 < min(block_counts) < MIN_SEED_BLOCKS
+        if len(block_counts) > 1 and (over_tasks or few):
+            return "tasks"
+        return "episodes" if few else "blocks"
+
+    def suite_of(self, task: str) -> str:
+        """The suite (a grid policy serving several tasks, `policy_tasks`) a task belongs to: the stratum a
+        bootstrap over tasks resamples within; '' for a task no such policy serves."""
+        groups = (self.run.grid or {}).get("policy_tasks") or {}
+        return next((g for g, tasks in groups.items() if len(tasks) > 1 and task in tasks), "")
+
+    def block_values(
+        self, condition: str, strategy: str, tasks: Sequence[str]
+    ) -> dict[tuple[int, int], float]:
+        """Per seed block (training seed, noise seed): the task-averaged success within that block, what a
+        table shows beside an average whose interval cannot rest on two blocks."""
+        out = {}
+        for seeds in sorted({e.block.seeds for t in tasks for e in self.by[(condition, t, strategy)]}):
+            rows = [
+                r
+                for t in tasks
+                if (r := [e for e in self.by[(condition, t, strategy)] if e.block.seeds == seeds])
+            ]
+            out[seeds] = self.task_mean(rows)
+        return out
 
     def _stratum(self, rows: Sequence[Sequence[Episode]]) -> tuple[list[list[list[float]]], bool]:
         """Per-task outcomes by seed block, and whether every task has the same blocks (shared_blocks)."""
@@ -206,21 +271,23 @@ class Analysis:
     ) -> tuple[float, float, float] | None:
         """The mean over groups of each group's task-averaged success, for {group: (strategy, tasks)} (a
         LIBERO suite each, with its own policy and the arm it runs): each group weighs the same whatever its
-        task count, and groups are bootstrapped independently (`stratified_bootstrap_ci`), since the same
-        seed labels name separately trained policies. None unless every group has episodes."""
+        task count, with the bootstrap over tasks stratified by group (`task_bootstrap_ci`, groups weighing
+        the same). None unless every group has episodes."""
         memo = (condition, tuple((strategy, tuple(tasks)) for strategy, tasks in arms.values()))
         if memo in self._group_averages:  # the suite table and results.json both ask
             return self._group_averages[memo]
-        means, strata = [], []
-        for strategy, tasks in arms.values():
+        means, values, strata = [], [], []
+        for group, (strategy, tasks) in arms.items():
             rows = [r for t in tasks if (r := self.by[(condition, t, strategy)])]
             if not rows:
                 return None
             means.append(self.task_mean(rows))
-            strata.append(self._stratum(rows))
-        if not strata:
+            values += [np.mean([e.result.success for e in r]) for r in rows]
+            strata += [group] * len(rows)
+        if not means:
             return None
-        self._group_averages[memo] = (float(np.mean(means)), *stratified_bootstrap_ci(strata))
+        interval = task_bootstrap_ci(values, strata, weigh_strata=True)
+        self._group_averages[memo] = (float(np.mean(means)), *interval)
         return self._group_averages[memo]
 
     def shared_keys(self, condition: str, tasks: Sequence[str], names: Sequence[str]) -> set[tuple]:
@@ -246,45 +313,70 @@ class Analysis:
         """Paired outcomes of strategies a and b, pooled over tasks (of one training seed, of some parts
         only, when given): counts, difference, intervals, p."""
 
+        diffs_by_task, block_keys, names = [], [], []
+        for t in tasks or self.tasks(condition):
+            grouped = self.paired_diffs(condition, a, b, t, train_seed, parts)
+            if grouped:
+                diffs_by_task.append([grouped[g] for g in sorted(grouped)])
+                block_keys.append(sorted(grouped))
+                names.append(t)
+        flat = [d for blocks in diffs_by_task for block in blocks for d in block]
+        if not flat:
+            return {"n": 0}
+        n, a_only, b_only = len(flat), sum(d > 0 for d in flat), sum(d < 0 for d in flat)
+        per_task = [float(np.mean(np.concatenate(blocks))) for blocks in diffs_by_task]
+        kind = self.interval_kind([len(blocks) for blocks in diffs_by_task])
+        if kind == "tasks":
+            low, high = task_bootstrap_ci(per_task, [self.suite_of(t) for t in names])
+        elif kind == "episodes":
+            low, high = bootstrap_ci(diffs_by_task[0])
+        else:
+            shared = all(k == block_keys[0] for k in block_keys)
+            low, high = cluster_bootstrap_ci(diffs_by_task, shared_blocks=shared)
+        by_block = defaultdict(list)
+        for blocks, keys in zip(diffs_by_task, block_keys, strict=True):
+            for block, key in zip(blocks, keys, strict=True):
+                by_block[key].append(float(np.mean(block)))
+        return {
+            "n": n,
+            "a_only": a_only,
+            "b_only": b_only,
+            "difference": float(np.mean(per_task)),
+            "low": low,
+            "high": high,
+            "interval": kind,  # how [low, high] was drawn (INTERVALS)
+            "p": mcnemar_exact(a_only, b_only),
+            "diffs": flat,  # the paired differences, task by task, seed block by seed block
+            "task_differences": dict(zip(names, per_task, strict=True)),
+            # per seed block, the task-averaged difference within it (the tasks that block has)
+            "by_block": {k: float(np.mean(v)) for k, v in sorted(by_block.items())},
+            # at the observed discordant rate; undefined when the two never disagreed
+            "mdd": minimum_detectable_difference(n, (a_only + b_only) / n) if a_only + b_only else None,
+        }
+
+    def paired_diffs(
+        self,
+        condition: str,
+        a: str,
+        b: str,
+        task: str,
+        train_seed: int | None = None,
+        parts: set[str] | None = None,
+    ) -> dict[tuple[int, int], list[float]]:
+        """Per seed block, the success differences a - b (-1, 0, 1) of the initial states both ran on `task`
+        (of one training seed, of some parts only, when given), in the order of their states."""
+
         def keep(e: Episode) -> bool:
             return (train_seed is None or e.block.train_seed == train_seed) and (
                 parts is None or e.block.part in parts
             )
 
-        diffs_by_task, block_keys, n, a_only, b_only = [], [], 0, 0, 0
-        for t in tasks or self.tasks(condition):
-            ra = {e.key: e for e in self.by[(condition, t, a)] if keep(e)}
-            rb = {e.key: e for e in self.by[(condition, t, b)] if keep(e)}
-            keys = sorted(set(ra) & set(rb))
-            if not keys:
-                continue
-            grouped = defaultdict(list)
-            for k in keys:
-                d = float(ra[k].result.success) - float(rb[k].result.success)
-                grouped[(k[1], k[2])].append(d)
-                a_only += d > 0
-                b_only += d < 0
-            n += len(keys)
-            diffs_by_task.append([grouped[g] for g in sorted(grouped)])
-            block_keys.append(sorted(grouped))
-        if not n:
-            return {"n": 0}
-        mean = float(np.mean([np.mean(np.concatenate(blocks)) for blocks in diffs_by_task]))
-        flat = [d for blocks in diffs_by_task for block in blocks for d in block]
-        shared = all(k == block_keys[0] for k in block_keys)
-        low, high = cluster_bootstrap_ci(diffs_by_task, shared_blocks=shared)
-        return {
-            "n": n,
-            "a_only": a_only,
-            "b_only": b_only,
-            "difference": mean,
-            "low": low,
-            "high": high,
-            "p": mcnemar_exact(a_only, b_only),
-            "diffs": flat,  # the paired differences, task by task, seed block by seed block
-            # at the observed discordant rate; undefined when the two never disagreed
-            "mdd": minimum_detectable_difference(n, (a_only + b_only) / n) if a_only + b_only else None,
-        }
+        ra = {e.key: e for e in self.by[(condition, task, a)] if keep(e)}
+        rb = {e.key: e for e in self.by[(condition, task, b)] if keep(e)}
+        grouped = defaultdict(list)
+        for k in sorted(set(ra) & set(rb)):
+            grouped[(k[1], k[2])].append(float(ra[k].result.success) - float(rb[k].result.success))
+        return dict(grouped)
 
     def best_fixed(self, condition: str) -> str | None:
         compared = self.compared_tasks(condition)

@@ -1,15 +1,27 @@
 """The tests a report states: AAC against every other strategy (the secondary family, Holm within it)
-and the registered primary tests on the held-out cells, with Holm over their per-cell tests."""
+and the registered primary tests on the held-out cells, with Holm over their per-cell tests.
+
+A registered test has a unit of inference (the grid's `unit_of_inference`): `task` (the protocol's, for a
+claim across tasks: the mean over tasks of each task's paired difference, a bootstrap over tasks stratified
+by suite, an exact or Monte Carlo sign-flip over the task means) or `pair` (the default, so that a grid
+registered before the setting keeps its test as registered: the mean over cells, pairs resampled within
+cells, the sign-flip within cells). Each test is also stated in the other unit, as a secondary line named
+so, and with suites, over each suite's tasks (secondary, Holm over that family)."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from vla.eval.stats import holm_bonferroni
+from vla.eval.stats import TASK_BOOTSTRAP_DRAWS, holm_bonferroni, sign_flip_test, task_bootstrap_ci
 from vla.report.analysis import Analysis, Comparison
+
+UNITS = ("pair", "task")  # a registered test's unit of inference (the grid's `unit_of_inference`)
+PAIR_TEST = "stratified sign-flip"
+TASK_TEST = "sign-flip over task means; bootstrap over tasks by suite"
 
 
 def holm_adjusted(comparisons: Sequence[Comparison]) -> list[float]:
@@ -24,12 +36,31 @@ class Tests:
     comparisons: list[Comparison]  # the secondary family: AAC against every other strategy
     holm: list[float]  # Holm-adjusted p over that family, in its order
     against_best: dict[str, Comparison]  # per condition, the comparison a verdict rests on
-    primary: list  # PrimaryResult of the registered primary tests
+    primary: list  # PrimaryResult of the registered primary tests, in the registered unit
+    alternate: list = None  # the same tests in the other unit: secondary lines, not registered
+    by_suite: list = None  # the same tests over each suite's tasks (task unit), Holm within this family
 
 
 def run_tests(a: Analysis) -> Tests:
     comparisons, against_best = a.aac_comparisons()
-    return Tests(comparisons, holm_adjusted(comparisons), against_best, primary_results(a))
+    primary = primary_results(a)
+    return Tests(
+        comparisons,
+        holm_adjusted(comparisons),
+        against_best,
+        primary,
+        alternate_results(a, primary),
+        suite_results(a),
+    )
+
+
+def unit_of_inference(grid: Mapping | None) -> str:
+    """The grid's `unit_of_inference` (`pair` when it names none: a grid registered before the setting),
+    refused with the allowed values when unknown."""
+    unit = (grid or {}).get("unit_of_inference") or "pair"
+    if unit not in UNITS:
+        raise ValueError(f"grid.json unit_of_inference must be one of {list(UNITS)}, got {unit!r}")
+    return unit
 
 
 @dataclass
@@ -46,7 +77,13 @@ class PrimaryResult:
     low: float
     high: float
     p: float
-    test: str = "stratified sign-flip"
+    test: str = PAIR_TEST
+    unit: str = "pair"  # what the statistic averages and resamples: pairs within cells, or tasks
+    tasks: int = 0  # the distinct tasks behind it
+    label: str = "registered"  # registered, or which secondary line it is
+    suite: str | None = None  # the suite whose tasks it is over (None: every tabled task)
+    method: str = ""  # how p was computed, where the test leaves a choice (exact or Monte Carlo)
+    p_holm: float | None = None  # Holm over its family, for a secondary line that has one
 
 
 def resolve_second(second: str, task: str, choices: dict) -> str | None:
@@ -67,61 +104,161 @@ def held_out_parts(a: Analysis) -> set[str]:
 
 def primary_results(a: Analysis) -> list[PrimaryResult]:
     """The registered primary tests (grid.json's `primary`), on the cells of the tabled parts of a held-out
-    seed set (the main run's, or with report_seed_set=confirm the confirmatory run's):
-    per-cell paired differences with seed-block intervals and exact McNemar, the mean of the cells'
-    differences (each cell weighs the same) with its within-cell bootstrap interval and the sign-flip test
-    stratified by cell."""
-    from vla.eval.stats import bootstrap_ci, stratified_sign_flip
-
+    seed set (the main run's, or with report_seed_set=confirm the confirmatory run's), in the grid's unit
+    of inference (`pair_level` or `task_level`); per cell, its paired difference with its interval and
+    exact McNemar, Holm over the distinct per-cell tests (`holm_over_cells`)."""
     grid = a.run.grid or {}
     main_parts = held_out_parts(a)
     if not main_parts:  # a pilot (or a grid without seed sets) tests nothing it registered
         return []
+    unit = unit_of_inference(grid)
     out = []
     for spec in grid.get("primary") or []:
-        first, _, second = (s.strip() for s in spec["comparison"].partition(" - "))
-        split = per_train_seed(spec)  # `cells: task_seed`: one cell per (task, training seed)
-        cells, diffs = [], []
-        for condition in a.conditions():
-            for task in a.tasks(condition):
-                other = resolve_second(second, task, grid.get("choices") or {})
-                rows_a = a.by[(condition, task, first)]
-                seeds = sorted({e.block.train_seed for e in rows_a if e.block.part in main_parts})
-                for seed in seeds if split else [None]:
-                    cell = a.pairs(condition, first, other, [task], train_seed=seed, parts=main_parts)
-                    if not cell["n"]:
-                        continue
-                    cells.append(
-                        {
-                            "task": task,
-                            "condition": condition,
-                            "train_seed": seed,
-                            "second": other,
-                            "pairs": cell["n"],
-                            "difference": cell["difference"],
-                            "low": cell["low"],
-                            "high": cell["high"],
-                            "p": cell["p"],
-                        }
-                    )
-                    diffs.append(cell["diffs"])
-        if not diffs:  # registered, but no tabled cell ran both arms: said, never silently left out
-            out.append(PrimaryResult(spec["name"], spec["comparison"], [], 0, *[float("nan")] * 4))
-            continue
-        low, high = bootstrap_ci(diffs)  # resamples pairs within each cell, cells held fixed
-        out.append(
-            PrimaryResult(
-                spec["name"],
-                spec["comparison"],
-                cells,
-                sum(map(len, diffs)),
-                float(np.mean([np.mean(d) for d in diffs])),
-                low,
-                high,
-                stratified_sign_flip(diffs),
-            )
-        )
+        pooled = pair_level(a, spec, main_parts)
+        if unit == "task" and pooled.pairs:
+            task = task_level(a, spec, main_parts)
+            pooled = dataclasses.replace(task, cells=pooled.cells)
+        out.append(pooled)
     holm_over_cells(out)
+    return out
+
+
+def pair_level(a: Analysis, spec: Mapping, main_parts: set[str]) -> PrimaryResult:
+    """A registered test with pairs as its unit: the mean over its cells of each cell's paired difference
+    (each cell weighing the same), the bootstrap of pairs within cells and the sign-flip within cells;
+    per cell, its seed-block interval and exact McNemar."""
+    from vla.eval.stats import bootstrap_ci, stratified_sign_flip
+
+    grid = a.run.grid or {}
+    first, _, second = (s.strip() for s in spec["comparison"].partition(" - "))
+    split = per_train_seed(spec)  # `cells: task_seed`: one cell per (task, training seed)
+    cells, diffs = [], []
+    for condition in a.conditions():
+        for task in a.tasks(condition):
+            other = resolve_second(second, task, grid.get("choices") or {})
+            rows_a = a.by[(condition, task, first)]
+            seeds = sorted({e.block.train_seed for e in rows_a if e.block.part in main_parts})
+            for seed in seeds if split else [None]:
+                cell = a.pairs(condition, first, other, [task], train_seed=seed, parts=main_parts)
+                if not cell["n"]:
+                    continue
+                cells.append(
+                    {
+                        "task": task,
+                        "condition": condition,
+                        "train_seed": seed,
+                        "second": other,
+                        "pairs": cell["n"],
+                        "difference": cell["difference"],
+                        "low": cell["low"],
+                        "high": cell["high"],
+                        "p": cell["p"],
+                    }
+                )
+                diffs.append(cell["diffs"])
+    if not diffs:  # registered, but no tabled cell ran both arms: said, never silently left out
+        return PrimaryResult(spec["name"], spec["comparison"], [], 0, *[float("nan")] * 4)
+    low, high = bootstrap_ci(diffs)  # resamples pairs within each cell, cells held fixed
+    return PrimaryResult(
+        spec["name"],
+        spec["comparison"],
+        cells,
+        sum(map(len, diffs)),
+        float(np.mean([np.mean(d) for d in diffs])),
+        low,
+        high,
+        stratified_sign_flip(diffs),
+        tasks=len({c["task"] for c in cells}),
+    )
+
+
+def task_level(
+    a: Analysis,
+    spec: Mapping,
+    main_parts: set[str],
+    tasks: Sequence[str] | None = None,
+    suite: str | None = None,
+) -> PrimaryResult:
+    """A registered comparison with tasks as its unit (on `tasks` only, when given): each task's paired
+    differences over all its states, training seeds and conditions averaged first, then the mean over tasks
+    (each weighing the same), a bootstrap over tasks stratified by suite (`TASK_BOOTSTRAP_DRAWS`, seeded)
+    and a sign-flip over the task means (`sign_flip_test`: exact up to 20 tasks)."""
+    first, _, second = (s.strip() for s in spec["comparison"].partition(" - "))
+    choices = (a.run.grid or {}).get("choices") or {}
+    rows = []
+    names = tasks or list(dict.fromkeys(t for c in a.conditions() for t in a.tasks(c)))
+    for task in names:
+        other = resolve_second(second, task, choices)
+        diffs = [
+            d
+            for condition in a.conditions()
+            for block in a.paired_diffs(condition, first, other, task, parts=main_parts).values()
+            for d in block
+        ]
+        if diffs:
+            rows.append(
+                {"task": task, "second": other, "pairs": len(diffs), "difference": float(np.mean(diffs))}
+            )
+    name, comparison = spec["name"], spec["comparison"]
+    if not rows:
+        return PrimaryResult(name, comparison, [], 0, *[float("nan")] * 4, TASK_TEST, "task", suite=suite)
+    values = [r["difference"] for r in rows]
+    low, high = task_bootstrap_ci(values, [a.suite_of(r["task"]) for r in rows])
+    p, method = sign_flip_test(values)
+    pairs = sum(r["pairs"] for r in rows)
+    return PrimaryResult(
+        name,
+        comparison,
+        rows,
+        pairs,
+        float(np.mean(values)),
+        low,
+        high,
+        p,
+        TASK_TEST,
+        "task",
+        len(rows),
+        suite=suite,
+        method=f"{method}; {TASK_BOOTSTRAP_DRAWS} bootstrap draws",
+    )
+
+
+def alternate_results(a: Analysis, primary: Sequence[PrimaryResult]) -> list[PrimaryResult]:
+    """Each registered test in the unit it was not registered in: the task-level line of a test
+    registered over pairs ("task-level, not registered"), the pooled per-pair line of one registered over
+    tasks ("per pair, secondary"). Secondary lines, so that a reader sees both."""
+    grid = a.run.grid or {}
+    main_parts = held_out_parts(a)
+    if not primary or not main_parts:
+        return []
+    out = []
+    for spec, registered in zip(grid.get("primary") or [], primary, strict=True):
+        if not registered.pairs:
+            continue
+        if registered.unit == "pair":
+            line = dataclasses.replace(task_level(a, spec, main_parts), label="task-level, not registered")
+        else:
+            line = dataclasses.replace(pair_level(a, spec, main_parts), cells=[], label="per pair, secondary")
+        out.append(line)
+    return out
+
+
+def suite_results(a: Analysis) -> list[PrimaryResult]:
+    """Each registered test over each suite's tasks (task unit; grids with several suites only): secondary,
+    with Holm over this family (every test in every suite)."""
+    grid = a.run.grid or {}
+    main_parts = held_out_parts(a)
+    suites = {g: t for g, t in (grid.get("policy_tasks") or {}).items() if len(t) > 1}
+    if not main_parts or len(suites) < 2:
+        return []
+    out = []
+    for spec in grid.get("primary") or []:
+        for suite, tasks in suites.items():
+            line = task_level(a, spec, main_parts, tasks, suite)
+            if line.pairs:
+                out.append(dataclasses.replace(line, label=f"task-level over {suite}, secondary"))
+    for line, adjusted in zip(out, holm_bonferroni([r.p for r in out]), strict=True):
+        line.p_holm = adjusted
     return out
 
 

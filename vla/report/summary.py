@@ -51,9 +51,18 @@ def results_json(a: Analysis, tests: Tests) -> dict:
             "test": test,
         }
 
-    primary = [
-        {**entry(r.name, r.comparison, r.pairs, r.difference, r.low, r.high, r.p, r.test), "cells": r.cells}
-        for r in tests.primary
+    def tested(r) -> dict:  # a registered test, in its unit of inference (vla.report.hypotheses)
+        return {
+            **entry(r.name, r.comparison, r.pairs, r.difference, r.low, r.high, r.p, r.test),
+            "unit": r.unit,
+            "tasks": r.tasks,
+            **({"p_method": r.method} if r.method else {}),
+        }
+
+    primary = [{**tested(r), "cells": r.cells} for r in tests.primary]
+    restated = [
+        {**tested(r), "label": r.label, **({"suite": r.suite, "p_holm": r.p_holm} if r.suite else {})}
+        for r in (tests.alternate or []) + (tests.by_suite or [])
     ]
     secondary = [
         {
@@ -67,6 +76,8 @@ def results_json(a: Analysis, tests: Tests) -> dict:
                 c.stats["p"],
                 "exact McNemar, pooled over the compared tasks",
             ),
+            "unit": "pair",
+            "tasks": len(c.stats["task_differences"]),
             "condition": c.condition,
             "p_holm": holm,
         }
@@ -82,6 +93,6 @@ def results_json(a: Analysis, tests: Tests) -> dict:
         "incomplete_cells": short,
         "cells": base_success(a),
         "primary": primary,
-        "secondary": secondary,
+        "secondary": restated + secondary,
         **extra,
     }
