@@ -7,7 +7,10 @@ defaults:
   - hydra: default
 
 task_name: evaluate
-ckpt_path: ???           # path/to/last.ckpt (required)
+ckpt_path: null          # path/to/last.ckpt: this, or `remote`
+remote: null             # ws://host:port: a policy served elsewhere in mode sample (scripts/serve.py mode=sample, scripts/serve_lerobot.py)
+remote_api_key_env: VLA_API_KEY   # the environment variable that holds the server's api_key, if it has one
+remote_timeout_s: 30     # a request to the remote policy with no reply for this long fails the evaluation
 allow_remote_code: false   # true lets a model folder's own Python run (transformers trust_remote_code): only on the command line, never from a file
 name: default            # evaluations of the same name share a directory and resume there
 output_dir: ${paths.log_dir}/evaluate/${name}
@@ -26,7 +29,7 @@ noise_seed: 0            # the policy's sampling noise; 0 = derived from the epi
 reference: null          # paired comparisons against this strategy; null = the first
 perturbation: null       # vla.envs.perturb.PerturbationConfig fields, e.g. {displace_prob: 1.0}
 strategies: {}
-weak_checkpoint: ${dirname:${ckpt_path}}/weak.ckpt   # BID's weak policy, next to the checkpoint
+weak_checkpoint: ${dirname:${ckpt_path}}/weak.ckpt   # BID's weak policy, next to the checkpoint (none for a remote policy)
 metrics_file: metrics.json   # the scalar metrics, in output_dir (the benchmark names one per task)
 
 hydra:

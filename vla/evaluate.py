@@ -1,20 +1,25 @@
-"""The job behind scripts/evaluate.py: a saved checkpoint, any strategies, tasks and episode counts."""
+"""The job behind scripts/evaluate.py: a saved checkpoint, or a policy served elsewhere (`remote=ws://...`,
+vla.deploy.remote), any strategies, tasks and episode counts."""
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import json
+import os
 import re
 import time
+import warnings
 from pathlib import Path
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from vla.checkpoint import policy_fingerprint
+from vla.deploy.remote import RemoteSampler, check_url
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator, check_num_envs, flatten_metrics
 from vla.eval.records import DESCRIPTION, write_description
+from vla.inference.sampler import SamplerInfo
 from vla.pretrained import load_any
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
@@ -25,12 +30,17 @@ from vla.utils.io import OutputExistsError, atomic_path, check_output_target, cl
 KIND = "evaluation"  # the output marker's kind of an evaluate.py folder
 
 
-def evaluation_key(cfg: DictConfig) -> str:
+def evaluation_key(cfg: DictConfig, remote: dict | None = None) -> str:
     """Same checkpoint (path and contents), strategies, tasks, episodes and seed -> same key: safe to
-    resume, also from records carried to a fresh clone whose checkpoint was retrained to the same weights."""
-    ckpt = Path(cfg.ckpt_path)
+    resume, also from records carried to a fresh clone whose checkpoint was retrained to the same weights.
+    A remote policy is named by `remote` instead: its address and the policy its server announces."""
+    if remote is not None:
+        policy: list = ["remote", json.loads(json.dumps(remote, sort_keys=True, default=str))]
+    else:
+        ckpt = Path(cfg.ckpt_path)
+        policy = [str(ckpt.resolve()), policy_fingerprint(ckpt)]
     desc = {
-        "ckpt": [str(ckpt.resolve()), policy_fingerprint(ckpt)],
+        "ckpt": policy,
         "strategies": OmegaConf.to_container(cfg.strategies, resolve=True),
         "env": OmegaConf.to_container(cfg.env, resolve=True),
         "tasks": OmegaConf.to_container(cfg.tasks, resolve=True) if cfg.get("tasks") else None,
@@ -111,17 +121,71 @@ def claim_evaluation_dir(cfg: DictConfig, key: str) -> tuple[Path, Path]:
     return claim_output_dir(out_dir, KIND, True, is_legacy_evaluation, ignore), metrics
 
 
-def evaluate(cfg: DictConfig) -> dict[str, float]:
+def check_policy_source(cfg: DictConfig) -> None:
+    """Exactly one of ckpt_path (an existing file or folder) and remote (a websocket address)."""
+    if cfg.get("remote") and cfg.get("ckpt_path"):
+        raise ValueError(
+            f"ckpt_path={cfg.ckpt_path} and remote={cfg.remote}: evaluate one policy, give only one of them"
+        )
+    if cfg.get("remote"):
+        check_url(cfg.remote)
+        return
     if not cfg.get("ckpt_path"):
-        raise ValueError("ckpt_path is required: python scripts/evaluate.py ckpt_path=path/to/last.ckpt")
+        raise ValueError(
+            "ckpt_path is required: python scripts/evaluate.py ckpt_path=path/to/last.ckpt "
+            "(or remote=ws://host:port for a policy served elsewhere)"
+        )
     if not Path(cfg.ckpt_path).exists():
         raise FileNotFoundError(f"ckpt_path={cfg.ckpt_path} does not exist")
+
+
+def connect_remote(cfg: DictConfig) -> RemoteSampler:
+    """The served policy of `remote=`; its API key is read from the environment variable that
+    `remote_api_key_env` names, so it never lands in a config, a log or the process list."""
+    variable = cfg.get("remote_api_key_env")
+    api_key = os.environ.get(variable) if variable else None
+    return RemoteSampler(cfg.remote, api_key=api_key, timeout_s=float(cfg.get("remote_timeout_s", 30.0)))
+
+
+def warn_deterministic(policy, strategies: dict) -> list[str]:
+    """The strategies that read the spread of N samples, named in a warning when the policy's samples
+    are all equal (a deterministic policy: ACT at inference); returns them."""
+    if not SamplerInfo.of(policy).deterministic:
+        return []
+    spread = [name for name, s in strategies.items() if getattr(s, "num_samples", 1) > 1]
+    if spread:
+        warnings.warn(
+            f"the policy is deterministic (its N samples of an observation are equal): {spread} read the "
+            "samples' spread (AAC's entropy, BID's consensus) and have nothing to read; their results are "
+            "those of a fixed rule",
+            stacklevel=2,
+        )
+    return spread
+
+
+def evaluate(cfg: DictConfig) -> dict[str, float]:
+    check_policy_source(cfg)
     positive_int(cfg.get("num_episodes"), "num_episodes")  # before anything slow starts
     check_num_envs(cfg.get("num_envs"))
     start = time.time()
-    key = evaluation_key(cfg)
+    remote = connect_remote(cfg) if cfg.get("remote") else None
+    try:
+        return _evaluate(cfg, remote, start)
+    finally:
+        if remote is not None:
+            remote.close()
+
+
+def _evaluate(cfg: DictConfig, remote: RemoteSampler | None, start: float) -> dict[str, float]:
+    key = evaluation_key(cfg, None if remote is None else remote.identity())
     out_dir, metrics_path = claim_evaluation_dir(cfg, key)
-    policy = load_any(cfg.ckpt_path).to(cfg.get("device", "cpu"))  # a .ckpt or a pretrained directory
+    if remote is not None:
+        policy = remote
+        cfg = cfg.copy()  # no checkpoint folder, so no weak policy beside it: BID runs without one
+        with open_dict(cfg):
+            cfg.weak_checkpoint = None
+    else:
+        policy = load_any(cfg.ckpt_path).to(cfg.get("device", "cpu"))  # a .ckpt or a pretrained directory
     base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
     if cfg.get("horizon") is not None:  # 0 is an error, never "unset"
         base = dataclasses.replace(base, horizon=positive_int(cfg.horizon, "horizon"))
@@ -131,6 +195,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         for t in (cfg.get("tasks") or [base.task])
     ]
     strategies = {name: build(node, f"strategies.{name}") for name, node in cfg.strategies.items()}
+    warn_deterministic(policy, strategies)
     evaluator = StrategyEvaluator(
         env_cfgs,
         strategies,
@@ -168,5 +233,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     write_description(out_dir, policy.horizon, describe, evaluator.reference)
     with atomic_path(metrics_path) as tmp:
         tmp.write_text(json.dumps(metrics, indent=1))
+    if remote is not None:
+        print(f"remote {remote.url}: {json.dumps(remote.traffic.summary())}")
     print(f"evaluated in {time.time() - start:.0f} s; artifacts in {out_dir}")
     return metrics

@@ -144,6 +144,16 @@ class FlowPolicy(nn.Module):
     def action_dim(self) -> int:
         return self.spec.action_dim
 
+    # the chunk-sampler protocol (vla.inference.sampler.ChunkSampler): N noise draws give N different
+    # chunks, and sampling takes explicit noise and an inpainted prefix (real-time chunking)
+    deterministic, supports_noise, supports_inpainting, normalized_output = False, True, True, True
+
+    @property
+    def observation_keys(self) -> list[str]:
+        """What sampling reads: the state keys, and a frozen encoder's cameras and the instruction."""
+        extra = [*self.encoder.camera_keys, "instruction"] if self.encoder is not None else []
+        return [*self.state_dims, *extra]
+
     def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The raw actions the robot may be sent (float32 low, high): the training actions' range widened by
         `action_margin` (`Normalizer.bounds`). The server checks every reply against them and announces them,

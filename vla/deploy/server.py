@@ -1,7 +1,9 @@
 """A policy behind a websocket, speaking openpi's protocol so `openpi_client.WebsocketClientPolicy` works
 unchanged: on connect the server sends its metadata; each binary frame is a msgpack-numpy observation and
 each reply a msgpack-numpy dict with `actions` [H or h, D]; a refused request gets a text frame with the
-reason, and the connection stays open for the next one.
+reason, and the connection stays open for the next one. In mode `sample` the server is a chunk sampler
+for strategies that run on the client (vla.deploy.remote.RemoteSampler; the request and reply in
+vla.deploy.session), and its metadata's `sampler` says what it offers.
 
 Each connection has its own `Session` (strategy state, control step), freed when it disconnects.
 Inference runs off the event loop, so a slow request never blocks it; the sampling calls of concurrent
@@ -25,10 +27,12 @@ from dataclasses import dataclass
 from http import HTTPStatus
 
 from vla.deploy.batcher import InferenceBatcher, ServedPolicy
-from vla.deploy.session import MODES, RequestError, Session, camera_keys
+from vla.deploy.session import MODES, RequestError, Session, camera_keys, needs_prompt
 from vla.deploy.wire import WireError, packb, unpackb
 from vla.inference.base import RolloutStrategy
-from vla.policy import ACTION_MARGIN, FlowPolicy
+from vla.inference.sampler import ChunkSampler, SamplerInfo
+from vla.policy import ACTION_MARGIN
+from vla.utils.limits import MAX_SAMPLES
 
 
 @dataclass
@@ -36,7 +40,7 @@ class ServeConfig:
     host: str = "127.0.0.1"  # 0.0.0.0 exposes the policy to the network: set an api_key then
     port: int = 8000  # 0: any free port (tests)
     api_key: str | None = None
-    mode: str = "strategy"  # chunk | strategy (vla.deploy.session)
+    mode: str = "strategy"  # chunk | strategy | sample (vla.deploy.session)
     max_sessions: int = 16
     max_request_bytes: int = 1 << 20  # larger frames get an error frame; 4x that closes the connection
     workers: int = 1  # inference threads shared by all sessions
@@ -56,6 +60,9 @@ class ServeConfig:
     # a sampling call that runs longer fails its request ("server error: InferenceDeadline") and frees the
     # inference thread for the next one; null: no deadline
     inference_deadline_s: float | None = 10.0
+    # mode sample: chunks (rows x samples) one request may ask for; a reply holds twice that many
+    # [H, D] float32 arrays (raw and normalized): 4096 of 16 x 7 are 3.7 MB
+    max_sample_chunks: int = 4096
 
     def __post_init__(self) -> None:
         if not self.idle_timeout_s > 0:
@@ -70,7 +77,15 @@ class ServeConfig:
             )
         if self.mode not in MODES:
             raise ValueError(f"serve: mode must be one of {MODES}, got {self.mode!r}")
-        for name in ("max_sessions", "max_request_bytes", "workers", "batch_rows", "max_queue"):
+        names = (
+            "max_sessions",
+            "max_request_bytes",
+            "workers",
+            "batch_rows",
+            "max_queue",
+            "max_sample_chunks",
+        )
+        for name in names:
             if getattr(self, name) < 1:
                 raise ValueError(f"serve: {name} must be >= 1, got {getattr(self, name)}")
         if not 0 <= self.port < 65536:
@@ -80,7 +95,7 @@ class ServeConfig:
 class PolicyServer:
     def __init__(
         self,
-        policy: FlowPolicy,
+        policy: ChunkSampler,
         cfg: ServeConfig,
         make_strategy: Callable[[], RolloutStrategy] | None = None,
         metadata: dict | None = None,
@@ -104,8 +119,9 @@ class PolicyServer:
             "inputs": {  # every key a request carries, with its shape and dtype
                 **{k: {"shape": [int(d)], "dtype": "float32"} for k, d in policy.state_dims.items()},
                 **{k: {"shape": ["H", "W", 3], "dtype": "uint8"} for k in camera_keys(policy)},
-                **({"prompt": {"shape": [], "dtype": "str"}} if getattr(policy, "encoder", None) else {}),
+                **({"prompt": {"shape": [], "dtype": "str"}} if needs_prompt(policy) else {}),
             },
+            **({"sampler": sampler_metadata(policy, cfg)} if cfg.mode == "sample" else {}),
             **(metadata or {}),
         }
         self.batcher = (
@@ -139,7 +155,9 @@ class PolicyServer:
             await ws.close(1013, f"server busy: {self.cfg.max_sessions} sessions already")
             return
         view = ServedPolicy(self.policy, self.batcher, self.cfg.inference_deadline_s)
-        session = Session(view, self.cfg.mode, self.make_strategy)
+        session = Session(
+            view, self.cfg.mode, self.make_strategy, self.cfg.batch_rows, self.cfg.max_sample_chunks
+        )
         with self._sessions_changed:
             self.sessions.add(session)
         loop = asyncio.get_running_loop()
@@ -277,6 +295,23 @@ class PolicyServer:
         self._pool.shutdown(wait=False)
         if self.batcher is not None:
             self.batcher.close()
+
+
+def sampler_metadata(policy: ChunkSampler, cfg: ServeConfig) -> dict:
+    """What a sample-mode server offers a client's strategies (vla.inference.sampler): the request bounds,
+    whether its N samples differ, and whether replies carry the normalized chunks. Noise and inpainting
+    never cross the wire, so a remote sampler offers neither (real-time chunking refuses it)."""
+    info = SamplerInfo.of(policy)
+    return {
+        "deterministic": info.deterministic,
+        "normalized_output": info.normalized_output,
+        "observation_keys": list(info.observation_keys),
+        "max_rows": cfg.batch_rows,
+        "max_samples": MAX_SAMPLES,
+        "max_chunks": cfg.max_sample_chunks,
+        "max_request_bytes": cfg.max_request_bytes,
+        "strategy_metadata": dict(getattr(policy, "strategy_metadata", None) or {}),
+    }
 
 
 def client_address(ws) -> str:

@@ -16,7 +16,7 @@ from vla.envs import EnvConfig, get_task
 from vla.envs.initial_states import episode_seeds  # noqa: F401 (re-exported)
 from vla.envs.vector import make_envs
 from vla.inference.base import RolloutStrategy
-from vla.policy import FlowPolicy
+from vla.inference.sampler import ChunkSampler
 from vla.types import EpisodeResult, ReplanRecord
 from vla.utils.seeding import policy_noise_seed
 
@@ -47,7 +47,7 @@ class RolloutRunner:
 
     def run(
         self,
-        policy: FlowPolicy,
+        policy: ChunkSampler,
         strategy: RolloutStrategy,
         seeds: Sequence[int],
         progress: bool = False,
@@ -63,10 +63,10 @@ class RolloutRunner:
             raise ValueError("video_episodes > 0 needs env.video_camera (e.g. agentview)")
         frames: dict[int, list[np.ndarray]] = {}
         num_envs = self.envs.num_envs
-        was_training, threads = policy.training, torch.get_num_threads()
+        threads = torch.get_num_threads()
         if self.torch_threads:  # small-batch inference next to busy env processes: extra threads only wait
             torch.set_num_threads(self.torch_threads)
-        policy.eval()
+        restore = evaluation_mode(policy)
         strategy.start(num_envs)
         pending = list(enumerate(seeds))
         obs: list[dict | None] = [None] * num_envs
@@ -156,13 +156,23 @@ class RolloutRunner:
                             finish(env_idx, info)
         finally:
             bar.close()
-            policy.train(was_training)
+            restore()
             torch.set_num_threads(threads)
         results.sort(key=lambda r: r.episode)
         return results, list(strategy.records)
 
     def close(self) -> None:
         self.envs.close()
+
+
+def evaluation_mode(policy: ChunkSampler):
+    """Put a torch policy in eval mode; returns what restores its mode. A sampler without train/eval
+    (one served elsewhere, vla.deploy.remote) is left as it is."""
+    if not all(hasattr(policy, name) for name in ("training", "eval", "train")):
+        return lambda: None
+    was_training = policy.training
+    policy.eval()
+    return lambda: policy.train(was_training)
 
 
 def write_video(path: Path, frames: Sequence[np.ndarray], fps: int = 20) -> Path:

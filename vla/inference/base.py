@@ -1,4 +1,5 @@
-"""The rollout-strategy machinery: per-env bookkeeping, action queues on top of `policy.sample_chunks`.
+"""The rollout-strategy machinery: per-env bookkeeping, action queues on top of `policy.sample_chunks`,
+where the policy is any chunk sampler (vla.inference.sampler.ChunkSampler: ours, or one served elsewhere).
 
 Each env in a vector keeps its own queue and replans when it runs out, so AAC can choose a
 different h* per env and a finished env resets alone. Noise is seeded per (episode, replan), so a
@@ -24,7 +25,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from vla.policy import ChunkSamples, FlowPolicy
+from vla.inference.sampler import ChunkSampler, ChunkSamples
 from vla.types import ReplanRecord
 from vla.utils.limits import MAX_SAMPLES, check_count
 from vla.utils.seeding import derive_seed
@@ -79,7 +80,7 @@ class RolloutStrategy(ABC):
 
     @abstractmethod
     def act(
-        self, policy: FlowPolicy, obs: dict[str, np.ndarray], active: list[int], steps: list[int]
+        self, policy: ChunkSampler, obs: dict[str, np.ndarray], active: list[int], steps: list[int]
     ) -> np.ndarray:
         """Actions [len(active), D] for the active envs; `obs` holds their stacked observations."""
 
@@ -109,7 +110,7 @@ class ChunkQueueStrategy(RolloutStrategy):
 
     # the step ----------------------------------------------------------------------------------
     def act(
-        self, policy: FlowPolicy, obs: dict[str, np.ndarray], active: list[int], steps: list[int]
+        self, policy: ChunkSampler, obs: dict[str, np.ndarray], active: list[int], steps: list[int]
     ) -> np.ndarray:
         due = [j for j, env in enumerate(active) if self._due(env)]
         if due:
@@ -124,7 +125,7 @@ class ChunkQueueStrategy(RolloutStrategy):
             self.held[env] = self.queues[env].popleft()
         return self.held[env]
 
-    def _replan(self, policy: FlowPolicy, obs: dict, envs: list[int], steps: list[int]) -> None:
+    def _replan(self, policy: ChunkSampler, obs: dict, envs: list[int], steps: list[int]) -> None:
         seeds = self.replan_seeds(envs)
         start = time.perf_counter()
         choices = self.choose(policy, obs, envs, steps, seeds)
@@ -158,7 +159,7 @@ class ChunkQueueStrategy(RolloutStrategy):
 
     @abstractmethod
     def choose(
-        self, policy: FlowPolicy, obs: dict, envs: list[int], steps: list[int], seeds: list[int]
+        self, policy: ChunkSampler, obs: dict, envs: list[int], steps: list[int], seeds: list[int]
     ) -> list[Choice]:
         """One Choice per env in `envs`."""
 

@@ -1,5 +1,6 @@
 """The rollout strategies: fixed chunks, the EMA blend, BID, AAC, RTC and ACT's temporal ensembling, each
-built on a pure kernel (vla.inference.{aac,bid,ensemble}) and the machinery of vla.inference.base."""
+built on a pure kernel (vla.inference.{aac,bid,ensemble}) and the machinery of vla.inference.base. Each
+takes any chunk sampler (vla.inference.sampler); RTC refuses one that cannot inpaint."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from vla.inference.base import (
 from vla.inference.bid import bid_select
 from vla.inference.ensemble import TemporalEnsembler, ema_blend
 from vla.inference.relative import medoid_index, relative_chunk_size
-from vla.policy import ChunkSamples, FlowPolicy, Inpainting
+from vla.inference.sampler import ChunkSampler, ChunkSamples, Inpainting, require_inpainting
 from vla.types import ReplanRecord
 
 __all__ = [
@@ -96,7 +97,7 @@ class BidirectionalDecoding(ChunkQueueStrategy):
         num_samples: int = 15,
         num_mode: int = 3,
         beta: float = 0.5,
-        weak_policy: FlowPolicy | None = None,
+        weak_policy: ChunkSampler | None = None,
         weak_checkpoint: str | None = None,
         delay: int = 0,
         name: str = "bid",
@@ -177,7 +178,7 @@ class AdaptiveChunking(ChunkQueueStrategy):
         self.alpha, self.gripper_weight, self.min_chunk = alpha, gripper_weight, min_chunk
         self.execute, self.name = execute, name
 
-    def resolve_alpha(self, policy: FlowPolicy) -> float:
+    def resolve_alpha(self, policy: ChunkSampler) -> float:
         """`alpha: auto` reads the threshold calibrated on the training demos, stored in the checkpoint."""
         if self.alpha != "auto":
             return float(self.alpha)
@@ -243,6 +244,7 @@ class InpaintingRTC(ChunkQueueStrategy):
         return torch.cat([torch.zeros(frozen, dtype=torch.float64), r])
 
     def choose(self, policy, obs, envs, steps, seeds):
+        require_inpainting(policy, self.name)  # before the first chunk, which needs no prefix yet
         groups: dict[int, list[int]] = {}
         for row, (env, step) in enumerate(zip(envs, steps, strict=True)):
             prev = self.prior(env, step, normalized=True)
