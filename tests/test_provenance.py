@@ -356,3 +356,29 @@ def test_a_lerobot_export_cites_its_source(lift_demos: Path, tmp_path: Path) -> 
     assert provenance["content"] == source["content"]  # every demo exported: the same content
     assert provenance["source"]["fingerprint"] == source["fingerprint"]
     assert _is_commit_of_this_checkout(provenance["code"]["commit"])
+
+
+def test_rebuild_tells_a_dataset_of_the_same_episodes_made_by_other_code(
+    tiny_checkpoint: Path, lift_demos: Path, tmp_path: Path, capsys
+) -> None:
+    from vla.checkpoint import cite_checkpoint
+    from vla.data.hdf5 import read_provenance
+
+    last = "<root>/train/seed0/checkpoints/last.ckpt"
+    cited = cite_checkpoint(tiny_checkpoint)
+    report = _report(
+        tmp_path / "report",
+        {"main": {"argv": [], "inputs": {last: cited["fingerprint"]}, "cites": {last: cited}}},
+    )
+    root = _rebuilt(tmp_path / "rebuilt", tiny_checkpoint, lift_demos)
+    source = read_provenance(lift_demos)
+    rebuilt = root / "data" / "demos" / "Lift.hdf5"
+    made_by = {"config": source["config"], "code": {**source["code"], "commit": "f" * 40}}  # a later commit
+    write_dataset(rebuilt, read_dataset(lift_demos), {}, overwrite=True, provenance=made_by)
+    assert _rebuild_main()([str(report), "--root", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert f"dataset Lift.hdf5: same content (the episodes match (content {source['content'][:12]})" in out
+    assert (
+        f"recorded {source['fingerprint'][:12]}, rebuilt {read_provenance(rebuilt)['fingerprint'][:12]}"
+        in out
+    )

@@ -42,12 +42,15 @@ class Expected:
     name: str  # as the records name it
     path: Path | None  # where the rebuild puts it (None: not under the grid's root)
     fingerprints: set[str]  # recorded; empty: none recorded
+    contents: set[str] = field(default_factory=set)  # a dataset's recorded content hashes
 
 
 @dataclass
 class Verdict:
     expected: Expected
-    status: str  # match | differs | missing | unrecorded
+    status: (
+        str  # match | same content (a dataset made by other code or config) | differs | missing | unrecorded
+    )
     detail: str
 
     def line(self) -> str:
@@ -174,7 +177,7 @@ def expected(records: Path, root: Path, steps: list[Step]) -> list[Expected]:
     grid = json.loads((records / "grid.json").read_text())
     recorded_root = Path(grid["root"]) if os.path.isabs(grid["root"]) else REPO / grid["root"]
     checkpoints: dict[str, Expected] = {}
-    datasets: dict[str, set[str]] = {}
+    datasets: dict[str, Expected] = {}
     for record in job_files(records).values():
         cites = record.get("cites") or {}
         for key, value in (record.get("inputs") or {}).items():
@@ -183,29 +186,35 @@ def expected(records: Path, root: Path, steps: list[Step]) -> list[Expected]:
             entry = checkpoints.setdefault(name, Expected("checkpoint", name, path, set()))
             entry.fingerprints |= {value} if isinstance(value, str) else set()
             for cited in ((cites.get(key) or {}).get("made_from") or {}).get("datasets") or []:
-                datasets.setdefault(cited["name"], set()).update({cited["fingerprint"]} - {None})
+                entry = datasets.setdefault(cited["name"], Expected("dataset", cited["name"], None, set()))
+                entry.fingerprints |= {cited["fingerprint"]} - {None}
+                entry.contents |= {cited.get("content")} - {None}
     planned = {name: path for s in steps if s.kind == "data" for name, path in s.outputs.items()}
-    names = datasets or {name: set() for name in planned}
-    found = [Expected("dataset", n, planned.get(n), set(names[n])) for n in sorted(names)]
-    return [*found, *(checkpoints[n] for n in sorted(checkpoints))]
+    found = datasets or {name: Expected("dataset", name, None, set()) for name in planned}
+    for name, entry in found.items():
+        entry.path = planned.get(name)
+    return [*(found[n] for n in sorted(found)), *(checkpoints[n] for n in sorted(checkpoints))]
 
 
-def _fingerprint_of(kind: str, path: Path) -> str | None:
+def _fingerprint_of(kind: str, path: Path) -> tuple[str | None, str | None]:
+    """(fingerprint, content hash) of a rebuilt file; a checkpoint has no separate content hash."""
     if kind == "checkpoint":
         from vla.checkpoint import policy_fingerprint
 
-        return policy_fingerprint(path)
+        return policy_fingerprint(path), None
     from vla.data.hdf5 import read_provenance
 
-    record = read_provenance(path)
-    return record["fingerprint"] if record else None
+    record = read_provenance(path) or {}
+    return record.get("fingerprint"), record.get("content")
 
 
 def compare(items: list[Expected]) -> list[Verdict]:
     """Each expected item against what is on disk now: match, differs, missing, or unrecorded."""
     verdicts = []
     for item in items:
-        now = _fingerprint_of(item.kind, item.path) if item.path and item.path.exists() else None
+        now, content = (
+            _fingerprint_of(item.kind, item.path) if item.path and item.path.exists() else (None, None)
+        )
         if not item.fingerprints:
             seen = f" (rebuilt: {now[:12]})" if now else ""
             verdicts.append(Verdict(item, "unrecorded", NO_FINGERPRINT + seen))
@@ -220,6 +229,12 @@ def compare(items: list[Expected]) -> list[Verdict]:
         else:
             recorded = ", ".join(sorted(f[:12] for f in item.fingerprints))
             got = now[:12] if now else "none (the file records no provenance)"
+            if content is not None and content in item.contents:
+                detail = f"the episodes match (content {content[:12]}); made by another commit or collection config"
+                verdicts.append(
+                    Verdict(item, "same content", f"{detail}: recorded {recorded}, rebuilt {got}")
+                )
+                continue
             verdicts.append(Verdict(item, "differs", f"recorded {recorded}, rebuilt {got}"))
     return verdicts
 
