@@ -382,3 +382,19 @@ def test_rebuild_tells_a_dataset_of_the_same_episodes_made_by_other_code(
         f"recorded {source['fingerprint'][:12]}, rebuilt {read_provenance(rebuilt)['fingerprint'][:12]}"
         in out
     )
+
+
+def test_a_code_version_covers_what_the_code_imports_inside_functions(tmp_path: Path, monkeypatch) -> None:
+    from vla.utils.fingerprint import module_closure, source_version
+
+    package = tmp_path / "fp_pkg"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("def reset():\n    from fp_pkg.b import settle\n\n    return settle()\n")
+    (package / "b.py").write_text("def settle():\n    return 10\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    closure = module_closure(["fp_pkg.a"], "fp_pkg")
+    assert closure == ["fp_pkg.a", "fp_pkg.b"]
+    before = source_version(closure)
+    (package / "b.py").write_text("def settle():\n    return 11\n")  # a lazily imported helper changed
+    assert source_version(module_closure(["fp_pkg.a"], "fp_pkg")) != before

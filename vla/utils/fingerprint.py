@@ -4,8 +4,10 @@ checkout, and paths written so that they mean the same on every machine (never a
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib.metadata
+import importlib.util
 import inspect
 import json
 import os
@@ -83,34 +85,70 @@ def code_version(where: Path = PACKAGE_DIR, runner: Runner = subprocess.run) -> 
     return {"commit": commit, "dirty": None if status is None else bool(status), "version": version}
 
 
+def _module_source(name: str) -> str:
+    """A module's source text, read from its file (imported or not: nothing is run)."""
+    module = sys.modules.get(name)
+    if module is not None:
+        return inspect.getsource(module)
+    spec = importlib.util.find_spec(name)
+    if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+        raise ValueError(f"module {name!r} has no Python source file to fingerprint")
+    return Path(spec.origin).read_text()
+
+
+def _module_of(obj) -> str:
+    if isinstance(obj, str):
+        return obj
+    return obj.__name__ if inspect.ismodule(obj) else obj.__module__
+
+
 def source_version(objects: Iterable, distributions: Sequence[str] = ()) -> str:
-    """sha256 over the source of the modules that define `objects` (modules, classes or functions) and
-    the objects' qualified names, plus the installed versions of `distributions`: a change to any of
-    those files, or another class from the same file, gives another version."""
+    """sha256 over the source of the modules that define `objects` (module names, modules, classes or
+    functions) and the objects' qualified names, plus the installed versions of `distributions`: a change
+    to any of those files, or another class from the same file, gives another version."""
     modules, names = {}, []
     for obj in objects:
-        module = obj if inspect.ismodule(obj) else sys.modules[obj.__module__]
-        modules[module.__name__] = inspect.getsource(module)
-        names.append(module.__name__ if inspect.ismodule(obj) else f"{obj.__module__}.{obj.__qualname__}")
+        module = _module_of(obj)
+        modules[module] = _module_source(module)
+        names.append(
+            module if isinstance(obj, str) or inspect.ismodule(obj) else f"{module}.{obj.__qualname__}"
+        )
     versions = {d: installed_version(d) for d in distributions}
     return digest_json({"sources": modules, "objects": sorted(names), "versions": versions})
 
 
-def module_closure(start: Iterable, prefix: str) -> list:
-    """The modules of `start` and, transitively, every module under `prefix` whose functions, classes or
-    submodules they hold at module level: what their code runs when called, within that package."""
-    seen: dict[str, object] = {}
-    todo = [obj if inspect.ismodule(obj) else sys.modules[obj.__module__] for obj in start]
+def _imported_names(source: str) -> set[str]:
+    """Every module an import statement names, at any depth of the code (function-level ones too), and
+    `pkg.name` for each `from pkg import name` (a submodule, when it is one)."""
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            found |= {node.module, *(f"{node.module}.{alias.name}" for alias in node.names)}
+    return found
+
+
+def _is_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):  # `pkg.name` where name is a class, or an unimportable parent
+        return False
+
+
+def module_closure(start: Iterable, prefix: str) -> list[str]:
+    """The modules of `start` and, transitively, every module under `prefix` that their code imports
+    (read from the source, function-level imports included): what their code can run, in that package."""
+    seen: set[str] = set()
+    todo = [_module_of(obj) for obj in start]
     while todo:
-        module = todo.pop()
-        if module.__name__ in seen:
+        name = todo.pop()
+        if name in seen:
             continue
-        seen[module.__name__] = module
-        for value in vars(module).values():
-            name = value.__name__ if inspect.ismodule(value) else getattr(value, "__module__", None)
-            if isinstance(name, str) and name.startswith(prefix) and name in sys.modules:
-                todo.append(sys.modules[name])
-    return [seen[name] for name in sorted(seen)]
+        seen.add(name)
+        wanted = {m for m in _imported_names(_module_source(name)) if m.startswith(prefix) and m not in seen}
+        todo += [m for m in sorted(wanted) if _is_module(m)]
+    return sorted(seen)
 
 
 def _relative(path: Path, base: Path) -> str | None:
