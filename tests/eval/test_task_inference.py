@@ -150,3 +150,37 @@ def test_two_seed_blocks_give_intervals_over_tasks_and_each_blocks_value() -> No
         Analysis.interval_kind([1, 1]) == "blocks"
         and Analysis.interval_kind([4, 4], over_tasks=True) == "tasks"
     )
+
+
+def test_the_report_names_its_cells_its_unit_and_what_its_seed_blocks_share(tmp_path) -> None:
+    """The primary note names (task, training seed) cells where they are registered so, says the pooled
+    test is McNemar on the pooled table with equal cells, restates the tests at the task level; the cells
+    table splits by training seed and counts the cells outside the band; blocks on the same states say so."""
+    from vla.report.benchmark import build
+    from vla.report.hypotheses import run_tests
+
+    a = Analysis(opposite_run(MIXED))
+    text = build(a, run_tests(a), tmp_path, [], [])
+    assert "the mean over (task, training seed) cells" in text and "(task, condition) cells" not in text
+    assert "With 50 pairs in every cell this equals an exact McNemar test on the pooled table" in text
+    assert "| P1 | task-level, not registered | aac - fixed_h16 | 10 | 1000 | +8.4 [" in text
+    assert "| P1 | task-level over a, secondary | aac - fixed_h16 | 5 | 500 |" in text
+    assert "| a-0 | nominal | T0 | — | 50 | 70.0% | yes |" in text  # h16 fails 15 of a-0's 50 states
+    assert (
+        "| a-3 | nominal | T1 | — | 50 | 100.0% | **no** |" in text
+        and "8 of the 20 cells lie outside" in text
+    )
+    assert "Every block ran the same initial states" in text and "Each block has its own" not in text
+    assert "resamples seed blocks" not in text.split("## Success rate: `nominal`")[1].split("\n\n")[1]
+
+
+def test_the_near_cap_note_and_the_censored_pilot_line_say_what_fixed_caps_do() -> None:
+    from vla.report.context import censored_lines
+    from vla.report.notes import near_cap_note
+
+    found = [{"task": "libero_spatial-8", "longest_success": 218, "cap": 220, "block": "pilot/x"}]
+    fitted, fixed = censored_lines(found)[0], censored_lines(found, fixed_caps=True)[0]
+    assert "`register=true` refuses it" in fitted and "refuses" not in fixed
+    assert "reported these and registered" in fixed and "218 of 220" in fixed
+    assert "refuses a pilot with one" in near_cap_note(0.1, False)
+    assert "refuses" not in near_cap_note(0.1, True) and "10 wait steps included" in near_cap_note(0.1, True)

@@ -240,6 +240,34 @@ class Analysis:
             return "tasks"
         return "episodes" if few else "blocks"
 
+    def average_interval_kind(self, condition: str, tasks: Sequence[str], over_tasks: bool = False) -> str:
+        """`interval_kind` of the task averages over `tasks` (every main strategy's rows: the fewest blocks)."""
+        counts = [
+            min(
+                (
+                    n
+                    for s in self.strategies()
+                    if (n := len({e.block.seeds for e in self.by[(condition, t, s)]}))
+                ),
+                default=0,
+            )
+            for t in tasks
+        ]
+        counts = [n for n in counts if n]
+        return self.interval_kind(counts, over_tasks) if counts else "blocks"
+
+    def blocks_share_states(self) -> bool:
+        """Whether every seed block with more than one of its kind ran the same initial states of each task
+        (LIBERO's official states under every training seed): then blocks are paired on those states."""
+        states = defaultdict(set)  # (condition, task, seeds) -> its initial-state seeds
+        for e in self.episodes:
+            states[(e.block.condition, e.result.task, e.block.seeds)].add(e.result.seed)
+        by_task = defaultdict(list)
+        for (condition, task, _), seeds in states.items():
+            by_task[(condition, task)].append(frozenset(seeds))
+        several = [v for v in by_task.values() if len(v) > 1]
+        return bool(several) and all(len(set(v)) == 1 for v in several)
+
     def suite_of(self, task: str) -> str:
         """The suite (a grid policy serving several tasks, `policy_tasks`) a task belongs to: the stratum a
         bootstrap over tasks resamples within; '' for a task no such policy serves."""
@@ -418,20 +446,39 @@ def head_of(heads: dict, task: str) -> str | None:
 
 
 def base_success(a: Analysis) -> list[dict]:
-    """Per (task, condition) cell: pairs and the base policy's success at h = H (what the regime is)."""
+    """Per cell: pairs and the base policy's success at h = H (what the regime is). A cell is (task,
+    condition), or (task, condition, training seed) where a registered test's cells are (`cells:
+    task_seed`), since those are the cells its paired differences come from."""
     full = a.base
+    split = any(spec.get("cells") == "task_seed" for spec in (a.run.grid or {}).get("primary") or [])
     out = []
     for condition in a.conditions():
         for task in a.tasks(condition):
-            out.append(
-                {
-                    "task": task,
-                    "condition": condition,
-                    "head": head_of((a.run.grid or {}).get("heads") or {}, task),
-                    "pairs": a.cell_sizes().get((condition, task), 0),
-                    "base_success_h16": a.rate(condition, task, full) if full else None,
-                }
-            )
-            rate = out[-1]["base_success_h16"]
-            out[-1]["in_band"] = None if rate is None else bool(BAND[0] <= rate <= BAND[1])
+            rows = a.by[(condition, task, full)] if full else []
+            seeds = sorted({e.block.train_seed for e in rows}) if split else [None]
+            for seed in seeds or [None]:
+                out.append(_base_cell(a, condition, task, seed))
     return out
+
+
+def _base_cell(a: Analysis, condition: str, task: str, seed: int | None) -> dict:
+    """One cell of `base_success`; `seed` None pools the training seeds."""
+    rows = [e for e in a.by[(condition, task, a.base)] if seed is None or e.block.train_seed == seed]
+    rate = float(np.mean([e.result.success for e in rows])) if a.base and rows else None
+    if seed is None:
+        pairs = a.cell_sizes().get((condition, task), 0)
+    else:
+        pairs = min(
+            sum(e.block.train_seed == seed for e in a.by[(condition, task, s)])
+            for s in a.strategies()
+            if a.by[(condition, task, s)]
+        )
+    cell = {"task": task, "condition": condition}
+    cell |= {} if seed is None else {"train_seed": seed}
+    return {
+        **cell,
+        "head": head_of((a.run.grid or {}).get("heads") or {}, task),
+        "pairs": pairs,
+        "base_success_h16": rate,
+        "in_band": None if rate is None else bool(BAND[0] <= rate <= BAND[1]),
+    }

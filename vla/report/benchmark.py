@@ -10,13 +10,14 @@ from pathlib import Path
 from vla.eval.stats import summarize
 from vla.protocol import CENSORED_SHARE
 from vla.report.analysis import Analysis, base_success, wall_seconds
-from vla.report.checks import entropy_profiles, near_cap_counts
+from vla.report.checks import entropy_profiles, near_cap_counts, suite_entropy_profiles
 from vla.report.context import (
     cells_table,
     grid_table,
     performance_tables,
     pilot_tables,
     primary_table,
+    restated_table,
 )
 from vla.report.figures import (
     chunk_size_heatmap,
@@ -25,7 +26,16 @@ from vla.report.figures import (
     success_vs_samples,
     suite_success,
 )
-from vla.report.hypotheses import Tests, cell_tests, held_out_parts, run_tests
+from vla.report.hypotheses import Tests, cell_tests, held_out_parts, run_tests, unit_of_inference
+from vla.report.notes import (
+    RESTATED_NOTE,
+    comparison_note,
+    near_cap_note,
+    primary_note,
+    seed_note,
+    success_note,
+)
+from vla.report.paper import paper_section
 from vla.report.sources import Run, copy_records, is_benchmark_root, load_run, read_performance
 from vla.report.suites import samples_points, suite_rows, suite_table
 from vla.report.summary import incomplete_cells, results_json, suite_groups
@@ -44,34 +54,8 @@ from vla.report.tables import (
 )
 from vla.utils.io import atomic_path, joined_output_dir
 
-SUCCESS_NOTE = (
-    "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
-    "the tasks where a comparison is made, with a 95% bootstrap interval that resamples seed "
-    "blocks (training seed x noise seed) and then episodes within them (one draw of blocks for all tasks "
-    "when they share them). "
-    "The best of each task, and of the average, in bold."
-)
-COMPARISON_NOTE = (
-    "Pooled over the tasks where a comparison is made. First the best fixed h of that condition "
-    "(chosen on these same episodes, which favours it), then h = 16, then the rest. Difference = "
-    "first minus second, task-averaged, with the seed-block bootstrap interval. Holm's correction "
-    "runs over every test in this table. MDD: the smallest difference this many pairs detects "
-    "(alpha 0.05, power 0.8) at the observed discordant rate. The counts, McNemar p and MDD pool the "
-    "pairs of all compared tasks, the difference averages over tasks (the same when one task is "
-    "compared). McNemar treats pairs as independent given the policy; pairs of one training seed "
-    "share its weights, so p speaks for these trained policies, the interval (over seed blocks) a "
-    "little more widely."
-)
-PRIMARY_NOTE = (
-    "The tests named before the run ({registration}), on the cells of the {seed_set} seed set only. "
-    "Averaged over cells: the mean over (task, condition) cells of each cell's paired difference, each "
-    "cell weighing the same (a task with two conditions counts twice), a bootstrap interval that resamples "
-    "pairs within cells (not seed blocks: narrower than the per-cell intervals), and the stratified "
-    "sign-flip test (signs flipped within each cell). "
-    "Per cell: the seed-block bootstrap interval and exact McNemar, and Holm's correction over the "
-    "{cells} distinct per-cell tests of all the registered tests (a cell two tests compare against the same "
-    "arm counts once): the p a per-cell claim may quote, since only the cell means were registered."
-)
+CHECKOUT = Path(__file__).resolve().parents[2]  # paths in grid.json are relative to the checkout
+
 ENTROPY_NOTE = (
     "AAC's per-step action entropy E(t) of its N samples (normalized actions), averaged over replans, at "
     "t = 0..H-1, for all replans and by what the executed chunk does with the gripper: approach (open "
@@ -82,15 +66,11 @@ ENTROPY_NOTE = (
     "> 0, more than half the replans rising), `falling` when none does, else `mixed`. What this entropy "
     "measures, cause by cause: docs/entropy/README.md (scripts/entropy_study.py)."
 )
-NEAR_CAP_NOTE = (
-    "Successes in the last {share:.0%} of the rollout cap they ran under, out of each strategy's successes "
-    "(the cap: the grid's `horizons` with the part's over them). Successes there say the cap may cut "
-    "longer ones off, and a cut-off success is counted as a failure, against the slower strategies; "
-    "`register=true` refuses a pilot with one (`vla.protocol.check_uncensored`)."
-)
 SUITE_NOTE = (
     "One policy serves each suite's tasks: success averaged over its tasks (each task and training seed "
-    "weighing the same), with the seed-block bootstrap interval; `best_fixed_pilot` is the fixed h the "
+    "weighing the same), with a 95% bootstrap interval over the suite's tasks (for `all suites`, over "
+    "every suite's tasks, stratified by suite), and its value per seed block beside it, since an interval "
+    "over two training seeds would be about the range of their two values; `best_fixed_pilot` is the fixed h the "
     "pilot chose for the suite, on sampled states only, while a published best fixed h is the best of its "
     "fixed rows on its own test episodes. The ordering line reads AAC >= best fixed h >= h = 16 in each "
     "column. `all suites`: ours, the mean of the tabled suites' rates (each suite weighing the same), "
@@ -105,10 +85,6 @@ PILOT_NOTE = (
     "Computed from the pilot seed set's records only (`vla.protocol.pilot_choices`; "
     "`scripts/benchmark.py choose=true` prints them and `register=true` refuses a grid whose choices "
     "differ)."
-)
-SEED_NOTE = (
-    "Each block has its own initial states, so a column differs from another by the policy's noise, "
-    "the states and (across T) the trained weights."
 )
 
 
@@ -140,7 +116,7 @@ def run_header(run: Run, command: str = "", actual: dict | None = None) -> list[
     if run.grid is not None and "deviations" in run.grid:  # a run that named its registration
         found = run.grid["deviations"]
         lines += [
-            f"Registration: `{run.grid['registration']}`. "
+            f"Registration: `{registration_name(run)}`. "
             + ("No deviation from the registration." if not found else f"{len(found)} deviation(s) from it:"),
             *[f"- {d}" for d in found],
             "",
@@ -181,7 +157,7 @@ def samples_figures(a: Analysis, groups: dict[str, list[str]], figures: Path) ->
     lines = []
     for condition in a.conditions():
         for name, tasks in (groups or {"compared tasks": a.compared_tasks(condition)}).items():
-            points = samples_points(a, condition, [t for t in tasks if t in a.tasks(condition)])
+            points = samples_points(a, condition, [t for t in tasks if t in a.tasks(condition)], bool(groups))
             if not points:
                 continue
             slug = name.replace(" ", "_")
@@ -226,8 +202,9 @@ def pilot_section(root: Path, run, seed_set: str | None = None) -> tuple[list[st
         return [], None
     chosen = pilot_choices(root, run.grid)
     horizons = run.grid.get("horizons") or {}
+    fixed = bool(run.grid.get("fixed_caps"))  # the benchmark's own caps: reported, as registering does
     try:
-        caps = check_pilot_caps(root, parts, horizons)
+        caps = check_pilot_caps(root, parts, horizons, strict=not fixed)
     except ValueError as err:
         caps = str(err).replace("\n", " ")
     censored = censored_pilots(root, parts, horizons)
@@ -237,7 +214,73 @@ def pilot_section(root: Path, run, seed_set: str | None = None) -> tuple[list[st
     sets = sorted({parts[n].get("seed_set") or "none" for n in tabled})
     where = f"The tables after this section pool the parts {tabled} (seed set {', '.join(sets)})."
     lines = ["## Pilot: what the main run took from it", "", f"{PILOT_NOTE} {where}", ""]
-    return [*lines, *pilot_tables(chosen, caps, censored)], {k: chosen[k] for k in CHOSEN}
+    return [*lines, *pilot_tables(chosen, caps, censored, fixed)], {k: chosen[k] for k in CHOSEN}
+
+
+def suite_entropy(a: Analysis, groups: dict[str, list[str]]) -> list[str]:
+    """Per suite, AAC's entropy profile over every replan of its tasks, before the per-task profiles."""
+    profiles = suite_entropy_profiles(a, groups) if groups else []
+    if not profiles:
+        return []
+    head = "Per suite (every replan of the suite's tasks pooled):"
+    return [
+        head,
+        "",
+        entropy_verdict(profiles),
+        "",
+        *entropy_profile_table(profiles, "suite"),
+        "Per task:",
+        "",
+    ]
+
+
+def primary_section(a: Analysis, tests: Tests) -> list[str]:
+    """The registered tests in their unit, restated in the other and per suite, and the regime of their
+    cells; nothing for a run without registered tests."""
+    if not tests.primary:
+        return []
+    grid, parts = a.run.grid or {}, (a.run.grid or {}).get("parts") or {}
+    sets = sorted({(parts.get(n) or {}).get("seed_set") for n in held_out_parts(a)})
+    sizes = {c["pairs"] for r in tests.primary for c in r.cells}
+    note = primary_note(
+        registration_name(a.run),
+        ", ".join(sets),
+        len(cell_tests(tests.primary)),
+        unit_of_inference(grid),
+        grid.get("primary") or [],
+        sizes.pop() if len(sizes) == 1 else None,
+    )
+    lines = ["## Primary tests (registered)", "", note, "", *primary_table(tests.primary)]
+    restated = (tests.alternate or []) + (tests.by_suite or [])
+    if restated:
+        lines += [RESTATED_NOTE, "", *restated_table(restated)]
+    return [*lines, "## Cells: the base policy's regime", "", CELLS_NOTE, "", *cells_table(base_success(a))]
+
+
+def registration_name(run: Run) -> str:
+    """The registration grid.json names, and where it is now when it has moved beside the report's records
+    (docs/libero/task_given): the copy's grid.json is a record, kept as it was written."""
+    named = (run.grid or {}).get("registration")
+    if not named:
+        return "no registration"
+    beside = run.meta_dir.parent / Path(named).name if run.meta_dir is not None else None
+    if beside is not None and beside.is_file() and not _same_file(beside, Path(named)):
+        where = _checkout_relative(beside)
+        return f"{named}, since moved to {where}"
+    return named
+
+
+def _same_file(found: Path, named: Path) -> bool:
+    """Whether `named` (a checkout-relative path from grid.json) is the file `found`."""
+    target = named if named.is_absolute() else CHECKOUT / named
+    return target.is_file() and target.resolve() == found.resolve()
+
+
+def _checkout_relative(path: Path) -> str:
+    try:
+        return path.resolve().relative_to(CHECKOUT.resolve()).as_posix()
+    except ValueError:
+        return path.as_posix()
 
 
 def build(
@@ -255,20 +298,14 @@ def build(
             "at least one strategy has no outcome, and the state is dropped for all of them (pairs stay pairs).",
             "",
         ]
-    if tests.primary:
-        grid, parts = a.run.grid or {}, (a.run.grid or {}).get("parts") or {}
-        sets = sorted({(parts.get(n) or {}).get("seed_set") for n in held_out_parts(a)})
-        note = PRIMARY_NOTE.format(
-            registration=grid.get("registration") or "no registration",
-            seed_set=", ".join(sets),
-            cells=len(cell_tests(tests.primary)),
-        )
-        lines += ["## Primary tests (registered)", "", note, "", *primary_table(tests.primary)]
-        lines += ["## Cells: the base policy's regime", "", CELLS_NOTE, "", *cells_table(base_success(a))]
+    lines += primary_section(a, tests)
     for condition in a.conditions():
         if not a.tasks(condition):
             continue  # only ablation variants ran there
-        lines += [f"## Success rate: `{condition}`", "", SUCCESS_NOTE, "", *success_table(a, condition)]
+        note = success_note(
+            a.average_interval_kind(condition, a.compared_tasks(condition) or a.tasks(condition))
+        )
+        lines += [f"## Success rate: `{condition}`", "", note, "", *success_table(a, condition)]
     groups = suite_groups(a)
     if groups:
         published = (a.run.grid or {}).get("published") or {}
@@ -278,10 +315,13 @@ def build(
         lines += ["## Success per suite, beside the published row", "", note.strip(), ""]
         rows = suite_rows(a, groups, published)
         lines += [*suite_table(rows, published, a.horizon), *suite_figures(rows, out_dir / "figures")]
+        lines += paper_section(a, groups)
     near = near_cap_table(near_cap_counts(a))
     if near:
-        lines += ["## Successes near the cap", "", NEAR_CAP_NOTE.format(share=CENSORED_SHARE), "", *near]
-    lines += ["## Paired comparisons: AAC against every other strategy", "", COMPARISON_NOTE, ""]
+        note = near_cap_note(CENSORED_SHARE, bool((a.run.grid or {}).get("fixed_caps")))
+        lines += ["## Successes near the cap", "", note, "", *near]
+    note = comparison_note([c.stats["interval"] for c in tests.comparisons])
+    lines += ["## Paired comparisons: AAC against every other strategy", "", note, ""]
     lines += comparison_table(tests.comparisons, tests.holm)  # Holm over this table's tests
     if tests.against_best:
         holm = {id(c): h for c, h in zip(tests.comparisons, tests.holm, strict=True)}
@@ -294,15 +334,16 @@ def build(
     lines += [
         "## Seed blocks: success per training seed T and noise seed N",
         "",
-        SEED_NOTE,
+        seed_note(a.blocks_share_states()),
         "",
         *seed_spread(a),
     ]
     lines += ["## Which term set AAC's chunk size", "", *aac_terms(a)]
     profiles = entropy_profiles(a)
     if profiles:
-        lines += ["## Action entropy along the chunk", "", ENTROPY_NOTE, "", entropy_verdict(profiles), ""]
-        lines += [*entropy_profile_table(profiles), *entropy_figures(profiles, out_dir / "figures")]
+        lines += ["## Action entropy along the chunk", "", ENTROPY_NOTE, "", *suite_entropy(a, groups)]
+        lines += [entropy_verdict(profiles), "", *entropy_profile_table(profiles)]
+        lines += entropy_figures(profiles, out_dir / "figures")
     by_n, by_alpha = a.ablation_series("num_samples"), a.ablation_series("alpha")
     if len(by_n) > 1:
         lines += ["## Ablation: number of samples N (alpha = 3)", "", *ablation_table(a, by_n)]

@@ -63,6 +63,24 @@ def entropy_profiles(a: Analysis) -> list[dict]:
     return out
 
 
+def suite_entropy_profiles(a: Analysis, groups: Mapping[str, Sequence[str]]) -> list[dict]:
+    """`entropy_profiles` per suite (`groups` {suite: its tasks}): every replan of the main AAC on the
+    suite's tasks pooled, all replans and per gripper phase, with the same three measures of a rise (the
+    `task` field names the suite)."""
+    out = []
+    if a.aac is None:
+        return out
+    for condition in a.conditions():
+        for suite, tasks in groups.items():
+            recs = [r for t in tasks for _, r in a.records[(condition, t, a.aac)] if r.extra.get("entropy")]
+            by_phase = [("all", recs)] + [(p, [r for r in recs if r.extra.get("phase") == p]) for p in PHASES]
+            for phase, rows in by_phase:
+                if rows:
+                    curves = np.array([r.extra["entropy"] for r in rows], dtype=float)
+                    out.append(profile_row(condition, suite, phase, curves))
+    return out
+
+
 # Caps ----------------------------------------------------------------------------------------------------
 def part_caps(grid: Mapping | None) -> dict[str, dict[str, int]]:
     """Per grid part, the cap each task's jobs ran under: the grid's `horizons` with the part's over them

@@ -9,10 +9,14 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from vla.report.hypotheses import cell_label
 
 
+def _headline(r) -> str:
+    """What a registered test's statistic averages: its cells (pair unit) or its tasks (task unit)."""
+    return f"mean of {r.tasks} tasks" if r.unit == "task" else f"mean of {len(r.cells)} cells"
+
+
 def primary_table(results) -> list[str]:
-    """The registered primary tests (`analysis.primary_results`): averaged over the cells (each (task,
-    condition) cell weighs the same, as registered), then per cell with its Holm-adjusted p
-    (`analysis.holm_over_cells`)."""
+    """The registered primary tests (`hypotheses.primary_results`): the statistic in its registered unit
+    (over cells or over tasks), then per cell with its Holm-adjusted p (`hypotheses.holm_over_cells`)."""
     lines = [
         "| test | comparison | cell | pairs | difference, pp [95% CI] | p | Holm p (per-cell tests) |",
         "|---|---|---|---|---|---|---|",
@@ -24,7 +28,7 @@ def primary_table(results) -> list[str]:
             )
             continue
         lines.append(
-            f"| **{r.name}** | {r.comparison} | mean of {len(r.cells)} cells | {r.pairs} | {100 * r.difference:+.1f} "
+            f"| **{r.name}** | {r.comparison} | {_headline(r)} | {r.pairs} | {100 * r.difference:+.1f} "
             f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) | — |"
         )
         for c in r.cells:
@@ -36,20 +40,48 @@ def primary_table(results) -> list[str]:
     return [*lines, ""]
 
 
-def cells_table(cells: list[dict]) -> list[str]:
-    """Per (task, condition) cell: its head, pairs and base success at h = 16, and whether that lies in
-    the band (`analysis.base_success`)."""
+def restated_table(lines_: Sequence) -> list[str]:
+    """The registered tests restated (`hypotheses.alternate_results` and `suite_results`): in the unit
+    they were not registered in, and per suite with Holm over that family. Secondary lines."""
+    if not lines_:
+        return []
     lines = [
-        "| task | condition | head | pairs | success at h = 16 | in 50-90% |",
-        "|---|---|---|---|---|---|",
+        "| test | line | comparison | tasks | pairs | difference, pp [95% CI] | p | Holm p |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in lines_:
+        holm = "—" if r.p_holm is None else f"{r.p_holm:.3g}"
+        lines.append(
+            f"| {r.name} | {r.label} | {r.comparison} | {r.tasks} | {r.pairs} | {100 * r.difference:+.1f} "
+            f"[{100 * r.low:+.1f}, {100 * r.high:+.1f}] | {r.p:.3g} ({r.test}) | {holm} |"
+        )
+    methods = list(dict.fromkeys(r.method for r in lines_ if r.method))
+    if methods:
+        lines += ["", f"Task-level p: {'; '.join(methods)}."]
+    return [*lines, ""]
+
+
+def cells_table(cells: list[dict]) -> list[str]:
+    """Per cell (task, condition, and training seed where the registered cells split by it): its head,
+    pairs and base success at h = 16, whether that lies in the band (`analysis.base_success`), and how
+    many cells lie outside it."""
+    seeded = any("train_seed" in c for c in cells)
+    lines = [
+        f"| task | condition |{' training seed |' if seeded else ''} head | pairs | success at h = 16 | in 50-90% |",
+        "|---" * (7 if seeded else 6) + "|",
     ]
     for c in cells:
         rate = c["base_success_h16"]
         inside = "—" if c["in_band"] is None else ("yes" if c["in_band"] else "**no**")
         shown = "—" if rate is None else f"{100 * rate:.1f}%"
+        seed = f" T{c['train_seed']} |" if seeded else ""
         lines.append(
-            f"| {c['task']} | {c['condition']} | {c['head'] or '—'} | {c['pairs']} | {shown} | {inside} |"
+            f"| {c['task']} | {c['condition']} |{seed} {c['head'] or '—'} | {c['pairs']} | {shown} | {inside} |"
         )
+    judged = [c for c in cells if c["in_band"] is not None]
+    outside = [c for c in judged if not c["in_band"]]
+    if judged:
+        lines += ["", f"{len(outside)} of the {len(judged)} cells lie outside the 50-90% band."]
     return [*lines, ""]
 
 
@@ -223,10 +255,13 @@ def _pooled_tables(evidence: dict) -> list[str]:
     return lines
 
 
-def pilot_tables(chosen: dict, caps: dict | str | None = None, censored: Sequence[dict] = ()) -> list[str]:
+def pilot_tables(
+    chosen: dict, caps: dict | str | None = None, censored: Sequence[dict] = (), fixed_caps: bool = False
+) -> list[str]:
     """What the main run took from the pilot (`vla.protocol.pilot_choices`): the checkpoint sweep at
     h = 16, the best fixed h per kept task, the AAC variant for the tuned arm, the caps check, and the
-    pilot blocks whose successes reach the last 10% of their own cap (`vla.protocol.censored_pilots`)."""
+    pilot blocks whose successes reach the last 10% of their own cap (`vla.protocol.censored_pilots`;
+    `fixed_caps`: the grid's caps are the benchmark's own, so registering reported them)."""
     evidence = chosen["evidence"]
     lines = []
     sweep = evidence["checkpoint_rates"]
@@ -259,24 +294,47 @@ def pilot_tables(chosen: dict, caps: dict | str | None = None, censored: Sequenc
             "",
         ]
     if isinstance(caps, dict):
-        lines += ["| task | cap | median pilot success length | longest pilot success |", "|---|---|---|---|"]
-        for t, c in sorted(caps.items()):
-            lines.append(f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} |")
-        lines.append("")
+        lines += _caps_table(caps)
     elif caps:
         lines += [f"Caps check: {caps}", ""]
-    return [*lines, *censored_lines(censored)]
+    return [*lines, *censored_lines(censored, fixed_caps)]
 
 
-def censored_lines(censored: Sequence[dict]) -> list[str]:
-    """The pilot blocks a registration now refuses: a success in the last 10% of the cap it ran under."""
+def _caps_table(caps: Mapping[str, Mapping]) -> list[str]:
+    """`vla.protocol.check_pilot_caps`'s report: per task its cap and the pilot's successful lengths, in the
+    steps the cap counts, with the successes in its last 10% where the caps are fixed (reported, not
+    fitted)."""
+    near = any("near_cap" in c for c in caps.values())
+    head = "| task | cap | median pilot success length | longest pilot success |"
+    lines = [head + (" successes in the last 10% |" if near else ""), "|---" * (5 if near else 4) + "|"]
+    for t, c in sorted(caps.items()):
+        row = f"| {t} | {c['cap']} | {c['median_success_length']:g} | {c['longest_success']} |"
+        lines.append(row + (f" {c.get('near_cap', '—')} |" if near else ""))
+    note = "Lengths in the steps the cap counts (a LIBERO episode's 10 wait steps included)."
+    return [*lines, "", note, ""]
+
+
+def censored_lines(censored: Sequence[dict], fixed_caps: bool = False) -> list[str]:
+    """The pilot blocks with a success in the last 10% of the cap they ran under: refused by a
+    registration whose caps are fitted to the pilot; reported, and registered, where the caps are the
+    benchmark's own (`fixed_caps`), since no pilot sets them."""
     if not censored:
         return []
     found = "; ".join(f"{c['task']} {c['longest_success']} of {c['cap']} ({c['block']})" for c in censored)
+    head = (
+        "**Censored pilot caps**: pilot successes in the last 10% of the cap they ran under (lengths in "
+        f"the steps the cap counts, a LIBERO episode's 10 wait steps included): {found}. "
+    )
+    if fixed_caps:
+        return [
+            head + "The caps are the benchmark's own (the grid's `fixed_caps`), not fitted to the pilot, so "
+            "`register=true` reported these and registered; the cap may still cut late successes off, "
+            "which the near-cap counts of the main run show per strategy.",
+            "",
+        ]
     return [
-        f"**Censored pilot caps**: pilot successes in the last 10% of the cap they ran under: {found}. "
-        "The cap may have cut longer successes off, so caps fitted to these maxima fit censored ones; the "
-        "pilot block's cap must be raised and the block rerun before registering (`register=true` "
+        head + "The cap may have cut longer successes off, so caps fitted to these maxima fit censored "
+        "ones; the pilot block's cap must be raised and the block rerun before registering (`register=true` "
         "refuses it).",
         "",
     ]

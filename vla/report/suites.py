@@ -53,9 +53,11 @@ def _row(
     arms: Mapping[str, str],
     avg: tuple[float, float, float],
     published: float | None,
+    groups: Mapping[str, Sequence[str]] | None = None,
 ) -> dict:
     """One of our rows: `arms` {task: the arm run there} (one arm, or each suite's own), the roles it has
-    among `marks` (base, best, aac)."""
+    among `marks` (base, best, aac); `groups` {suite: its tasks} when the row averages several suites,
+    each weighing the same (its value per seed block likewise)."""
     names = {"base": f"h = {a.horizon}", "best": BEST_FIXED, "aac": "AAC"}
     hits = [m for m, hit in marks.items() if hit]
     return {
@@ -69,8 +71,35 @@ def _row(
         "success": avg[0],
         "low": avg[1],
         "high": avg[2],
+        "by_block": _block_values(a, condition, arms, groups or {group: list(arms)}),
         "published": published,
     }
+
+
+def _block_values(
+    a: Analysis, condition: str, arms: Mapping[str, str], groups: Mapping[str, Sequence[str]]
+) -> dict[str, float]:
+    """Per seed block ('T0/N0'), the mean over `groups` of each group's mean over its tasks of the task's arm
+    success within that block: the values a table gives beside an interval that two blocks cannot carry."""
+    found = sorted({e.block.seeds for t, arm in arms.items() for e in a.by[(condition, t, arm)]})
+    out = {}
+    for seeds in found:
+        means = []
+        for tasks in groups.values():
+            rates = [
+                np.mean(rows)
+                for t in tasks
+                if (
+                    rows := [
+                        e.result.success for e in a.by[(condition, t, arms[t])] if e.block.seeds == seeds
+                    ]
+                )
+            ]
+            if rates:
+                means.append(np.mean(rates))
+        if len(means) == len(groups):
+            out[f"T{seeds[0]}/N{seeds[1]}"] = float(np.mean(means))
+    return out
 
 
 def _paper_rate(a: Analysis, arm: str, paper: Mapping) -> float | None:
@@ -111,7 +140,7 @@ def _group_rows(
     best = _best_fixed_arm(tasks, choices)
     rows = []
     for arm in _arm_order(a, [full, best]):
-        avg = a.average(condition, arm, tasks)
+        avg = a.average(condition, arm, tasks, over_tasks=True)
         if avg is not None:
             marks = {"base": arm == full, "best": arm == best, "aac": arm == a.aac}
             arms = dict.fromkeys(tasks, arm)
@@ -135,7 +164,8 @@ def _all_suites_rows(
         if avg is not None:  # an arm some suite did not run has no all-suites row
             marks = {"base": arm == full, "best": arm == agreed, "aac": arm == a.aac}
             arms = {t: arm for tasks in ran.values() for t in tasks}
-            rows.append(_row(a, condition, ALL_SUITES, arm, marks, arms, avg, _paper_rate(a, arm, paper)))
+            paper_rate = _paper_rate(a, arm, paper)
+            rows.append(_row(a, condition, ALL_SUITES, arm, marks, arms, avg, paper_rate, ran))
     if agreed is None and all(best.values()):  # each suite's own best fixed h, averaged
         avg = a.average_of_groups(condition, {g: (best[g], tasks) for g, tasks in ran.items()})
         if avg is not None:
@@ -143,7 +173,7 @@ def _all_suites_rows(
             arms = {t: best[g] for g, tasks in ran.items() for t in tasks}
             rows.insert(
                 int(bool(rows) and "base" in rows[0]["marks"]),
-                _row(a, condition, ALL_SUITES, label, {"best": True}, arms, avg, None),
+                _row(a, condition, ALL_SUITES, label, {"best": True}, arms, avg, None, ran),
             )
     return rows + _published_best_row(condition, ALL_SUITES, paper)
 
@@ -151,7 +181,8 @@ def _all_suites_rows(
 def suite_rows(
     a: Analysis, groups: Mapping[str, Sequence[str]], published: Mapping | None = None
 ) -> list[dict]:
-    """Per (condition, group, arm): task-averaged success with its seed-block bootstrap interval, the
+    """Per (condition, group, arm): task-averaged success with its bootstrap interval over the group's
+    tasks (`Analysis.average(over_tasks=True)`) and its value per seed block, the
     episodes and tasks behind it, and the published rate (under the published condition only, nominal
     unless it names another). Arms: h = H, the pilot-chosen best fixed h, every other main strategy; the
     published `aac` row is held against our AAC arms (the strategies of kind aac). `mark` says which row
@@ -197,8 +228,9 @@ def suite_table(rows: Sequence[dict], published: Mapping | None = None, horizon:
     if not rows:
         return []
     lines = [
-        "| condition | suite | strategy | role | tasks | episodes | ours: success % [95% CI] | published % |",
-        "|---|---|---|---|---|---|---|---|",
+        "| condition | suite | strategy | role | tasks | episodes | ours: success % [95% CI] "
+        "| ours per seed block | published % |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ours = (
@@ -206,10 +238,11 @@ def suite_table(rows: Sequence[dict], published: Mapping | None = None, horizon:
             if "success" not in r
             else f"{100 * r['success']:.1f} [{100 * r['low']:.0f}, {100 * r['high']:.0f}]"
         )
+        blocks = ", ".join(f"{k} {100 * v:.1f}" for k, v in (r.get("by_block") or {}).items()) or "—"
         paper = "—" if r.get("published") is None else f"{100 * r['published']:.1f}"
         lines.append(
             f"| {r['condition']} | {r['group']} | {r['strategy']} | {r['role'] or '—'} | {r.get('tasks', '—')} | "
-            f"{r.get('episodes', '—')} | {ours} | {paper} |"
+            f"{r.get('episodes', '—')} | {ours} | {blocks} | {paper} |"
         )
     lines.append("")
     for condition, group in dict.fromkeys((r["condition"], r["group"]) for r in rows):
@@ -226,13 +259,14 @@ def suite_table(rows: Sequence[dict], published: Mapping | None = None, horizon:
     return [*lines, ""]
 
 
-def samples_points(a: Analysis, condition: str, tasks: Sequence[str]) -> list[dict]:
-    """Per main strategy on `tasks`: samples drawn per episode (the inference budget) and success."""
+def samples_points(a: Analysis, condition: str, tasks: Sequence[str], over_tasks: bool = False) -> list[dict]:
+    """Per main strategy on `tasks`: samples drawn per episode (the inference budget) and success, its
+    interval over tasks with `over_tasks` (a suite's, as the suite table has it)."""
     out = []
     for s in a.strategies():
         per_task = [[e.result.num_samples for e in a.by[(condition, t, s)]] for t in tasks]
         per_task = [v for v in per_task if v]
-        avg = a.average(condition, s, tasks) if per_task else None
+        avg = a.average(condition, s, tasks, over_tasks=over_tasks) if per_task else None
         if avg:  # samples averaged like success: over tasks, each task weighing the same
             out.append(
                 {

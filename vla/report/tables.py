@@ -152,19 +152,27 @@ def success_table(a: Analysis, condition: str) -> list[str]:
     return [*lines, ""]
 
 
+def block_label(seeds: tuple[int, int]) -> str:
+    return f"T{seeds[0]}/N{seeds[1]}"
+
+
 def comparison_table(comparisons: Sequence[Comparison], holm: Sequence[float]) -> list[str]:
+    """AAC against every other strategy; where an interval could not rest on the seed blocks (two of them),
+    each block's own difference in a last column."""
+    by_block = any(c.stats.get("interval", "blocks") != "blocks" for c in comparisons)
     lines = [
         "| condition | comparison | pairs | first only | second only | difference, pp [95% CI] "
-        "| exact McNemar p | Holm p | MDD (pp) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| exact McNemar p | Holm p | MDD (pp) |" + (" per seed block (pp) |" if by_block else ""),
+        "|---" * (10 if by_block else 9) + "|",
     ]
     for comparison, adjusted in zip(comparisons, holm, strict=True):
         c = comparison.stats
         mdd = "—" if c["mdd"] is None else f"{100 * c['mdd']:.1f}"
+        blocks = ", ".join(f"{block_label(k)} {100 * v:+.1f}" for k, v in c.get("by_block", {}).items())
         lines.append(
             f"| {comparison.condition} | {comparison.first} vs {comparison.second} | {c['n']} | {c['a_only']} | "
             f"{c['b_only']} | {100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | "
-            f"{c['p']:.3g} | {adjusted:.3g} | {mdd} |"
+            f"{c['p']:.3g} | {adjusted:.3g} | {mdd} |" + (f" {blocks} |" if by_block else "")
         )
     return [*lines, ""]
 
@@ -259,9 +267,11 @@ def equal_compute(a: Analysis) -> list[str]:
 
 
 def seed_spread(a: Analysis) -> list[str]:
-    """Success per (training seed, noise seed) block on the compared tasks: what the seeds alone move."""
+    """Success per (training seed, noise seed) block on the compared tasks: what the seeds alone move. Where
+    the task averages' intervals are over tasks (two blocks), each strategy's average per block follows,
+    the values the protocol asks for in place of an interval over two blocks."""
     blocks = sorted({e.block.seeds for e in a.episodes})
-    header = " | ".join(f"T{t}/N{n}" for t, n in blocks)
+    header = " | ".join(block_label(b) for b in blocks)
     lines = [f"| condition | task | strategy | {header} | max - min (pp) |", "|---" * (len(blocks) + 4) + "|"]
     for condition in a.conditions():
         for t in a.compared_tasks(condition):
@@ -272,10 +282,34 @@ def seed_spread(a: Analysis) -> list[str]:
                     rates.append(100 * np.mean(rows) if rows else float("nan"))
                 if all(np.isnan(rates)):
                     continue
-                cells = " | ".join("—" if np.isnan(r) else f"{r:.0f}" for r in rates)
-                spread = np.nanmax(rates) - np.nanmin(rates)
-                lines.append(f"| {condition} | {t} | {s} | {cells} | {spread:.0f} |")
+                lines.append(f"| {condition} | {t} | {s} | {_spread_cells(rates)} |")
+        lines += _block_average_rows(a, condition, blocks)
     return [*lines, ""]
+
+
+def _spread_cells(rates: Sequence[float]) -> str:
+    """A row's rate per block (— where it has none), then the largest minus the smallest."""
+    cells = " | ".join("—" if np.isnan(r) else f"{r:.0f}" for r in rates)
+    return f"{cells} | {np.nanmax(rates) - np.nanmin(rates):.0f}"
+
+
+def _block_average_rows(a: Analysis, condition: str, blocks: Sequence[tuple[int, int]]) -> list[str]:
+    """Per strategy, its task average over the compared tasks within each block (one decimal), where that
+    average's interval is over tasks rather than blocks (`Analysis.average_interval_kind`)."""
+    tasks = a.compared_tasks(condition)
+    if not tasks or a.average_interval_kind(condition, tasks) == "blocks":
+        return []
+    out = []
+    for s in a.strategies():
+        values = a.block_values(condition, s, tasks)
+        rates = [100 * values[b] if b in values else float("nan") for b in blocks]
+        if not all(np.isnan(rates)):
+            cells = " | ".join("—" if np.isnan(r) else f"{r:.1f}" for r in rates)
+            spread = np.nanmax(rates) - np.nanmin(rates)
+            out.append(
+                f"| {condition} | **average of the {len(tasks)} compared tasks** | {s} | {cells} | {spread:.1f} |"
+            )
+    return out
 
 
 def ablation_table(a: Analysis, names: Sequence[str]) -> list[str]:
@@ -330,15 +364,16 @@ def _ablation_row(a: Analysis, condition: str, tasks: Sequence[str], name: str, 
     )
 
 
-def entropy_profile_table(profiles: Sequence[dict]) -> list[str]:
-    """`checks.entropy_profiles`: mean E(t) at every t, then the three measures of a rise along the chunk
-    (slope, mean E(H-1) - E(0), share of replans rising) and the trend they agree on."""
+def entropy_profile_table(profiles: Sequence[dict], label: str = "task") -> list[str]:
+    """`checks.entropy_profiles` (or `suite_entropy_profiles`, `label` suite): mean E(t) at every t, then
+    the three measures of a rise along the chunk (slope, mean E(H-1) - E(0), share of replans rising) and
+    the trend they agree on."""
     if not profiles:
         return []
     horizon = len(profiles[0]["mean_entropy"])
     head = " | ".join(f"E({t})" for t in range(horizon))
     lines = [
-        f"| condition | task | phase | replans | {head} | slope per step | mean E(H-1) - E(0) "
+        f"| condition | {label} | phase | replans | {head} | slope per step | mean E(H-1) - E(0) "
         "| replans with E(H-1) > E(0) | trend |",
         "|---" * (horizon + 8) + "|",
     ]
