@@ -360,3 +360,28 @@ def test_a_libero_pilot_success_in_the_last_22_steps_with_its_wait_steps_is_cens
     parts = {"pilot": {"seed_set": "pilot"}, "main": {"seed_set": "main", "tasks": [task]}}
     (found,) = censored_pilots(tmp_path, parts, {task: 220})
     assert found["longest_success"] == 205 and found["cap"] == 220  # recorded 195, 10 wait steps before it
+
+
+def test_the_unit_of_inference_is_registered_and_an_older_registration_means_pairs(tmp_path: Path) -> None:
+    """A registration states its tests' unit of inference; one written before the setting (no key in its
+    JSON) registered pair-level tests, so the same grid under the default shows no deviation, and a grid
+    switched to task-level inference is a deviation."""
+    registered = grid(tmp_path / "run")
+    path = write_registration(grid_record(registered), tmp_path / "preregistration.md")
+    text = path.read_text()
+    assert "Unit of inference: pair (pairs within cells are the units" in text
+    assert "**P1**: aac - fixed_h16 (stratified sign-flip, one cell per task)" in text
+    design = read_registration(path)
+    design.pop("unit_of_inference")
+    start = text.index("```json\n") + len("```json\n")
+    (tmp_path / "older.md").write_text(text[:start] + json.dumps(design, indent=1) + "\n```\n")
+    assert "unit_of_inference" not in read_registration(tmp_path / "older.md")
+    same = dataclasses.replace(registered, registration=str(tmp_path / "older.md"))
+    assert grid_record(same)["deviations"] == []
+    tasks = dataclasses.replace(same, unit_of_inference="task")
+    assert grid_record(tasks)["deviations"] == ['unit_of_inference: registered "pair", ran "task"']
+    task_text = write_registration(grid_record(tasks), tmp_path / "task.md").read_text()
+    assert "Unit of inference: task (a claim across tasks" in task_text
+    assert "the mean over tasks of each task's paired difference: sign-flip over task means" in task_text
+    with pytest.raises(ValueError, match=r"benchmark unit_of_inference must be one of \['pair', 'task'\]"):
+        dataclasses.replace(registered, unit_of_inference="cell")

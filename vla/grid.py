@@ -69,6 +69,9 @@ class BenchmarkConfig:
     ablation_groups: list[str] = field(default_factory=lambda: ["aac_ablation"])  # tabled apart in the report
     # the registered primary tests, {name, comparison, test}, and the values chosen on pilot states
     primary: list[dict] = field(default_factory=list)
+    # what the primary tests treat as independent (vla.report.hypotheses): `task` (the protocol's: a
+    # claim across tasks) or `pair` (pairs within cells; the default, as the grids registered before it)
+    unit_of_inference: str = "pair"
     choices: dict = field(default_factory=dict)  # best fixed h per task, checkpoints per task, alpha
     registration: str | None = None  # docs/preregistration.md: the main parts must match it
     # one policy per task: {task: its scripts/train.py overrides}, each trained with env.task=<task> under
@@ -150,10 +153,14 @@ class BenchmarkConfig:
                 f"benchmark checkpoint_band must be 0 <= low <= high <= 1, got {self.checkpoint_band}"
             )
         self.check_published()
-        from vla.report.hypotheses import check_primary_cells
+        from vla.report.hypotheses import UNITS, check_primary_cells
 
         for spec in self.primary:
             check_primary_cells(spec)
+        if self.unit_of_inference not in UNITS:
+            raise ValueError(
+                f"benchmark unit_of_inference must be one of {list(UNITS)}, got {self.unit_of_inference!r}"
+            )
         if self.launcher not in ("local", "slurm"):
             raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
         if self.jobs < 1 or self.num_envs < 1:
@@ -224,7 +231,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
     keys += ("reference_grid",)
     optional = ("primary", "choices", "registration", "launcher", "slurm", "policies", "meta_dir")
-    optional += ("policy_tasks", "checkpoint_band", "fixed_caps", "published")
+    optional += ("policy_tasks", "checkpoint_band", "fixed_caps", "published", "unit_of_inference")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
         for k in (*keys, *(k for k in optional if cfg.get(k) is not None))

@@ -17,15 +17,43 @@ from vla.protocol import (
     check_uncensored,
 )
 from vla.report.context import policies_line
-from vla.report.hypotheses import PRIMARY_CELLS
+from vla.report.hypotheses import PAIR_TEST, PRIMARY_CELLS, TASK_TEST, unit_of_inference
 from vla.utils.io import atomic_path
 
-REGISTERED = ("experiment", "parts", "conditions", "horizons", "strategies", "primary", "choices")
+UNIT_WORDS = {
+    "task": "a claim across tasks: tasks are the units the interval and the test resample",
+    "pair": "pairs within cells are the units: the claim is about these tasks and states",
+}
+
+REGISTERED = (
+    "experiment",
+    "parts",
+    "conditions",
+    "horizons",
+    "strategies",
+    "primary",
+    "choices",
+    "unit_of_inference",
+)
 
 
 def design(grid: Mapping) -> dict:
-    """What a registration fixes, from a grid.json-shaped mapping (the rest is bookkeeping)."""
-    return json.loads(json.dumps({k: grid.get(k) for k in REGISTERED}, sort_keys=True))
+    """What a registration fixes, from a grid.json-shaped mapping (the rest is bookkeeping). A design that
+    names no unit of inference registered its tests over pairs (`unit_of_inference` came later)."""
+    fixed = {k: grid.get(k) for k in REGISTERED}
+    fixed["unit_of_inference"] = unit_of_inference(grid)
+    return json.loads(json.dumps(fixed, sort_keys=True))
+
+
+def _test_line(spec: Mapping, unit: str) -> str:
+    """One registered test in words: its comparison, statistic and cells."""
+    cells = PRIMARY_CELLS[spec.get("cells", "task")]
+    if unit == "task":
+        return (
+            f"- **{spec['name']}**: {spec['comparison']} (the mean over tasks of each task's paired "
+            f"difference: {TASK_TEST}; per cell, {cells}, exact McNemar with Holm)"
+        )
+    return f"- **{spec['name']}**: {spec['comparison']} ({spec.get('test', PAIR_TEST)}, {cells})"
 
 
 def write_registration(grid: Mapping, path: str | Path) -> Path:
@@ -40,11 +68,9 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
         "",
         "## Primary tests",
         "",
-        *[
-            f"- **{p['name']}**: {p['comparison']} ({p.get('test', 'stratified sign-flip')}, "
-            f"{PRIMARY_CELLS[p.get('cells', 'task')]})"
-            for p in d["primary"] or []
-        ],
+        f"Unit of inference: {d['unit_of_inference']} ({UNIT_WORDS[d['unit_of_inference']]}).",
+        "",
+        *[_test_line(p, d["unit_of_inference"]) for p in d["primary"] or []],
         "",
         f"## Design ({policies_line(grid, d['experiment'])})",
         "",
@@ -80,6 +106,8 @@ def write_registration(grid: Mapping, path: str | Path) -> Path:
         lines += [
             "",
             "## Rollout caps against the pilot's successes",
+            "",
+            "Lengths in the steps the cap counts (a LIBERO episode's 10 wait steps included).",
             "",
             "| task | cap | median | longest | successes in the last 10% |",
         ]
