@@ -184,3 +184,23 @@ def test_the_near_cap_note_and_the_censored_pilot_line_say_what_fixed_caps_do() 
     assert "reported these and registered" in fixed and "218 of 220" in fixed
     assert "refuses a pilot with one" in near_cap_note(0.1, False)
     assert "refuses" not in near_cap_note(0.1, True) and "10 wait steps included" in near_cap_note(0.1, True)
+
+
+def test_a_registration_that_moved_beside_its_report_is_cited_where_it_is(tmp_path) -> None:
+    """grid.json is a record: it keeps the registration's path at the time. The report cites that path
+    and, when the file now lies beside the report (or one folder up, for a pilot report inside its run's
+    folder), where it is."""
+    from vla.report.benchmark import registration_name
+
+    run = opposite_run(MIXED)
+    run.grid["registration"] = "docs/nowhere_any_more/preregistration.md"
+    report = tmp_path / "task_given"
+    (report / "pilot" / "records").mkdir(parents=True)
+    run.meta_dir = report / "pilot" / "records"
+    assert registration_name(run) == "docs/nowhere_any_more/preregistration.md"  # not found: as recorded
+    (report / "preregistration.md").write_text("registered")
+    assert registration_name(run) == (
+        f"docs/nowhere_any_more/preregistration.md, since moved to {(report / 'preregistration.md').as_posix()}"
+    )
+    run.grid["registration"] = "pyproject.toml"  # still where grid.json says: cited as it is
+    assert registration_name(run) == "pyproject.toml"

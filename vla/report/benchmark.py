@@ -258,22 +258,20 @@ def primary_section(a: Analysis, tests: Tests) -> list[str]:
 
 
 def registration_name(run: Run) -> str:
-    """The registration grid.json names, and where it is now when it has moved beside the report's records
-    (docs/libero/task_given): the copy's grid.json is a record, kept as it was written."""
+    """The registration grid.json names, and where it is now when it has moved beside the report whose
+    records these are, or one folder up (a pilot's report inside its run's: docs/libero/task_given/pilot):
+    the copy's grid.json is a record, kept as it was written."""
     named = (run.grid or {}).get("registration")
-    if not named:
-        return "no registration"
-    beside = run.meta_dir.parent / Path(named).name if run.meta_dir is not None else None
-    if beside is not None and beside.is_file() and not _same_file(beside, Path(named)):
-        where = _checkout_relative(beside)
-        return f"{named}, since moved to {where}"
-    return named
+    if not named or run.meta_dir is None or _still_there(Path(named)):
+        return named or "no registration"
+    report = run.meta_dir.resolve().parent
+    found = [d / Path(named).name for d in (report, report.parent) if (d / Path(named).name).is_file()]
+    return f"{named}, since moved to {_checkout_relative(found[0])}" if found else named
 
 
-def _same_file(found: Path, named: Path) -> bool:
-    """Whether `named` (a checkout-relative path from grid.json) is the file `found`."""
-    target = named if named.is_absolute() else CHECKOUT / named
-    return target.is_file() and target.resolve() == found.resolve()
+def _still_there(named: Path) -> bool:
+    """Whether `named` (a checkout-relative path from grid.json) is still there."""
+    return (named if named.is_absolute() else CHECKOUT / named).is_file()
 
 
 def _checkout_relative(path: Path) -> str:
