@@ -13,7 +13,7 @@ import sys
 
 from vla.data.datamodule import episode_instruction
 from vla.data.hdf5 import DatasetError, read_dataset, read_env_args, read_provenance, write_dataset
-from vla.data.lerobot import export_lerobot
+from vla.data.lerobot_export import export_lerobot
 from vla.data.lerobot_import import import_lerobot
 from vla.policy import PolicyConfig
 from vla.utils.io import OutputExistsError

@@ -50,7 +50,7 @@ def test_the_pixel_recipe_trains_and_rolls_out(tmp_path: Path) -> None:
 def test_libero_demos_export_as_a_lerobot_dataset(tmp_path: Path) -> None:
     from vla.data.collect import CollectConfig, collect_demos
     from vla.data.hdf5 import read_dataset
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
     from vla.data.lerobot_import import import_lerobot
     from vla.envs import EnvConfig
 

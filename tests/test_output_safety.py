@@ -52,7 +52,7 @@ def _write_pretrained(target: Path, overwrite: bool = False) -> None:
 
 
 def _write_lerobot(target: Path, overwrite: bool = False) -> None:
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
 
     export_lerobot([episode(0), episode(1)], target, "lift", overwrite=overwrite)
 

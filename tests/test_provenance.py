@@ -348,7 +348,7 @@ def test_rebuild_refuses_a_folder_without_records(tmp_path: Path) -> None:
 
 def test_a_lerobot_export_cites_its_source(lift_demos: Path, tmp_path: Path) -> None:
     from vla.data.hdf5 import read_provenance
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
 
     source = read_provenance(lift_demos)
     out = export_lerobot(read_dataset(lift_demos), tmp_path / "lerobot", "lift", source=source)

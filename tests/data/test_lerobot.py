@@ -35,7 +35,7 @@ def episodes(n: int = 2, camera: bool = True) -> list[Episode]:
 
 
 def test_export_writes_the_v3_layout(tmp_path: Path) -> None:
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
 
     root = export_lerobot(episodes(), tmp_path / "ds", task="lift the cube", env_args={"env_name": "Lift"})
     info = json.loads((root / "meta" / "info.json").read_text())
@@ -60,7 +60,7 @@ def test_export_writes_the_v3_layout(tmp_path: Path) -> None:
 
 
 def test_round_trip_against_our_hdf5(tmp_path: Path) -> None:
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
     from vla.data.lerobot_import import import_lerobot
 
     src = episodes()
@@ -81,7 +81,7 @@ def test_round_trip_against_our_hdf5(tmp_path: Path) -> None:
 
 
 def test_bad_folders_are_named(tmp_path: Path) -> None:
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
     from vla.data.lerobot_import import import_lerobot
 
     with pytest.raises(DatasetError, match=r"no meta/info\.json"):
@@ -96,7 +96,7 @@ def test_bad_folders_are_named(tmp_path: Path) -> None:
 def test_the_data_module_trains_from_a_lerobot_folder(tmp_path: Path) -> None:
     from tests.conftest import fit_briefly
     from vla.data.datamodule import DemoDataModule
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
     from vla.lit_module import VLALitModule
 
     root = export_lerobot(
@@ -124,7 +124,7 @@ def test_the_data_module_trains_from_a_lerobot_folder(tmp_path: Path) -> None:
 
 
 def test_stats_carry_quantiles_per_dataset_and_per_episode(tmp_path: Path) -> None:
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
 
     eps = episodes(camera=False)
     root = export_lerobot(eps, tmp_path / "ds", task="lift")
@@ -148,7 +148,8 @@ def test_video_is_yuv420p_with_a_keyframe_every_two_frames(tmp_path: Path) -> No
 
     import imageio_ffmpeg
 
-    from vla.data.lerobot import VIDEO_GOP, export_lerobot
+    from vla.data.lerobot_export import export_lerobot
+    from vla.data.lerobot_video import VIDEO_GOP
 
     write_dataset(tmp_path / "demos.hdf5", episodes(), {"env_name": "Lift"})
     root = export_lerobot(read_dataset(tmp_path / "demos.hdf5"), tmp_path / "ds", task="lift")
@@ -170,7 +171,7 @@ def test_env_args_dropped_by_lerobots_tools_are_rebuilt_from_the_data(tmp_path: 
     a re-import then names the env from the episodes' task instruction instead of returning nothing."""
     import json
 
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
     from vla.data.lerobot_import import import_lerobot
     from vla.envs.tasks import TASKS
 

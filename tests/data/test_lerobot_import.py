@@ -13,7 +13,7 @@ import pytest
 
 from tests.data.test_lerobot import episodes
 from vla.data.hdf5 import DatasetError
-from vla.data.lerobot import export_lerobot
+from vla.data.lerobot_export import export_lerobot
 from vla.data.lerobot_import import import_lerobot
 
 pq = pytest.importorskip("pyarrow.parquet")

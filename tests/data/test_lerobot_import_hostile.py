@@ -16,7 +16,7 @@ from tests.data.test_lerobot import episodes
 from tests.data.test_lerobot_import import info_of, rows_path, set_info, set_rows
 from vla.data import lerobot_import
 from vla.data.hdf5 import DatasetError
-from vla.data.lerobot import export_lerobot
+from vla.data.lerobot_export import export_lerobot
 from vla.data.lerobot_import import import_lerobot
 
 pq = pytest.importorskip("pyarrow.parquet")

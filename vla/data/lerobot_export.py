@@ -1,18 +1,12 @@
-"""LeRobotDataset v3.0, written and read natively (pyarrow for parquet, imageio-ffmpeg for mp4), so our
-robomimic-layout demonstrations can feed LeRobot, openpi or GR00T training and theirs can feed ours. The
-`lerobot` package itself needs Python >= 3.12 and numpy >= 2, which this project's pins exclude.
-
-    meta/info.json                                   codebase_version v3.0, fps, features, path templates
-    meta/stats.json                                  per feature: min, max, mean, std, count
-    meta/tasks.parquet                               task strings (the index) -> task_index
-    meta/episodes/chunk-000/file-000.parquet         one row per episode: length, row range, video spans
-    data/chunk-000/file-000.parquet                  one row per frame
-    videos/observation.images.<cam>/chunk-000/file-000.mp4   every episode of a camera, back to back
+"""Our robomimic-layout demonstrations as a LeRobotDataset v3.0 (the layout: vla.data.lerobot_format),
+written natively (pyarrow for parquet, imageio-ffmpeg for mp4) so that they can feed LeRobot, openpi or
+GR00T training; vla.data.lerobot_import reads theirs. The `lerobot` package itself needs Python >= 3.12
+and numpy >= 2, which this project's pins exclude.
 
 Our state keys travel as one `observation.state` vector whose `names` are `<key>.<i>`, so an import
-splits it back; the MuJoCo state as `sim_state` (float64, for exact replays; outside `observation.*`, which LeRobot
-feeds to a policy). Every file is
-written under a temporary directory that is renamed when complete.
+splits it back; the MuJoCo state as `sim_state` (float64, for exact replays; outside `observation.*`, which
+LeRobot feeds to a policy). Every file is written under a temporary directory that is renamed when
+complete.
 """
 
 from __future__ import annotations
@@ -20,29 +14,130 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vla.data.hdf5 import DatasetError, Episode, episode_content
+from vla.data.lerobot_format import (
+    CODEBASE_VERSION,
+    DATA_PATH,
+    EPISODES_PATH,
+    SIM_STATE,
+    VIDEO_PATH,
+    camera_feature,
+)
+from vla.data.lerobot_video import video_feature, write_video
 from vla.utils.fingerprint import code_version, combine
 from vla.utils.io import atomic_dir
 
-CODEBASE_VERSION = "v3.0"
-DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-VIDEO_PIX_FMT, VIDEO_GOP = "yuv420p", 2  # LeRobot's encoding defaults
-VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
-EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
-IMAGE_SUFFIX = "_image"
-SIM_STATE = "sim_state"  # not observation.*: LeRobot treats every observation.* key as a policy input
-
-
-def _camera_feature(key: str) -> str:
-    return f"observation.images.{key.removesuffix(IMAGE_SUFFIX)}"
-
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
+INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+ACTION_NAMES = ["dx", "dy", "dz", "rx", "ry", "rz", "gripper"]
 
 
+def export_lerobot(
+    episodes: Sequence[Episode],
+    out_dir: str | Path,
+    task: str,
+    fps: int = 20,
+    state_keys: Sequence[str] | None = None,
+    robot_type: str = "panda",
+    env_args: dict | None = None,
+    overwrite: bool = False,
+    source: dict | None = None,
+) -> Path:
+    """Write `episodes` as a LeRobotDataset v3.0 at `out_dir`, swapped in once complete. An existing
+    `out_dir` is replaced only when it is a previous export and `overwrite` is set (never a folder vla did
+    not write: vla.utils.io.atomic_dir). info.json's `vla.provenance` (`export_provenance`) cites the
+    episodes' content and the `source` dataset's recorded provenance (vla.data.hdf5.read_provenance)."""
+    cameras, keys, names = _layout(episodes, state_keys)
+    final = Path(out_dir)
+    with atomic_dir(final, "lerobot dataset", overwrite, recognise=_is_our_export) as tmp:
+        columns = [_episode_columns(ep, keys) for ep in episodes]
+        _write_data(tmp, columns, fps)
+        _write_episodes(tmp, _episode_rows(episodes, columns, cameras, task, fps), task)
+        features = _features(names, columns[0])
+        stats = _dataset_stats(columns)
+        for cam in cameras:
+            features[camera_feature(cam)], stats[camera_feature(cam)] = _write_camera(tmp, episodes, cam, fps)
+        vla = {"state_keys": keys, "cameras": cameras, "env_args": env_args or {}}
+        vla["provenance"] = export_provenance(episodes, source)
+        _write_json(tmp / "meta" / "info.json", _info(len(episodes), columns, features, fps, robot_type, vla))
+        _write_json(tmp / "meta" / "stats.json", stats)
+    return final
+
+
+# --- the episodes' columns ----------------------------------------------------------------------------
+def _layout(
+    episodes: Sequence[Episode], state_keys: Sequence[str] | None
+) -> tuple[list[str], list[str], list[str]]:
+    """The cameras (uint8 [T, H, W, C] observations), the state keys (default: every other [T, D]
+    observation) and the state's column names the export writes, read from the first episode before
+    anything is written; no episodes is an error."""
+    if not episodes:
+        raise DatasetError("export_lerobot: no episodes to write")
+    first = episodes[0]
+    cameras = [k for k, v in first.obs.items() if v.ndim == 4 and v.dtype == np.uint8]
+    keys = list(state_keys or [k for k, v in first.obs.items() if k not in cameras and v.ndim == 2])
+    names = [f"{k}.{i}" for k in keys for i in range(first.obs[k].shape[1])]
+    return cameras, keys, names
+
+
+def _episode_columns(ep: Episode, keys: Sequence[str]) -> dict[str, np.ndarray]:
+    """One episode's per-frame features in the dtypes the data parquet holds."""
+    return {
+        "observation.state": np.concatenate([ep.obs[k] for k in keys], axis=1).astype(np.float32),
+        SIM_STATE: ep.states.astype(np.float64),
+        "action": ep.actions.astype(np.float32),
+        "next.reward": ep.rewards.astype(np.float32),
+        "next.done": ep.dones.astype(bool),
+    }
+
+
+def _fixed(values: np.ndarray, kind: pa.DataType) -> pa.Array:
+    """A [rows, width] array as arrow fixed-size lists, as LeRobot stores vectors."""
+    import pyarrow as pa
+
+    return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1), kind), values.shape[1])
+
+
+def _data_table(columns: list[dict[str, np.ndarray]], fps: int) -> pa.Table:
+    """One row per frame, every episode's in turn, with LeRobot's index columns."""
+    import pyarrow as pa
+
+    joined = {k: np.concatenate([c[k] for c in columns]) for k in columns[0]}
+    frame = np.concatenate([np.arange(len(c["action"])) for c in columns])
+    episode = np.concatenate([np.full(len(c["action"]), e) for e, c in enumerate(columns)])
+    return pa.table(
+        {
+            "observation.state": _fixed(joined["observation.state"], pa.float32()),
+            SIM_STATE: _fixed(joined[SIM_STATE], pa.float64()),
+            "action": _fixed(joined["action"], pa.float32()),
+            "next.reward": joined["next.reward"],
+            "next.done": joined["next.done"],
+            "timestamp": (frame / fps).astype(np.float32),
+            "frame_index": frame.astype(np.int64),
+            "episode_index": episode.astype(np.int64),
+            "index": np.arange(len(frame), dtype=np.int64),
+            "task_index": np.zeros(len(frame), dtype=np.int64),
+        }
+    )
+
+
+def _write_data(tmp: Path, columns: list[dict[str, np.ndarray]], fps: int) -> None:
+    """data/chunk-000/file-000.parquet: every frame of every episode."""
+    import pyarrow.parquet as pq
+
+    path = tmp / DATA_PATH.format(chunk_index=0, file_index=0)
+    path.parent.mkdir(parents=True)
+    pq.write_table(_data_table(columns, fps), path)
+
+
+# --- statistics -------------------------------------------------------------------------------------
 def _stats(values: np.ndarray) -> dict:
     """LeRobot's statistics of a feature: min, max, mean, std, count and the quantiles its QUANTILES
     normalizer reads (q01 ... q99)."""
@@ -68,7 +163,76 @@ def _image_stats(frames: np.ndarray) -> dict:
     return {k: v.reshape(3, 1, 1).tolist() for k, v in per.items()} | {"count": [len(frames)]}
 
 
-def _tasks_table(tasks: list[str]):
+def _dataset_stats(columns: list[dict[str, np.ndarray]]) -> dict:
+    """stats.json's state and action statistics over every frame (the cameras' follow with their videos)."""
+    return {k: _stats(np.concatenate([c[k] for c in columns])) for k in ("observation.state", "action")}
+
+
+def _per_episode_values(cols: dict[str, np.ndarray], e: int, start: int, fps: int) -> dict:
+    """Every feature LeRobot keeps per-episode stats of (an appended episode must match), as [T, width]."""
+    t = len(cols["action"])
+    steps = np.arange(t)
+    return {
+        "observation.state": cols["observation.state"],
+        SIM_STATE: cols[SIM_STATE],
+        "action": cols["action"],
+        "next.reward": cols["next.reward"][:, None],
+        "next.done": cols["next.done"][:, None],
+        "timestamp": (steps / fps)[:, None],
+        "frame_index": steps[:, None],
+        "episode_index": np.full((t, 1), e),
+        "index": (start + steps)[:, None],
+        "task_index": np.zeros((t, 1)),
+    }
+
+
+# --- the episodes metadata ----------------------------------------------------------------------------
+def _camera_fields(feature: str, frames: np.ndarray, start: int, end: int, fps: int) -> dict:
+    """An episode's image stats of a camera and its span [start, end) of that camera's one video file."""
+    return {
+        **{f"stats/{feature}/{k}": v for k, v in _image_stats(frames).items()},
+        f"videos/{feature}/chunk_index": 0,
+        f"videos/{feature}/file_index": 0,
+        f"videos/{feature}/from_timestamp": start / fps,
+        f"videos/{feature}/to_timestamp": end / fps,
+    }
+
+
+def _episode_row(
+    ep: Episode, cols: dict[str, np.ndarray], e: int, start: int, cameras: list[str], task: str, fps: int
+) -> dict:
+    """meta/episodes' row of episode `e`, whose frames start at data row `start`."""
+    t = len(ep)
+    row = {
+        "episode_index": e,
+        "tasks": [task],
+        "length": t,
+        "data/chunk_index": 0,
+        "data/file_index": 0,
+        "dataset_from_index": start,
+        "dataset_to_index": start + t,
+        "meta/episodes/chunk_index": 0,
+        "meta/episodes/file_index": 0,
+    }
+    for feature, values in _per_episode_values(cols, e, start, fps).items():
+        row |= {f"stats/{feature}/{k}": v for k, v in _stats(values).items()}
+    for cam in cameras:
+        row |= _camera_fields(camera_feature(cam), ep.obs[cam], start, start + t, fps)
+    return row
+
+
+def _episode_rows(
+    episodes: Sequence[Episode], columns: list[dict], cameras: list[str], task: str, fps: int
+) -> list[dict]:
+    """Every episode's row, each starting where the previous one's frames end."""
+    rows, start = [], 0
+    for e, (ep, cols) in enumerate(zip(episodes, columns, strict=True)):
+        rows.append(_episode_row(ep, cols, e, start, cameras, task, fps))
+        start += len(ep)
+    return rows
+
+
+def _tasks_table(tasks: list[str]) -> pa.Table:
     """tasks.parquet with the task strings as a pandas index named `task`, as LeRobot reads it."""
     import pyarrow as pa
 
@@ -100,182 +264,63 @@ def _tasks_table(tasks: list[str]):
     return pa.table({"task_index": list(range(len(tasks))), "task": tasks}, schema=schema)
 
 
-def export_lerobot(
-    episodes: Sequence[Episode],
-    out_dir: str | Path,
-    task: str,
-    fps: int = 20,
-    state_keys: Sequence[str] | None = None,
-    robot_type: str = "panda",
-    env_args: dict | None = None,
-    overwrite: bool = False,
-    source: dict | None = None,
-) -> Path:
-    """Write `episodes` as a LeRobotDataset v3.0 at `out_dir`, swapped in once complete. An existing
-    `out_dir` is replaced only when it is a previous export and `overwrite` is set (never a folder vla did
-    not write: vla.utils.io.atomic_dir). info.json's `vla.provenance` (`export_provenance`) cites the
-    episodes' content and the `source` dataset's recorded provenance (vla.data.hdf5.read_provenance)."""
-    import imageio.v2 as imageio
+def _write_episodes(tmp: Path, rows: list[dict], task: str) -> None:
+    """meta/episodes/chunk-000/file-000.parquet (one row per episode) and meta/tasks.parquet."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    if not episodes:
-        raise DatasetError("export_lerobot: no episodes to write")
-    first = episodes[0]
-    cameras = [k for k, v in first.obs.items() if v.ndim == 4 and v.dtype == np.uint8]
-    keys = list(state_keys or [k for k, v in first.obs.items() if k not in cameras and v.ndim == 2])
-    names = [f"{k}.{i}" for k in keys for i in range(first.obs[k].shape[1])]
-    final = Path(out_dir)
-    with atomic_dir(final, "lerobot dataset", overwrite, recognise=_is_our_export) as tmp:
-        columns: dict[str, list] = {
-            c: [] for c in ("state", "action", "sim", "reward", "done", "frame", "episode")
-        }
-        rows, start = [], 0
-        for e, ep in enumerate(episodes):
-            t = len(ep)
-            columns["state"].append(np.concatenate([ep.obs[k] for k in keys], axis=1).astype(np.float32))
-            columns["action"].append(ep.actions.astype(np.float32))
-            columns["sim"].append(ep.states.astype(np.float64))
-            columns["reward"].append(ep.rewards.astype(np.float32))
-            columns["done"].append(ep.dones.astype(bool))
-            columns["frame"].append(np.arange(t))
-            columns["episode"].append(np.full(t, e))
-            row = {
-                "episode_index": e,
-                "tasks": [task],
-                "length": t,
-                "data/chunk_index": 0,
-                "data/file_index": 0,
-                "dataset_from_index": start,
-                "dataset_to_index": start + t,
-                "meta/episodes/chunk_index": 0,
-                "meta/episodes/file_index": 0,
-            }
-            steps = np.arange(t)
-            per_episode = {  # every feature LeRobot keeps per-episode stats of (an appended episode must match)
-                "observation.state": columns["state"][-1],
-                SIM_STATE: columns["sim"][-1],
-                "action": columns["action"][-1],
-                "next.reward": columns["reward"][-1][:, None],
-                "next.done": columns["done"][-1][:, None],
-                "timestamp": (steps / fps)[:, None],
-                "frame_index": steps[:, None],
-                "episode_index": np.full((t, 1), e),
-                "index": (start + steps)[:, None],
-                "task_index": np.zeros((t, 1)),
-            }
-            for feature, values in per_episode.items():
-                row |= {f"stats/{feature}/{k}": v for k, v in _stats(values).items()}
-            for cam in cameras:
-                feature = _camera_feature(cam)
-                row |= {f"stats/{feature}/{k}": v for k, v in _image_stats(ep.obs[cam]).items()}
-                row |= {
-                    f"videos/{feature}/chunk_index": 0,
-                    f"videos/{feature}/file_index": 0,
-                    f"videos/{feature}/from_timestamp": start / fps,
-                    f"videos/{feature}/to_timestamp": (start + t) / fps,
-                }
-            rows.append(row)
-            start += t
-        state, action, sim = (np.concatenate(columns[k]) for k in ("state", "action", "sim"))
-        frame = np.concatenate(columns["frame"])
+    (tmp / EPISODES_PATH).parent.mkdir(parents=True)
+    pq.write_table(pa.Table.from_pylist(rows), tmp / EPISODES_PATH)
+    pq.write_table(_tasks_table([task]), tmp / "meta" / "tasks.parquet")
 
-        def fixed(values: np.ndarray, kind):
-            return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1), kind), values.shape[1])
 
-        data = pa.table(
-            {
-                "observation.state": fixed(state, pa.float32()),
-                SIM_STATE: fixed(sim, pa.float64()),
-                "action": fixed(action, pa.float32()),
-                "next.reward": np.concatenate(columns["reward"]),
-                "next.done": np.concatenate(columns["done"]),
-                "timestamp": (frame / fps).astype(np.float32),
-                "frame_index": frame.astype(np.int64),
-                "episode_index": np.concatenate(columns["episode"]).astype(np.int64),
-                "index": np.arange(len(frame), dtype=np.int64),
-                "task_index": np.zeros(len(frame), dtype=np.int64),
-            }
-        )
-        (tmp / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
-        (tmp / "data" / "chunk-000").mkdir(parents=True)
-        pq.write_table(data, tmp / DATA_PATH.format(chunk_index=0, file_index=0))
-        pq.write_table(pa.Table.from_pylist(rows), tmp / EPISODES_PATH)
-        pq.write_table(_tasks_table([task]), tmp / "meta" / "tasks.parquet")
+# --- videos and info.json ---------------------------------------------------------------------------
+def _write_camera(tmp: Path, episodes: Sequence[Episode], cam: str, fps: int) -> tuple[dict, dict]:
+    """A camera's one video file (every episode back to back): its info.json feature and its stats."""
+    feature = camera_feature(cam)
+    frames = np.concatenate([ep.obs[cam] for ep in episodes])
+    write_video(tmp / VIDEO_PATH.format(video_key=feature, chunk_index=0, file_index=0), frames, fps)
+    return video_feature(frames, fps), _image_stats(frames)
 
-        features = {
-            "observation.state": {"dtype": "float32", "shape": [len(names)], "names": names},
-            SIM_STATE: {"dtype": "float64", "shape": [sim.shape[1]], "names": None},
-            "action": {
-                "dtype": "float32",
-                "shape": [action.shape[1]],
-                "names": ["dx", "dy", "dz", "rx", "ry", "rz", "gripper"][: action.shape[1]],
-            },
-            "next.reward": {"dtype": "float32", "shape": [1], "names": None},
-            "next.done": {"dtype": "bool", "shape": [1], "names": None},
-            **{
-                k: {"dtype": "int64" if k != "timestamp" else "float32", "shape": [1], "names": None}
-                for k in ("timestamp", "frame_index", "episode_index", "index", "task_index")
-            },
-        }
-        stats = {"observation.state": _stats(state), "action": _stats(action)}
-        for cam in cameras:
-            feature = _camera_feature(cam)
-            frames = np.concatenate([ep.obs[cam] for ep in episodes])
-            path = tmp / VIDEO_PATH.format(video_key=feature, chunk_index=0, file_index=0)
-            path.parent.mkdir(parents=True)
-            # as LeRobot writes video: yuv420p (browsers play it) and a keyframe every GOP frames (random
-            # access decodes at most GOP - 1 frames before the one asked for)
-            with imageio.get_writer(
-                path,
-                fps=fps,
-                codec="libx264",
-                quality=9,
-                macro_block_size=1,
-                pixelformat=VIDEO_PIX_FMT,
-                ffmpeg_params=["-g", str(VIDEO_GOP)],
-            ) as w:
-                for f in frames:
-                    w.append_data(f)
-            h, w_, c = frames.shape[1:]
-            features[feature] = {
-                "dtype": "video",
-                "shape": [h, w_, c],
-                "names": ["height", "width", "channels"],
-                "info": {
-                    "video.fps": fps,
-                    "video.codec": "h264",
-                    "video.pix_fmt": VIDEO_PIX_FMT,
-                    "video.g": VIDEO_GOP,
-                    "video.height": h,
-                    "video.width": w_,
-                },
-            }
-            stats[feature] = _image_stats(frames)
-        info = {
-            "codebase_version": CODEBASE_VERSION,
-            "robot_type": robot_type,
-            "total_episodes": len(episodes),
-            "total_frames": len(frame),
-            "total_tasks": 1,
-            "chunks_size": 1000,
-            "data_files_size_in_mb": 100,
-            "video_files_size_in_mb": 500,
-            "fps": fps,
-            "splits": {"train": f"0:{len(episodes)}"},
-            "data_path": DATA_PATH,
-            "video_path": VIDEO_PATH if cameras else None,
-            "features": features,
-            "vla": {
-                "state_keys": keys,
-                "cameras": cameras,
-                "env_args": env_args or {},
-                "provenance": export_provenance(episodes, source),
-            },
-        }
-        (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2) + "\n")
-        (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
-    return final
+
+def _features(names: list[str], cols: dict[str, np.ndarray]) -> dict:
+    """info.json's features of the data parquet (the cameras' are added as their videos are written)."""
+    width = cols["action"].shape[1]
+    return {
+        "observation.state": {"dtype": "float32", "shape": [len(names)], "names": names},
+        SIM_STATE: {"dtype": "float64", "shape": [cols[SIM_STATE].shape[1]], "names": None},
+        "action": {"dtype": "float32", "shape": [width], "names": ACTION_NAMES[:width]},
+        "next.reward": {"dtype": "float32", "shape": [1], "names": None},
+        "next.done": {"dtype": "bool", "shape": [1], "names": None},
+        **{
+            k: {"dtype": "int64" if k != "timestamp" else "float32", "shape": [1], "names": None}
+            for k in INDEX_FEATURES
+        },
+    }
+
+
+def _info(episodes: int, columns: list[dict], features: dict, fps: int, robot_type: str, vla: dict) -> dict:
+    """meta/info.json: totals, the path templates, the features and our `vla` block."""
+    return {
+        "codebase_version": CODEBASE_VERSION,
+        "robot_type": robot_type,
+        "total_episodes": episodes,
+        "total_frames": sum(len(c["action"]) for c in columns),
+        "total_tasks": 1,
+        "chunks_size": 1000,
+        "data_files_size_in_mb": 100,
+        "video_files_size_in_mb": 500,
+        "fps": fps,
+        "splits": {"train": f"0:{episodes}"},
+        "data_path": DATA_PATH,
+        "video_path": VIDEO_PATH if vla["cameras"] else None,
+        "features": features,
+        "vla": vla,
+    }
+
+
+def _write_json(path: Path, value: dict) -> None:
+    path.write_text(json.dumps(value, indent=2) + "\n")
 
 
 def export_provenance(episodes: Sequence[Episode], source: dict | None) -> dict:
