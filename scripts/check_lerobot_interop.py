@@ -109,7 +109,7 @@ def main() -> None:
         raise SystemExit(f"no {args.lerobot_python}: `make test-interop` creates LeRobot's venv first")
     import pyarrow.parquet as pq
 
-    from vla.data.lerobot import export_lerobot
+    from vla.data.lerobot_export import export_lerobot
     from vla.data.lerobot_import import import_lerobot
 
     start = time.time()
