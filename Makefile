@@ -56,8 +56,8 @@ $(LEROBOT_VENV)/.installed: tests/interop/requirements-lerobot.txt
 		| { grep -v "is ignored: it is neither a file nor a directory" || true; }
 	@touch $@
 
-test-interop: install $(LEROBOT_VENV)/.installed  ## real LeRobot (its own venv) reads, edits and writes datasets with us
-	$(BIN)/python scripts/check_lerobot_interop.py --lerobot-python $(LEROBOT_VENV)/bin/python
+test-interop: install $(LEROBOT_VENV)/.installed  ## real LeRobot (its own venv): datasets both ways; a LeRobot policy served to our strategies
+	$(BIN)/python scripts/check_lerobot_interop.py --lerobot-python $(LEROBOT_VENV)/bin/python $(ARGS)
 
 lint: install  ## ruff
 	$(BIN)/ruff check .

@@ -1,23 +1,38 @@
-"""`make test-interop`: our LeRobotDataset export checked by real LeRobot code, and a dataset written by
-LeRobot's own API imported and trained on by us. LeRobot runs in its own venv (`--lerobot-python`, made by
-the Makefile: lerobot needs numpy 2), this script in ours.
+"""`make test-interop`: our LeRobotDataset export checked by real LeRobot code, a dataset written by
+LeRobot's own API imported and trained on by us, and a LeRobot policy trained by LeRobot on our demos,
+served to our evaluator and every strategy (issue #42). LeRobot runs in its own venv (`--lerobot-python`,
+made by the Makefile: lerobot needs numpy 2), this script in ours.
 
     python scripts/check_lerobot_interop.py [--lerobot-python .venv-lerobot/bin/python] [--work DIR]
+        [--part all|dataset|policy] [--demos 30] [--train-steps 300] [--episodes 10]
 
-Our side writes a small dataset with a camera (smooth synthetic frames, 3 episodes) and its reference
-arrays; tests/interop/lerobot_side.py loads it with LeRobotDataset (every frame, stats with quantiles, a
-QUANTILES normalizer, delete_episodes, merge_datasets) and writes one of its own; we import that one and
-take a training step on it. The last line is JSON.
+Datasets: our side writes a small dataset with a camera (smooth synthetic frames, 3 episodes) and its
+reference arrays; tests/interop/lerobot_side.py loads it with LeRobotDataset (every frame, stats with
+quantiles, a QUANTILES normalizer, delete_episodes, merge_datasets) and writes one of its own; we import
+that one and take a training step on it.
+
+Policy (`bring your own policy`): Lift demos from scripts/collect_demos.py, exported by
+scripts/lerobot_dataset.py, rewritten by LeRobot's writer with the object state as
+observation.environment_state (its diffusion policy needs an image or an environment state), trained by
+`lerobot-train` (diffusion, CPU, a few hundred steps), served by scripts/serve_lerobot.py and evaluated
+by scripts/evaluate.py remote=... under fixed (h = LeRobot's n_action_steps), ensembling and AAC on
+seeded Lift episodes. Parity: the fixed strategy's first episodes, run again through our rollout runner
+and recorded, give the same outcomes as evaluate.py's, and LeRobot's own select_action on the same
+observations with the same noise gives the actions we executed (PARITY_ATOL). The last line is JSON.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import queue
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -25,6 +40,34 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 LEROBOT_OUTPUTS = ("deleted", "merged", "theirs", "ours_copy", "appended")  # what the LeRobot side writes
+# LeRobot's select_action and our evaluator's executed actions, raw units: the same float32 computation on
+# the same observations and noise (a DDIM diffusion policy, one row per call), so any difference is rounding
+PARITY_ATOL = 1e-5
+PARITY_EPISODES = 2
+STRATEGIES = ("fixed", "ensemble", "aac")
+# the diffusion policy lerobot-train fits on CPU in minutes: small U-Net, one observation step (the server
+# keeps no history), DDIM (the chunk is a function of the initial noise), short warm-up for a short run
+TRAIN_ARGS = (
+    "--policy.type=diffusion",
+    "--policy.device=cpu",
+    "--policy.push_to_hub=false",
+    "--policy.use_amp=false",
+    "--policy.n_obs_steps=1",
+    "--policy.horizon=16",
+    "--policy.n_action_steps=8",
+    "--policy.down_dims=[32,64,128]",
+    "--policy.diffusion_step_embed_dim=32",
+    "--policy.noise_scheduler_type=DDIM",
+    "--policy.num_inference_steps=10",
+    "--policy.optimizer_lr=1e-3",
+    "--policy.scheduler_warmup_steps=20",
+    "--batch_size=32",
+    "--num_workers=0",
+    "--eval_freq=0",
+    "--log_freq=50",
+    "--wandb.enable=false",
+    "--seed=0",
+)
 
 
 def synthetic_episodes(n: int = 3):
@@ -98,64 +141,305 @@ def train_one_step(episodes) -> float:
     return float(loss.detach())
 
 
+def run(command: list[str], what: str, **kwargs) -> subprocess.CompletedProcess:
+    """Run a step of the check; on failure, its output's tail and a clear exit naming the step."""
+    done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, **kwargs)
+    if done.returncode != 0:
+        print(done.stdout[-4000:], done.stderr[-8000:], sep="\n", file=sys.stderr)
+        raise SystemExit(f"{what} failed (exit {done.returncode}): {' '.join(command)[:300]}")
+    return done
+
+
+def last_json(done: subprocess.CompletedProcess) -> dict:
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def quiet_env(**extra: str) -> dict:
+    """One thread per process (the CPU is shared: torch's extra threads only contend), offline, headless."""
+    return {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1", **extra}
+
+
+def lift_dataset(work: Path, demos: int) -> Path:
+    """Lift demos collected by our expert, exported by us, rewritten by LeRobot's writer (`split`)."""
+    hdf5 = work / "demos" / "Lift.hdf5"
+    if not hdf5.exists():  # collection resumes from its shards when interrupted
+        run(
+            [
+                sys.executable,
+                "scripts/collect_demos.py",
+                f"num_demos={demos}",
+                f"out_path={hdf5}",
+                "progress=false",
+                f"hydra.run.dir={work / 'logs' / 'collect'}",
+            ],
+            "collecting Lift demos",
+        )
+    export = work / "lerobot" / "Lift"
+    run(
+        [sys.executable, "scripts/lerobot_dataset.py", "export", str(hdf5), str(export), "--overwrite"],
+        "exporting the demos",
+    )
+    return export
+
+
+def train_lerobot(args, work: Path, export: Path) -> Path:
+    """lerobot-train on the split dataset; its last checkpoint's pretrained_model folder."""
+    split, out = work / "lerobot" / "Lift_split", work / "lerobot_train"
+    for folder in (split, out):  # LeRobot refuses to write into an existing folder
+        shutil.rmtree(folder, ignore_errors=True)
+    lerobot = Path(args.lerobot_python)
+    run(
+        [str(lerobot), "tests/interop/lerobot_policy_side.py", "split", str(export), str(split)],
+        "LeRobot's rewrite of the export",
+        env=quiet_env(),
+    )
+    train = lerobot.with_name("lerobot-train")
+    run(
+        [
+            str(train),
+            "--dataset.repo_id=vla/lift_split",
+            f"--dataset.root={split}",
+            f"--output_dir={out}",
+            f"--steps={args.train_steps}",
+            f"--save_freq={args.train_steps}",
+            *TRAIN_ARGS,
+        ],
+        "lerobot-train",
+        env=quiet_env(),
+    )
+    return out / "checkpoints" / "last" / "pretrained_model"
+
+
+class Served:
+    """scripts/serve_lerobot.py in LeRobot's venv on a free port, until the block ends."""
+
+    def __init__(self, lerobot_python: str, policy: Path, log: Path) -> None:
+        self.log = log.open("w")
+        command = [lerobot_python, "scripts/serve_lerobot.py", str(policy), "--port", "0"]
+        self.process = subprocess.Popen(
+            command, cwd=ROOT, stdout=subprocess.PIPE, stderr=self.log, text=True, env=quiet_env()
+        )
+        lines: queue.Queue = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(x) for x in self.process.stdout], daemon=True).start()
+        deadline, found, line = time.monotonic() + 300, None, ""
+        while found is None and time.monotonic() < deadline:
+            try:
+                line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            found = re.search(r"serving on (ws://\S+)", line)
+        if found is None:
+            self.close()
+            raise SystemExit(f"serve_lerobot.py did not start (last line {line.strip()!r}); its log: {log}")
+        self.url = found.group(1)
+
+    def close(self) -> None:
+        self.process.terminate()
+        self.process.wait(30)
+        self.log.close()
+
+
+def evaluate_remote(url: str, work: Path, episodes: int, h: int) -> dict:
+    """scripts/evaluate.py on the served policy: fixed (h), ensembling and AAC on seeded Lift episodes."""
+    out = work / "evaluate"
+    run(
+        [
+            sys.executable,
+            "scripts/evaluate.py",
+            f"remote={url}",
+            f"strategy=[{','.join(STRATEGIES)}]",
+            f"strategies.fixed.h={h}",
+            f"num_episodes={episodes}",
+            "num_envs=2",
+            "progress=false",
+            f"output_dir={out}",
+            "overwrite=true",
+        ],
+        "evaluate.py remote=",
+        env=quiet_env(),
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    from vla.eval.records import read_episodes_csv
+
+    fixed = {
+        r.seed: (r.success, r.length)
+        for r in read_episodes_csv(out / "Lift" / "episodes.csv")
+        if r.strategy == "fixed"
+    }
+    rows = {
+        name: {
+            "success": metrics[f"eval/Lift/{name}/success_rate"],
+            "samples_per_episode": metrics[f"eval/Lift/{name}/samples_per_episode"],
+            "ms_per_replan": metrics[f"eval/Lift/{name}/ms_per_inference"],
+            "mean_chunk": metrics[f"eval/Lift/{name}/mean_chunk_size"],
+        }
+        for name in STRATEGIES
+    }
+    return {"strategies": rows, "fixed_episodes": fixed}
+
+
+def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict]:
+    """The fixed strategy's first PARITY_EPISODES episodes through our rollout runner (evaluate.py's
+    engine) on the served policy, every observation, executed action and replan seed recorded."""
+    from vla.deploy.remote import RemoteSampler
+    from vla.envs import EnvConfig
+    from vla.eval.rollout import RolloutRunner, episode_seeds
+    from vla.inference.strategies import FixedChunk
+
+    class RecordedFixed(FixedChunk):
+        def start(self, num_envs: int) -> None:
+            super().start(num_envs)
+            self.log: list[tuple] = []
+            self.seeds: dict[int, int] = {}
+
+        def replan_seeds(self, envs: list[int]) -> list[int]:
+            seeds = super().replan_seeds(envs)
+            self.seeds.update(zip(envs, seeds, strict=True))
+            return seeds
+
+        def act(self, policy, obs, active, steps):
+            self.seeds = {}
+            actions = super().act(policy, obs, active, steps)
+            for j, env in enumerate(active):
+                row = {k: np.asarray(obs[k][j], np.float32) for k in policy.state_dims}
+                self.log.append((self.episode[env], self.seeds.get(env, -1), row, actions[j]))
+            return actions
+
+    seeds = episode_seeds("Lift", PARITY_EPISODES, 0)
+    runner = RolloutRunner(EnvConfig(task="Lift"), num_envs=1)
+    strategy = RecordedFixed(h=h, name="fixed")
+    with RemoteSampler(url) as remote:
+        try:
+            results, _ = runner.run(remote, strategy, seeds)
+        finally:
+            runner.close()
+        keys = list(remote.state_dims)
+    log = strategy.log
+    path = work / "parity.npz"
+    np.savez(
+        path,
+        episode=np.array([e for e, *_ in log]),
+        seed=np.array([s for _, s, *_ in log], np.int64),
+        action=np.stack([a for *_, a in log]).astype(np.float32),
+        **{f"obs/{k}": np.stack([row[k] for _, _, row, _ in log]) for k in keys},
+    )
+    return path, {r.seed: (r.success, r.length) for r in results}
+
+
+def policy_check(args, work: Path) -> dict:
+    """Train, serve and evaluate a LeRobot diffusion policy; the parity of the fixed strategy."""
+    start = time.time()
+    policy = train_lerobot(args, work, lift_dataset(work, args.demos))
+    trained = time.time()
+    h = json.loads((policy / "config.json").read_text())["n_action_steps"]  # LeRobot executes this many
+    served = Served(args.lerobot_python, policy, work / "serve_lerobot.log")
+    try:
+        evaluation = evaluate_remote(served.url, work, args.episodes, h)
+        record, recorded = record_fixed(served.url, work, h)
+    finally:
+        served.close()
+    same = {s: evaluation["fixed_episodes"].get(s) for s in recorded}
+    if same != recorded:
+        raise SystemExit(f"the recorded fixed episodes {recorded} differ from evaluate.py's {same}")
+    lerobot = Path(args.lerobot_python)
+    parity = last_json(
+        run(
+            [str(lerobot), "tests/interop/lerobot_policy_side.py", "parity", str(policy), str(record)],
+            "LeRobot's select_action parity",
+            env=quiet_env(),
+        )
+    )
+    if not parity["parity_max_abs_difference"] <= PARITY_ATOL:
+        raise SystemExit(f"parity: {parity} exceeds {PARITY_ATOL}")
+    print_policy_table(evaluation["strategies"], args.episodes, parity)
+    return {
+        "policy_strategies": evaluation["strategies"],
+        **parity,
+        "parity_atol": PARITY_ATOL,
+        "train_steps": args.train_steps,
+        "train_seconds": round(trained - start, 1),
+        "policy_seconds": round(time.time() - start, 1),
+    }
+
+
+def print_policy_table(rows: dict, episodes: int, parity: dict) -> None:
+    print(f"LeRobot diffusion policy on Lift, {episodes} seeded episodes per strategy, served over the wire:")
+    print("| strategy | success | samples/episode | mean chunk | ms per replan |")
+    print("|---|---|---|---|---|")
+    for name, row in rows.items():
+        print(
+            f"| {name} | {row['success']:.0%} | {row['samples_per_episode']:.1f} | {row['mean_chunk']:.1f} "
+            f"| {row['ms_per_replan']:.1f} |"
+        )
+    print(
+        f"parity: fixed, {parity['parity_steps']} steps ({parity['parity_replans']} replans) of "
+        f"{PARITY_EPISODES} episodes: max |ours - LeRobot select_action| = "
+        f"{parity['parity_max_abs_difference']:.3g} (tolerance {PARITY_ATOL:g})",
+        flush=True,
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--lerobot-python", default=str(ROOT / ".venv-lerobot" / "bin" / "python"))
     parser.add_argument("--work", default=None, help="where the datasets go (default: a temporary folder)")
+    parser.add_argument("--part", choices=("all", "dataset", "policy"), default="all")
+    parser.add_argument("--demos", type=int, default=30, help="Lift demos the LeRobot policy trains on")
+    parser.add_argument("--train-steps", type=int, default=300, help="lerobot-train steps (CPU)")
+    parser.add_argument("--episodes", type=int, default=10, help="seeded Lift episodes per strategy")
     args = parser.parse_args()
     if not Path(args.lerobot_python).exists():
         raise SystemExit(f"no {args.lerobot_python}: `make test-interop` creates LeRobot's venv first")
-    import pyarrow.parquet as pq
-
-    from vla.data.lerobot_export import export_lerobot
-    from vla.data.lerobot_import import import_lerobot
-
-    start = time.time()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work or tmp)
         work.mkdir(parents=True, exist_ok=True)
-        episodes = synthetic_episodes()
-        ours = export_lerobot(episodes, work / "ours", task="lift the red cube", overwrite=True)
-        data = pq.read_table(sorted((ours / "data").rglob("*.parquet"))).to_pydict()
-        order = np.argsort(data["index"])
-        np.savez(
-            work / "reference.npz",
-            state=np.asarray(data["observation.state"], np.float32)[order],
-            action=np.asarray(data["action"], np.float32)[order],
-            frames=np.concatenate([e.obs["agentview_image"] for e in episodes]),
-        )
-        theirs = work / "theirs"
-        for folder in LEROBOT_OUTPUTS:  # LeRobot refuses to write into an existing folder
-            if (work / folder).exists():
-                shutil.rmtree(work / folder)
-        run = subprocess.run(
-            [
-                args.lerobot_python,
-                str(ROOT / "tests/interop/lerobot_side.py"),
-                str(ours),
-                str(work / "reference.npz"),
-                str(work),
-            ],
-            capture_output=True,
-            text=True,
-        )
-        if run.returncode != 0:
-            print(run.stdout[-4000:], run.stderr[-8000:], sep="\n", file=sys.stderr)
-            raise SystemExit(f"the LeRobot side failed (exit {run.returncode})")
-        lerobot = json.loads(run.stdout.strip().splitlines()[-1])
-        back, env_args = import_lerobot(theirs)
-        assert len(back) == 2 and all(len(e.actions) == 10 for e in back), [len(e.actions) for e in back]
-        loss = train_one_step(back)
-        result = {
-            **lerobot,
-            "imported_theirs": len(back),
-            "theirs_env_args": env_args,
-            "one_step_loss": round(loss, 4),
-            "seconds": round(time.time() - start, 1),
-        }
+        result = dataset_check(args, work) if args.part in ("all", "dataset") else {}
+        if args.part in ("all", "policy"):
+            result |= policy_check(args, work)
     print(json.dumps(result))
+
+
+def dataset_check(args, work: Path) -> dict:
+    """Our export read, edited and written by LeRobot's dataset code; its dataset imported and trained on."""
+    import pyarrow.parquet as pq
+    from vla.data.lerobot_export import export_lerobot
+
+    from vla.data.lerobot_import import import_lerobot
+
+    start = time.time()
+    episodes = synthetic_episodes()
+    ours = export_lerobot(episodes, work / "ours", task="lift the red cube", overwrite=True)
+    data = pq.read_table(sorted((ours / "data").rglob("*.parquet"))).to_pydict()
+    order = np.argsort(data["index"])
+    np.savez(
+        work / "reference.npz",
+        state=np.asarray(data["observation.state"], np.float32)[order],
+        action=np.asarray(data["action"], np.float32)[order],
+        frames=np.concatenate([e.obs["agentview_image"] for e in episodes]),
+    )
+    theirs = work / "theirs"
+    for folder in LEROBOT_OUTPUTS:  # LeRobot refuses to write into an existing folder
+        if (work / folder).exists():
+            shutil.rmtree(work / folder)
+    side = [
+        args.lerobot_python,
+        str(ROOT / "tests/interop/lerobot_side.py"),
+        str(ours),
+        str(work / "reference.npz"),
+    ]
+    lerobot = last_json(run([*side, str(work)], "the LeRobot side"))
+    back, env_args = import_lerobot(theirs)
+    assert len(back) == 2 and all(len(e.actions) == 10 for e in back), [len(e.actions) for e in back]
+    loss = train_one_step(back)
+    return {
+        **lerobot,
+        "imported_theirs": len(back),
+        "theirs_env_args": env_args,
+        "one_step_loss": round(loss, 4),
+        "seconds": round(time.time() - start, 1),
+    }
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@ remote sampler that runs every strategy on it as if the policy were in process."
 
 from __future__ import annotations
 
+import functools
 import warnings
 from pathlib import Path
 
@@ -281,3 +282,110 @@ def test_evaluate_runs_strategies_on_a_remote_policy(serve, tmp_path: Path) -> N
     assert metrics["eval/Lift/fixed/samples_per_episode"] == 3  # 10 steps, h = 4: 3 replans of 1 sample
     assert metrics["eval/Lift/aac/samples_per_episode"] >= 3 * 2  # N = 3, at least two replans in 10 steps
     assert (tmp_path / "eval" / "Lift" / "episodes.csv").is_file()
+
+
+# scripts/serve_lerobot.py's sampler, on stand-ins with LeRobot's interfaces (the real policy: make test-interop)
+@functools.cache
+def serve_lerobot():
+    """scripts/serve_lerobot.py as a module (loaded once: its classes stay the same objects)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "serve_lerobot.py"
+    spec = importlib.util.spec_from_file_location("serve_lerobot", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+NAMES = ["a.0", "a.1", "a.2", "b.0", "b.1"]
+INFO = {
+    "features": {
+        "observation.state": {"names": NAMES[:3]},
+        "observation.environment_state": {"names": NAMES[3:]},
+    }
+}
+INPUTS = {"observation.state": (3,), "observation.environment_state": (2,)}
+
+
+class StandInDiffusion:
+    """DiffusionModel's two calls the server makes: a state-only conditioning, then a seeded sample."""
+
+    def _prepare_global_conditioning(self, batch):
+        return torch.cat([batch["observation.state"], batch["observation.environment_state"]], -1).flatten(1)
+
+    def conditional_sample(self, batch_size, global_cond=None, generator=None, noise=None):
+        x = torch.randn((batch_size, 4, 2), generator=generator) if noise is None else noise
+        return 0.5 * torch.tanh(x + global_cond[:, :2, None].sum(1, keepdim=True))
+
+
+class StandInPolicy:
+    def __init__(self, kind: str = "diffusion", n_obs_steps: int = 1, scheduler: str = "DDPM") -> None:
+        from types import SimpleNamespace
+
+        action = SimpleNamespace(shape=(2,))
+        self.config = SimpleNamespace(
+            type=kind, n_obs_steps=n_obs_steps, horizon=4, chunk_size=4, n_action_steps=2, max_action_dim=2,
+            output_features={"action": action}, device="cpu", noise_scheduler_type=scheduler,
+        )  # fmt: skip
+        self.diffusion = StandInDiffusion()
+
+    def predict_action_chunk(self, batch):  # ACT: one chunk per observation
+        return 0.5 * torch.tanh(batch["observation.state"][:, None, :2]).expand(-1, 4, -1)
+
+
+def lerobot_sampler(kind: str = "diffusion", **kw):
+    serve = serve_lerobot()
+    features = serve.FeatureMap(INFO, INPUTS, language=False, source="dataset")
+    bounds = serve.action_bounds({"action": {"min": [-1.0, 0.5], "max": [1.0, 0.5]}})
+    return serve.LeRobotSampler(StandInPolicy(kind, **kw), dict, lambda x: 2 * x, features, bounds, "policy")
+
+
+def test_a_lerobot_policy_reads_our_keys_from_the_datasets_names_and_samples_each_row_from_its_seed() -> None:
+    sampler = lerobot_sampler()
+    assert sampler.state_dims == {"a": 3, "b": 2} and not sampler.deterministic and sampler.horizon == 4
+    low, high = sampler.action_bounds()  # the range widened by ACTION_MARGIN; a constant dim by 1 each way
+    np.testing.assert_allclose(np.stack([low, high]), [[-2.0, -1.5], [2.0, 2.5]])
+    obs = {"a": rows(2)["a"], "b": rows(2)["b"]}
+    both = sampler.sample_chunks(obs, 3, seeds=[5, 6])
+    alone = sampler.sample_chunks({k: v[1:] for k, v in obs.items()}, 3, seeds=[6])
+    torch.testing.assert_close(both.raw[1:], alone.raw)  # a row's chunks do not depend on its batch
+    torch.testing.assert_close(both.raw, 2 * both.normalized)  # raw is the post-processor's output
+    # N = 1 is what LeRobot's select_action samples after torch.manual_seed(seed)
+    torch.manual_seed(5)
+    cond = torch.as_tensor(np.concatenate([obs["a"][:1], obs["b"][:1]], 1))
+    theirs = StandInDiffusion().conditional_sample(1, cond, None)
+    torch.testing.assert_close(sampler.sample_chunks(obs, 1, seeds=[5, 6]).normalized[0], theirs)
+    # DDIM (no noise after the first): every row in one call, the same chunks as row by row
+    ddim = lerobot_sampler(scheduler="DDIM")
+    assert ddim.ddim and not sampler.ddim
+    torch.testing.assert_close(ddim.sample_chunks(obs, 3, seeds=[5, 6]).raw, both.raw)
+
+
+def test_a_served_lerobot_policy_is_a_remote_sampler_and_act_says_it_is_deterministic(serve) -> None:
+    for kind, deterministic in (("diffusion", False), ("act", True)):
+        server = serve(lerobot_sampler(kind))
+        with RemoteSampler(url(server)) as remote:
+            assert remote.deterministic is deterministic and remote.state_dims == {"a": 3, "b": 2}
+            samples = remote.sample_chunks(rows(2), 3, seeds=[1, 2]).raw
+            assert samples.shape == (2, 3, 4, 2)
+            assert torch.equal(samples[:, 0], samples[:, 1]) is deterministic
+
+
+def test_what_serve_lerobot_cannot_serve_is_refused_with_the_reason() -> None:
+    serve = serve_lerobot()
+    with pytest.raises(serve.ServeError, match=r"n_obs_steps=2: the policy reads an observation history"):
+        lerobot_sampler(n_obs_steps=2)
+    with pytest.raises(serve.ServeError, match=r"policy type 'vqbet' is not served here"):
+        lerobot_sampler("vqbet")
+    with pytest.raises(serve.ServeError, match=r"column 'x' is not `<observation key>.<index>`"):
+        serve.FeatureMap(
+            {"features": {"observation.state": {"names": ["x"]}}}, {"observation.state": (1,)}, False, "d"
+        )
+    with pytest.raises(serve.ServeError, match=r"columns of 'a' are not contiguous"):
+        serve.state_columns("observation.state", ["a.0", "b.0", "a.1"], "d")
+    with pytest.raises(serve.ServeError, match=r"observation.state has 3 columns, the policy reads 4"):
+        serve.FeatureMap(INFO, {"observation.state": (4,)}, False, "d")
+    with pytest.raises(
+        serve.ServeError, match=r"no observation key maps onto the policy's input 'observation.x'"
+    ):
+        serve.FeatureMap(INFO, {"observation.x": (1,)}, False, "d")
