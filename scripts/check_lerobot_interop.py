@@ -404,8 +404,8 @@ def main() -> None:
 def dataset_check(args, work: Path) -> dict:
     """Our export read, edited and written by LeRobot's dataset code; its dataset imported and trained on."""
     import pyarrow.parquet as pq
-    from vla.data.lerobot_export import export_lerobot
 
+    from vla.data.lerobot_export import export_lerobot
     from vla.data.lerobot_import import import_lerobot
 
     start = time.time()
