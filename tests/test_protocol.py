@@ -337,7 +337,7 @@ def test_near_cap_counts_lengths_in_the_steps_the_cap_counts() -> None:
     """A LIBERO episode's recorded length leaves out its 10 wait steps, which the suite's cap counts (a
     failure stops at 210 of 220): the last 10% of a cap of 220 is the last 22 steps with them, recorded
     lengths 189-210. A robosuite length is the whole episode (no wait steps): 91-100 of a cap of 100."""
-    from vla.protocol import cap_steps, wait_steps
+    from vla.eval.caps import cap_steps, wait_steps
 
     assert (
         wait_steps("libero_spatial-8") == 10 and wait_steps("libero_10-3") == 10 and wait_steps("Lift") == 0

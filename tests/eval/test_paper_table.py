@@ -85,8 +85,8 @@ def test_only_libero_suites_get_the_papers_table() -> None:
 
 
 def test_the_entropy_profile_per_suite_pools_its_tasks_replans_with_the_three_measures() -> None:
+    from vla.report.check_tables import entropy_profile_table
     from vla.report.checks import suite_entropy_profiles
-    from vla.report.tables import entropy_profile_table
 
     run = suite_run(states=5, suites=LIBERO)
     block = Block("main", "nominal", 0, 0)

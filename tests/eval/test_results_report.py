@@ -98,8 +98,8 @@ def curves_run(curves: list[list[float]]) -> Run:
 def test_a_positive_slope_alone_is_not_a_rising_profile() -> None:
     """A chunk whose entropy climbs through the middle but ends below its start: the least-squares slope is
     positive, the mean E(H-1) - E(0) negative and no replan rises, so the profile is not `rising`."""
+    from vla.report.check_tables import entropy_profile_table, entropy_verdict
     from vla.report.checks import entropy_profiles, profile_trend
-    from vla.report.tables import entropy_profile_table, entropy_verdict
 
     hump = [t / 14 for t in range(15)] + [-0.2]  # 0 -> 1 over t = 0..14, then -0.2 at t = 15
     (profile,) = entropy_profiles(Analysis(curves_run([hump, [e + 0.1 for e in hump]])))
@@ -181,8 +181,8 @@ def test_the_ablation_table_pairs_each_variant_with_aac_on_the_states_both_have(
 def test_the_report_counts_successes_in_the_last_tenth_of_the_cap() -> None:
     """Per strategy, the successes whose length lies in the last 10% of the cap their part ran under (the
     grid's horizons, the part's over them); failures, which run to the cap, never count."""
+    from vla.report.check_tables import near_cap_table
     from vla.report.checks import near_cap_counts
-    from vla.report.tables import near_cap_table
 
     grid = {"horizons": {"Lift": 200}, "parts": {"main": {"horizons": {"Lift": 100}}}}
     run = run_of(

@@ -247,14 +247,14 @@ def test_strata_are_bootstrapped_apart_so_seed_labels_they_share_pair_nothing() 
     ],
 )
 def test_the_sign_flip_over_task_means_is_the_hand_count(means, expected) -> None:
-    from vla.eval.stats import sign_flip_test
+    from vla.eval.task_stats import sign_flip_test
 
     p, method = sign_flip_test(means)
     assert p == pytest.approx(expected, abs=1e-12) and method.startswith("exact over all")
 
 
 def test_beyond_the_exact_limit_the_sign_flip_is_a_seeded_monte_carlo_near_the_exact_p() -> None:
-    from vla.eval.stats import sign_flip_test
+    from vla.eval.task_stats import sign_flip_test
 
     means = list(np.random.default_rng(4).normal(0.03, 0.1, size=12))
     exact, _ = sign_flip_test(means)
@@ -270,7 +270,8 @@ def test_beyond_the_exact_limit_the_sign_flip_is_a_seeded_monte_carlo_near_the_e
 
 
 def test_opposite_task_effects_are_significant_pooled_over_pairs_and_not_over_tasks() -> None:
-    from vla.eval.stats import sign_flip_test, stratified_sign_flip, task_bootstrap_ci
+    from vla.eval.stats import stratified_sign_flip
+    from vla.eval.task_stats import sign_flip_test, task_bootstrap_ci
 
     # 10 tasks of 100 pairs: 6 gain 30 pp, 4 lose 25 pp; pooled that is +8 pp on 1000 pairs
     gain, loss = [1] * 30 + [0] * 70, [-1] * 25 + [0] * 75
@@ -284,7 +285,7 @@ def test_opposite_task_effects_are_significant_pooled_over_pairs_and_not_over_ta
 
 
 def test_the_task_bootstrap_resamples_within_each_stratum() -> None:
-    from vla.eval.stats import task_bootstrap_ci, task_bootstrap_draws
+    from vla.eval.task_stats import task_bootstrap_ci, task_bootstrap_draws
 
     values, suites = [0.0] * 5 + [1.0] * 5, ["a"] * 5 + ["b"] * 5
     # within a suite every task is the same: each draw keeps 5 of each, the mean never moves

@@ -261,7 +261,8 @@ def test_a_table_of_many_tasks_turns_to_a_row_per_task() -> None:
 
 
 def test_the_near_cap_table_turns_too_and_keeps_its_totals() -> None:
-    from vla.report.tables import WIDE_TABLE, near_cap_table
+    from vla.report.check_tables import near_cap_table
+    from vla.report.tables import WIDE_TABLE
 
     cells = [f"t{i}" for i in range(WIDE_TABLE + 1)]
     counts = [

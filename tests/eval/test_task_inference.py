@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from vla.report.analysis import Analysis
+from vla.report.blocks import block_values, interval_kind
 from vla.report.sources import Block, Episode, Run
 from vla.types import EpisodeResult
 
@@ -122,7 +123,8 @@ def test_two_seed_blocks_give_intervals_over_tasks_and_each_blocks_value() -> No
     """Two training seeds make a seed-block bootstrap about the range of two means: the task average's
     interval resamples tasks instead (stratified by suite), one task's its episodes within each block, and
     the blocks' own values are there to show."""
-    from vla.eval.stats import cluster_bootstrap_ci, task_bootstrap_ci
+    from vla.eval.stats import cluster_bootstrap_ci
+    from vla.eval.task_stats import task_bootstrap_ci
 
     run = opposite_run(OPPOSITE)
     # seed 1 of every task: fixed_h16 fails its last 20 states too, a seed effect the old interval spread
@@ -137,7 +139,7 @@ def test_two_seed_blocks_give_intervals_over_tasks_and_each_blocks_value() -> No
     assert (low, high) == task_bootstrap_ci(rates, [a.suite_of(t) for t in tasks])
     blocks = [Analysis.blocks(a.by[("nominal", t, "fixed_h16")]) for t in tasks]
     assert (low, high) != pytest.approx(cluster_bootstrap_ci(blocks, shared_blocks=True))  # not the old one
-    values = a.block_values("nominal", "fixed_h16", tasks)
+    values = block_values(a, "nominal", "fixed_h16", tasks)
     assert list(values) == [(0, 0), (1, 0)] and values[(0, 0)] - values[(1, 0)] == pytest.approx(0.4)
     stats = a.pairs("nominal", "aac", "fixed_h16", tasks)
     assert stats["interval"] == "tasks" and set(stats["by_block"]) == {(0, 0), (1, 0)}
@@ -145,11 +147,8 @@ def test_two_seed_blocks_give_intervals_over_tasks_and_each_blocks_value() -> No
     one = a.pairs("nominal", "aac", "fixed_h16", ["up-0"])
     assert one["interval"] == "episodes" and one["low"] <= one["difference"] <= one["high"]
     # more than two blocks: the seed-block bootstrap as before
-    assert Analysis.interval_kind([4, 4]) == "blocks" and Analysis.interval_kind([2, 2]) == "tasks"
-    assert (
-        Analysis.interval_kind([1, 1]) == "blocks"
-        and Analysis.interval_kind([4, 4], over_tasks=True) == "tasks"
-    )
+    assert interval_kind([4, 4]) == "blocks" and interval_kind([2, 2]) == "tasks"
+    assert interval_kind([1, 1]) == "blocks" and interval_kind([4, 4], over_tasks=True) == "tasks"
 
 
 def test_the_report_names_its_cells_its_unit_and_what_its_seed_blocks_share(tmp_path) -> None:

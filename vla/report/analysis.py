@@ -3,10 +3,7 @@ their intervals, paired comparisons, the best fixed h, and the family of tests t
 over. What a strategy is (fixed and its h, AAC, an ablation variant) comes from the run's descriptions,
 never from its name. Nothing here writes or formats.
 
-Intervals (../shared/docs/benchmark-protocol.md): an interval over seed blocks needs more than two blocks
-(`MIN_SEED_BLOCKS`). With two, an average over several tasks takes the bootstrap over tasks (stratified by
-suite), one task resamples its episodes within each block, and the tables show each block's value beside;
-a suite's and the all-suites average always take the bootstrap over tasks."""
+Intervals never rest on two seed blocks (`vla.report.blocks`); suite averages take the bootstrap over tasks."""
 
 from __future__ import annotations
 
@@ -21,21 +18,15 @@ from vla.eval.stats import (
     cluster_bootstrap_ci,
     mcnemar_exact,
     minimum_detectable_difference,
-    task_bootstrap_ci,
 )
+from vla.eval.task_stats import task_bootstrap_ci
+from vla.report.blocks import interval_kind
 from vla.report.figures import fixed_chunk_sizes
 from vla.report.sources import Episode, Run
 from vla.types import ReplanRecord
 
 BAND = (0.5, 0.9)  # the paper's regime: base success at h = H on the main states (issue #13)
 SATURATION = 0.10  # a task is compared unless every strategy is below 10% or every one above 90%
-MIN_SEED_BLOCKS = 3  # an interval over seed blocks needs more than two: with two it is about their range
-# how an interval was drawn (`Analysis.interval_kind`), as the report's notes name it
-INTERVALS = {
-    "blocks": "seed blocks, then episodes within them",
-    "tasks": "tasks, stratified by suite",
-    "episodes": "episodes within each seed block",
-}
 
 
 def ordered(values) -> list:
@@ -218,7 +209,7 @@ class Analysis:
 
     def _interval(self, rows: Sequence[Sequence[Episode]], names: Sequence[str], over_tasks: bool) -> tuple:
         """The interval of a task average of successes (`interval_kind` says which)."""
-        kind = self.interval_kind([len({e.block.seeds for e in r}) for r in rows], over_tasks)
+        kind = interval_kind([len({e.block.seeds for e in r}) for r in rows], over_tasks)
         if kind == "tasks":
             return task_bootstrap_ci(
                 [np.mean([e.result.success for e in r]) for r in rows], [self.suite_of(t) for t in names]
@@ -228,66 +219,11 @@ class Analysis:
         outcomes, shared = self._stratum(rows)
         return cluster_bootstrap_ci(outcomes, shared_blocks=shared)
 
-    @staticmethod
-    def interval_kind(block_counts: Sequence[int], over_tasks: bool = False) -> str:
-        """How the interval of an average over tasks with `block_counts` seed blocks each is drawn (a key of
-        INTERVALS): over seed blocks where every task has more than two (`MIN_SEED_BLOCKS`); with two, over
-        tasks (stratified by suite) where there are several, else one task's episodes within each block.
-        One block is resampled as the seed-block bootstrap does: its episodes, tasks held fixed.
-        `over_tasks`: over tasks wherever there are several."""
-        few = 1 < min(block_counts) < MIN_SEED_BLOCKS
-        if len(block_counts) > 1 and (over_tasks or few):
-            return "tasks"
-        return "episodes" if few else "blocks"
-
-    def average_interval_kind(self, condition: str, tasks: Sequence[str], over_tasks: bool = False) -> str:
-        """`interval_kind` of the task averages over `tasks` (every main strategy's rows: the fewest blocks)."""
-        counts = [
-            min(
-                (
-                    n
-                    for s in self.strategies()
-                    if (n := len({e.block.seeds for e in self.by[(condition, t, s)]}))
-                ),
-                default=0,
-            )
-            for t in tasks
-        ]
-        counts = [n for n in counts if n]
-        return self.interval_kind(counts, over_tasks) if counts else "blocks"
-
-    def blocks_share_states(self) -> bool:
-        """Whether every seed block with more than one of its kind ran the same initial states of each task
-        (LIBERO's official states under every training seed): then blocks are paired on those states."""
-        states = defaultdict(set)  # (condition, task, seeds) -> its initial-state seeds
-        for e in self.episodes:
-            states[(e.block.condition, e.result.task, e.block.seeds)].add(e.result.seed)
-        by_task = defaultdict(list)
-        for (condition, task, _), seeds in states.items():
-            by_task[(condition, task)].append(frozenset(seeds))
-        several = [v for v in by_task.values() if len(v) > 1]
-        return bool(several) and all(len(set(v)) == 1 for v in several)
-
     def suite_of(self, task: str) -> str:
         """The suite (a grid policy serving several tasks, `policy_tasks`) a task belongs to: the stratum a
         bootstrap over tasks resamples within; '' for a task no such policy serves."""
         groups = (self.run.grid or {}).get("policy_tasks") or {}
         return next((g for g, tasks in groups.items() if len(tasks) > 1 and task in tasks), "")
-
-    def block_values(
-        self, condition: str, strategy: str, tasks: Sequence[str]
-    ) -> dict[tuple[int, int], float]:
-        """Per seed block (training seed, noise seed): the task-averaged success within that block, what a
-        table shows beside an average whose interval cannot rest on two blocks."""
-        out = {}
-        for seeds in sorted({e.block.seeds for t in tasks for e in self.by[(condition, t, strategy)]}):
-            rows = [
-                r
-                for t in tasks
-                if (r := [e for e in self.by[(condition, t, strategy)] if e.block.seeds == seeds])
-            ]
-            out[seeds] = self.task_mean(rows)
-        return out
 
     def _stratum(self, rows: Sequence[Sequence[Episode]]) -> tuple[list[list[list[float]]], bool]:
         """Per-task outcomes by seed block, and whether every task has the same blocks (shared_blocks)."""
@@ -353,7 +289,7 @@ class Analysis:
             return {"n": 0}
         n, a_only, b_only = len(flat), sum(d > 0 for d in flat), sum(d < 0 for d in flat)
         per_task = [float(np.mean(np.concatenate(blocks))) for blocks in diffs_by_task]
-        kind = self.interval_kind([len(blocks) for blocks in diffs_by_task])
+        kind = interval_kind([len(blocks) for blocks in diffs_by_task])
         if kind == "tasks":
             low, high = task_bootstrap_ci(per_task, [self.suite_of(t) for t in names])
         elif kind == "episodes":
@@ -372,7 +308,7 @@ class Analysis:
             "difference": float(np.mean(per_task)),
             "low": low,
             "high": high,
-            "interval": kind,  # how [low, high] was drawn (INTERVALS)
+            "interval": kind,  # how [low, high] was drawn (`interval_kind`)
             "p": mcnemar_exact(a_only, b_only),
             "diffs": flat,  # the paired differences, task by task, seed block by seed block
             "task_differences": dict(zip(names, per_task, strict=True)),

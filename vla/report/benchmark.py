@@ -10,6 +10,8 @@ from pathlib import Path
 from vla.eval.stats import summarize
 from vla.protocol import CENSORED_SHARE
 from vla.report.analysis import Analysis, base_success, wall_seconds
+from vla.report.blocks import average_interval_kind, blocks_share_states
+from vla.report.check_tables import entropy_profile_table, entropy_verdict, near_cap_table
 from vla.report.checks import entropy_profiles, near_cap_counts, suite_entropy_profiles
 from vla.report.context import (
     cells_table,
@@ -44,10 +46,7 @@ from vla.report.tables import (
     ablation_table,
     comparison_table,
     cost_table,
-    entropy_profile_table,
-    entropy_verdict,
     equal_compute,
-    near_cap_table,
     seed_spread,
     success_table,
     verdict,
@@ -301,7 +300,7 @@ def build(
         if not a.tasks(condition):
             continue  # only ablation variants ran there
         note = success_note(
-            a.average_interval_kind(condition, a.compared_tasks(condition) or a.tasks(condition))
+            average_interval_kind(a, condition, a.compared_tasks(condition) or a.tasks(condition))
         )
         lines += [f"## Success rate: `{condition}`", "", note, "", *success_table(a, condition)]
     groups = suite_groups(a)
@@ -332,7 +331,7 @@ def build(
     lines += [
         "## Seed blocks: success per training seed T and noise seed N",
         "",
-        seed_note(a.blocks_share_states()),
+        seed_note(blocks_share_states(a)),
         "",
         *seed_spread(a),
     ]

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from vla.protocol import CENSORED_SHARE, cap_steps, near_cap
+from vla.eval.caps import CENSORED_SHARE, cap_steps, near_cap
 from vla.report.analysis import Analysis
 from vla.report.sources import Episode
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vla.eval.stats import TASK_BOOTSTRAP_DRAWS, holm_bonferroni, sign_flip_test, task_bootstrap_ci
+from vla.eval.stats import holm_bonferroni
+from vla.eval.task_stats import TASK_BOOTSTRAP_DRAWS, sign_flip_test, task_bootstrap_ci
 from vla.report.analysis import Analysis, Comparison
 
 UNITS = ("pair", "task")  # a registered test's unit of inference (the grid's `unit_of_inference`)

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from vla.eval.stats import EXACT_SIGN_FLIP_MAX, TASK_BOOTSTRAP_DRAWS
+from vla.eval.task_stats import EXACT_SIGN_FLIP_MAX, TASK_BOOTSTRAP_DRAWS
 
-# what an average's or a difference's interval resamples, by `Analysis.interval_kind`
+# what an average's or a difference's interval resamples, by `vla.report.blocks.interval_kind`
 RESAMPLES = {
     "blocks": "a 95% bootstrap interval that resamples seed blocks (training seed x noise seed) and then "
     "episodes within them (one draw of blocks for all tasks when they share them)",
@@ -22,7 +22,7 @@ RESAMPLES = {
 
 
 def success_note(kind: str) -> str:
-    """The success table's note, for the interval its average row has (`Analysis.interval_kind`)."""
+    """The success table's note, for the interval its average row has (`vla.report.blocks.interval_kind`)."""
     return (
         "%, Wilson 95% interval per cell (n paired episodes per cell in the header); the average over "
         f"the tasks where a comparison is made, with {RESAMPLES[kind]}. "
