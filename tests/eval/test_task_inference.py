@@ -203,3 +203,17 @@ def test_a_registration_that_moved_beside_its_report_is_cited_where_it_is(tmp_pa
     )
     run.grid["registration"] = "pyproject.toml"  # still where grid.json says: cited as it is
     assert registration_name(run) == "pyproject.toml"
+
+
+def test_a_blocks_difference_near_zero_is_written_without_a_sign_of_its_rounding() -> None:
+    from vla.report.analysis import Comparison
+    from vla.report.tables import comparison_table
+
+    stats = {"n": 10, "a_only": 1, "b_only": 1, "difference": 0.0, "low": -0.1, "high": 0.1, "p": 1.0}
+    stats |= {"mdd": None, "interval": "tasks", "by_block": {(0, 0): 0.1, (1, 0): -1e-17}}
+    (row,) = [
+        x
+        for x in comparison_table([Comparison("nominal", "a", "b", stats)], [1.0])
+        if x.startswith("| nominal")
+    ]
+    assert row.endswith("| T0/N0 +10.0, T1/N0 +0.0 |")

@@ -169,7 +169,9 @@ def comparison_table(comparisons: Sequence[Comparison], holm: Sequence[float]) -
     for comparison, adjusted in zip(comparisons, holm, strict=True):
         c = comparison.stats
         mdd = "—" if c["mdd"] is None else f"{100 * c['mdd']:.1f}"
-        blocks = ", ".join(f"{block_label(k)} {100 * v:+.1f}" for k, v in c.get("by_block", {}).items())
+        blocks = ", ".join(
+            f"{block_label(k)} {round(100 * v, 1) + 0.0:+.1f}" for k, v in c.get("by_block", {}).items()
+        )
         lines.append(
             f"| {comparison.condition} | {comparison.first} vs {comparison.second} | {c['n']} | {c['a_only']} | "
             f"{c['b_only']} | {100 * c['difference']:+.1f} [{100 * c['low']:+.1f}, {100 * c['high']:+.1f}] | "
