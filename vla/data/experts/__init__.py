@@ -3,6 +3,8 @@
 from vla.data.experts import (
     door,  # noqa: F401
     libero,  # noqa: F401
+    libero_goal,  # noqa: F401
+    libero_long,  # noqa: F401
     lift,  # noqa: F401  (registers)
     nut_assembly,  # noqa: F401
     pick_place,  # noqa: F401

@@ -1,0 +1,149 @@
+"""LIBERO-Goal: ten goals in one kitchen scene (a cabinet with three drawers, a flat stove, a plate, a black
+bowl, a wine bottle and rack, cream cheese), each expert planned from its task's BDDL goal.
+
+Every conjunct of the goal becomes skills (`vla.data.experts.libero_skills`), run in turn:
+
+- `(Open <drawer region>)`: pull that drawer out by its handle; `(Close ...)` push it in.
+- `(Turnon <stove>)`: push the knob's grip round until the stove is on; `(Turnoff ...)` back.
+- `(On|In <object> <place>)`: pick the object up and put it on the object or in the region named; a flat
+  object wider than the fingers open (the plate), going to a region of the surface it stands on, is
+  pushed there instead; a drawer's region that is shut is opened first.
+
+A conjunct that already holds is skipped; once every skill has run and the goal still fails (the bowl
+rolled off, the grasp never held), the expert plans again from what the simulator shows, at most
+`max_plans` times. Demonstrations start from sampled placements only (seeds >= 0), never an official
+init state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vla.data.experts.base import OPEN, ScriptedExpert, register_expert
+from vla.data.experts.libero_skills import (
+    GRIPPER_OPENING,
+    MoveDrawer,
+    PickPlace,
+    Push,
+    Skill,
+    TurnKnob,
+    instance,
+    instance_box,
+    owner,
+    place_for,
+    site_frame,
+)
+from vla.envs.libero import task_goal
+from vla.envs.libero_bddl import Predicate
+from vla.envs.libero_tasks import LIBERO_TASKS
+
+OPEN_MARGIN = 0.008  # m beyond LIBERO's `Open` threshold a drawer is pulled (its slide ends 2 cm further)
+TURN_MARGIN = 0.0  # rad beyond the `Turnon` threshold (TurnKnob adds its own random overshoot)
+
+
+def articulation(env, fixture: str) -> dict:
+    return instance(env, fixture).object_properties["articulation"]
+
+
+def holds(env, predicate: Predicate) -> bool:
+    """Whether one conjunct of the goal holds now, by LIBERO's own predicate code."""
+    return bool(env._eval_predicate([predicate.name, *predicate.args]))
+
+
+def is_drawer(env, place: str) -> bool:
+    return place in env.object_sites_dict and bool(env.object_sites_dict[place].joints)
+
+
+def drawer_skill(env, rng, noise, region: str, opening: bool) -> MoveDrawer:
+    """Pull the drawer past its `Open` threshold, or push it past its `Close` one."""
+    ranges = articulation(env, owner(region, env.fixtures_dict))
+    if opening:
+        return MoveDrawer(rng, noise, region, open_to=-max(ranges["default_open_ranges"]) + OPEN_MARGIN)
+    return MoveDrawer(rng, noise, region, open_to=-min(ranges["default_close_ranges"]) - 0.004)
+
+
+def pushable(env, target: str, place: str) -> bool:
+    """A flat object too wide for the fingers, going to a region at the height it stands at: slide it."""
+    low, high = instance_box(env, target)
+    width = float(min(high[:2] - low[:2]))
+    flat = float(high[2] - low[2]) < 0.3 * width and width > GRIPPER_OPENING
+    if not flat or place not in env.object_sites_dict:
+        return False
+    centre, _, _ = site_frame(env, place)
+    return abs(float(centre[2]) - float(low[2])) < 0.02
+
+
+def skills_for(env, predicate: Predicate, rng: np.random.Generator, noise) -> list[Skill]:
+    """The skills that make one conjunct of a goal hold."""
+    name, args = predicate.name, predicate.args
+    if name in ("open", "close"):
+        return [drawer_skill(env, rng, noise, args[0], opening=name == "open")]
+    if name in ("turnon", "turnoff"):
+        ranges = articulation(env, args[0])
+        if name == "turnon":
+            to = min(ranges["default_turnon_ranges"]) + TURN_MARGIN
+        else:
+            to = max(ranges["default_turnoff_ranges"]) - 0.05
+        return [TurnKnob(rng, noise, args[0], to=to)]
+    if name in ("on", "in"):
+        target, place = args
+        skills: list[Skill] = []
+        if is_drawer(env, place) and not holds(env, Predicate("open", (place,))):
+            skills.append(drawer_skill(env, rng, noise, place, opening=True))
+        if pushable(env, target, place):  # its reference point slides to within a centimetre
+            skills.append(Push(rng, noise, target, place_for(env, place, margin=0.012)))
+        else:
+            skills.append(PickPlace(rng, noise, target, place_for(env, place)))
+        return skills
+    raise ValueError(f"no skill makes the goal predicate ({name} {' '.join(args)}) hold")
+
+
+class LiberoGoalExpert(ScriptedExpert):
+    """The goal's conjuncts as skills, run in turn; planned again (at most `max_plans` times) while the goal
+    fails after the last one."""
+
+    task: str
+    max_plans = 3
+
+    def plan(self, env, obs: dict) -> None:
+        self.goal = task_goal(self.task)
+        self.plans = 0
+        self.start_plan(env, obs)
+
+    def start_plan(self, env, obs: dict) -> None:
+        self.plans += 1
+        self.skills: list[Skill] = [
+            skill
+            for predicate in self.goal
+            if not holds(env, predicate)
+            for skill in skills_for(env, predicate, self.rng, self.noise)
+        ]
+        self.current = 0
+        if self.skills:
+            self.skills[0].reset(env, obs)
+
+    def act(self, env, obs: dict) -> np.ndarray:
+        while self.skills and self.skills[self.current].finished:
+            if self.current + 1 < len(self.skills):
+                self.current += 1
+                self.skills[self.current].reset(env, obs)
+            elif self.plans < self.max_plans:
+                self.start_plan(env, obs)
+            else:
+                break
+        if not self.skills or self.skills[self.current].finished:  # nothing left to try: stay put
+            return self.move_towards(obs["robot0_eef_pos"], obs["robot0_eef_pos"], OPEN)
+        return self.skills[self.current].act(env, obs)
+
+
+def _register(name: str) -> None:
+    @register_expert(name)
+    class _Expert(LiberoGoalExpert):
+        task = name
+
+    _Expert.__name__ = _Expert.__qualname__ = f"LiberoGoalExpert_{name.replace('-', '_')}"
+
+
+for _name, _task in LIBERO_TASKS.items():
+    if _task.suite == "libero_goal":
+        _register(_name)
