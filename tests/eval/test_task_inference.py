@@ -151,15 +151,18 @@ def test_two_seed_blocks_give_intervals_over_tasks_and_each_blocks_value() -> No
     assert interval_kind([1, 1]) == "blocks" and interval_kind([4, 4], over_tasks=True) == "tasks"
 
 
-def test_the_report_names_its_cells_its_unit_and_what_its_seed_blocks_share(tmp_path) -> None:
+def test_the_report_names_its_cells_its_unit_and_what_its_seed_blocks_share() -> None:
     """The primary note names (task, training seed) cells where they are registered so, says the pooled
     test is McNemar on the pooled table with equal cells, restates the tests at the task level; the cells
-    table splits by training seed and counts the cells outside the band; blocks on the same states say so."""
-    from vla.report.benchmark import build
+    table splits by training seed and counts the cells outside the band; blocks on the same states say so,
+    and the success table's average says its interval is over tasks (figures left out: they are slow)."""
+    from vla.report.benchmark import primary_section
+    from vla.report.blocks import average_interval_kind, blocks_share_states
     from vla.report.hypotheses import run_tests
+    from vla.report.notes import seed_note, success_note
 
     a = Analysis(opposite_run(MIXED))
-    text = build(a, run_tests(a), tmp_path, [], [])
+    text = "\n".join(primary_section(a, run_tests(a)))
     assert "the mean over (task, training seed) cells" in text and "(task, condition) cells" not in text
     assert "With 50 pairs in every cell this equals an exact McNemar test on the pooled table" in text
     assert "| P1 | task-level, not registered | aac - fixed_h16 | 10 | 1000 | +8.4 [" in text
@@ -169,8 +172,16 @@ def test_the_report_names_its_cells_its_unit_and_what_its_seed_blocks_share(tmp_
         "| a-3 | nominal | T1 | — | 50 | 100.0% | **no** |" in text
         and "8 of the 20 cells lie outside" in text
     )
-    assert "Every block ran the same initial states" in text and "Each block has its own" not in text
-    assert "resamples seed blocks" not in text.split("## Success rate: `nominal`")[1].split("\n\n")[1]
+    assert blocks_share_states(a) and seed_note(True).startswith("Every block ran the same initial states")
+    kind = average_interval_kind(a, "nominal", a.compared_tasks("nominal"))
+    assert kind == "tasks" and "bootstrap interval over tasks, stratified by suite" in success_note(kind)
+    moved = opposite_run(MIXED)  # each block on states of its own: not shared
+    moved.episodes = [e for e in moved.episodes if e.block.train_seed == 0] + [
+        Episode(e.block, EpisodeResult(**{**e.result.__dict__, "seed": e.result.seed - 100}))
+        for e in moved.episodes
+        if e.block.train_seed == 1
+    ]
+    assert not blocks_share_states(Analysis(moved))
 
 
 def test_the_near_cap_note_and_the_censored_pilot_line_say_what_fixed_caps_do() -> None:
