@@ -5,9 +5,13 @@ Every conjunct of the goal becomes skills (`vla.data.experts.libero_skills`), ru
 
 - `(Open <drawer region>)`: pull that drawer out by its handle; `(Close ...)` push it in.
 - `(Turnon <stove>)`: push the knob's grip round until the stove is on; `(Turnoff ...)` back.
-- `(On|In <object> <place>)`: pick the object up and put it on the object or in the region named; a flat
+- `(On|In <object> <place>)`: pick the object up and put it on the object or in the region named (on an
+  inclined region, the wine rack's shelf, a bottle is laid down along it, `LayOnSlope`); a flat
   object wider than the fingers open (the plate), going to a region of the surface it stands on, is
-  pushed there instead; a drawer's region that is shut is opened first.
+  pushed there instead; a drawer's region that is shut is opened first, and where the opened drawer
+  would hang over the object so that no grasp from above reaches it (the bowl of task 3: the top
+  drawer's front covers half of it 10 cm up, and the hand stands 12 cm above its grip site), the object
+  is first set down out of the drawer's way (`FreeSpot`).
 
 A conjunct that already holds is skipped; once every skill has run and the goal still fails (the bowl
 rolled off, the grasp never held), the expert plans again from what the simulator shows, at most
@@ -22,13 +26,17 @@ import numpy as np
 from vla.data.experts.base import OPEN, ScriptedExpert, register_expert
 from vla.data.experts.libero_skills import (
     GRIPPER_OPENING,
+    FreeSpot,
+    LayOnSlope,
     MoveDrawer,
     PickPlace,
     Push,
     Skill,
     TurnKnob,
+    can_grasp,
     instance,
     instance_box,
+    opened_drawer_boxes,
     owner,
     place_for,
     site_frame,
@@ -73,6 +81,14 @@ def pushable(env, target: str, place: str) -> bool:
     return abs(float(centre[2]) - float(low[2])) < 0.02
 
 
+def inclined(env, place: str) -> bool:
+    """A region whose `under` height axis (its site's z) leans more than 30 degrees: a rack's shelf."""
+    if place not in env.object_sites_dict:
+        return False
+    _, rot, _ = site_frame(env, place)
+    return abs(float(rot[2, 2])) < np.cos(np.radians(30))
+
+
 def skills_for(env, predicate: Predicate, rng: np.random.Generator, noise) -> list[Skill]:
     """The skills that make one conjunct of a goal hold."""
     name, args = predicate.name, predicate.args
@@ -89,9 +105,15 @@ def skills_for(env, predicate: Predicate, rng: np.random.Generator, noise) -> li
         target, place = args
         skills: list[Skill] = []
         if is_drawer(env, place) and not holds(env, Predicate("open", (place,))):
-            skills.append(drawer_skill(env, rng, noise, place, opening=True))
+            drawer = drawer_skill(env, rng, noise, place, opening=True)
+            opened = opened_drawer_boxes(env, place, drawer.open_to)
+            if not can_grasp(env, target, opened):  # the opened drawer will hang over it: move it first
+                skills.append(PickPlace(rng, noise, target, FreeSpot(opened)))
+            skills.append(drawer)
         if pushable(env, target, place):  # its reference point slides to within a centimetre
             skills.append(Push(rng, noise, target, place_for(env, place, margin=0.012)))
+        elif name == "on" and inclined(env, place):
+            skills.append(LayOnSlope(rng, noise, target, place_for(env, place)))
         else:
             skills.append(PickPlace(rng, noise, target, place_for(env, place)))
         return skills

@@ -192,6 +192,41 @@ def grid_path(
     return waypoints
 
 
+# the Panda hand's collision hull in the grip site's frame (x: the fingers' closing axis, z: pointing out of
+# the fingers): a box from 3.1 to 12.3 cm behind the grip site, 21 cm along the closing axis, 6.6 cm across
+HAND_CENTRE = np.array([0.0, 0.0, -0.077])
+HAND_HALF = np.array([0.105, 0.033, 0.046])
+
+
+def hand_hits(boxes, eef: np.ndarray, rot: np.ndarray) -> bool:
+    """Whether the hand, its grip site at `eef` turned by `rot`, overlaps any of the boxes (separating axis
+    test of the hand's oriented box against each world-axis box)."""
+    lows, highs = boxes
+    if len(lows) == 0:
+        return False
+    centres, halves = (lows + highs) / 2, (highs - lows) / 2
+    centre = np.asarray(eef) + rot @ HAND_CENTRE
+    axes = [*np.eye(3), *rot.T]
+    axes += [np.cross(e, a) for e in np.eye(3) for a in rot.T]
+    apart = np.zeros(len(lows), dtype=bool)
+    for axis in axes:
+        if np.linalg.norm(axis) < 1e-6:
+            continue
+        box_reach = np.abs(axis) @ halves.T
+        hand_reach = float(np.abs(rot.T @ axis) @ HAND_HALF)
+        apart |= np.abs((centres - centre) @ axis) > box_reach + hand_reach
+    return bool((~apart).any())
+
+
+def shifted(boxes, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lows, highs = boxes
+    return lows + offset, highs + offset
+
+
+def joined(*box_sets) -> tuple[np.ndarray, np.ndarray]:
+    return np.concatenate([b[0] for b in box_sets]), np.concatenate([b[1] for b in box_sets])
+
+
 def site_frame(env, site: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(centre, rotation, half size) of a region's site."""
     sim = env.sim
@@ -214,6 +249,22 @@ def pointing(direction: np.ndarray, closing: np.ndarray) -> np.ndarray:
     x = np.asarray(closing, dtype=float) - np.dot(closing, z) * z
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])
+
+
+def upright_yaw(env) -> float:
+    """The yaw the closing axis would have after the least turn that points the fingers straight down:
+    `gripper_yaw` for a top-down grip, and still defined for a level one (a drawer's), whose closing axis
+    may stand vertical. What a skill starting from any pose plans its wrist turn from."""
+    rot = eef_rotation(env)
+    axis = np.cross(rot[:, 2], [0.0, 0.0, -1.0])
+    sin, cos = float(np.linalg.norm(axis)), float(-rot[2, 2])
+    if sin < 1e-6:
+        return float(np.arctan2(rot[1, 0], rot[0, 0]))
+    k = axis / sin
+    angle = np.arctan2(sin, cos)
+    x = rot[:, 0]
+    turned = x * np.cos(angle) + np.cross(k, x) * np.sin(angle) + k * np.dot(k, x) * (1 - np.cos(angle))
+    return float(np.arctan2(turned[1], turned[0]))
 
 
 def rotation_error(env, target: np.ndarray) -> float:
@@ -239,6 +290,47 @@ def in_object_frame(env, name: str, point: np.ndarray) -> np.ndarray:
     sim = env.sim
     body = body_id(env, name)
     return sim.data.body_xmat[body].reshape(3, 3).T @ (np.asarray(point) - sim.data.body_xpos[body])
+
+
+def drawer_bodies(env, joint: str) -> list[int]:
+    """The body a drawer's slide joint moves and every body below it."""
+    model = env.sim.model
+    bodies = {int(model.jnt_bodyid[model.joint_name2id(joint)])}
+    for b in range(model.nbody):
+        if model.body_parentid[b] in bodies:
+            bodies.add(b)
+    return sorted(bodies)
+
+
+def opened_drawer_boxes(env, region: str, out: float) -> tuple[np.ndarray, np.ndarray]:
+    """The boxes of a drawer's geoms where they will be once it is `out` metres out (`MoveDrawer`)."""
+    sim = env.sim
+    joint = env.object_sites_dict[region].joints[0]
+    bodies = set(drawer_bodies(env, joint))
+    geoms = np.array([g for g in scene_geoms(sim) if sim.model.geom_bodyid[g] in bodies], dtype=int)
+    pull = -np.array(sim.data.xaxis[sim.model.joint_name2id(joint)])
+    return shifted(geom_boxes(sim, geoms), pull * (out + joint_qpos(env, joint)))
+
+
+def can_grasp(env, target: str, extra) -> bool:
+    """Whether some grasp from above (a bowl's rim round its side facing the robot, or any yaw) leaves the
+    hand clear of the scene and of `extra` boxes (things that will be there, such as an opened drawer)."""
+    boxes = joined(scene_boxes(env, exclude=(target,)), extra)
+    centre = position(env, target)
+    low, high = instance_box(env, target)
+    width = float(min(high[:2] - low[:2]))
+    base = np.asarray(env.robots[0].base_pos[:2])
+    towards = float(np.arctan2(*(base - centre[:2])[::-1]))
+    up = np.array([0.0, 0.0, 0.05])
+    for angle in towards + np.linspace(-1.5, 1.5, 11):
+        if width > GRIPPER_OPENING:
+            rim = (0.5 * width - PickPlace.rim_inset) * np.array([np.cos(angle), np.sin(angle)])
+            grasp = np.append(centre[:2] + rim, high[2] - 0.02)
+        else:
+            grasp = np.append(centre[:2], high[2] - 0.02)
+        if not any(hand_hits(boxes, pose, top_down(angle)) for pose in (grasp, grasp + up)):
+            return True
+    return False
 
 
 # --- places: where a carried or pushed object goes ------------------------------------------------------
@@ -306,6 +398,44 @@ class InRegion(Place):
     def point(self, env) -> np.ndarray:
         centre, rot, _ = site_frame(env, self.name)
         return (centre + rot @ self.local)[:2]
+
+
+class FreeSpot(Place):
+    """A spot on the table near where the moved object stands, out of the way of `avoid` (boxes that will
+    be there later, such as an opened drawer): the nearest one where its footprint meets nothing and the
+    hand, grasping it from the robot's side there, clears `avoid`. Named after what it stands on."""
+
+    def __init__(self, avoid, name: str = "main_table") -> None:
+        super().__init__(name)
+        self.avoid = avoid
+
+    def draw(self, env, rng: np.random.Generator, footprint: float, moved: str) -> None:
+        start = position(env, moved)
+        low, high = instance_box(env, moved)
+        boxes = scene_boxes(env, exclude=(moved,))
+        base = np.asarray(env.robots[0].base_pos)
+        grip = np.array([0.0, 0.0, high[2] - start[2] - 0.02])
+        for radius in np.arange(0.05, 0.2, 0.01):
+            angles = rng.uniform(0.0, 2 * np.pi) + np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+            for angle in angles:
+                spot = start[:2] + radius * np.array([np.cos(angle), np.sin(angle)])
+                if not 0.3 < np.linalg.norm(spot - base[:2]) < 0.75:
+                    continue
+                if not clear_of(boxes, spot, footprint + 0.01, float(low[2]) + 0.005)[0]:
+                    continue
+                towards = np.arctan2(*(base[:2] - spot)[::-1])
+                rim = np.append(
+                    spot + (footprint - 0.012) * np.array([np.cos(towards), np.sin(towards)]), 0.0
+                )
+                eef = rim + np.append(np.zeros(2), start[2]) + grip
+                lifts = (np.array([0.0, 0.0, h]) for h in (0.0, 0.06))
+                if not any(hand_hits(self.avoid, eef + up, top_down(towards)) for up in lifts):
+                    self.spot = spot
+                    return
+        self.spot = start[:2]  # nowhere better: leave it be
+
+    def point(self, env) -> np.ndarray:
+        return self.spot
 
 
 def place_for(env, name: str, **kwargs) -> Place:
@@ -398,23 +528,61 @@ class PickPlace(Skill):
         self.release_steps = 5 + min(self.pause(), 3)
         self.lift_clearance = float(self.rng.uniform(*self.clearance))
         self.retreat_height = float(self.rng.uniform(0.04, 0.08))
-        current = gripper_yaw(env)
         height = float(high[2] - low[2])
-        if float(min(width)) > GRIPPER_OPENING:  # a bowl: pinch the rim on the side facing the robot
-            radius = 0.5 * float(min(width))
-            base = np.asarray(env.robots[0].base_pos[:2])
-            angle = np.arctan2(*(base - centre[:2])[::-1]) + float(self.rng.uniform(-0.6, 0.6))
-            offset = (radius - self.rim_inset) * np.array([np.cos(angle), np.sin(angle)])
-            self.grasp_offset = np.append(offset, high[2] - centre[2] - 0.02)
-            self.yaw = wrist_safe_yaw(env, current, angle)  # fingers close across the wall
-        else:
-            tall = height > 2.0 * float(max(width))
-            depth = self.top_grasp if tall else min(0.03, 0.4 * height)
-            self.grasp_offset = np.array([0.0, 0.0, high[2] - centre[2] - depth])
-            narrow = narrow_yaw(env.sim, instance_geoms(env, self.target))
-            spread = float(self.rng.uniform(-0.25, 0.25))
-            self.yaw = wrist_safe_yaw(env, current, current + spread if narrow is None else narrow + spread)
         self.place.draw(env, self.rng, self.footprint, self.target)
+        grasps = self.rim_grasps(env, centre, high) if float(min(width)) > GRIPPER_OPENING else None
+        if grasps is None:
+            grasps = self.top_grasps(env, centre, high, height > 2.0 * float(max(width)), height)
+        self.grasp_offset, self.yaw = self.clear_grasp(env, centre, low, grasps)
+
+    def rim_grasps(self, env, centre: np.ndarray, high: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        """A bowl: the fingers close across its wall at a point of the rim facing the robot (a random angle
+        about that first, then farther round, the nearest first)."""
+        low, _ = instance_box(env, self.target)
+        radius = 0.5 * float(min(high[:2] - low[:2]))
+        base = np.asarray(env.robots[0].base_pos[:2])
+        towards = float(np.arctan2(*(base - centre[:2])[::-1]))
+        offsets = [float(self.rng.uniform(-0.6, 0.6)), *sorted(np.linspace(-1.5, 1.5, 11), key=abs)]
+        grasps = []
+        for offset in offsets:
+            angle = towards + offset
+            rim = (radius - self.rim_inset) * np.array([np.cos(angle), np.sin(angle)])
+            grasps.append((np.append(rim, high[2] - centre[2] - 0.02), angle))
+        return grasps
+
+    def top_grasps(
+        self, env, centre: np.ndarray, high: np.ndarray, tall: bool, height: float
+    ) -> list[tuple[np.ndarray, float]]:
+        """From above: a tall object (a bottle) just under its top, anything else across its narrow side
+        near its top; a round one at any yaw (the current one about first, then farther round)."""
+        depth = self.top_grasp if tall else min(0.03, 0.4 * height)
+        offset = np.array([0.0, 0.0, high[2] - centre[2] - depth])
+        narrow = narrow_yaw(env.sim, instance_geoms(env, self.target))
+        first = (upright_yaw(env) if narrow is None else narrow) + float(self.rng.uniform(-0.25, 0.25))
+        turns = [0.0] if narrow is not None else sorted(np.linspace(-1.5, 1.5, 7), key=abs)
+        return [(offset, first + turn) for turn in turns]
+
+    def clear_grasp(
+        self, env, centre: np.ndarray, low: np.ndarray, grasps: list[tuple[np.ndarray, float]]
+    ) -> tuple[np.ndarray, float]:
+        """The first grasp (offset from the object's reference point, yaw of the closing axis) whose hand
+        clears the scene over the object, at the grasp and where it lets go; else the first."""
+        boxes = scene_boxes(env, exclude=(self.target,))
+        goal = self.place.point(env)
+        rest = height_under(boxes, goal - 0.015, goal + 0.015) + self.gap
+        current = upright_yaw(env)
+        chosen = []
+        for offset, yaw in grasps:
+            yaw = wrist_safe_yaw(env, current, yaw)
+            rot = top_down(yaw)
+            grasp = centre + offset
+            place = np.append(goal + offset[:2], rest + grasp[2] - low[2])
+            up = np.array([0.0, 0.0, 1.0])
+            poses = [grasp, grasp + self.hover_height * up, place, place + 0.05 * up]
+            chosen.append((offset, yaw))
+            if not any(hand_hits(boxes, pose, rot) for pose in poses):
+                return offset, yaw
+        return chosen[0]
 
     def wrist_ready(self, env) -> bool:
         return yaw_error(env, self.yaw) < 0.1
@@ -428,9 +596,13 @@ class PickPlace(Skill):
     def grasped(self) -> None:
         self.hold_local = None  # taken on the first carried step, from where the fingers closed
 
+    def grip_rotation(self) -> np.ndarray:
+        """The grip's rotation in this phase: fingers down, closing at the grasp's yaw."""
+        return top_down(self.yaw)
+
     def step(self, env, obs: dict) -> np.ndarray:
         eef = obs["robot0_eef_pos"]
-        rot = rotate_towards(env, top_down(self.yaw), self.speed)
+        rot = rotate_towards(env, self.grip_rotation(), self.speed)
         obj = position(env, self.target)
         if self.phase == "transit":
             hover = obj + self.grasp_offset + self.hover_offset + np.array([0.0, 0.0, self.hover_height])
@@ -458,9 +630,7 @@ class PickPlace(Skill):
         if self.phase == "over":
             there = within(eef[:2], over[:2], 0.012) or (self.steps_in_phase > 40 and within(eef, over, 0.03))
             if there:
-                boxes = scene_boxes(env, exclude=(self.target,))
-                centre = goal
-                self.rest = height_under(boxes, centre - 0.015, centre + 0.015) + self.gap
+                self.rest = self.rest_height(env, goal)
                 self.lowest = np.inf
             return self.go(eef, over, CLOSE, rot, until=there, then="lower")
         # lower until the bottom reaches the support, or stops going down (it rests on something)
@@ -471,6 +641,11 @@ class PickPlace(Skill):
         arrived = low[2] < self.rest + 0.005 or stalled or self.steps_in_phase > 60
         return self.go(eef, target, CLOSE, rot, until=arrived, then="release")
 
+    def rest_height(self, env, goal: np.ndarray) -> float:
+        """The height the object's bottom is lowered to over `goal`: the support's top there, plus the gap."""
+        boxes = scene_boxes(env, exclude=(self.target,))
+        return height_under(boxes, goal - 0.015, goal + 0.015) + self.gap
+
     def let_go(self, eef: np.ndarray, rot: np.ndarray) -> np.ndarray:
         if self.phase == "release":
             if self.steps_in_phase == 1:
@@ -479,6 +654,129 @@ class PickPlace(Skill):
         if eef[2] > self.release_z + self.retreat_height:
             return self.finish(eef, rot)
         return self.retreat(eef, rot)
+
+
+def slope_frame(env, site: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(centre, up-slope, surface normal, along the lip) of an inclined region such as a wine rack's shelf:
+    LIBERO's `under` measures a region's height along its site's z axis, which for a shelf's lip strip runs
+    up the shelf; the normal is the site's other axis that points up most. Where a box geom of the region's
+    owner lies near and within 20 degrees of that normal (the shelf itself), its face sets the normal."""
+    centre, rot, _ = site_frame(env, site)
+    up_slope = rot[:, 2]
+    normal = max((s * rot[:, i] for i in (0, 1) for s in (1.0, -1.0)), key=lambda v: v[2])
+    sim = env.sim
+    geoms = instance_geoms(env, owner(site, env.fixtures_dict))
+    best = None
+    for g in geoms:
+        axes, half = sim.data.geom_xmat[g].reshape(3, 3), sim.model.geom_size[g]
+        thin = int(np.argmin(half))
+        face = axes[:, thin] * np.sign(axes[2, thin] or 1.0)
+        near = np.linalg.norm(sim.data.geom_xpos[g] - centre) < 0.15
+        if near and np.dot(face, normal) > np.cos(np.radians(20)):
+            area = float(np.prod(np.delete(half, thin)))
+            if best is None or area > best[0]:
+                best = (area, face)
+    if best is not None:
+        normal = best[1]
+    up_slope = up_slope - np.dot(up_slope, normal) * normal
+    up_slope /= np.linalg.norm(up_slope)
+    return centre, up_slope, normal, np.cross(normal, up_slope)
+
+
+def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation by `angle` about the unit `axis` (Rodrigues)."""
+    k = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
+
+
+class LayOnSlope(PickPlace):
+    """A tall object (a bottle) laid on an inclined shelf with its bottom at the region, as on a wine rack:
+    grasped from above by its top, the fingers closing along the shelf's lip; lifted, carried high, turned
+    about the lip's direction until it lies parallel to the shelf (tilt), brought over the spot and down
+    onto the shelf along its normal (settle), let go (it slides down to the lip) and backed off.
+
+    LIBERO's `under` for the rack's `top_region` wants the bottle's reference point (its bottom's centre)
+    within 10 cm up the shelf from the lip, within 2.2 cm of the strip along the normal and 10 cm along
+    the lip: a bottle standing up never is; one lying on the shelf, bottom down the slope, is."""
+
+    side_offset = (0.04, 0.07)  # m along the lip from the region's centre (its middle holds the rack's post)
+    up_offset = (0.02, 0.04)  # m up the shelf from the lip, where the bottom is let go
+    standoff = (0.04, 0.06)  # m above the shelf (along its normal) where the tilted bottle is brought
+
+    def draw(self, env, obs: dict) -> None:
+        self.frame = slope_frame(env, self.place.name)
+        super().draw(env, obs)
+        centre, up_slope, normal, lip = self.frame
+        low, high = instance_box(env, self.target)
+        self.radius = 0.5 * float(min(high[:2] - low[:2]))
+        side = 1.0 if np.dot(position(env, self.target) - centre, lip) >= 0 else -1.0
+        self.bottom = (
+            centre
+            + side * float(self.rng.uniform(*self.side_offset)) * lip
+            + float(self.rng.uniform(*self.up_offset)) * up_slope
+            + self.radius * normal
+        )
+        self.lift_clearance += 0.03
+        self.settle_standoff = float(self.rng.uniform(*self.standoff))
+
+    def top_grasps(self, env, centre, high, tall, height):
+        """By its top, the fingers closing along the lip: the turn onto the shelf is about that axis."""
+        depth = self.top_grasp if tall else min(0.03, 0.4 * height)
+        offset = np.array([0.0, 0.0, high[2] - centre[2] - depth])
+        lip = self.frame[3]
+        return [(offset, float(np.arctan2(lip[1], lip[0])))]
+
+    def grip_rotation(self) -> np.ndarray:
+        """Lying along the shelf from the tilt on, through the let-go."""
+        if self.phase in ("tilt", "settle", "release", "retreat"):
+            return self.tilted()[0]
+        return top_down(self.yaw)
+
+    def tilted(self) -> tuple[np.ndarray, float]:
+        """(the grip's rotation lying on the shelf, the angle turned from upright)."""
+        up_slope = self.frame[1]
+        axis = np.cross([0.0, 0.0, 1.0], up_slope)
+        angle = float(np.arccos(np.clip(up_slope[2], -1.0, 1.0)))
+        return axis_rotation(axis, angle) @ top_down(self.yaw), angle
+
+    def step(self, env, obs: dict) -> np.ndarray:
+        if self.phase not in ("over", "tilt", "settle"):
+            return super().step(env, obs)
+        eef = obs["robot0_eef_pos"]
+        _, up_slope, normal, _ = self.frame
+        lying, _ = self.tilted()
+        obj = position(env, self.target)
+        if self.phase == "over":  # the phase after the lift: turn the bottle while carrying it high
+            self.reach = float(eef[2] - obj[2])  # grip site to bottom, along the object's axis
+            self.begin("tilt")
+        grip = self.bottom + self.reach * up_slope
+        rot = rotate_towards(env, lying, self.speed)
+        if grasp_point_drift(env, self.target, eef, self.hold_local) > self.slip_tolerance:
+            return self.start_over(env, obs, eef, rot)
+        if self.phase == "tilt":
+            above = grip + self.settle_standoff * normal
+            high = np.append(above[:2], max(above[2], self.carry_z))
+            turned = rotation_error(env, lying) < 0.15
+            target = above if turned and within(eef[:2], above[:2], 0.03) else high
+            arrived = turned and within(eef, above, 0.015)
+            return self.go(eef, target, CLOSE, rot, until=arrived or self.steps_in_phase > 80, then="settle")
+        # settle: along the normal onto the shelf; let go once there or once it stops going down
+        target = grip - 0.005 * normal
+        stuck = self.steps_in_phase > 6 and np.dot(eef - grip, normal) < 0.01
+        arrived = within(eef, grip, 0.008) or stuck or self.steps_in_phase > 40
+        return self.go(eef, target, CLOSE, rot, until=arrived, then="release")
+
+    def let_go(self, eef: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Open in place, then back off along the shelf's normal and up."""
+        if self.phase == "release":
+            if self.steps_in_phase == 1:
+                self.release_at = eef.copy()
+            return self.hold(eef, OPEN, rot, self.release_steps, then="retreat")
+        away = self.release_at + self.retreat_height * (self.frame[2] + np.array([0.0, 0.0, 1.0]))
+        if within(eef, away, 0.02):
+            return self.finish(eef, rot)
+        return self.move_towards(eef, away, OPEN, rot)
 
 
 class MoveDrawer(Skill):
@@ -514,7 +812,7 @@ class MoveDrawer(Skill):
         self.close_steps = 8 + min(self.pause(), 3)
         self.release_steps = 4 + min(self.pause(), 3)
         self.target_out = self.open_to + float(self.rng.uniform(0.0, 0.006))
-        self.back_off = float(self.rng.uniform(0.05, 0.08))
+        self.back_off = float(self.rng.uniform(0.04, 0.06))
         pull = self.pull_direction(env)
         self.closing = min(  # of the two level grips (fingers closing up or down), the nearer turn
             (np.array([0.0, 0.0, s]) for s in (1.0, -1.0)),
@@ -541,7 +839,7 @@ class MoveDrawer(Skill):
         grip = self.handle(env, pull) + self.grip_offset - 0.003 * pull  # pads round the whole handle
         if self.phase == "turn":
             ahead = grip + self.front * pull + np.array([0.0, 0.0, self.rise_above])
-            ready = within(eef, ahead, 0.03) and rotation_error(env, level) < 0.15
+            ready = within(eef, ahead, 0.04) and rotation_error(env, level) < 0.25  # reach turns on
             return self.go(eef, ahead, OPEN, rot, until=ready, then="reach")
         if self.phase == "reach":
             return self.reach_or_retry(
@@ -561,12 +859,10 @@ class MoveDrawer(Skill):
         if self.phase == "back":
             backed = grip + self.back_off * pull
             return self.go(eef, backed, OPEN, rot, until=within(eef, backed, 0.02), then="upright")
-        # up and the fingers pointing down again, clear of the cabinet, before the next skill: the turn
-        # back the way the hand came (a level grip's yaw means nothing), fingers closing along the pull
-        along = float(np.arctan2(pull[1], pull[0]))
-        upright = min((top_down(along + k * np.pi) for k in (0, 1)), key=lambda r: rotation_error(env, r))
+        # up, turning the fingers down again (the least turn) before the next skill, which turns on
+        upright = top_down(upright_yaw(env))
         above = grip + self.back_off * pull + np.array([0.0, 0.0, self.rise_above + 0.03])
-        if rotation_error(env, upright) < 0.2 and eef[2] > above[2] - 0.02:
+        if rotation_error(env, upright) < 0.5 and eef[2] > above[2] - 0.02:
             return self.finish(eef, rotate_towards(env, upright, self.speed))
         return self.move_towards(eef, above, OPEN, rotate_towards(env, upright, self.speed))
 
@@ -601,7 +897,7 @@ class TurnKnob(Skill):
         self.release_steps = 4 + min(self.pause(), 3)
         self.leave_height = float(self.rng.uniform(0.04, 0.08))
         _, across = self.grip(env)
-        self.yaw = wrist_safe_yaw(env, gripper_yaw(env), float(np.arctan2(across[1], across[0])))
+        self.yaw = wrist_safe_yaw(env, upright_yaw(env), float(np.arctan2(across[1], across[0])))
 
     def angle(self, env) -> float:
         return joint_qpos(env, self.joint)
@@ -678,7 +974,7 @@ class Push(Skill):
         self.leave_height = float(self.rng.uniform(0.04, 0.08))
         first = self.waypoints[0] - position(env, self.target)[:2]
         along = float(np.arctan2(first[1], first[0])) + float(self.rng.uniform(-0.2, 0.2))
-        self.yaw = wrist_safe_yaw(env, gripper_yaw(env), along)  # the hand's length along the way
+        self.yaw = wrist_safe_yaw(env, upright_yaw(env), along)  # the hand's length along the way
         self.pressed = None
 
     def route(self, env) -> list[np.ndarray]:
@@ -726,7 +1022,9 @@ class Push(Skill):
 
 
 __all__ = [
+    "FreeSpot",
     "InRegion",
+    "LayOnSlope",
     "MoveDrawer",
     "OnObject",
     "PickPlace",
@@ -734,14 +1032,18 @@ __all__ = [
     "Push",
     "Skill",
     "TurnKnob",
+    "can_grasp",
     "geom_boxes",
+    "hand_hits",
     "height_under",
     "instance_box",
     "nearest_yaw",
+    "opened_drawer_boxes",
     "owner",
     "place_for",
     "pointing",
     "position",
     "scene_boxes",
+    "slope_frame",
     "swept_height",
 ]
