@@ -13,7 +13,7 @@ allow_remote_code: false   # true lets a model folder's own Python run (transfor
 host: 127.0.0.1          # 0.0.0.0 exposes it to the network: set api_key then
 port: 8000
 api_key: null            # clients must send `Authorization: Api-Key <key>`
-mode: strategy           # strategy: the actions the strategy executes; chunk: the model's chunk [H, D]
+mode: strategy           # strategy: the actions the strategy executes; chunk: the model's chunk [H, D]; sample: N chunks per row for a client's strategies (vla.deploy.remote)
 strategy_name: null      # which of `strategies` (default: the group's first)
 max_sessions: 16
 idle_timeout_s: 60       # a session with no request served for this long is closed (refused frames do not count)
@@ -25,6 +25,7 @@ batch_rows: 64           # observations per forward pass at most
 max_queue: 64            # requests waiting for inference, all sessions together; beyond: "server busy"
 max_requests_per_s: 100  # per client address, all its connections together (token bucket); null: no limit
 inference_deadline_s: 10 # a sampling call that runs longer fails its request and frees the inference thread
+max_sample_chunks: 4096  # mode sample: rows x samples one request may ask for
 device: cpu
 torch_threads: 1
 strategies: {}

@@ -4,7 +4,8 @@ served to our evaluator and every strategy (issue #42). LeRobot runs in its own 
 made by the Makefile: lerobot needs numpy 2), this script in ours.
 
     python scripts/check_lerobot_interop.py [--lerobot-python .venv-lerobot/bin/python] [--work DIR]
-        [--part all|dataset|policy] [--demos 30] [--train-steps 300] [--episodes 10]
+        [--part all|dataset|policy] [--demos 30] [--train-steps 300] [--episodes 10] [--num-envs 4]
+        [--reuse-policy]
 
 Datasets: our side writes a small dataset with a camera (smooth synthetic frames, 3 episodes) and its
 reference arrays; tests/interop/lerobot_side.py loads it with LeRobotDataset (every frame, stats with
@@ -141,9 +142,16 @@ def train_one_step(episodes) -> float:
     return float(loss.detach())
 
 
-def run(command: list[str], what: str, **kwargs) -> subprocess.CompletedProcess:
-    """Run a step of the check; on failure, its output's tail and a clear exit naming the step."""
+def run(command: list[str], what: str, log: Path | None = None, **kwargs) -> subprocess.CompletedProcess:
+    """Run a step of the check, its output kept in `log` when given; on failure, the output's tail and a
+    clear exit naming the step."""
     done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, **kwargs)
+    if log is not None:
+        from vla.utils.io import atomic_path
+
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(log) as tmp:
+            tmp.write_text(f"$ {' '.join(command)}\n{done.stdout}\n{done.stderr}")
     if done.returncode != 0:
         print(done.stdout[-4000:], done.stderr[-8000:], sep="\n", file=sys.stderr)
         raise SystemExit(f"{what} failed (exit {done.returncode}): {' '.join(command)[:300]}")
@@ -205,6 +213,7 @@ def train_lerobot(args, work: Path, export: Path) -> Path:
             *TRAIN_ARGS,
         ],
         "lerobot-train",
+        log=work / "logs" / "lerobot_train.log",
         env=quiet_env(),
     )
     return out / "checkpoints" / "last" / "pretrained_model"
@@ -239,23 +248,24 @@ class Served:
         self.log.close()
 
 
-def evaluate_remote(url: str, work: Path, episodes: int, h: int) -> dict:
+def evaluate_remote(url: str, work: Path, args, h: int) -> dict:
     """scripts/evaluate.py on the served policy: fixed (h), ensembling and AAC on seeded Lift episodes."""
     out = work / "evaluate"
-    run(
+    done = run(
         [
             sys.executable,
             "scripts/evaluate.py",
             f"remote={url}",
             f"strategy=[{','.join(STRATEGIES)}]",
             f"strategies.fixed.h={h}",
-            f"num_episodes={episodes}",
-            "num_envs=2",
+            f"num_episodes={args.episodes}",
+            f"num_envs={args.num_envs}",
             "progress=false",
             f"output_dir={out}",
             "overwrite=true",
         ],
         "evaluate.py remote=",
+        log=work / "logs" / "evaluate.log",
         env=quiet_env(),
     )
     metrics = json.loads((out / "metrics.json").read_text())
@@ -275,12 +285,18 @@ def evaluate_remote(url: str, work: Path, episodes: int, h: int) -> dict:
         }
         for name in STRATEGIES
     }
-    return {"strategies": rows, "fixed_episodes": fixed}
+    traffic = re.search(r"^remote \S+: (\{.*\})$", done.stdout, re.MULTILINE)
+    return {
+        "strategies": rows,
+        "fixed_episodes": fixed,
+        "traffic": json.loads(traffic.group(1)) if traffic else {},
+    }
 
 
-def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict]:
+def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict, dict]:
     """The fixed strategy's first PARITY_EPISODES episodes through our rollout runner (evaluate.py's
-    engine) on the served policy, every observation, executed action and replan seed recorded."""
+    engine) on the served policy, one env (one row a request, as one robot sends), every observation,
+    executed action and replan seed recorded; the file, the outcomes and the wire's times."""
     from vla.deploy.remote import RemoteSampler
     from vla.envs import EnvConfig
     from vla.eval.rollout import RolloutRunner, episode_seeds
@@ -313,7 +329,7 @@ def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict]:
             results, _ = runner.run(remote, strategy, seeds)
         finally:
             runner.close()
-        keys = list(remote.state_dims)
+        keys, traffic = list(remote.state_dims), remote.traffic.summary()
     log = strategy.log
     path = work / "parity.npz"
     np.savez(
@@ -323,19 +339,27 @@ def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict]:
         action=np.stack([a for *_, a in log]).astype(np.float32),
         **{f"obs/{k}": np.stack([row[k] for _, _, row, _ in log]) for k in keys},
     )
-    return path, {r.seed: (r.success, r.length) for r in results}
+    return path, {r.seed: (r.success, r.length) for r in results}, traffic
+
+
+def trained_policy(args, work: Path) -> Path:
+    """The policy folder: trained now, or (--reuse-policy) the one a previous run left in `work`."""
+    folder = work / "lerobot_train" / "checkpoints" / "last" / "pretrained_model"
+    if args.reuse_policy and (folder / "model.safetensors").is_file():
+        return folder
+    return train_lerobot(args, work, lift_dataset(work, args.demos))
 
 
 def policy_check(args, work: Path) -> dict:
     """Train, serve and evaluate a LeRobot diffusion policy; the parity of the fixed strategy."""
     start = time.time()
-    policy = train_lerobot(args, work, lift_dataset(work, args.demos))
+    policy = trained_policy(args, work)
     trained = time.time()
     h = json.loads((policy / "config.json").read_text())["n_action_steps"]  # LeRobot executes this many
     served = Served(args.lerobot_python, policy, work / "serve_lerobot.log")
     try:
-        evaluation = evaluate_remote(served.url, work, args.episodes, h)
-        record, recorded = record_fixed(served.url, work, h)
+        evaluation = evaluate_remote(served.url, work, args, h)
+        record, recorded, one_robot = record_fixed(served.url, work, h)
     finally:
         served.close()
     same = {s: evaluation["fixed_episodes"].get(s) for s in recorded}
@@ -351,9 +375,11 @@ def policy_check(args, work: Path) -> dict:
     )
     if not parity["parity_max_abs_difference"] <= PARITY_ATOL:
         raise SystemExit(f"parity: {parity} exceeds {PARITY_ATOL}")
-    print_policy_table(evaluation["strategies"], args.episodes, parity)
+    print_policy_table(evaluation, args, parity, one_robot)
     return {
         "policy_strategies": evaluation["strategies"],
+        "evaluate_traffic": evaluation["traffic"],
+        "one_robot_traffic": one_robot,
         **parity,
         "parity_atol": PARITY_ATOL,
         "train_steps": args.train_steps,
@@ -362,11 +388,14 @@ def policy_check(args, work: Path) -> dict:
     }
 
 
-def print_policy_table(rows: dict, episodes: int, parity: dict) -> None:
-    print(f"LeRobot diffusion policy on Lift, {episodes} seeded episodes per strategy, served over the wire:")
+def print_policy_table(evaluation: dict, args, parity: dict, one_robot: dict) -> None:
+    print(
+        f"LeRobot diffusion policy on Lift ({args.train_steps} lerobot-train steps), {args.episodes} seeded "
+        f"episodes per strategy, {args.num_envs} envs, served over the wire:"
+    )
     print("| strategy | success | samples/episode | mean chunk | ms per replan |")
     print("|---|---|---|---|---|")
-    for name, row in rows.items():
+    for name, row in evaluation["strategies"].items():
         print(
             f"| {name} | {row['success']:.0%} | {row['samples_per_episode']:.1f} | {row['mean_chunk']:.1f} "
             f"| {row['ms_per_replan']:.1f} |"
@@ -375,6 +404,18 @@ def print_policy_table(rows: dict, episodes: int, parity: dict) -> None:
         f"parity: fixed, {parity['parity_steps']} steps ({parity['parity_replans']} replans) of "
         f"{PARITY_EPISODES} episodes: max |ours - LeRobot select_action| = "
         f"{parity['parity_max_abs_difference']:.3g} (tolerance {PARITY_ATOL:g})",
+        flush=True,
+    )
+    wire = evaluation["traffic"]
+    if wire:
+        print(
+            f"evaluate.py: {wire['requests']} requests of {wire['rows'] / max(wire['requests'], 1):.1f} rows, "
+            f"{wire['wire_ms_per_request']:.1f} ms each over the wire, {wire['server_ms_per_request']:.1f} ms "
+            "of it sampling on the server (ms per replan: a request's time over the rows that replanned in it)"
+        )
+    print(
+        f"one robot (1 row, 1 sample a request): {one_robot['wire_ms_per_request']:.1f} ms per replan over the "
+        f"wire, {one_robot['server_ms_per_request']:.1f} ms of it sampling on the server",
         flush=True,
     )
 
@@ -389,6 +430,12 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=30, help="Lift demos the LeRobot policy trains on")
     parser.add_argument("--train-steps", type=int, default=300, help="lerobot-train steps (CPU)")
     parser.add_argument("--episodes", type=int, default=10, help="seeded Lift episodes per strategy")
+    parser.add_argument("--num-envs", type=int, default=4, help="envs evaluate.py steps together")
+    parser.add_argument(
+        "--reuse-policy",
+        action="store_true",
+        help="serve the policy a previous run left in --work (no training)",
+    )
     args = parser.parse_args()
     if not Path(args.lerobot_python).exists():
         raise SystemExit(f"no {args.lerobot_python}: `make test-interop` creates LeRobot's venv first")

@@ -389,3 +389,20 @@ def test_what_serve_lerobot_cannot_serve_is_refused_with_the_reason() -> None:
         serve.ServeError, match=r"no observation key maps onto the policy's input 'observation.x'"
     ):
         serve.FeatureMap(INFO, {"observation.x": (1,)}, False, "d")
+
+
+def test_serve_yaml_sets_every_server_field_and_mode_sample_is_one_of_its_modes() -> None:
+    """scripts/serve.py builds ServeConfig from every one of its fields in configs/serve.yaml."""
+    import dataclasses
+
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from vla.utils.config import build_dataclass
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("serve", overrides=["ckpt_path=x", "mode=sample"])
+    fields = {f.name: cfg[f.name] for f in dataclasses.fields(ServeConfig)}
+    serve = build_dataclass(ServeConfig, fields, "serve")
+    assert (serve.mode, serve.max_sample_chunks) == ("sample", 4096)

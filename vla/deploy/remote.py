@@ -220,7 +220,10 @@ class RemoteSampler:
 
     def _split(self, request: dict, rows: int, num_samples: int) -> list[list[int]]:
         """Row groups inside the server's limits: rows, rows x samples, and the request's bytes."""
-        per_row = sum(v[0].nbytes for v in request.values() if isinstance(v, np.ndarray)) + 256
+        per_row = 256 + sum(
+            v[0].nbytes if isinstance(v, np.ndarray) else max(len(x.encode()) for x in v)
+            for v in request.values()
+        )
         by_bytes = (self.max_request_bytes - OVERHEAD_BYTES) // per_row
         size = min(self.max_rows, self.max_chunks // num_samples, by_bytes)
         if size < 1:
@@ -236,8 +239,12 @@ class RemoteSampler:
             start = time.perf_counter()
             reply = self._exchange(frame)
             wire_ms = (time.perf_counter() - start) * 1000
+            timing = reply.get("server_timing")
+            server_ms = timing.get("infer_ms", 0.0) if isinstance(timing, dict) else 0.0
+            self.traffic.add(
+                len(seeds), wire_ms, float(server_ms) if isinstance(server_ms, int | float) else 0.0
+            )
         raw, normalized = self._checked(reply, len(seeds), num_samples)
-        self.traffic.add(len(seeds), wire_ms, float((reply.get("server_timing") or {}).get("infer_ms", 0.0)))
         return torch.from_numpy(normalized), torch.from_numpy(raw)
 
     def _exchange(self, frame: bytes) -> dict:
