@@ -333,11 +333,38 @@ class StandInPolicy:
         return 0.5 * torch.tanh(batch["observation.state"][:, None, :2]).expand(-1, 4, -1)
 
 
-def lerobot_sampler(kind: str = "diffusion", **kw):
+class StandInFlow(StandInPolicy):
+    """SmolVLA / pi0's call: predict_action_chunk(batch, noise=[B, chunk_size, max_action_dim]) (padded)."""
+
+    def __init__(self) -> None:
+        super().__init__("smolvla")
+        self.config.max_action_dim, self.resets = 3, 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def predict_action_chunk(self, batch, noise=None):
+        return 0.5 * torch.tanh(noise + batch["observation.state"][:, None, :1])
+
+
+def lerobot_sampler(kind: str = "diffusion", policy=None, **kw):
     serve = serve_lerobot()
     features = serve.FeatureMap(INFO, INPUTS, language=False, source="dataset")
     bounds = serve.action_bounds({"action": {"min": [-1.0, 0.5], "max": [1.0, 0.5]}})
-    return serve.LeRobotSampler(StandInPolicy(kind, **kw), dict, lambda x: 2 * x, features, bounds, "policy")
+    policy = policy or StandInPolicy(kind, **kw)
+    return serve.LeRobotSampler(policy, dict, lambda x: 2 * x, features, bounds, "policy")
+
+
+def test_a_flow_matching_lerobot_policy_gets_each_rows_noise_from_its_seed() -> None:
+    sampler = lerobot_sampler(policy=StandInFlow())
+    obs = rows(2)
+    both = sampler.sample_chunks(obs, 3, seeds=[5, 6])
+    assert both.raw.shape == (2, 3, 4, 2) and sampler.policy.resets == 2  # D = 2 of the padded 3
+    alone = sampler.sample_chunks({k: v[1:] for k, v in obs.items()}, 3, seeds=[6])
+    torch.testing.assert_close(both.raw[1:], alone.raw)
+    noise = torch.randn((3, 4, 3), generator=torch.Generator().manual_seed(6))
+    expected = 0.5 * torch.tanh(noise + torch.as_tensor(obs["a"][1, :1]))[..., :2]
+    torch.testing.assert_close(both.normalized[1], expected)
 
 
 def test_a_lerobot_policy_reads_our_keys_from_the_datasets_names_and_samples_each_row_from_its_seed() -> None:
