@@ -42,7 +42,7 @@ def test_a_start_does_not_depend_on_the_resets_before(task: str) -> None:
     assert_order_free(task, SEEDS if is_libero(task) else ROBOSUITE_SEEDS)
 
 
-@pytest.mark.slow  # every task: 20 LIBERO tasks x 2 env builds and 8 resets (~6 min of one core)
+@pytest.mark.slow  # every task: 40 LIBERO tasks x 2 env builds and 8 resets (~12 min of one core)
 @pytest.mark.parametrize("task", [*LIBERO_TASKS, *ROBOSUITE_TASKS])
 def test_every_task_starts_from_its_seed_alone(task: str) -> None:
     assert_order_free(task, [-1, -2, -50, 11] if is_libero(task) else ROBOSUITE_SEEDS)

@@ -183,7 +183,7 @@ def format_rows(rows: list[Row], count: int) -> str:
     """A markdown table: task, the states that differ (of `count`), their largest differences."""
     lines = [
         "| task | states differing | which (indices) | max abs difference: (time, qpos, qvel) | "
-        "whole start (+ body poses, observation) |",
+        "whole start (+ solver warm start, body poses, observation) |",
         "|---|---|---|---|---|",
     ]
     for row in rows:
