@@ -433,3 +433,43 @@ def test_serve_yaml_sets_every_server_field_and_mode_sample_is_one_of_its_modes(
     fields = {f.name: cfg[f.name] for f in dataclasses.fields(ServeConfig)}
     serve = build_dataclass(ServeConfig, fields, "serve")
     assert (serve.mode, serve.max_sample_chunks) == ("sample", 4096)
+
+
+def test_rollouts_run_a_sampler_that_has_no_train_or_eval_mode() -> None:
+    """A remote sampler is no torch module: the rollout runner leaves its mode alone (it had none to set)."""
+    from vla.envs import EnvConfig
+    from vla.eval.rollout import RolloutRunner
+
+    meta = PolicyServer(lift_policy(), ServeConfig(port=0, mode="sample"), None).metadata
+
+    class Connection:  # a server whose every chunk holds the arm still
+        def __init__(self) -> None:
+            self.first = True
+
+        def recv(self, timeout=None):
+            first, self.first = self.first, False
+            return (
+                packb(meta)
+                if first
+                else packb(
+                    {
+                        "raw": np.zeros((1, 1, 8, 7), np.float32),
+                        "normalized": np.zeros((1, 1, 8, 7), np.float32),
+                    }
+                )
+            )
+
+        def send(self, frame):
+            pass
+
+        def close(self):
+            pass
+
+    remote = RemoteSampler("ws://fake:1", connect=lambda *a: Connection())
+    assert not hasattr(remote, "training")
+    runner = RolloutRunner(EnvConfig(task="Lift", horizon=8))
+    try:
+        results, records = runner.run(remote, FixedChunk(h=4), [0])
+    finally:
+        runner.close()
+    assert results[0].length == 8 and [r.step for r in records] == [0, 4]
