@@ -37,6 +37,7 @@ from vla.data.experts.libero_skills import (
     instance,
     instance_box,
     opened_drawer_boxes,
+    overhangs,
     owner,
     place_for,
     site_frame,
@@ -47,6 +48,7 @@ from vla.envs.libero_tasks import LIBERO_TASKS
 
 OPEN_MARGIN = 0.008  # m beyond LIBERO's `Open` threshold a drawer is pulled (its slide ends 2 cm further)
 TURN_MARGIN = 0.0  # rad beyond the `Turnon` threshold (TurnKnob adds its own random overshoot)
+SET_ASIDE_LIFT = (0.008, 0.02)  # m the bottom of an object set out of a drawer's way clears the table by
 
 
 def articulation(env, fixture: str) -> dict:
@@ -107,8 +109,9 @@ def skills_for(env, predicate: Predicate, rng: np.random.Generator, noise) -> li
         if is_drawer(env, place) and not holds(env, Predicate("open", (place,))):
             drawer = drawer_skill(env, rng, noise, place, opening=True)
             opened = opened_drawer_boxes(env, place, drawer.open_to)
-            if not can_grasp(env, target, opened):  # the opened drawer will hang over it: move it first
-                skills.append(PickPlace(rng, noise, target, FreeSpot(opened)))
+            if overhangs(env, target, opened) or not can_grasp(env, target, opened):
+                # the opened drawer would hang over it: slide it aside first, barely lifted
+                skills.append(PickPlace(rng, noise, target, FreeSpot(opened), clearance=SET_ASIDE_LIFT))
             skills.append(drawer)
         if pushable(env, target, place):  # its reference point slides to within a centimetre
             skills.append(Push(rng, noise, target, place_for(env, place, margin=0.012)))

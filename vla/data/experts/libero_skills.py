@@ -42,6 +42,7 @@ TABLE_TOP = 0.90  # m: LIBERO's table surface, the floor of every height search
 ROBOT_PREFIXES = ("robot", "gripper", "mount")
 HAND_REACH = 0.11  # m: the hand's half-width along the fingers' closing axis, what a transit sweeps
 TRANSIT_CLEARANCE = 0.03  # m the grip site passes above everything under the hand (fingertips: 2 cm)
+PRE_CLOSE = 0.02  # m from the grasp where the fingers start closing (they take ~11 steps to shut)
 
 
 # --- the scene, read from the simulator ------------------------------------------------------------------
@@ -155,7 +156,7 @@ def grid_path(
     shape = tuple(int(n) for n in np.ceil((np.maximum(start, goal) + 0.15 - lo) / cell) + 1)
     xs, ys = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
     centres = lo + cell * np.stack([xs.ravel(), ys.ravel()], axis=1)
-    free = clear_of(boxes, centres, half, floor).reshape(shape)
+    free = clear_of(boxes, centres, half + cell / 2, floor).reshape(shape)  # a step between free cells: clear
     first, last = (tuple(np.round((p - lo) / cell).astype(int)) for p in (start, goal))
     free[first] = free[last] = True
     cost, came, queue = {first: 0.0}, {}, [(0.0, first)]
@@ -196,16 +197,18 @@ def grid_path(
 # the fingers): a box from 3.1 to 12.3 cm behind the grip site, 21 cm along the closing axis, 6.6 cm across
 HAND_CENTRE = np.array([0.0, 0.0, -0.077])
 HAND_HALF = np.array([0.105, 0.033, 0.046])
+# and the open fingers: 3.9 to 6.5 cm either side of it, from 4.4 cm behind to 0.9 cm beyond it
+FINGER_CENTRES = (np.array([0.052, 0.0, -0.0175]), np.array([-0.052, 0.0, -0.0175]))
+FINGER_HALF = np.array([0.013, 0.01, 0.0265])
 
 
-def hand_hits(boxes, eef: np.ndarray, rot: np.ndarray) -> bool:
-    """Whether the hand, its grip site at `eef` turned by `rot`, overlaps any of the boxes (separating axis
-    test of the hand's oriented box against each world-axis box)."""
+def box_hits(boxes, centre: np.ndarray, rot: np.ndarray, half: np.ndarray) -> bool:
+    """Whether an oriented box (world `centre`, axes the columns of `rot`, `half` sizes) overlaps any of the
+    world-axis boxes: the separating axis test, each box at once."""
     lows, highs = boxes
     if len(lows) == 0:
         return False
     centres, halves = (lows + highs) / 2, (highs - lows) / 2
-    centre = np.asarray(eef) + rot @ HAND_CENTRE
     axes = [*np.eye(3), *rot.T]
     axes += [np.cross(e, a) for e in np.eye(3) for a in rot.T]
     apart = np.zeros(len(lows), dtype=bool)
@@ -213,9 +216,18 @@ def hand_hits(boxes, eef: np.ndarray, rot: np.ndarray) -> bool:
         if np.linalg.norm(axis) < 1e-6:
             continue
         box_reach = np.abs(axis) @ halves.T
-        hand_reach = float(np.abs(rot.T @ axis) @ HAND_HALF)
-        apart |= np.abs((centres - centre) @ axis) > box_reach + hand_reach
+        own_reach = float(np.abs(rot.T @ axis) @ half)
+        apart |= np.abs((centres - centre) @ axis) > box_reach + own_reach
     return bool((~apart).any())
+
+
+def hand_hits(boxes, eef: np.ndarray, rot: np.ndarray, fingers: bool = False) -> bool:
+    """Whether the hand, its grip site at `eef` turned by `rot`, overlaps any of the boxes; with `fingers`,
+    the open fingers too."""
+    eef = np.asarray(eef)
+    if box_hits(boxes, eef + rot @ HAND_CENTRE, rot, HAND_HALF):
+        return True
+    return fingers and any(box_hits(boxes, eef + rot @ c, rot, FINGER_HALF) for c in FINGER_CENTRES)
 
 
 def shifted(boxes, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -312,6 +324,14 @@ def opened_drawer_boxes(env, region: str, out: float) -> tuple[np.ndarray, np.nd
     return shifted(geom_boxes(sim, geoms), pull * (out + joint_qpos(env, joint)))
 
 
+def overhangs(env, target: str, boxes) -> bool:
+    """Whether any of the boxes lies over the object's footprint, above it: lifting it would meet them."""
+    low, high = instance_box(env, target)
+    lows, highs = boxes
+    over = np.all(lows[:, :2] < high[:2], axis=1) & np.all(highs[:, :2] > low[:2], axis=1)
+    return bool(np.any(over & (lows[:, 2] > high[2] - 0.005)))
+
+
 def can_grasp(env, target: str, extra) -> bool:
     """Whether some grasp from above (a bowl's rim round its side facing the robot, or any yaw) leaves the
     hand clear of the scene and of `extra` boxes (things that will be there, such as an opened drawer)."""
@@ -321,16 +341,20 @@ def can_grasp(env, target: str, extra) -> bool:
     width = float(min(high[:2] - low[:2]))
     base = np.asarray(env.robots[0].base_pos[:2])
     towards = float(np.arctan2(*(base - centre[:2])[::-1]))
-    up = np.array([0.0, 0.0, 0.05])
     for angle in towards + np.linspace(-1.5, 1.5, 11):
         if width > GRIPPER_OPENING:
             rim = (0.5 * width - PickPlace.rim_inset) * np.array([np.cos(angle), np.sin(angle)])
             grasp = np.append(centre[:2] + rim, high[2] - 0.02)
         else:
             grasp = np.append(centre[:2], high[2] - 0.02)
-        if not any(hand_hits(boxes, pose, top_down(angle)) for pose in (grasp, grasp + up)):
+        if not any(hand_hits(boxes, pose, top_down(angle)) for pose in way_down(grasp)):
             return True
     return False
+
+
+def way_down(grasp: np.ndarray, height: float = 0.3) -> list[np.ndarray]:
+    """Grip-site poses every 3 cm straight above a grasp: the way in from any transit height."""
+    return [grasp + np.array([0.0, 0.0, h]) for h in np.arange(0.0, height + 1e-9, 0.03)]
 
 
 # --- places: where a carried or pushed object goes ------------------------------------------------------
@@ -402,8 +426,9 @@ class InRegion(Place):
 
 class FreeSpot(Place):
     """A spot on the table near where the moved object stands, out of the way of `avoid` (boxes that will
-    be there later, such as an opened drawer): the nearest one where its footprint meets nothing and the
-    hand, grasping it from the robot's side there, clears `avoid`. Named after what it stands on."""
+    be there later, such as an opened drawer): the nearest one where its footprint meets nothing, lies
+    2 cm clear of `avoid`'s, and the hand, grasping it from the robot's side there, clears `avoid`. Named
+    after what it stands on."""
 
     def __init__(self, avoid, name: str = "main_table") -> None:
         super().__init__(name)
@@ -423,6 +448,8 @@ class FreeSpot(Place):
                     continue
                 if not clear_of(boxes, spot, footprint + 0.01, float(low[2]) + 0.005)[0]:
                     continue
+                if not clear_of(self.avoid, spot, footprint + 0.02, float(low[2]) + 0.005)[0]:
+                    continue  # nor under what will be there: it is lifted out later
                 towards = np.arctan2(*(base[:2] - spot)[::-1])
                 rim = np.append(
                     spot + (footprint - 0.012) * np.array([np.cos(towards), np.sin(towards)]), 0.0
@@ -471,6 +498,30 @@ class Skill(PhasedExpert):
     def draw(self, env, obs: dict) -> None:
         """This attempt's random choices and its first phase."""
 
+    def act(self, env, obs: dict) -> np.ndarray:
+        self.obs = obs  # the fingers' opening, for `hold`
+        return super().act(env, obs)
+
+    def hold(
+        self, eef: np.ndarray, gripper: float, rot: np.ndarray | None, steps: int, then: str
+    ) -> np.ndarray:
+        """Stay where the phase began while the fingers move. Closing ends once they have stopped (on the
+        object, or shut) for two steps, then `(steps - 8) // 2` steps more of squeeze (0 or 1): a fixed count
+        lets go of a thin wall the fingers reach late (a bowl's, at 3.4 cm of travel each) or waits on a
+        thick handle they reach early. Opening takes `steps`."""
+        if self.steps_in_phase == 1:
+            self.anchor, self.openings, self.squeezed = np.array(eef), [], 0
+        opening = float(self.obs["robot0_gripper_qpos"][0] - self.obs["robot0_gripper_qpos"][1])
+        self.openings.append(opening)
+        if gripper == CLOSE:
+            moves = np.abs(np.diff(self.openings[-3:]))
+            if self.steps_in_phase >= 4 and len(moves) == 2 and moves.max() < 0.0003:  # stopped, not slowed
+                self.squeezed += 1
+            done = self.squeezed > max(steps - 8, 0) // 2 or self.steps_in_phase >= 16
+        else:
+            done = self.steps_in_phase >= steps
+        return self.go(eef, self.anchor, gripper, rot, until=done, then=then)
+
     def finish(self, eef: np.ndarray, rot: np.ndarray | None) -> np.ndarray:
         self.finished = True
         return self.move_towards(eef, eef, OPEN, rot)
@@ -508,13 +559,23 @@ class PickPlace(Skill):
     hover_tolerance = 0.02
     descend_timeout = 40
     rim_inset = 0.012  # bowl: how far inside the rim's outer edge the fingers close
-    clearance = (0.03, 0.07)  # m the object's bottom clears everything on the way by
+    clearance = (0.02, 0.05)  # m the object's bottom clears everything on the way by
     top_grasp = 0.022  # tall object: the grip site this far below its top (the hand clears the top)
     slip_tolerance = 0.04  # m the grip may move on the object before it counts as slipped
 
-    def __init__(self, rng, noise, target: str, place: Place, gap: float = 0.005) -> None:
+    def __init__(
+        self,
+        rng,
+        noise,
+        target: str,
+        place: Place,
+        gap: float = 0.005,
+        clearance: tuple[float, float] | None = None,
+    ) -> None:
         super().__init__(rng, noise)
         self.target, self.place, self.gap = target, place, gap  # gap: the drop above the support
+        if clearance is not None:  # a short move over the same surface: barely lifted
+            self.clearance = clearance
 
     def draw(self, env, obs: dict) -> None:
         low, high = instance_box(env, self.target)
@@ -525,9 +586,9 @@ class PickPlace(Skill):
         self.hover_height = float(self.rng.uniform(0.04, 0.09))
         self.hover_offset = self.jitter() * np.array([1.0, 1.0, 0.0])
         self.close_steps = 8 + min(self.pause(), 3)
-        self.release_steps = 5 + min(self.pause(), 3)
+        self.release_steps = 3 + min(self.pause(), 3)
         self.lift_clearance = float(self.rng.uniform(*self.clearance))
-        self.retreat_height = float(self.rng.uniform(0.04, 0.08))
+        self.retreat_height = float(self.rng.uniform(0.03, 0.06))
         height = float(high[2] - low[2])
         self.place.draw(env, self.rng, self.footprint, self.target)
         grasps = self.rim_grasps(env, centre, high) if float(min(width)) > GRIPPER_OPENING else None
@@ -536,18 +597,20 @@ class PickPlace(Skill):
         self.grasp_offset, self.yaw = self.clear_grasp(env, centre, low, grasps)
 
     def rim_grasps(self, env, centre: np.ndarray, high: np.ndarray) -> list[tuple[np.ndarray, float]]:
-        """A bowl: the fingers close across its wall at a point of the rim facing the robot (a random angle
-        about that first, then farther round, the nearest first)."""
+        """A bowl: the fingers close across its wall at a point of the rim on the robot's half, the points
+        needing the least wrist turn first (a random amount of the turn counted, so the choice varies)."""
         low, _ = instance_box(env, self.target)
         radius = 0.5 * float(min(high[:2] - low[:2]))
         base = np.asarray(env.robots[0].base_pos[:2])
         towards = float(np.arctan2(*(base - centre[:2])[::-1]))
-        offsets = [float(self.rng.uniform(-0.6, 0.6)), *sorted(np.linspace(-1.5, 1.5, 11), key=abs)]
+        current = upright_yaw(env)
+        angles = towards + np.linspace(-1.5, 1.5, 13) + self.rng.uniform(-0.1, 0.1, 13)
+        turns = np.abs([nearest_yaw(current, a, np.pi) - current for a in angles])
+        order = np.argsort(turns + self.rng.uniform(0.0, 0.6, len(angles)))
         grasps = []
-        for offset in offsets:
-            angle = towards + offset
+        for angle in angles[order]:
             rim = (radius - self.rim_inset) * np.array([np.cos(angle), np.sin(angle)])
-            grasps.append((np.append(rim, high[2] - centre[2] - 0.02), angle))
+            grasps.append((np.append(rim, high[2] - centre[2] - 0.02), float(angle)))
         return grasps
 
     def top_grasps(
@@ -577,8 +640,7 @@ class PickPlace(Skill):
             rot = top_down(yaw)
             grasp = centre + offset
             place = np.append(goal + offset[:2], rest + grasp[2] - low[2])
-            up = np.array([0.0, 0.0, 1.0])
-            poses = [grasp, grasp + self.hover_height * up, place, place + 0.05 * up]
+            poses = [*way_down(grasp), *way_down(place, 0.06)]
             chosen.append((offset, yaw))
             if not any(hand_hits(boxes, pose, rot) for pose in poses):
                 return offset, yaw
@@ -609,7 +671,11 @@ class PickPlace(Skill):
             return self.transit(env, eef, hover, OPEN, rot, then="hover", exclude=(self.target,))
         if self.phase in GRASP_PHASES:
             grasp = obj + self.grasp_offset
-            return self.grasp_step(env, obs, eef, grasp, grasp, rot)
+            descending = self.phase == "descend"
+            action = self.grasp_step(env, obs, eef, grasp, grasp, rot)
+            if descending and within(eef, grasp, PRE_CLOSE):
+                action[6] = CLOSE  # the fingers start closing on the last centimetres, as a person's do
+            return action
         if self.phase in ("release", "retreat"):
             return self.let_go(eef, rot)
         if self.hold_local is None:
@@ -620,26 +686,54 @@ class PickPlace(Skill):
         hang = eef[2] - low[2]  # the grip site above the object's bottom
         hold = eef[:2] - obj[:2]
         goal = self.place.point(env)
-        if self.phase == "lift":
-            if self.steps_in_phase == 1:  # everything on the way, once: the object's bottom clears it
-                boxes = scene_boxes(env, exclude=(self.target,))
-                top = swept_height(boxes, obj[:2], goal, self.footprint + 0.02)
-                self.carry_z = top + self.lift_clearance + hang
-            return self.rise(eef, max(self.carry_z, eef[2]), rot, margin=0.03, then="over")
+        if self.phase == "lift" and self.steps_in_phase == 1:
+            self.plan_carry(env, obj, goal)
+        self.carry_z = self.carry_bottom + hang  # as it hangs now: a bowl held by its rim may tip
+        if self.phase == "lift":  # straight up until the bottom clears what is round where it stood
+            cleared = float(low[2]) > self.way_tops[: self.lookahead].max() + self.gating()
+            up = np.array([eef[0], eef[1], max(self.carry_z, eef[2])])
+            return self.go(eef, up, CLOSE, rot, until=cleared, then="over")
         over = np.append(goal + hold, self.carry_z)
-        if self.phase == "over":
+        if self.phase == "over":  # on towards the goal, up to the carry height, never ahead of the rise
             there = within(eef[:2], over[:2], 0.012) or (self.steps_in_phase > 40 and within(eef, over, 0.03))
             if there:
                 self.rest = self.rest_height(env, goal)
                 self.lowest = np.inf
-            return self.go(eef, over, CLOSE, rot, until=there, then="lower")
+            ahead = np.append(self.cleared_point(float(low[2])) + hold, self.carry_z)
+            return self.go(eef, over if there else ahead, CLOSE, rot, until=there, then="lower")
         # lower until the bottom reaches the support, or stops going down (it rests on something)
         stalled = self.steps_in_phase > 8 and low[2] > self.lowest - 0.001
         if self.steps_in_phase % 4 == 0:
             self.lowest = min(self.lowest, float(low[2]))
-        target = np.append(over[:2], eef[2] - (low[2] - self.rest))
+        target = np.append(over[:2], eef[2] - (low[2] - self.rest) - 0.01)  # aimed past: no crawl at the end
         arrived = low[2] < self.rest + 0.005 or stalled or self.steps_in_phase > 60
         return self.go(eef, target, CLOSE, rot, until=arrived, then="release")
+
+    lookahead = 4  # way points (1 cm apart) the carried bottom must clear before it moves over them
+    least_clearance = 0.015  # m (at most)
+
+    def plan_carry(self, env, obj: np.ndarray, goal: np.ndarray) -> None:
+        """The straight way to the goal in 1 cm steps, the highest top under the object's footprint at each,
+        and the height its bottom is carried at: the highest of them plus the drawn clearance."""
+        boxes = scene_boxes(env, exclude=(self.target,))
+        steps = max(2, int(np.ceil(np.linalg.norm(goal - obj[:2]) / 0.01)) + 1)
+        self.way = np.linspace(obj[:2], goal, steps)
+        half = self.footprint + 0.005  # the carry is rigid and straight: a few millimetres aside suffice
+        self.way_tops = np.array([height_under(boxes, p - half, p + half) for p in self.way])
+        self.carry_bottom = float(self.way_tops.max()) + self.lift_clearance
+
+    def gating(self) -> float:
+        """How far above what lies ahead the bottom must be before moving over it: `least_clearance`,
+        less for a carry that is barely lifted (half its clearance: the rise is still under way)."""
+        return min(self.least_clearance, 0.5 * self.lift_clearance)
+
+    def cleared_point(self, bottom: float) -> np.ndarray:
+        """The farthest way point the bottom may move over now: everything up to `lookahead` points past it
+        lies `least_clearance` below the bottom."""
+        blocked = np.flatnonzero(self.way_tops + self.gating() >= bottom)
+        if len(blocked) == 0:
+            return self.way[-1]
+        return self.way[max(0, int(blocked[0]) - self.lookahead)]
 
     def rest_height(self, env, goal: np.ndarray) -> float:
         """The height the object's bottom is lowered to over `goal`: the support's top there, plus the gap."""
@@ -780,15 +874,21 @@ class LayOnSlope(PickPlace):
 
 
 class MoveDrawer(Skill):
-    """turn (to a point in front of the handle, the hand level) -> reach (fingers round the handle) ->
-    close -> slide (until the drawer is `open_to` out) -> release -> back (away from the handle) ->
-    upright (up, fingers pointing down again).
+    """turn (to a point before the handle, the grip tilted towards it) -> reach (fingers round the
+    handle) -> close -> slide (until the drawer is `open_to` out) -> release -> back (away from the
+    handle) -> upright (up, fingers pointing down again).
+
+    The fingers close across the handle in the vertical plane of the pull, pointing at the drawer and
+    down by the steepest of `tilts` whose hand clears the cabinet (the handle above the middle drawer's
+    wants the hand level; the top drawer's takes 45 degrees, half the turn), since a top-down hand (12 cm
+    tall, 21 cm long) meets the cabinet's top or the handle above.
 
     `region` is one of the drawer's regions (`wooden_cabinet_1_middle_region`); its site names the
     drawer's slide joint. The slide pulls out towards negative joint positions (LIBERO's `Open`: below
     -0.14 m for the wooden cabinet; `Close`: above 0)."""
 
-    standoff = (0.07, 0.10)  # m in front of the handle where the hand turns level
+    standoff = (0.05, 0.08)  # m before the handle, along the fingers, where the hand has turned
+    tilts = (45.0, 30.0, 15.0, 0.0)  # degrees below level the fingers may point, steepest first
     slide_timeout = 70
 
     def __init__(self, rng, noise, region: str, open_to: float) -> None:
@@ -807,17 +907,36 @@ class MoveDrawer(Skill):
         ]
         self.begin("turn")
         self.front = float(self.rng.uniform(*self.standoff))
-        self.rise_above = float(self.rng.uniform(0.02, 0.06))
+        self.rise_above = float(self.rng.uniform(0.01, 0.04))
         self.grip_offset = self.rng.normal(0.0, 0.004, 3) * np.array([1.0, 0.0, 0.5])
         self.close_steps = 8 + min(self.pause(), 3)
-        self.release_steps = 4 + min(self.pause(), 3)
+        self.release_steps = 3 + min(self.pause(), 2)
         self.target_out = self.open_to + float(self.rng.uniform(0.0, 0.006))
         self.back_off = float(self.rng.uniform(0.04, 0.06))
+        self.grip_rot = self.clear_tilt(env)
+
+    def tilted(self, pull: np.ndarray, degrees: float, closing_up: float) -> np.ndarray:
+        """The grip pointing at the drawer (against `pull`) and `degrees` down, closing in that plane."""
+        a = np.radians(degrees)
+        down = np.array([0.0, 0.0, -1.0])
+        direction = -pull * np.cos(a) + down * np.sin(a)
+        return pointing(direction, closing_up * (-down * np.cos(a) - pull * np.sin(a)))
+
+    def clear_tilt(self, env) -> np.ndarray:
+        """The steepest tilt whose hand clears the scene at the handle and before it (of the two closing
+        senses, the nearer turn); level where none does."""
         pull = self.pull_direction(env)
-        self.closing = min(  # of the two level grips (fingers closing up or down), the nearer turn
-            (np.array([0.0, 0.0, s]) for s in (1.0, -1.0)),
-            key=lambda c: rotation_error(env, pointing(-pull, c)),
-        )
+        grip = self.handle(env, pull) - 0.003 * pull
+        boxes = scene_boxes(env)
+        rot = None
+        for degrees in self.tilts:
+            rot = min(
+                (self.tilted(pull, degrees, s) for s in (1.0, -1.0)), key=lambda r: rotation_error(env, r)
+            )
+            poses = [grip - t * rot[:, 2] for t in (0.0, 0.03, self.front)]
+            if not any(hand_hits(boxes, pose, rot, fingers=True) for pose in poses):
+                return rot
+        return rot
 
     def pull_direction(self, env) -> np.ndarray:
         """Unit vector the drawer comes out along (the slide's axis, against increasing joint position)."""
@@ -834,17 +953,20 @@ class MoveDrawer(Skill):
     def step(self, env, obs: dict) -> np.ndarray:
         eef = obs["robot0_eef_pos"]
         pull = self.pull_direction(env)
-        level = pointing(-pull, self.closing)
+        level = self.grip_rot
         rot = rotate_towards(env, level, self.speed)
         grip = self.handle(env, pull) + self.grip_offset - 0.003 * pull  # pads round the whole handle
         if self.phase == "turn":
-            ahead = grip + self.front * pull + np.array([0.0, 0.0, self.rise_above])
+            ahead = grip - self.front * level[:, 2] + np.array([0.0, 0.0, self.rise_above])
             ready = within(eef, ahead, 0.04) and rotation_error(env, level) < 0.25  # reach turns on
             return self.go(eef, ahead, OPEN, rot, until=ready, then="reach")
         if self.phase == "reach":
-            return self.reach_or_retry(
-                env, obs, eef, grip, rot, arrived=within(eef, grip, 0.008), then="close", timeout=50
+            action = self.reach_or_retry(
+                env, obs, eef, grip, rot, arrived=within(eef, grip, 0.011), then="close", timeout=50
             )
+            if within(eef, grip, PRE_CLOSE):
+                action[6] = CLOSE
+            return action
         if self.phase == "close":
             return self.hold(eef, CLOSE, rot, self.close_steps, then="slide")
         if self.phase == "slide":
@@ -859,10 +981,11 @@ class MoveDrawer(Skill):
         if self.phase == "back":
             backed = grip + self.back_off * pull
             return self.go(eef, backed, OPEN, rot, until=within(eef, backed, 0.02), then="upright")
-        # up, turning the fingers down again (the least turn) before the next skill, which turns on
+        # up, turning the fingers down again (the least turn) before the next skill: its wrist turn is planned
+        # from a grip pointing down (`wrist_safe_yaw`)
         upright = top_down(upright_yaw(env))
         above = grip + self.back_off * pull + np.array([0.0, 0.0, self.rise_above + 0.03])
-        if rotation_error(env, upright) < 0.5 and eef[2] > above[2] - 0.02:
+        if rotation_error(env, upright) < 0.3 and eef[2] > above[2] - 0.03:
             return self.finish(eef, rotate_towards(env, upright, self.speed))
         return self.move_towards(eef, above, OPEN, rotate_towards(env, upright, self.speed))
 
@@ -894,7 +1017,7 @@ class TurnKnob(Skill):
         self.hover_height = float(self.rng.uniform(0.03, 0.07))
         self.hover_offset = self.jitter() * np.array([0.5, 0.5, 0.0])
         self.close_steps = 7 + min(self.pause(), 3)
-        self.release_steps = 4 + min(self.pause(), 3)
+        self.release_steps = 3 + min(self.pause(), 2)
         self.leave_height = float(self.rng.uniform(0.04, 0.08))
         _, across = self.grip(env)
         self.yaw = wrist_safe_yaw(env, upright_yaw(env), float(np.arctan2(across[1], across[0])))
@@ -1039,6 +1162,7 @@ __all__ = [
     "instance_box",
     "nearest_yaw",
     "opened_drawer_boxes",
+    "overhangs",
     "owner",
     "place_for",
     "pointing",
