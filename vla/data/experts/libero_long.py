@@ -231,13 +231,25 @@ def nearer_pitched(env, yaw: float, pitch: float) -> tuple[float, float]:
 DRAWER_FRONT = 0.023  # m: how far in front of a drawer region's centre things are set in the drawer
 
 
+def drawer_joint(env, place: str) -> int | None:
+    """The slide joint a region moves with (a drawer's); None for any other place (a basket's region moves
+    with the basket's free joint)."""
+    site = env.object_sites_dict.get(place) if place else None
+    model = env.sim.model
+    for name in getattr(site, "joints", None) or []:
+        joint = model.joint_name2id(name)
+        if int(model.jnt_type[joint]) == mujoco.mjtJoint.mjJNT_SLIDE:
+            return joint
+    return None
+
+
 def drawer_front_shift(env, place: str) -> np.ndarray:
     """For a drawer's region, the shift (world xy) towards the drawer's front: the open part of a drawer
     lies in front of the region's centre, clear of the drawer and handles above it."""
-    site = env.object_sites_dict.get(place) if place else None
-    if site is None or not site.joints:
+    joint = drawer_joint(env, place)
+    if joint is None:
         return np.zeros(2)
-    axis = np.array(env.sim.data.xaxis[env.sim.model.joint_name2id(site.joints[0])])[:2]
+    axis = np.array(env.sim.data.xaxis[joint])[:2]
     return -DRAWER_FRONT * axis / np.linalg.norm(axis)
 
 
@@ -467,9 +479,11 @@ class PickPlace(Skill):
     def goal_xy(self, env) -> np.ndarray:
         return self.place_xy(env) + self.slot + self.drop_jitter
 
-    def carry_height(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> float:
-        """The top of everything within the object's reach of the straight way to the goal."""
-        return swept_top(self.boxes, start_xy, goal_xy, 0.5 * self.height + 0.04)
+    def carry_height(self, env, start_xy: np.ndarray, goal_xy: np.ndarray) -> float:
+        """The top of everything within the object's reach of the straight way to the goal, as it stands
+        now that the object is in hand."""
+        boxes = obstacle_boxes(env, {self.target})
+        return swept_top(boxes, start_xy, goal_xy, 0.5 * self.height + 0.04)
 
     def rest_height(self, env, eef: np.ndarray, obj_low: float, goal_xy: np.ndarray) -> float:
         """The surface the object will rest on: straight below its bottom at the drop point (`goal_xy`, where
@@ -543,7 +557,7 @@ class PickPlace(Skill):
         low, _ = world_box(sim, self.target_geoms)
         goal = self.goal_xy(env)
         if self.carry_z is None:
-            clear = self.carry_height(obj[:2], goal)
+            clear = self.carry_height(env, obj[:2], goal)
             self.carry_z = max(clear, self.start_top) + self.carry_margin + self.clearance + (eef[2] - low[2])
         if self.phase in ("lift", "over", "lower") and self.slipped(env, eef):
             return self.start_over(env, obs, eef, rot)
@@ -574,22 +588,58 @@ class PickPlace(Skill):
 
 
 class LongExpert(ScriptedExpert):
-    """The goal's skills in order; each plans when the one before it is done."""
+    """The goal's skills in order; each plans when the one before it is done. Once all are done and the
+    goal still fails (a pot tipped off the burner, an item bounced out of the basket), the goal is planned
+    again from the scene as it is, at most `max_replans` times, unless a door or drawer is already shut on
+    it (what went in cannot be fetched out)."""
 
     task = ""
+    max_replans = 2
+    settle_steps = (3, 25)  # steps still before planning: at least, at most
+    settled_motion = 0.001  # m per step: the scene is still once no object moves more
 
     def plan(self, env, obs: dict) -> None:
-        self.queue = list(skills_for(self.task, env, self.rng, self.noise))
+        """Nothing planned yet: some starts drop objects from above the table (LIBERO-10's living-room
+        cartons), and a plan made while they fall would not see where they land."""
+        self.queue: list[Skill] = []
         self.current = None
-        self.next_skill(env, obs)
+        self.replans = 0
+        self.still, self.last = 0, None
+
+    def settling(self, env) -> bool:
+        """Whether to keep waiting for the objects to come to rest."""
+        sim = env.sim
+        now = np.array(
+            [sim.data.body_xpos[sim.model.body_name2id(m.root_body)] for m in env.objects_dict.values()]
+        )
+        moving = self.last is None or float(np.abs(now - self.last).max()) > self.settled_motion
+        self.last, self.still = now, self.still + 1
+        return self.still < self.settle_steps[1] and (moving or self.still < self.settle_steps[0])
 
     def next_skill(self, env, obs: dict) -> None:
         if self.queue:
             self.current = self.queue.pop(0)
             self.current.reset(env, obs)
 
+    def replan(self, env) -> bool:
+        """Plan the goal's unmet predicates again; False where that is not to be done."""
+        goal = task_goal(self.task)
+        shut = any(p.name == "close" and holds(env, p) for p in goal)
+        if self.replans >= self.max_replans or shut or env._check_success():
+            return False
+        self.replans += 1
+        self.queue = list(skills_for(self.task, env, self.rng, self.noise))
+        return bool(self.queue)
+
     def act(self, env, obs: dict) -> np.ndarray:
-        if self.current.finished and self.queue:
+        if self.current is None:
+            if self.settling(env):
+                return self.move_towards(obs["robot0_eef_pos"], obs["robot0_eef_pos"], OPEN)
+            self.queue = list(skills_for(self.task, env, self.rng, self.noise))
+            self.next_skill(env, obs)
+            if self.current is None:  # nothing to do
+                return self.move_towards(obs["robot0_eef_pos"], obs["robot0_eef_pos"], OPEN)
+        if self.current.finished and (self.queue or self.replan(env)):
             self.next_skill(env, obs)
         if self.current.finished:  # all done: hold still, open
             return self.move_towards(obs["robot0_eef_pos"], obs["robot0_eef_pos"], OPEN)
@@ -614,20 +664,24 @@ def shared_slots(goal: list[Predicate]) -> list[Move]:
 
 
 def skills_for(task: str, env, rng: np.random.Generator, noise: ExpertNoise | None) -> list[Skill]:
-    """The goal's predicates as skills: turn on first, then the pick-and-places, then close."""
+    """The goal's predicates that do not hold yet as skills: turn on first, then the pick-and-places,
+    then close."""
     goal = list(task_goal(task))
     skills: list[Skill] = []
     for p in goal:
         if p.name == "turnon" and not holds(env, p):
             skills.append(TurnKnob(rng, noise, p.args[0]))
+    placed = {p.args[0] for p in goal if p.name in ("on", "in") and holds(env, p)}
     for move in shared_slots(goal):
+        if move.target in placed:
+            continue
         host = place_owner(env, move.place)
         if host is not None and category(host) == "microwave":
             skills += microwave_skills(env, rng, noise, move, host)
         else:
             skills.append(PickPlace(rng, noise, move))
     for p in goal:
-        if p.name == "close":
+        if p.name == "close" and not holds(env, p):
             skills.append(close_skill(rng, noise, env, p.args[0]))
     unknown = [p for p in goal if p.name not in ("on", "in", "turnon", "close")]
     if unknown:
@@ -735,10 +789,10 @@ class PushDrawer(Skill):
 
     def plan(self, env, obs: dict) -> None:
         sim = env.sim
-        joints = env.object_sites_dict[self.region].joints
-        if not joints:
-            raise ValueError(f"{self.region!r} moves with no joint: not a drawer")
-        self.joint = sim.model.joint_name2id(joints[0])
+        joint = drawer_joint(env, self.region)
+        if joint is None:
+            raise ValueError(f"{self.region!r} moves with no slide joint: not a drawer's region")
+        self.joint = joint
         body = sim.model.jnt_bodyid[self.joint]
         self.geoms = [
             g
@@ -820,7 +874,7 @@ def rotation_error(env, target: np.ndarray) -> float:
 
 def close_skill(rng, noise, env, place: str) -> Skill:
     """What shuts `place`: a drawer region is pushed in; the microwave's door is swung to."""
-    if place in env.object_sites_dict and env.object_sites_dict[place].joints:
+    if drawer_joint(env, place) is not None:
         return PushDrawer(rng, noise, place)
     return SwingDoor(rng, noise, place)
 
