@@ -90,7 +90,9 @@ def hydra_files(out_dir: Path) -> set[str]:
     if not HydraConfig.initialized():
         return set()
     hydra = HydraConfig.get()
-    if Path(hydra.runtime.output_dir).resolve() != out_dir.resolve():
+    # A config composed outside a Hydra run (tests, notebooks) leaves the run directory unset (`???`).
+    run_dir = OmegaConf.select(hydra, "runtime.output_dir", default=None, throw_on_missing=False)
+    if run_dir is None or Path(run_dir).resolve() != out_dir.resolve():
         return set()
     return {name for name in (hydra.output_subdir, f"{hydra.job.name}.log") if name}
 
