@@ -9,15 +9,9 @@ import itertools
 import numpy as np
 import pytest
 
-from vla.data.experts.libero_skills import (
-    axis_rotation,
-    clear_of,
-    hand_hits,
-    plan_path,
-    pointing,
-    segment_clear,
-    swept_height,
-)
+from vla.data.experts.libero_goal_hand import hand_hits, pointing
+from vla.data.experts.libero_goal_paths import clear_of, plan_path, segment_clear, swept_height
+from vla.data.experts.libero_goal_slope import axis_rotation
 
 
 def box(low, high) -> tuple[np.ndarray, np.ndarray]:
@@ -63,18 +57,12 @@ pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the
 
 from vla.data.experts import EXPERTS  # noqa: E402
 from vla.data.experts.libero_goal import holds, skills_for  # noqa: E402
-from vla.data.experts.libero_skills import (  # noqa: E402
-    FreeSpot,
-    LayOnSlope,
-    MoveDrawer,
-    PickPlace,
-    Push,
-    TurnKnob,
-    can_grasp,
-    opened_drawer_boxes,
-    position,
-    slope_frame,
-)
+from vla.data.experts.libero_goal_fixtures import MoveDrawer, TurnKnob  # noqa: E402
+from vla.data.experts.libero_goal_pick import PickPlace, can_grasp  # noqa: E402
+from vla.data.experts.libero_goal_places import FreeSpot  # noqa: E402
+from vla.data.experts.libero_goal_push import Push  # noqa: E402
+from vla.data.experts.libero_goal_scene import opened_drawer_boxes, position  # noqa: E402
+from vla.data.experts.libero_goal_slope import LayOnSlope, slope_frame  # noqa: E402
 from vla.envs.libero import LiberoEnv, task_goal  # noqa: E402
 from vla.envs.libero_tasks import LIBERO_TASKS, WAIT_STEPS, suite_tasks  # noqa: E402
 from vla.envs.robosuite_env import EnvConfig  # noqa: E402

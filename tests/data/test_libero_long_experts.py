@@ -8,16 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vla.data.experts.libero_long import (
-    HAND_POINTS,
-    SLOTS,
-    Solids,
-    category,
-    hand_front,
-    hand_hits,
-    pointing,
-    shared_slots,
-)
+from vla.data.experts.libero_long import SLOTS, shared_slots
+from vla.data.experts.libero_long_geometry import HAND_POINTS, Solids, hand_front, hand_hits, pointing
+from vla.data.experts.libero_long_scene import category
 from vla.envs.libero_bddl import Predicate
 
 
@@ -88,14 +81,10 @@ def test_objects_bound_for_one_place_are_set_down_apart_and_alone_at_its_middle(
 pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the libero extra)")
 
 from vla.data.experts import EXPERTS  # noqa: E402
-from vla.data.experts.libero_long import (  # noqa: E402
-    IntoMicrowave,
-    PickPlace,
-    PushDrawer,
-    SwingDoor,
-    TurnKnob,
-    skills_for,
-)
+from vla.data.experts.libero_long import skills_for  # noqa: E402
+from vla.data.experts.libero_long_fixtures import PushDrawer, TurnKnob  # noqa: E402
+from vla.data.experts.libero_long_microwave import IntoMicrowave, SwingDoor  # noqa: E402
+from vla.data.experts.libero_long_pick import PickPlace  # noqa: E402
 from vla.envs.libero import LiberoEnv  # noqa: E402
 from vla.envs.libero_tasks import WAIT_STEPS, suite_tasks  # noqa: E402
 from vla.envs.robosuite_env import EnvConfig  # noqa: E402

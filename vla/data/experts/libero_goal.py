@@ -1,7 +1,7 @@
 """LIBERO-Goal: ten goals in one kitchen scene (a cabinet with three drawers, a flat stove, a plate, a black
 bowl, a wine bottle and rack, cream cheese), each expert planned from its task's BDDL goal.
 
-Every conjunct of the goal becomes skills (`vla.data.experts.libero_skills`), run in turn:
+Every conjunct of the goal becomes skills (the `vla.data.experts.libero_goal_*` modules), run in turn:
 
 - `(Open <drawer region>)`: pull that drawer out by its handle; `(Close ...)` push it in.
 - `(Turnon <stove>)`: push the knob's grip round until the stove is on; `(Turnoff ...)` back.
@@ -24,24 +24,20 @@ from __future__ import annotations
 import numpy as np
 
 from vla.data.experts.base import OPEN, ScriptedExpert, register_expert
-from vla.data.experts.libero_skills import (
-    GRIPPER_OPENING,
-    FreeSpot,
-    LayOnSlope,
-    MoveDrawer,
-    PickPlace,
-    Push,
-    Skill,
-    TurnKnob,
-    can_grasp,
+from vla.data.experts.libero import owner
+from vla.data.experts.libero_goal_fixtures import MoveDrawer, TurnKnob
+from vla.data.experts.libero_goal_pick import GRIPPER_OPENING, PickPlace, can_grasp
+from vla.data.experts.libero_goal_places import FreeSpot, place_for
+from vla.data.experts.libero_goal_push import Push
+from vla.data.experts.libero_goal_scene import (
     instance,
     instance_box,
     opened_drawer_boxes,
     overhangs,
-    owner,
-    place_for,
     site_frame,
 )
+from vla.data.experts.libero_goal_skill import Skill
+from vla.data.experts.libero_goal_slope import LayOnSlope
 from vla.envs.libero import task_goal
 from vla.envs.libero_bddl import Predicate
 from vla.envs.libero_tasks import LIBERO_TASKS
