@@ -140,17 +140,36 @@ def test_the_opened_top_drawer_hangs_over_the_bowl_and_the_spot_aside_is_clear_o
         scene.sim.forward()
 
 
+def surface_distance(scene, point: np.ndarray, direction: np.ndarray) -> float:
+    """How far from `point` along `direction` the first colliding geom is (robosuite's collision geoms are
+    group 0; the visual meshes, group 1, are not counted)."""
+    import mujoco
+
+    groups = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
+    geom = np.zeros(1, dtype=np.int32)
+    sim = scene.sim
+    start, way = np.asarray(point, dtype=np.float64), np.asarray(direction, dtype=np.float64)
+    return float(mujoco.mj_ray(sim.model._model, sim.data._data, start, way, groups, 1, -1, geom))
+
+
 def test_the_rack_shelf_frame_and_the_laid_bottle_fall_in_libero_s_region(scene) -> None:
+    """`LayOnSlope.bottom` is where the tilted bottle's bottom is brought: a radius off the region's centre
+    along the shelf's normal, and that centre stands 5 mm above the shelf's face, so the settle lowers the
+    bottle a few millimetres more onto the face. LIBERO's `under` judges the bottle lying there (its axis a
+    radius above the face), not the point it is brought to."""
     site = "wine_rack_1_top_region"
     centre, up_slope, normal, lip = slope_frame(scene, site)
     assert up_slope[2] > 0.3 and normal[2] > 0.7 and abs(lip[2]) < 1e-6
     np.testing.assert_allclose([up_slope @ normal, lip @ normal, lip @ up_slope], 0.0, atol=1e-9)
     (lay,) = plan(scene, "libero_goal-9")
     lay.reset(scene, scene._get_observations())
+    gap = surface_distance(scene, lay.bottom, -normal) - lay.radius  # the bottle's side above the shelf
+    assert 0.0 < gap < 0.01  # brought down clear of the shelf, and near enough that the settle reaches it
+    resting = lay.bottom - gap * normal
     region = scene.object_sites_dict[site]
     mat = scene.sim.data.get_site_xmat(site)
-    assert region.under(centre, mat, lay.bottom)  # where it lets the bottom go is inside `under`
-    assert not region.under(centre, mat, lay.bottom + 0.15 * up_slope)  # a bottle's length up: outside
+    assert region.under(centre, mat, resting)  # lying where it is let go: inside `under`
+    assert not region.under(centre, mat, resting + 0.15 * up_slope)  # a bottle's length up: outside
 
 
 @pytest.mark.slow
