@@ -336,3 +336,17 @@ def test_task_artifacts_are_not_written_among_someones_files_or_through_a_link(
     with pytest.raises(OutputExistsError, match=r"Lift (is a link|holds .*notes\.txt)"):
         write_evaluation_artifacts(out, task_evaluation("Lift", results(), records(), "fixed"), H, DESCRIBE)
     assert snapshot(tmp_path) == before
+
+
+def test_a_hydra_config_left_by_an_earlier_compose_is_not_a_run_directory(tmp_path: Path) -> None:
+    """compose(return_hydra_config=True) leaves HydraConfig set with runtime.output_dir unset (`???`): a
+    later claim in the same process (another test, a notebook) must not trip over it."""
+    from hydra.core.hydra_config import HydraConfig
+
+    from vla.evaluate import hydra_files
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        HydraConfig().set_config(compose("evaluate", return_hydra_config=True))
+    assert HydraConfig.initialized()
+    assert hydra_files(tmp_path) == set()
