@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from vla.checkpoint import CheckpointError, load_policy
 from vla.pretrained import PretrainedError, save_pretrained
-from vla.utils.io import OutputExistsError
+from vla.utils.io import OutputExistsError, sha256_of
 from vla.utils.trust import RemoteCodeRefused, allow_remote_code
 
 
@@ -36,9 +37,9 @@ def main() -> None:
     allow_remote_code(args.allow_remote_code)
     try:
         policy = load_policy(args.ckpt)
-        out = save_pretrained(
-            policy, args.out, extra={"converted_from": str(args.ckpt)}, overwrite=args.overwrite
-        )
+        # the file's name and content, not where it lay: a shared folder must not carry a user's paths
+        source = {"file": Path(args.ckpt).name, "sha256": sha256_of(args.ckpt)}
+        out = save_pretrained(policy, args.out, extra={"converted_from": source}, overwrite=args.overwrite)
     except (CheckpointError, PretrainedError, OutputExistsError, RemoteCodeRefused) as err:
         sys.exit(f"convert_checkpoint: {err}")
     print(f"wrote {out}")

@@ -350,3 +350,24 @@ def test_a_hydra_config_left_by_an_earlier_compose_is_not_a_run_directory(tmp_pa
         HydraConfig().set_config(compose("evaluate", return_hydra_config=True))
     assert HydraConfig.initialized()
     assert hydra_files(tmp_path) == set()
+
+
+def test_a_converted_policy_names_its_checkpoint_by_name_and_digest_not_by_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
+    import convert_checkpoint
+
+    from vla.utils.io import sha256_of
+
+    policy = tiny_flow_policy()
+    ckpt = tmp_path / "private" / "me" / "last.ckpt"
+    ckpt.parent.mkdir(parents=True)
+    state = {f"policy.{k}": v for k, v in policy.state_dict().items()}
+    torch.save({"vla": policy.export_config(), "state_dict": state}, ckpt)
+    out = tmp_path / "shared"
+    monkeypatch.setattr(sys, "argv", ["convert_checkpoint.py", str(ckpt), str(out)])
+    convert_checkpoint.main()
+    config = (out / "config.json").read_text()
+    assert json.loads(config)["converted_from"] == {"file": "last.ckpt", "sha256": sha256_of(ckpt)}
+    assert str(tmp_path) not in config
