@@ -26,6 +26,7 @@ from vla.train import validate
 from vla.types import EpisodeResult, ReplanRecord
 
 GRIDS = sorted(p.stem for p in (Path(CONFIG_DIR) / "grid").glob("*.yaml"))
+FAST_GRIDS = {"cpu_subset", "full", "libero", "lift_vision", "paper_regime"}  # the rest: slow tier
 
 
 def compose_benchmark(overrides: list[str]) -> BenchmarkConfig:
@@ -39,7 +40,9 @@ def overrides_of(job: Job) -> list[str]:
     return [a for a in job.argv[2:] if not a.startswith("hydra.run.dir=")]
 
 
-@pytest.mark.parametrize("grid", GRIDS)
+@pytest.mark.parametrize(
+    "grid", [g if g in FAST_GRIDS else pytest.param(g, marks=pytest.mark.slow) for g in GRIDS]
+)
 def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
     bench = compose_benchmark([f"grid={grid}"])
     jobs = plan(bench)

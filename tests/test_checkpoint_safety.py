@@ -76,6 +76,7 @@ def run_script(*args: str) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow  # two scripts in subprocesses; the in-process loaders are checked in make test
 def test_evaluate_and_bench_scripts_refuse_it(crafted: tuple[Path, Path], tmp_path: Path) -> None:
     path, marker = crafted
     out = run_script(

@@ -93,8 +93,21 @@ def _run(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.mark.parametrize("which", ["folder", "ckpt"])
-@pytest.mark.parametrize("script", ["serve", "evaluate", "convert_checkpoint"])
+# make test: each script once and each kind of file once; every pair in the slow tier (each is a subprocess)
+SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize(
+    ("script", "which"),
+    [
+        ("serve", "folder"),
+        ("evaluate", "ckpt"),
+        ("convert_checkpoint", "folder"),
+        pytest.param("serve", "ckpt", marks=SLOW),
+        pytest.param("evaluate", "folder", marks=SLOW),
+        pytest.param("convert_checkpoint", "ckpt", marks=SLOW),
+    ],
+)
 def test_no_script_runs_the_payload(
     hostile: tuple[Path, Path, Path], tmp_path: Path, script: str, which: str
 ) -> None:
@@ -110,6 +123,7 @@ def test_no_script_runs_the_payload(
     assert not (tmp_path / "converted").exists()
 
 
+@pytest.mark.slow  # two subprocesses, one of which trusts the payload
 def test_the_command_line_option_is_what_lets_it_run(
     hostile: tuple[Path, Path, Path], tmp_path: Path
 ) -> None:

@@ -35,7 +35,15 @@ def test_our_table_is_the_installed_suites() -> None:
     assert len(LIBERO_TASKS) == 40 and SUITE_CAPS["libero_goal"] == 300 and SUITE_CAPS["libero_10"] == 520
 
 
-@pytest.mark.parametrize("task", ["libero_spatial-0", "libero_object-0", "libero_goal-0", "libero_10-0"])
+@pytest.mark.parametrize(
+    "task",
+    [
+        pytest.param("libero_spatial-0", marks=pytest.mark.slow),  # make test: the two newest suites
+        pytest.param("libero_object-0", marks=pytest.mark.slow),
+        "libero_goal-0",
+        "libero_10-0",
+    ],
+)
 def test_official_state_zero_after_the_wait_steps_is_not_a_success(task: str) -> None:
     env = LiberoEnv(EnvConfig(task=task))
     obs = env.reset(official_seed(0))
