@@ -11,6 +11,8 @@
 #      `choices` and each suite's best h in its main part, then register and commit before the main run:
 #      python scripts/benchmark.py grid=libero register=true registration=docs/libero/preregistration.md
 #   4. the main run: python scripts/benchmark.py grid=libero registration=docs/libero/preregistration.md
+# That first run (a state that named the task) was registered at that path; its registration and report
+# now live in docs/libero/task_given/, and its grid.json still names the old path.
 # Caps are the suites' (the authors' client: 220 and 280 steps with the 10 wait steps), not fitted.
 grid_name: libero
 experiment: libero_spatial  # each policy names its own below
