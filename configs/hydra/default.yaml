@@ -6,3 +6,6 @@ sweep:
 job_logging:
   root:
     level: INFO
+callbacks:
+  run_directory:  # remembers the run's output directory, which the entry point's last log line names
+    _target_: vla.utils.hydra_run.RunDirectory

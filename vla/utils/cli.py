@@ -1,13 +1,20 @@
-"""What the thin scripts share: config-group choices checked before Hydra composes, and a Ctrl-C that
-ends with one line instead of a traceback."""
+"""What the thin scripts share: config-group choices checked before Hydra composes, a Ctrl-C that
+ends with one line instead of a traceback, and the same last log line however the job ends (its run
+time and output directory), so a failed or interrupted run says where its partial output lies."""
 
 from __future__ import annotations
 
+import logging
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from vla.utils.pylogger import get_logger
+
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+log = get_logger(__name__)
+LEVELS = {"finished": logging.INFO, "interrupted": logging.WARNING, "failed": logging.ERROR}
 
 
 class ReportedInterrupt(KeyboardInterrupt):
@@ -43,13 +50,44 @@ def check_group_choices(overrides: Sequence[str], config_dir: Path = CONFIG_DIR)
             raise SystemExit(f"unknown {group} {unknown}: choose from {', '.join(valid)} (configs/{group}/)")
 
 
-def run_cli(main: Callable[[], object], config_dir: Path = CONFIG_DIR) -> None:
-    """Run a Hydra entry point: group choices checked first; Ctrl-C exits 130 after what the job said."""
+def hydra_output_dir() -> Path | None:
+    """The directory of the run or sweep Hydra started (vla.utils.hydra_run.RunDirectory remembers it:
+    Hydra forgets it when the job ends); None where none started (`--help`, a bad override)."""
+    from vla.utils.hydra_run import output_dir  # Hydra's entry points have Hydra loaded already
+
+    return output_dir()
+
+
+def log_ending(outcome: str, seconds: float, output_dir: Path | None) -> None:
+    """One line for every ending: `finished`, `failed` or `interrupted`, the run time and the output."""
+    where = f"output in {output_dir}" if output_dir is not None else "no output directory"
+    log.log(LEVELS[outcome], f"{outcome} after {seconds:.1f} s; {where}")
+
+
+def run_cli(
+    main: Callable[[], object],
+    config_dir: Path = CONFIG_DIR,
+    *,
+    clock: Callable[[], float] = time.monotonic,
+    output_dir: Callable[[], Path | None] = hydra_output_dir,
+) -> None:
+    """Run a Hydra entry point: group choices checked first; Ctrl-C exits 130 after what the job said;
+    the run time and output directory logged on success, error and Ctrl-C alike. (Hydra reports a job's
+    exception itself and exits 1, which ends here as a failure.)"""
     check_group_choices(sys.argv[1:], config_dir)
+    start, outcome = clock(), "failed"
     try:
         main()
+        outcome = "finished"
     except ReportedInterrupt:
+        outcome = "interrupted"
         raise SystemExit(130) from None
     except KeyboardInterrupt:
+        outcome = "interrupted"
         print("interrupted (Ctrl-C): what was finished is saved; the same command resumes", file=sys.stderr)
         raise SystemExit(130) from None
+    except SystemExit as done:
+        outcome = "finished" if done.code in (None, 0) else "failed"
+        raise
+    finally:
+        log_ending(outcome, clock() - start, output_dir())
