@@ -224,3 +224,57 @@ def test_a_hydra_job_logs_its_ending_on_the_console_and_in_its_log_file(
     if where == "run":  # a sweep's jobs each log to their own file; the ending follows the last of them
         (logged,) = [x for x in (tmp_path / "run" / "app.log").read_text().splitlines() if f"{ending} " in x]
         assert logged == console
+
+
+# --- progress and diagnostics go through the logger; results stay printed ----------------------------
+
+
+def _records(caplog: pytest.LogCaptureFixture, logger: str) -> list[tuple[int, str]]:
+    return [(r.levelno, r.getMessage()) for r in caplog.records if r.name == logger]
+
+
+@pytest.mark.parametrize("process_rank", [0, 1])
+def test_a_datamodule_that_collects_says_so_once_not_once_per_node(
+    process_rank: int, tmp_path: Path, monkeypatch, rank, caplog, capsys
+) -> None:
+    """prepare_data runs on local rank zero of every node; the line comes from global rank zero only."""
+    import vla.data.datamodule as datamodule
+
+    rank(process_rank)
+    path = tmp_path / "Lift.hdf5"
+    result = SimpleNamespace(num_demos=2, num_failed=1, mean_length=40.0, path=path)
+    monkeypatch.setattr(datamodule, "collect_demos", lambda cfg: result)
+    caplog.set_level(logging.INFO)
+    dm = datamodule.DemoDataModule(dataset_path=str(path), num_demos=2, collect={"env": {"task": "Lift"}})
+    dm.prepare_data()
+    said = [(logging.INFO, f"collected 2 demos (1 failed attempts, mean length 40 steps) -> {path}")]
+    assert _records(caplog, "vla.data.datamodule") == (said if process_rank == 0 else [])
+    assert capsys.readouterr().out == ""
+
+
+def test_a_damaged_shard_is_a_logged_warning(tmp_path: Path, rank, caplog, capsys) -> None:
+    from vla.data.collect import _finished_attempts
+
+    rank(0)
+    (tmp_path / "ep_000003.failed").write_text("")
+    (tmp_path / "ep_000004.hdf5").write_bytes(b"not hdf5")
+    assert _finished_attempts(tmp_path) == {3: False}
+    damaged = tmp_path / "ep_000004.hdf5"
+    said = [
+        (logging.WARNING, f"{damaged} is damaged (it does not open whole): collecting that episode again")
+    ]
+    assert _records(caplog, "vla.data.collect") == said and not damaged.exists()
+    assert capsys.readouterr() == ("", "")
+
+
+def test_the_benchmark_s_job_count_is_logged(tmp_path: Path, rank, caplog, capsys) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from vla.scheduler import run_jobs
+
+    rank(0)
+    caplog.set_level(logging.INFO)
+    assert run_jobs([], tmp_path, 1, ThreadPoolExecutor(1)) == {}
+    said = f"benchmark: 0 jobs, 0 already done, 0 to run; logs in {tmp_path / 'logs'}"
+    assert _records(caplog, "vla.scheduler") == [(logging.INFO, said)]
+    assert capsys.readouterr().out == ""

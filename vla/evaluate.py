@@ -26,6 +26,9 @@ from vla.report.tables import success_table_markdown
 from vla.utils.build import build  # also registers the config resolvers
 from vla.utils.config import build_dataclass, positive_int
 from vla.utils.io import OutputExistsError, atomic_path, check_output_target, claim_output_dir, inside
+from vla.utils.pylogger import get_logger
+
+log = get_logger(__name__)
 
 KIND = "evaluation"  # the output marker's kind of an evaluate.py folder
 
@@ -212,7 +215,7 @@ def _evaluate(cfg: DictConfig, remote: RemoteSampler | None, start: float) -> di
     )
     resume_dir = out_dir / "partial" / key
     if resume_dir.exists():
-        print(f"resuming the evaluation saved in {resume_dir}")
+        log.info(f"resuming the evaluation saved in {resume_dir}")
     try:
         evaluation = evaluator.run(
             policy, resume_dir=resume_dir, progress=cfg.get("progress", True), block_log=True, run_key=key
@@ -236,6 +239,6 @@ def _evaluate(cfg: DictConfig, remote: RemoteSampler | None, start: float) -> di
     with atomic_path(metrics_path) as tmp:
         tmp.write_text(json.dumps(metrics, indent=1))
     if remote is not None:
-        print(f"remote {remote.url}: {json.dumps(remote.traffic.summary())}")
+        log.info(f"remote {remote.url}: {json.dumps(remote.traffic.summary())}")
     print(f"evaluated in {time.time() - start:.0f} s; artifacts in {out_dir}")
     return metrics

@@ -16,6 +16,9 @@ from tqdm.auto import tqdm
 
 from vla.utils.fingerprint import portable_argv, portable_path, resolve_portable
 from vla.utils.io import atomic_path
+from vla.utils.pylogger import get_logger
+
+log = get_logger(__name__)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -147,7 +150,7 @@ def run_jobs(jobs: list[Job], root: Path, max_running: int, pool) -> dict[str, f
     log_dir = root / "logs"
     todo = [j for j in jobs if not is_done(j)]
     done = {j.name for j in jobs if is_done(j)}
-    print(f"benchmark: {len(jobs)} jobs, {len(done)} already done, {len(todo)} to run; logs in {log_dir}")
+    log.info(f"benchmark: {len(jobs)} jobs, {len(done)} already done, {len(todo)} to run; logs in {log_dir}")
     timings: dict[str, float] = {}
     failed: dict[str, str] = {}
     bar = tqdm(total=len(todo), desc="benchmark jobs")

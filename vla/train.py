@@ -12,6 +12,9 @@ from omegaconf import DictConfig, OmegaConf
 from vla.checkpoint import read_checkpoint
 from vla.utils.build import build
 from vla.utils.io import atomic_path
+from vla.utils.pylogger import get_logger
+
+log = get_logger(__name__)
 
 REQUIRED_KEYS = ("data", "model", "trainer", "env", "paths", "seed")
 
@@ -37,7 +40,7 @@ def resolve_ckpt_path(ckpt_path: str | None, cfg: DictConfig) -> str | None:
         return None
     if ckpt_path == "last":
         ckpt_path = _matching_last_checkpoint(cfg)
-        print(f"resuming from {ckpt_path}")
+        log.info(f"resuming from {ckpt_path}")
     elif not Path(ckpt_path).exists():
         raise FileNotFoundError(f"ckpt_path={ckpt_path} does not exist")
     read_checkpoint(ckpt_path)
@@ -89,7 +92,7 @@ def carry_weak_checkpoint(ckpt_path: str | None, cfg: DictConfig) -> Path | None
         return None
     with atomic_path(target) as tmp:
         shutil.copy2(source, tmp)
-    print(f"carried BID's weak policy {source} -> {target}")
+    log.info(f"carried BID's weak policy {source} -> {target}")
     return Path(target)
 
 

@@ -43,7 +43,10 @@ from vla.utils.cli import ReportedInterrupt
 from vla.utils.config import build_dataclass
 from vla.utils.fingerprint import code_version, digest_json, module_closure, source_version
 from vla.utils.io import atomic_path
+from vla.utils.pylogger import get_logger
 from vla.utils.seeding import derive_seed
+
+log = get_logger(__name__)
 
 
 @dataclass
@@ -203,10 +206,7 @@ def _check_manifest(cfg: CollectConfig) -> None:
                     f"{parts} holds demos collected with other settings (differs in {diff}); "
                     f"delete it, choose another out_path, or pass mix_versions=true to add to them"
                 )
-            print(
-                f"mix_versions=true: {parts} was started with other settings (differs in {diff})",
-                file=sys.stderr,
-            )
+            log.warning(f"mix_versions=true: {parts} was started with other settings (differs in {diff})")
     else:
         with atomic_path(manifest_path) as tmp:
             tmp.write_text(json.dumps(wanted, indent=1))
@@ -233,7 +233,7 @@ def _finished_attempts(parts: Path) -> dict[int, bool]:
         if p.suffix not in (".hdf5", ".failed"):
             continue
         if p.suffix == ".hdf5" and not _shard_is_whole(p):
-            print(f"{p} is damaged (it does not open whole): collecting that episode again", file=sys.stderr)
+            log.warning(f"{p} is damaged (it does not open whole): collecting that episode again")
             p.unlink()
             continue
         done[int(p.stem.split("_")[1])] = p.suffix == ".hdf5"
@@ -286,9 +286,7 @@ def _check_shards(cfg: CollectConfig, parts: Path, done: dict[int, bool], identi
             "Delete those shards to collect them again with this code, or pass mix_versions=true to keep "
             "them (the dataset then records every version it mixes)"
         )
-    print(
-        f"mix_versions=true: keeping {parts}'s shards of other versions ({ours}): {listed}", file=sys.stderr
-    )
+    log.warning(f"mix_versions=true: keeping {parts}'s shards of other versions ({ours}): {listed}")
 
 
 def _made_by(cfg: CollectConfig, episodes: list[Episode]) -> dict:

@@ -15,6 +15,9 @@ from vla.data.collect import CollectConfig, collect_demos
 from vla.data.hdf5 import Episode, count_demos, read_dataset
 from vla.types import DataSpec
 from vla.utils.config import build_dataclass
+from vla.utils.pylogger import get_logger
+
+log = get_logger(__name__)
 
 
 @dataclass
@@ -109,7 +112,7 @@ class DemoDataModule(L.LightningDataModule):
             if task is not None:
                 collect = dataclasses.replace(collect, env=dataclasses.replace(collect.env, task=task))
             result = collect_demos(collect)
-            print(
+            log.info(
                 f"collected {result.num_demos} demos ({result.num_failed} failed attempts, "
                 f"mean length {result.mean_length:.0f} steps) -> {result.path}"
             )
