@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -61,108 +62,161 @@ class RolloutRunner:
         with different noise seeds separate the policy's randomness from the strategy's effect."""
         if video_episodes and not self.env_cfg.video_camera:
             raise ValueError("video_episodes > 0 needs env.video_camera (e.g. agentview)")
-        frames: dict[int, list[np.ndarray]] = {}
-        num_envs = self.envs.num_envs
         threads = torch.get_num_threads()
         if self.torch_threads:  # small-batch inference next to busy env processes: extra threads only wait
             torch.set_num_threads(self.torch_threads)
         restore = evaluation_mode(policy)
-        strategy.start(num_envs)
-        pending = list(enumerate(seeds))
-        obs: list[dict | None] = [None] * num_envs
-        current: list[tuple[int, int] | None] = [None] * num_envs
-        steps = [0] * num_envs
-        results: list[EpisodeResult] = []
-        bar = tqdm(
-            total=len(seeds),
-            desc=f"rollouts {self.env_cfg.task}/{strategy.name}",
-            disable=not progress,
-            leave=False,
-        )
-
-        attempts: dict[int, int] = {}  # episode -> re-runs after a dead env worker
-
-        def launch(env_idx: int, job: tuple[int, int]) -> None:
-            episode, seed = job
-            obs[env_idx], current[env_idx], steps[env_idx] = (
-                self.envs.reset(env_idx, seed),
-                (episode, seed),
-                0,
-            )
-            strategy.reset_env(env_idx, episode, policy_noise_seed(seed, noise_seed))
-            if episode < video_episodes:
-                frames[env_idx] = [self.envs.call(env_idx, "render_frame")]
-
-        def finish(env_idx: int, info: dict) -> None:
-            episode, seed = current[env_idx]
-            if env_idx in frames:
-                write_video(Path(video_dir) / f"{strategy.name}_ep{episode:03d}.mp4", frames.pop(env_idx))
-            replans = [r for r in strategy.records if r.env == env_idx and r.episode == episode]
-            results.append(
-                EpisodeResult(
-                    self.env_cfg.task,
-                    strategy.name,
-                    episode,
-                    seed,
-                    bool(info.get("success")),
-                    steps[env_idx],
-                    len(replans),
-                    sum(r.num_samples for r in replans),
-                    info.get("error"),
-                    json.dumps(info.get("perturbations") or []),
-                )
-            )
-            bar.update(1)
-            current[env_idx] = None
-            if pending:
-                launch(env_idx, pending.pop(0))
-
-        def rerun(env_idx: int, info: dict) -> None:
-            """The worker died (and was replaced): the episode starts over from its seed, its records gone."""
-            episode, seed = current[env_idx]
-            attempts[episode] = attempts.get(episode, 0) + 1
-            self.reruns += 1
-            strategy.discard_episode(env_idx, episode)
-            frames.pop(env_idx, None)
-            tqdm.write(
-                f"{self.env_cfg.task}/{strategy.name}: episode {episode} (seed {seed}) lost its env worker "
-                f"({info['error'].splitlines()[0]}); re-running it ({attempts[episode]}/{self.env_retries})"
-            )
-            launch(env_idx, (episode, seed))
-
-        for i in range(min(num_envs, len(pending))):
-            launch(i, pending.pop(0))
+        strategy.start(self.envs.num_envs)
+        film = Filming(video_episodes, video_dir)
+        episodes = Rollout(self, policy, strategy, seeds, film, noise_seed, progress)
         try:
+            episodes.deal()
             with torch.inference_mode():
-                while any(c is not None for c in current):
-                    active = [i for i, c in enumerate(current) if c is not None]
-                    batch = {k: np.stack([obs[i][k] for i in active]) for k in obs[active[0]]}
-                    batch["instruction"] = [self.instruction] * len(active)
-                    actions = strategy.act(policy, batch, active, [steps[i] for i in active])
-                    for env_idx, (ob, _, done, info) in zip(
-                        active, self.envs.step(active, actions), strict=True
-                    ):
-                        steps[env_idx] += 1
-                        obs[env_idx] = ob
-                        if env_idx in frames and ob:
-                            frames[env_idx].append(self.envs.call(env_idx, "render_frame"))
-                        if (
-                            done
-                            and info.get("error")
-                            and attempts.get(current[env_idx][0], 0) < self.env_retries
-                        ):
-                            rerun(env_idx, info)
-                        elif done:
-                            finish(env_idx, info)
+                while episodes.active():
+                    episodes.step()
         finally:
-            bar.close()
+            episodes.bar.close()
             restore()
             torch.set_num_threads(threads)
-        results.sort(key=lambda r: r.episode)
-        return results, list(strategy.records)
+        return sorted(episodes.results, key=lambda r: r.episode), list(strategy.records)
 
     def close(self) -> None:
         self.envs.close()
+
+
+@dataclass
+class Filming:
+    """Which episodes are filmed (the first `episodes`) and where their videos go."""
+
+    episodes: int = 0
+    video_dir: str | Path | None = None
+
+    def first_frames(self, envs, env: int, episode: int) -> list[np.ndarray] | None:
+        """The reset frame of a filmed episode; None for one that is not filmed."""
+        return [envs.call(env, "render_frame")] if episode < self.episodes else None
+
+    def write(self, strategy: str, episode: int, frames: list[np.ndarray]) -> None:
+        write_video(Path(self.video_dir) / f"{strategy}_ep{episode:03d}.mp4", frames)
+
+
+@dataclass
+class Slot:
+    """One env's episode in flight: which episode and seed it runs, its latest observation, the steps it
+    has taken, how often it was re-run after its env worker died, and its frames when it is filmed."""
+
+    episode: int
+    seed: int
+    obs: dict[str, np.ndarray]
+    steps: int = 0
+    attempts: int = 0
+    frames: list[np.ndarray] | None = None
+
+
+class Rollout:
+    """One strategy's episodes over a runner's envs: seeds are dealt to the envs' slots in order as they
+    free up, every active slot steps together, and a finished slot becomes an EpisodeResult."""
+
+    def __init__(
+        self,
+        runner: RolloutRunner,
+        policy: ChunkSampler,
+        strategy: RolloutStrategy,
+        seeds: Sequence[int],
+        film: Filming,
+        noise_seed: int,
+        progress: bool,
+    ) -> None:
+        self.runner, self.envs, self.policy, self.strategy = runner, runner.envs, policy, strategy
+        self.film, self.noise_seed, self.task = film, noise_seed, runner.env_cfg.task
+        self.pending = list(enumerate(seeds))
+        self.slots: list[Slot | None] = [None] * self.envs.num_envs
+        self.results: list[EpisodeResult] = []
+        self.bar = tqdm(
+            total=len(seeds), desc=f"rollouts {self.task}/{strategy.name}", disable=not progress, leave=False
+        )
+
+    def deal(self) -> None:
+        """The first seeds, one to each env (fewer seeds than envs leave the rest idle)."""
+        for env in range(min(len(self.slots), len(self.pending))):
+            self.launch(env, *self.pending.pop(0))
+
+    def active(self) -> list[int]:
+        return [env for env, slot in enumerate(self.slots) if slot is not None]
+
+    def launch(self, env: int, episode: int, seed: int, attempts: int = 0) -> None:
+        """Reset `env` to the episode's seed and the strategy to its policy noise."""
+        obs = self.envs.reset(env, seed)
+        self.strategy.reset_env(env, episode, policy_noise_seed(seed, self.noise_seed))
+        frames = self.film.first_frames(self.envs, env, episode)
+        self.slots[env] = Slot(episode, seed, obs, attempts=attempts, frames=frames)
+
+    def step(self) -> None:
+        """One action for every active env, then each env's step taken and its end, if it came, handled."""
+        active = self.active()
+        steps = [self.slots[env].steps for env in active]
+        actions = self.strategy.act(self.policy, self.batch(active), active, steps)
+        for env, (obs, _, done, info) in zip(active, self.envs.step(active, actions), strict=True):
+            self.advance(env, obs)
+            if done:
+                self.end(env, info)
+
+    def batch(self, active: list[int]) -> dict:
+        """The active slots' observations stacked, with the task's instruction for each."""
+        obs = [self.slots[env].obs for env in active]
+        batch: dict = {k: np.stack([o[k] for o in obs]) for k in obs[0]}
+        batch["instruction"] = [self.runner.instruction] * len(active)
+        return batch
+
+    def advance(self, env: int, obs: dict[str, np.ndarray]) -> None:
+        slot = self.slots[env]
+        slot.steps, slot.obs = slot.steps + 1, obs
+        if slot.frames is not None and obs:  # a dead worker's step has no observation to film
+            slot.frames.append(self.envs.call(env, "render_frame"))
+
+    def end(self, env: int, info: dict) -> None:
+        """A dead worker's episode is re-run while retries are left; any other end is a result."""
+        if info.get("error") and self.slots[env].attempts < self.runner.env_retries:
+            self.rerun(env, info)
+        else:
+            self.finish(env, info)
+
+    def finish(self, env: int, info: dict) -> None:
+        """The slot's EpisodeResult (and video); the env takes the next pending seed."""
+        slot = self.slots[env]
+        if slot.frames is not None:
+            self.film.write(self.strategy.name, slot.episode, slot.frames)
+        self.results.append(self.result(env, slot, info))
+        self.bar.update(1)
+        self.slots[env] = None
+        if self.pending:
+            self.launch(env, *self.pending.pop(0))
+
+    def result(self, env: int, slot: Slot, info: dict) -> EpisodeResult:
+        replans = [r for r in self.strategy.records if r.env == env and r.episode == slot.episode]
+        return EpisodeResult(
+            self.task,
+            self.strategy.name,
+            slot.episode,
+            slot.seed,
+            bool(info.get("success")),
+            slot.steps,
+            len(replans),
+            sum(r.num_samples for r in replans),
+            info.get("error"),
+            json.dumps(info.get("perturbations") or []),
+        )
+
+    def rerun(self, env: int, info: dict) -> None:
+        """The worker died (and was replaced): the episode starts over from its seed, its records gone."""
+        slot = self.slots[env]
+        attempts = slot.attempts + 1
+        self.runner.reruns += 1
+        self.strategy.discard_episode(env, slot.episode)
+        tqdm.write(
+            f"{self.task}/{self.strategy.name}: episode {slot.episode} (seed {slot.seed}) lost its env worker "
+            f"({info['error'].splitlines()[0]}); re-running it ({attempts}/{self.runner.env_retries})"
+        )
+        self.launch(env, slot.episode, slot.seed, attempts)
 
 
 def evaluation_mode(policy: ChunkSampler):
