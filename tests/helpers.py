@@ -4,11 +4,19 @@ ScriptedLiftPolicy: a policy for rollout tests that succeeds on some Lift episod
 with no training:
 a reactive reach-grasp-lift controller whose approach is jittered by noise drawn from the replan seed
 (noise 0.2 succeeds in about 6 of 10 episodes of 60 steps). Outcomes then differ between episodes, so a
-test that compares success counts compares something."""
+test that compares success counts compares something.
+
+RunIf: the one place skip conditions are named (a CUDA device, Linux's /proc, LIBERO, the pretrained
+MobileNetV2, an importable module), so a test says what it needs and its skip says what was missing."""
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Callable
+from pathlib import Path
+
 import numpy as np
+import pytest
 import torch
 
 from vla.policy import ChunkSamples
@@ -69,3 +77,49 @@ def untrained(policy):
     training range) refuse."""
     policy.action_margin = 6.0
     return policy
+
+
+def importable(module: str) -> bool:
+    """Whether `module` imports here (as pytest.importorskip would find it)."""
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        return False
+    return True
+
+
+def _mobilenet_weights() -> bool:
+    from vla.models.encoders.weights import MOBILENET_V2, weights_dir
+
+    return (weights_dir() / MOBILENET_V2.name).is_file()
+
+
+# name -> (whether it holds here, what a skip says when it does not); each asked only when a test needs it
+CONDITIONS: dict[str, tuple[Callable[[], bool], str]] = {
+    "cuda": (torch.cuda.is_available, "needs a CUDA device"),
+    "linux_proc": (lambda: Path("/proc/self/status").exists(), "reads /proc (Linux)"),
+    "libero": (lambda: importable("libero"), "LIBERO is installed by `make install` (the libero extra)"),
+    "mobilenet_weights": (
+        _mobilenet_weights,
+        "pretrained MobileNetV2 not installed (make install extracts it)",
+    ),
+}
+
+
+def RunIf(
+    *,
+    cuda: bool = False,
+    linux_proc: bool = False,
+    libero: bool = False,
+    mobilenet_weights: bool = False,
+    module: str | None = None,
+) -> pytest.MarkDecorator:
+    """A skipif mark for everything a test needs: `@RunIf(cuda=True)`, `pytestmark = RunIf(libero=True)`,
+    `pytest.param(x, marks=RunIf(module="pyarrow"))`. Its reason names every unmet condition."""
+    asked = {"cuda": cuda, "linux_proc": linux_proc, "libero": libero, "mobilenet_weights": mobilenet_weights}
+    if not any(asked.values()) and module is None:
+        raise TypeError(f"RunIf() names no condition: pass one of {', '.join(CONDITIONS)} or module=...")
+    unmet = [CONDITIONS[name][1] for name, wanted in asked.items() if wanted and not CONDITIONS[name][0]()]
+    if module is not None and not importable(module):
+        unmet.append(f"needs the {module} module")
+    return pytest.mark.skipif(bool(unmet), reason="; ".join(unmet) or "every condition holds")

@@ -9,12 +9,11 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the libero extra)")
-
 from tests.conftest import compose_train
+from tests.helpers import RunIf
 from vla.train import train
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, RunIf(libero=True)]
 
 
 def test_the_pixel_recipe_trains_and_rolls_out(tmp_path: Path) -> None:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from tests.helpers import tiny_flow_policy
+from tests.helpers import RunIf, tiny_flow_policy
 from vla.checkpoint import CheckpointError, load_policy
 from vla.data.hdf5 import Episode, read_dataset, write_dataset
 from vla.pretrained import PretrainedError, from_pretrained, save_pretrained
@@ -108,7 +108,7 @@ def test_a_writer_killed_midway_leaves_the_old_output_whole(tmp_path: Path) -> N
     script = textwrap.dedent(
         f"""
         import os, safetensors.torch as st
-        from tests.helpers import tiny_flow_policy
+        from tests.helpers import RunIf, tiny_flow_policy
         from vla.pretrained import save_pretrained
         calls = []
         real = st.save_file
@@ -187,7 +187,7 @@ def test_report_cli_names_the_folder_it_refuses(tmp_path: Path) -> None:
 # --- sizes before memory ------------------------------------------------------------------------
 
 
-@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="peak RSS is read from /proc (Linux)")
+@RunIf(linux_proc=True)  # peak RSS is read from /proc
 @pytest.mark.parametrize(("edit", "key"), [("hidden", "head.net.0"), ("state", "head.net.0.weight")])
 def test_a_config_that_asks_for_gigabytes_is_refused_before_allocating(
     tmp_path: Path, edit: str, key: str

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from tests.conftest import CONFIG_DIR, F32_TOL
-from tests.helpers import ScriptedLiftPolicy, tiny_flow_policy, untrained
+from tests.helpers import RunIf, ScriptedLiftPolicy, tiny_flow_policy, untrained
 from vla.deploy.remote import RemoteError, RemoteSampler
 from vla.deploy.runner import UnsafeReply
 from vla.deploy.server import PolicyServer, ServeConfig
@@ -30,7 +30,7 @@ from vla.inference.strategies import (
 )
 from vla.policy import ChunkSamples
 
-pytest.importorskip("websockets.sync.client")
+pytestmark = RunIf(module="websockets.sync.client")
 
 
 def rows(n: int, seed: int = 0) -> dict:

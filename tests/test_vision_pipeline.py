@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from tests.conftest import fit_briefly
+from tests.helpers import RunIf
 from vla.checkpoint import load_policy, read_checkpoint
 from vla.data.collect import CollectConfig, collect_demos
 from vla.data.datamodule import DemoDataModule
@@ -113,12 +114,9 @@ def test_augmentation_on_the_fly_only(camera_demos: Path) -> None:
     assert torch.equal(dm.val_set[0]["obs"]["agentview_image"], dm.val_set.images["agentview_image"][0])
 
 
+@RunIf(mobilenet_weights=True)
 def test_the_pretrained_mobilenet_pipeline_runs_end_to_end(camera_demos: Path, tmp_path: Path) -> None:
     """Pixels -> the pretrained ImageNet MobileNetV2 (cached) -> DiT head -> checkpoint -> rollout."""
-    from vla.models.encoders.weights import MOBILENET_V2, weights_dir
-
-    if not (weights_dir() / MOBILENET_V2.name).is_file():
-        pytest.skip("pretrained MobileNetV2 not installed (make install extracts it)")
     encoder = {
         "kind": "mobilenet",
         "camera_keys": ["agentview_image"],

@@ -9,9 +9,22 @@ import itertools
 import numpy as np
 import pytest
 
+from tests.helpers import RunIf
+from vla.data.experts import EXPERTS
+from vla.data.experts.libero_goal import holds, skills_for
+from vla.data.experts.libero_goal_fixtures import MoveDrawer, TurnKnob
 from vla.data.experts.libero_goal_hand import hand_hits, pointing
 from vla.data.experts.libero_goal_paths import clear_of, plan_path, segment_clear, swept_height
-from vla.data.experts.libero_goal_slope import axis_rotation
+from vla.data.experts.libero_goal_pick import PickPlace, can_grasp
+from vla.data.experts.libero_goal_places import FreeSpot
+from vla.data.experts.libero_goal_push import Push
+from vla.data.experts.libero_goal_scene import opened_drawer_boxes, position
+from vla.data.experts.libero_goal_slope import LayOnSlope, axis_rotation, slope_frame
+from vla.envs.libero import LiberoEnv, task_goal
+from vla.envs.libero_tasks import LIBERO_TASKS, WAIT_STEPS, suite_tasks
+from vla.envs.robosuite_env import EnvConfig
+
+pytestmark = RunIf(libero=True)
 
 
 def box(low, high) -> tuple[np.ndarray, np.ndarray]:
@@ -52,20 +65,6 @@ def test_axis_rotation_turns_upright_onto_a_slope() -> None:
     np.testing.assert_allclose(turn @ [0.0, 0.0, 1.0], slope, atol=1e-12)
     np.testing.assert_allclose(turn @ turn.T, np.eye(3), atol=1e-12)
 
-
-pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the libero extra)")
-
-from vla.data.experts import EXPERTS  # noqa: E402
-from vla.data.experts.libero_goal import holds, skills_for  # noqa: E402
-from vla.data.experts.libero_goal_fixtures import MoveDrawer, TurnKnob  # noqa: E402
-from vla.data.experts.libero_goal_pick import PickPlace, can_grasp  # noqa: E402
-from vla.data.experts.libero_goal_places import FreeSpot  # noqa: E402
-from vla.data.experts.libero_goal_push import Push  # noqa: E402
-from vla.data.experts.libero_goal_scene import opened_drawer_boxes, position  # noqa: E402
-from vla.data.experts.libero_goal_slope import LayOnSlope, slope_frame  # noqa: E402
-from vla.envs.libero import LiberoEnv, task_goal  # noqa: E402
-from vla.envs.libero_tasks import LIBERO_TASKS, WAIT_STEPS, suite_tasks  # noqa: E402
-from vla.envs.robosuite_env import EnvConfig  # noqa: E402
 
 GOAL_TASKS = suite_tasks("libero_goal")
 

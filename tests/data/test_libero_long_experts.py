@@ -8,10 +8,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vla.data.experts.libero_long import SLOTS, shared_slots
+from tests.helpers import RunIf
+from vla.data.experts import EXPERTS
+from vla.data.experts.libero_long import SLOTS, shared_slots, skills_for
+from vla.data.experts.libero_long_fixtures import PushDrawer, TurnKnob
 from vla.data.experts.libero_long_geometry import HAND_POINTS, Solids, hand_front, hand_hits, pointing
+from vla.data.experts.libero_long_microwave import IntoMicrowave, SwingDoor
+from vla.data.experts.libero_long_pick import PickPlace
 from vla.data.experts.libero_long_scene import category
+from vla.envs.libero import LiberoEnv
 from vla.envs.libero_bddl import Predicate
+from vla.envs.libero_tasks import WAIT_STEPS, suite_tasks
+from vla.envs.robosuite_env import EnvConfig
+
+pytestmark = RunIf(libero=True)
 
 
 def test_a_pitched_grip_tilts_the_fingers_towards_the_push_and_its_twin_points_them_the_same_way() -> None:
@@ -76,18 +86,6 @@ def test_objects_bound_for_one_place_are_set_down_apart_and_alone_at_its_middle(
     assert pots[1].slot[0] < pots[0].slot[0]
     assert all(max(abs(np.array(s))) < 0.075 for s in SLOTS["on"])  # inside the burner's 15 cm region
     assert category("moka_pot_2") == "moka_pot" and category("flat_stove_1") == "flat_stove"
-
-
-pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the libero extra)")
-
-from vla.data.experts import EXPERTS  # noqa: E402
-from vla.data.experts.libero_long import skills_for  # noqa: E402
-from vla.data.experts.libero_long_fixtures import PushDrawer, TurnKnob  # noqa: E402
-from vla.data.experts.libero_long_microwave import IntoMicrowave, SwingDoor  # noqa: E402
-from vla.data.experts.libero_long_pick import PickPlace  # noqa: E402
-from vla.envs.libero import LiberoEnv  # noqa: E402
-from vla.envs.libero_tasks import WAIT_STEPS, suite_tasks  # noqa: E402
-from vla.envs.robosuite_env import EnvConfig  # noqa: E402
 
 
 def test_every_libero_10_task_has_an_expert() -> None:

@@ -15,11 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the libero extra)")
-
+from tests.helpers import RunIf
 from vla.envs.libero import LiberoEnv, matches_official, official_states, read_init_states
 from vla.envs.libero_tasks import LIBERO_TASKS, SUITE_CAPS, WAIT_STEPS, official_seed
 from vla.envs.robosuite_env import EnvConfig
+
+pytestmark = RunIf(libero=True)
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import RunIf
 from vla.envs.determinism import (
     Row,
     Start,
@@ -30,20 +31,23 @@ SEEDS = [-9, -6, 3, 7]
 ROBOSUITE_SEEDS = [3, 7, 11, 20]  # robosuite tasks have no official states (no negative seeds)
 
 
+def tasks(names: list[str]) -> list:
+    """The tasks as parameters, LIBERO's run only where LIBERO is installed."""
+    return [pytest.param(name, marks=RunIf(libero=True)) if is_libero(name) else name for name in names]
+
+
 def assert_order_free(task: str, seeds: list[int]) -> None:
-    if is_libero(task):
-        pytest.importorskip("libero", reason="LIBERO is installed by `make install` (the libero extra)")
     gaps = order_differences(lambda: make_env(EnvConfig(task=task)), seeds)
     assert gaps == dict.fromkeys(seeds, 0.0), f"{task}: starts that depend on the order: {gaps}"
 
 
-@pytest.mark.parametrize("task", ["libero_spatial-4", "Lift"])
+@pytest.mark.parametrize("task", tasks(["libero_spatial-4", "Lift"]))
 def test_a_start_does_not_depend_on_the_resets_before(task: str) -> None:
     assert_order_free(task, SEEDS if is_libero(task) else ROBOSUITE_SEEDS)
 
 
 @pytest.mark.slow  # every task: 40 LIBERO tasks x 2 env builds and 8 resets (~12 min of one core)
-@pytest.mark.parametrize("task", [*LIBERO_TASKS, *ROBOSUITE_TASKS])
+@pytest.mark.parametrize("task", tasks([*LIBERO_TASKS, *ROBOSUITE_TASKS]))
 def test_every_task_starts_from_its_seed_alone(task: str) -> None:
     assert_order_free(task, [-1, -2, -50, 11] if is_libero(task) else ROBOSUITE_SEEDS)
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.helpers import RunIf
 from vla.inference.aac import aac_diagnostics, select_chunk_size
 
 # --------------------------------------------------------------------------------------------------------------
@@ -288,7 +289,7 @@ def test_non_finite_raises(name: str, bad: float) -> None:
         select_chunk_size(chunks, raw)
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@RunIf(cuda=True)
 def test_follows_the_input_device() -> None:
     """Floats agree to tolerance across devices, not bit for bit; the integer h* (and xi) is compared exactly on
     float64 inputs, where a flip needs a tie within ~1e-15 (random inputs have none)."""

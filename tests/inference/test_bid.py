@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.helpers import RunIf
 from vla.inference.bid import bid_select
 
 # --------------------------------------------------------------------------------------------------------------
@@ -233,7 +234,7 @@ def test_non_finite_raises(name: str) -> None:
         bid_select(tensors["strong"], tensors["weak"], tensors["prior"])
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@RunIf(cuda=True)
 def test_follows_the_input_device() -> None:
     gen = torch.Generator().manual_seed(6)
     strong, weak = torch.randn(4, 15, 16, 7, generator=gen), torch.randn(4, 15, 16, 7, generator=gen)

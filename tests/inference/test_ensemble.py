@@ -7,6 +7,7 @@ import math
 import pytest
 import torch
 
+from tests.helpers import RunIf
 from vla.inference.ensemble import TemporalEnsembler, ema_blend
 
 
@@ -166,7 +167,7 @@ def test_ema_blend_invalid_input(chunk: torch.Tensor, prior: torch.Tensor | None
         ema_blend(chunk, prior)
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@RunIf(cuda=True)
 def test_follows_the_input_device() -> None:
     chunks = _chunks(8)
     cpu, gpu = TemporalEnsembler(5), TemporalEnsembler(5)

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import torch
 
+from tests.helpers import RunIf
 from vla.models.encoders import build_encoder
-from vla.models.encoders.weights import MOBILENET_V2, weights_dir, weights_path
+from vla.models.encoders.weights import MOBILENET_V2, weights_path
 from vla.utils.io import sha256_of
 
 CFG = {
@@ -18,10 +19,7 @@ CFG = {
     "max_text_tokens": 8,
     "timm_kwargs": {"feature_layer": 17},
 }
-needs_weights = pytest.mark.skipif(
-    not (weights_dir() / MOBILENET_V2.name).is_file(),
-    reason="pretrained MobileNetV2 not installed (make install extracts it)",
-)
+needs_weights = RunIf(mobilenet_weights=True)
 
 
 @needs_weights
