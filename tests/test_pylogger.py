@@ -104,13 +104,13 @@ ENDINGS = [
 ]
 
 
-def _run(main, tmp_path: Path, raised: type[BaseException] | None) -> None:
+def _run(main, tmp_path: Path, raised: type[BaseException] | None, output_dir: Path | None) -> None:
     clock = iter([100.0, 162.5]).__next__  # started, ended
     if raised is None:
-        cli.run_cli(main, tmp_path, clock=clock, output_dir=lambda: tmp_path)
+        cli.run_cli(main, tmp_path, clock=clock, output_dir=lambda: output_dir)
         return
     with pytest.raises(raised):
-        cli.run_cli(main, tmp_path, clock=clock, output_dir=lambda: tmp_path)
+        cli.run_cli(main, tmp_path, clock=clock, output_dir=lambda: output_dir)
 
 
 @pytest.mark.parametrize(
@@ -122,7 +122,7 @@ def test_every_ending_logs_the_run_time_and_the_output_dir(
     rank(0)
     monkeypatch.setattr(sys, "argv", ["script.py"])
     caplog.set_level(logging.INFO)
-    _run(main, tmp_path, raised)
+    _run(main, tmp_path, raised, tmp_path)
     ending = [(r.levelno, r.getMessage()) for r in caplog.records if r.name == "vla.utils.cli"]
     assert ending == [(level, f"{outcome} after 62.5 s; output in {tmp_path}")]
 
@@ -136,7 +136,21 @@ def test_another_rank_logs_no_ending(
     rank(1)
     monkeypatch.setattr(sys, "argv", ["script.py"])
     caplog.set_level(logging.DEBUG)
-    _run(main, tmp_path, raised)
+    _run(main, tmp_path, raised, tmp_path)
+    assert [r.getMessage() for r in caplog.records if r.name == "vla.utils.cli"] == []
+
+
+@pytest.mark.parametrize(
+    ("main", "raised", "outcome", "level"), ENDINGS, ids=lambda v: getattr(v, "__name__", None)
+)
+def test_no_ending_where_no_job_started(
+    main, raised, outcome: str, level: int, tmp_path: Path, monkeypatch, rank, caplog
+) -> None:
+    """`--help`, `--cfg job` or a bad override: Hydra started no job, and said what it had to."""
+    rank(0)
+    monkeypatch.setattr(sys, "argv", ["script.py"])
+    caplog.set_level(logging.DEBUG)
+    _run(main, tmp_path, raised, None)
     assert [r.getMessage() for r in caplog.records if r.name == "vla.utils.cli"] == []
 
 

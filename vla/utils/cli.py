@@ -59,9 +59,10 @@ def hydra_output_dir() -> Path | None:
 
 
 def log_ending(outcome: str, seconds: float, output_dir: Path | None) -> None:
-    """One line for every ending: `finished`, `failed` or `interrupted`, the run time and the output."""
-    where = f"output in {output_dir}" if output_dir is not None else "no output directory"
-    log.log(LEVELS[outcome], f"{outcome} after {seconds:.1f} s; {where}")
+    """One line for every ending of a job: `finished`, `failed` or `interrupted`, the run time and the
+    output directory. Nothing where no job started (`--help`, `--cfg`, a bad override: Hydra said why)."""
+    if output_dir is not None:
+        log.log(LEVELS[outcome], f"{outcome} after {seconds:.1f} s; output in {output_dir}")
 
 
 def run_cli(
