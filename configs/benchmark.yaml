@@ -18,6 +18,8 @@ num_envs: 4                       # envs batched in one evaluation process
 train_overrides: []               # extra scripts/train.py overrides, e.g. [trainer.max_epochs=10]
 eval_overrides: []                # extra scripts/evaluate.py overrides
 meta_dir: null                    # where grid.json and invocations.json go (null: root); a grid on another grid's root names its own
+policy_source: train              # train: the grid trains its policies; remote: evaluate policies served elsewhere (`remote`)
+remote: null                      # policy_source=remote: {policy: ws://host:port} (`all`: the one shared policy)
 report_dir: ${root}/report        # results.md, its figures and a copy of the records
 report_only: false                # true: rewrite the report from the records on disk, run nothing
 perf: true                        # false: skip the Performance measurements (e.g. for a pilot)

@@ -112,7 +112,7 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
     if unknown:
         raise ValueError(f"benchmark only={unknown}: not among the grid's parts {list(cfg.parts)}")
     selected = {t for kind, part in cfg.parts.items() if not only or kind in only for t in part.tasks}
-    jobs = _training_jobs(cfg, python, selected)
+    jobs = _training_jobs(cfg, python, selected) if cfg.policy_source == "train" else []
     for kind, part in cfg.parts.items():
         if only and kind not in only:
             continue
@@ -121,10 +121,11 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
         ):
             out = root / kind / condition / f"seed{seed}" / f"noise{noise}"
             ckpt = block_checkpoint(cfg, seed, tasks[0] if policy else None, part)
+            address = cfg.remote_of(policy)
             argv = [
                 python,
                 str(ROOT / "scripts/evaluate.py"),
-                f"ckpt_path={ckpt}",
+                f"remote={address}" if address else f"ckpt_path={ckpt}",
                 f"output_dir={out}",
                 f"strategy={_hydra_value(part.strategies)}",
                 f"tasks={_hydra_value(tasks)}",
@@ -154,7 +155,10 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
                     f"train_{policy}_seed{seed}",
                 )
                 argv.append(f"metrics_file={metrics}")
-            jobs.append(Job(name, argv, out / metrics, after=[after], inputs=[ckpt], root=root))
+            trained = [] if address else [after]  # a served policy: no training to wait for, no file to read
+            jobs.append(
+                Job(name, argv, out / metrics, after=trained, inputs=[ckpt] * bool(trained), root=root)
+            )
     return jobs
 
 

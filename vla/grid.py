@@ -98,6 +98,11 @@ class BenchmarkConfig:
     # where grid.json and invocations.json go (default: root). A grid on another grid's root (its policies
     # and pilot records) keeps them apart, so that neither overwrites the other's registration or wall time
     meta_dir: str | None = None
+    # train: the grid trains its policies; remote: every evaluation drives a policy served elsewhere (issue
+    # #42): `remote` names each policy's websocket address ({policy: ws://...}, `all` for the one shared
+    # policy). No training then, one training seed (the served policy), no checkpoint sweep
+    policy_source: str = "train"
+    remote: dict[str, str] = field(default_factory=dict)
 
     @property
     def meta(self) -> Path:
@@ -165,6 +170,41 @@ class BenchmarkConfig:
             raise ValueError(f"benchmark launcher must be 'local' or 'slurm', got {self.launcher!r}")
         if self.jobs < 1 or self.num_envs < 1:
             raise ValueError(f"benchmark jobs and num_envs must be >= 1, got {self.jobs} and {self.num_envs}")
+        self.check_remote()
+
+    def check_remote(self) -> None:
+        """policy_source=remote: an address for every policy, one training seed, no checkpoint sweep."""
+        if self.policy_source not in ("train", "remote"):
+            raise ValueError(
+                f"benchmark policy_source must be 'train' or 'remote', got {self.policy_source!r}"
+            )
+        if self.policy_source == "train":
+            if self.remote:
+                raise ValueError("benchmark remote: addresses given, but policy_source is 'train'")
+            return
+        wanted = list(self.policies) or ["all"]
+        missing = [p for p in wanted if not str(self.remote.get(p, "")).startswith(("ws://", "wss://"))]
+        if missing:
+            raise ValueError(
+                f"benchmark remote: policy_source=remote needs a ws:// or wss:// address for {missing} "
+                f"(remote={self.remote}; `all` names the grid's one shared policy)"
+            )
+        if len(self.train_seeds) != 1:
+            raise ValueError(
+                f"benchmark policy_source=remote: the parts name training seeds {self.train_seeds}, but a "
+                "served policy is one policy: give every part one training seed"
+            )
+        swept = [name for name, part in self.parts.items() if part.checkpoint]
+        if swept:
+            raise ValueError(
+                f"benchmark parts {swept} sweep checkpoints, which a served policy does not have"
+            )
+
+    def remote_of(self, policy: str | None) -> str | None:
+        """The address of the served policy that `policy` names (None: the grid trains its policies)."""
+        if self.policy_source != "remote":
+            return None
+        return self.remote[policy or "all"]
 
     def check_published(self) -> None:
         """`published`: a source, and per policy group {fixed_h<N> | aac: a percentage}."""
@@ -232,6 +272,7 @@ def benchmark_config(cfg) -> BenchmarkConfig:
     keys += ("reference_grid",)
     optional = ("primary", "choices", "registration", "launcher", "slurm", "policies", "meta_dir")
     optional += ("policy_tasks", "checkpoint_band", "fixed_caps", "published", "unit_of_inference")
+    optional += ("policy_source", "remote")
     plain = {
         k: OmegaConf.to_container(cfg[k], resolve=True) if OmegaConf.is_config(cfg[k]) else cfg[k]
         for k in (*keys, *(k for k in optional if cfg.get(k) is not None))
