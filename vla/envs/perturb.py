@@ -26,14 +26,23 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from vla.utils.seeding import derive_seed
 
-if TYPE_CHECKING:
-    from vla.envs.robosuite_env import RobosuiteEnv
+
+class PerturbedEnv(Protocol):
+    """What a Perturber needs of the env it perturbs: the simulator (`env`), the task's facts (`spec`:
+    its object key) and how a raw observation becomes the env's own. RobosuiteEnv is one; nothing here
+    imports it, so the env imports this module and not the other way round."""
+
+    env: Any
+    spec: Any
+
+    def observe(self, raw: dict) -> dict[str, np.ndarray]: ...
+
 
 _NOMINAL_RANGES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # sampler -> (x_range, y_range)
 _FREE_JOINT = 0  # mujoco.mjtJoint.mjJNT_FREE
@@ -130,7 +139,7 @@ class Perturber:
         self.events: list[dict] = []
 
     # reset ------------------------------------------------------------------------------------------
-    def before_reset(self, env: RobosuiteEnv) -> None:
+    def before_reset(self, env: PerturbedEnv) -> None:
         """Set the placement ranges for the coming `env.reset(seed)` (restores them when the scale is 1).
 
         It also (re)starts the episode: events cleared, displacement re-armed, noise stream rewound."""
@@ -148,11 +157,11 @@ class Perturber:
             )
 
     # steps ------------------------------------------------------------------------------------------
-    def after_step(self, env: RobosuiteEnv, step: int, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def after_step(self, env: PerturbedEnv, step: int, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Displace the task object once, at the drawn step; returns the obs to use from here on.
 
         When it moves the object it returns fresh observations (`env.env._get_observations(force_update=True)`
-        through the wrapper's conversion); otherwise it returns `obs` itself. Position z and orientation are
+        through the env's `observe`); otherwise it returns `obs` itself. Position z and orientation are
         kept; the object's velocity is zeroed.
         """
         if not self.displace or self._displaced or step != self.displace_step:
@@ -185,7 +194,7 @@ class Perturber:
         raw.sim.data.set_joint_qvel(joint, np.zeros(6))
         raw.sim.forward()
         event["applied"] = True
-        return env._obs(raw._get_observations(force_update=True))
+        return env.observe(raw._get_observations(force_update=True))
 
     def noisy(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """A copy of `obs` with N(0, obs_noise_std) added to low-dim float arrays; images pass unchanged."""

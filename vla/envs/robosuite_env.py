@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vla.envs.base import checked_action, make_gl_current, render_video_frame
+from vla.envs.perturb import PerturbationConfig, Perturber
 from vla.envs.rendering import check_offscreen_gl, configure_gl
 from vla.envs.tasks import get_task
 
@@ -70,7 +71,6 @@ class RobosuiteEnv:
 
     def set_perturbation(self, cfg) -> None:
         """Perturb the next episodes (vla.envs.perturb.PerturbationConfig or its fields; None = nominal)."""
-        from vla.envs.perturb import PerturbationConfig
         from vla.utils.config import build_dataclass
 
         self.perturb_cfg = None if cfg is None else build_dataclass(PerturbationConfig, cfg, "perturbation")
@@ -93,8 +93,6 @@ class RobosuiteEnv:
         return self.spec.instruction
 
     def reset(self, seed: int, options: dict | None = None) -> dict[str, np.ndarray]:
-        from vla.envs.perturb import Perturber
-
         if options:
             raise ValueError(
                 f"{self.cfg.task}: reset takes no options {sorted(options)} (a robosuite task starts from its seed)"
@@ -110,7 +108,7 @@ class RobosuiteEnv:
         self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
         self.steps = 0
         make_gl_current(self.env.sim)
-        return self.perturber.noisy(self._obs(self.env.reset()))
+        return self.perturber.noisy(self.observe(self.env.reset()))
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
         """Returns (obs, reward, done, info); done when the task succeeds or the horizon is reached."""
@@ -121,7 +119,7 @@ class RobosuiteEnv:
         success = self.is_success()
         truncated = self.steps >= self.cfg.max_steps
         info = {"success": success, "truncated": truncated}
-        obs = self._obs(obs)
+        obs = self.observe(obs)
         if self.perturber is not None:
             obs = self.perturber.noisy(self.perturber.after_step(self, self.steps, obs))
             if success or truncated:
@@ -138,7 +136,8 @@ class RobosuiteEnv:
     def get_state(self) -> np.ndarray:
         return np.asarray(self.env.sim.get_state().flatten())
 
-    def _obs(self, obs: dict) -> dict[str, np.ndarray]:
+    def observe(self, obs: dict) -> dict[str, np.ndarray]:
+        """A raw robosuite observation as ours (arrays); what a Perturber asks of an env (PerturbedEnv)."""
         out = {k: np.asarray(v) for k, v in obs.items()}
         return out
 
