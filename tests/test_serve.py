@@ -8,7 +8,7 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
-from tests.helpers import tiny_flow_policy
+from tests.helpers import tiny_flow_policy, untrained
 from vla.deploy.server import PolicyServer, ServeConfig
 from vla.deploy.session import Session
 from vla.deploy.wire import packb, unpackb
@@ -365,7 +365,7 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
         DataSpec({"robot0_eef_pos": 3}, 7),
     )
     policy.fit_normalizers(torch.randn(50, 3), torch.rand(50, 7) * 0.2 - 0.1)
-    policy.eval()
+    untrained(policy).eval()  # its random chunks stay inside the bounds the server holds replies to
     cfg, steps = EnvConfig(task="Lift", horizon=40, cameras=["agentview"], image_size=32), 12
 
     class Recording:
