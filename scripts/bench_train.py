@@ -1,10 +1,17 @@
-"""Training throughput with and without the frozen-feature cache.
+"""Training throughput: the frozen-feature cache on pixels, or the DiT head's step on LIBERO's shapes.
 
     python scripts/bench_train.py [--encoder timm_minilm] [--demos 4] [--steps 30]
+    python scripts/bench_train.py --libero libero_goal [--model groot_small] [--steps 10]
 
-Collects (once) a few Lift demos with camera images, then trains the GR00T-style head for a few
-steps twice: reading cached encoder features, and encoding frames on the fly. Prints samples/s of
-each (after warm-up; the one-off cache build is timed separately) and, last, a JSON line.
+The first collects (once) a few Lift demos with camera images, then trains the GR00T-style head for a
+few steps twice: reading cached encoder features, and encoding frames on the fly. It prints samples/s
+of each (after warm-up; the one-off cache build is timed separately) and, last, a JSON line.
+
+With --libero, no env runs: the head of configs/model/<model>.yaml trains on synthetic batches shaped
+like that suite's low-dim recipe (its state width, 24 cached MiniLM tokens per instruction, 10
+instructions, horizon 16, 7-D actions), one variant at a time, at 1 and 2 threads: before and after
+each change (distinct instruction rows, the SDPA backend, torch.compile), then batch sizes. It prints a
+Markdown table and, last, a JSON line.
 """
 
 from __future__ import annotations
@@ -51,7 +58,12 @@ def main() -> None:
         "--encoder-size", type=int, default=None, help="the encoder's input size (default: its config's)"
     )
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--libero", default=None, help="a LIBERO suite: time the head's step on its shapes")
+    parser.add_argument("--model", default="groot_small", help="with --libero: configs/model/<name>.yaml")
     args = parser.parse_args()
+    if args.libero:
+        head_table(args.libero, args.model, args.steps)
+        return
     torch.set_num_threads(args.threads)
 
     from vla.data.collect import CollectConfig, collect_demos
@@ -115,6 +127,60 @@ def main() -> None:
                 "on_the_fly_samples_per_s": round(rates["on_the_fly"], 2),
                 "ratio": round(ratio, 2),
             }
+        )
+    )
+
+
+def head_table(suite: str, model: str, steps: int) -> None:
+    from vla.envs.libero import suite_layout
+    from vla.eval.train_bench import BatchShape, Variant, run_variant
+
+    head = yaml.safe_load((ROOT / "configs/model" / f"{model}.yaml").read_text())["policy"]["head"]
+    state_dim = 3 + 3 + 2 + suite_layout(suite).dim  # eef pos, eef axis-angle, gripper, object-state
+    head["max_state_dim"] = max(head.get("max_state_dim", 64), state_dim)
+    shape = BatchShape(state_dim=state_dim)
+    variants = [
+        *(
+            Variant(f"before: every row through the VL adapter ({n} thr)", n, distinct_rows=False)
+            for n in (1, 2)
+        ),
+        *(Variant(f"distinct instruction rows ({n} thr)", n) for n in (1, 2)),
+        *(Variant(f"distinct rows, SDPA math backend ({n} thr)", n, sdpa="math") for n in (1, 2)),
+        *(Variant(f"distinct rows, torch.compile ({n} thr)", n, compile=True) for n in (1, 2)),
+        *(Variant(f"distinct rows, batch {b} (2 thr)", 2, batch=b) for b in (64, 128, 512)),
+    ]
+    print(
+        f"{model} head on {suite}'s shapes: state {state_dim}, {shape.tokens} tokens x {shape.token_dim}, "
+        f"{shape.instructions} instructions, horizon {shape.horizon}; {steps} timed steps after 3"
+    )
+    print("| variant | batch | steps/s | samples/s | first step (s) |")
+    print("|---|---|---|---|---|")
+    rows = []
+    for variant in variants:
+        try:
+            timing = run_variant(variant, head, shape, steps)
+        except Exception as err:  # a variant this torch or machine cannot run (e.g. no compiler for compile)
+            print(f"| {variant.name} | {variant.batch} | failed: {type(err).__name__}: {str(err)[:80]} | | |")
+            rows.append({"variant": variant.name, "error": f"{type(err).__name__}: {err}"[:300]})
+            continue
+        print(
+            f"| {variant.name} | {variant.batch} | {timing.steps_per_s:.2f} | {timing.samples_per_s:.0f} "
+            f"| {timing.first_step_s:.1f} |",
+            flush=True,
+        )
+        rows.append(
+            {
+                "variant": variant.name,
+                "threads": variant.threads,
+                "batch": variant.batch,
+                "steps_per_s": round(timing.steps_per_s, 3),
+                "samples_per_s": round(timing.samples_per_s, 1),
+                "first_step_s": round(timing.first_step_s, 2),
+            }
+        )
+    print(
+        json.dumps(
+            {"suite": suite, "model": model, "state_dim": state_dim, "torch": torch.__version__, "rows": rows}
         )
     )
 

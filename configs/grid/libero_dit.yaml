@@ -22,9 +22,11 @@ perf: false
 fixed_caps: true
 checkpoint_band: [0.0, 1.0]
 train_overrides: [callbacks.rollout_eval=null]
+# the state is wider than groot_small's max_state_dim (64, GR00T's own): proprioception 8 + object-state
+# 81 (spatial) or 121 (object), so each policy pads to its own width's next multiple of 32
 policies:
-  libero_spatial: [experiment=libero_spatial, model=groot_small]
-  libero_object: [experiment=libero_object, model=groot_small]
+  libero_spatial: [experiment=libero_spatial, model=groot_small, model.policy.head.max_state_dim=96]
+  libero_object: [experiment=libero_object, model=groot_small, model.policy.head.max_state_dim=160]
 policy_tasks:
   libero_spatial: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
   libero_object: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]

@@ -82,6 +82,26 @@ class HeadContext(NamedTuple):
     embodiment: Tensor  # [B]
 
 
+def distinct_rows(tokens: Tensor, mask: Tensor | None) -> tuple[Tensor, Tensor | None, Tensor | None]:
+    """The distinct rows of a batch's VL tokens (and masks), and each row's index among them; `None` for
+    the index when no row repeats.
+
+    Cached instruction tokens repeat across a batch: a low-dim LIBERO batch of 256 frames holds at most
+    its suite's 10 instructions. The adapter and the cross-attention keys and values then run once per
+    instruction instead of once per frame. The rows are compared exactly, so the result is the same
+    computation (up to the last bits that a matmul's batch size may change).
+    """
+    flat = tokens.flatten(1)
+    if mask is not None:
+        flat = torch.cat([flat, mask.to(flat.dtype)], dim=1)
+    unique, rows = torch.unique(flat, dim=0, return_inverse=True)
+    if len(unique) == len(flat):
+        return tokens, mask, None
+    first = torch.full((len(unique),), len(flat), dtype=torch.long, device=rows.device)
+    first.scatter_reduce_(0, rows, torch.arange(len(flat), device=rows.device), reduce="amin")
+    return tokens[first], None if mask is None else mask[first], rows
+
+
 class ActionEncoder(nn.Module):
     """W1 on actions, concatenated with the sinusoidal flow-timestep encoding, then W2 (swish) and W3."""
 
@@ -103,11 +123,15 @@ class GrootActionHead(nn.Module):
         self, cfg: GrootHeadConfig, state_dim: int, vl_dim: int | None, horizon: int, action_dim: int
     ) -> None:
         super().__init__()
-        if state_dim > cfg.max_state_dim or action_dim > cfg.max_action_dim:
-            raise ValueError(
-                f"state dim {state_dim} / action dim {action_dim} exceed the head's max_state_dim="
-                f"{cfg.max_state_dim} / max_action_dim={cfg.max_action_dim}"
-            )
+        for name, dim, maximum in (
+            ("state", state_dim, cfg.max_state_dim),
+            ("action", action_dim, cfg.max_action_dim),
+        ):
+            if dim > maximum:
+                raise ValueError(
+                    f"the data's {name} is {dim} wide, more than the head's max_{name}_dim={maximum}: "
+                    f"set model.policy.head.max_{name}_dim to {dim} or more"
+                )
         if horizon + cfg.num_future_tokens + 1 > cfg.max_seq_len:
             raise ValueError(f"horizon {horizon} + future tokens exceed max_seq_len={cfg.max_seq_len}")
         d, e = cfg.hidden_dim, cfg.num_embodiments
@@ -154,9 +178,12 @@ class GrootActionHead(nn.Module):
         embodiment = (
             torch.zeros(batch, dtype=torch.long, device=state.device) if embodiment is None else embodiment
         )
+        rows = None
         if self.vl_proj is not None:
             if vl_tokens is None:
                 raise ValueError("this head was built with a VL encoder: vl_tokens [B, T, C] are required")
+            if self.training:
+                vl_tokens, vl_mask, rows = distinct_rows(vl_tokens, vl_mask)
             vl = self.vl_proj(vl_tokens.to(self.vl_proj.weight.dtype))
             if self.vl_positions is not None:
                 if vl.shape[1] > self.vl_positions.shape[1]:
@@ -171,6 +198,9 @@ class GrootActionHead(nn.Module):
         for block in self.vl_adapter:
             vl = block(vl, vl_mask)
         kv = [block.attn.project_kv(vl) if block.cross else None for block in self.blocks]
+        if rows is not None:  # back to one row per observation (the gradient sums over the repeats)
+            kv = [None if pair is None else (pair[0][rows], pair[1][rows]) for pair in kv]
+            vl_mask = None if vl_mask is None else vl_mask[rows]
         state_tok = self.state_encoder(
             F.pad(state, (0, self.cfg.max_state_dim - state.shape[-1]))[:, None], embodiment
         )
