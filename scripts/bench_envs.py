@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from vla.envs import EnvConfig
+from vla.envs.config import EnvConfig, env_config
 from vla.envs.vector import make_envs
 
 
@@ -51,7 +51,9 @@ def main() -> None:
         ("no cameras", []),
         (f"{args.cameras} @ {args.image_size}px", args.cameras.split(",")),
     ):
-        cfg = EnvConfig(task=args.task, cameras=cameras, image_size=args.image_size, horizon=10_000)
+        cfg = env_config(
+            {"task": args.task, "cameras": cameras, "image_size": args.image_size, "horizon": 10_000}
+        )
         for workers in (1, 2):
             sps = steps_per_second(cfg, workers, subprocess=workers > 1, steps=args.steps)
             rows.append({"obs": label, "workers": workers, "steps_per_s": round(sps, 1)})

@@ -16,12 +16,12 @@ import numpy as np
 
 from vla.data.collect import run_expert_episode
 from vla.data.experts import EXPERTS
+from vla.envs.config import env_config
 from vla.envs.make import make_env
-from vla.envs.robosuite_env import EnvConfig
 
 
 def check_task(task: str, episodes: int, seed: int) -> dict:
-    env = make_env(EnvConfig(task=task))
+    env = make_env(env_config({"task": task}))  # the kind that has the task
     results = []
     for i in range(episodes):
         success, episode = run_expert_episode(env, task, seed=i, expert_seed=seed * 1000 + i)

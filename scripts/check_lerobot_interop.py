@@ -298,7 +298,7 @@ def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict, dict]:
     engine) on the served policy, one env (one row a request, as one robot sends), every observation,
     executed action and replan seed recorded; the file, the outcomes and the wire's times."""
     from vla.deploy.remote import RemoteSampler
-    from vla.envs import EnvConfig
+    from vla.envs import RobosuiteConfig
     from vla.eval.rollout import RolloutRunner, episode_seeds
     from vla.inference.strategies import FixedChunk
 
@@ -322,7 +322,7 @@ def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict, dict]:
             return actions
 
     seeds = episode_seeds("Lift", PARITY_EPISODES, 0)
-    runner = RolloutRunner(EnvConfig(task="Lift"), num_envs=1)
+    runner = RolloutRunner(RobosuiteConfig(task="Lift"), num_envs=1)
     strategy = RecordedFixed(h=h, name="fixed")
     with RemoteSampler(url) as remote:
         try:

@@ -18,6 +18,7 @@ from omegaconf import DictConfig
 
 from vla.data.collect import CollectConfig, collect_demos
 from vla.envs import get_task
+from vla.envs.config import env_config, for_task
 from vla.utils.cli import run_cli
 from vla.utils.config import build_dataclass, to_plain
 
@@ -40,12 +41,13 @@ def build_configs(cfg: DictConfig) -> list[CollectConfig]:
     if not tasks:
         raise ValueError("config 'collect.tasks' is empty: list task names, or null for env.task")
     configs = []
+    base = env_config(cfg.env, "env")
     for task in tasks:
         get_task(task)  # a clear error for an unknown name
         task_cfg = copy.deepcopy(cfg)
-        task_cfg.env.task = task
+        task_cfg.env.task = task  # out_path resolves with it
         plain = {key: to_plain(task_cfg[key]) for key in COLLECT_KEYS}
-        plain["env"] = to_plain(task_cfg.env)
+        plain["env"] = for_task(base, task).to_dict()  # a `tasks` entry may be another kind's
         configs.append(build_dataclass(CollectConfig, plain, "collect"))
     paths = [str(Path(c.out_path).resolve()) for c in configs]
     if len(set(paths)) != len(paths):

@@ -16,9 +16,9 @@ import json
 import numpy as np
 
 from vla.deploy.runner import AsyncRunner, bounds_from_metadata
+from vla.envs.config import env_config
 from vla.envs.initial_states import episode_seeds
 from vla.envs.make import make_env
-from vla.envs.robosuite_env import EnvConfig
 
 
 def main() -> None:
@@ -39,7 +39,7 @@ def main() -> None:
 
     client = WebsocketClientPolicy(host=args.host, port=args.port, api_key=args.api_key)
     meta = client.get_server_metadata()
-    env = make_env(EnvConfig(task=args.task, horizon=args.horizon))
+    env = make_env(env_config({"task": args.task, "horizon": args.horizon}))  # the task's kind
     runner = AsyncRunner(
         client.infer, list(meta["state_keys"]), args.hz, action_bounds=bounds_from_metadata(meta)
     )

@@ -86,6 +86,7 @@ def test_subprocess_workers_match_in_process_and_survive_a_crash() -> None:
             (r.seed, r.length, r.success) for r in expected
         ]
         envs: SubprocEnvs = workers.envs
+        assert envs.instruction == workers.instruction == "lift the red cube"  # as the workers' envs say
         obs_a = envs.reset(0, 123)
         envs.procs[1].kill()  # a crashed worker: its episode becomes an error, then it is replaced
         results = envs.step([0, 1], np.zeros((2, 7)))

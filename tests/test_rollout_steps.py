@@ -24,7 +24,10 @@ MAX_FUNCTION_LINES = 60
 
 class ScriptedEnvs:
     """A vector env whose episode with seed s lasts s % 5 + 2 steps and succeeds for even s; env
-    `dies` reports a dead worker on its first step, `deaths` times. Logs every reset."""
+    `dies` reports a dead worker on its first step, `deaths` times. Logs every reset. Its instruction is
+    its own, not the Lift table's that its config names."""
+
+    instruction = "stack the scripted blocks"
 
     def __init__(self, num_envs: int, dies: int | None = None, deaths: int = 0) -> None:
         self.num_envs, self.dies, self.deaths = num_envs, dies, deaths
@@ -58,7 +61,7 @@ class ZeroPolicy:
     horizon, action_dim, training = 4, 7, False
 
     def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None):
-        assert obs["instruction"] == [obs["instruction"][0]] * len(obs["x"])
+        assert obs["instruction"] == [ScriptedEnvs.instruction] * len(obs["x"])  # the env's, every row
         raw = torch.zeros(len(obs["x"]), num_samples, self.horizon, 7, dtype=torch.float64)
         return ChunkSamples(raw, raw.clone())
 

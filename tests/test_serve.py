@@ -294,8 +294,8 @@ def test_five_seeded_lift_episodes_through_openpi_client_equal_the_in_process_ru
     outcomes (success, length, replans) of the same episodes rolled out in process."""
     from tests.helpers import ScriptedLiftPolicy
     from vla.deploy.runner import AsyncRunner
+    from vla.envs import EnvConfig, RobosuiteEnv
     from vla.envs.initial_states import episode_seeds
-    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
     from vla.eval.rollout import RolloutRunner
 
     class Float32Scripted(ScriptedLiftPolicy):  # sees what a served policy sees: float32 observations
@@ -353,7 +353,7 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
     import torch
 
     from vla.deploy.runner import AsyncRunner
-    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+    from vla.envs import EnvConfig, RobosuiteEnv
     from vla.types import DataSpec
 
     torch.manual_seed(0)

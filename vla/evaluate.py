@@ -16,7 +16,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from vla.checkpoint import policy_fingerprint
 from vla.deploy.remote import RemoteSampler, check_url
-from vla.envs import EnvConfig
+from vla.envs.config import env_config, for_task, identity
 from vla.eval.evaluation import StrategyEvaluator, check_num_envs, flatten_metrics
 from vla.eval.records import DESCRIPTION, write_description
 from vla.inference.sampler import SamplerInfo
@@ -24,7 +24,7 @@ from vla.pretrained import load_any
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.utils.build import build  # also registers the config resolvers
-from vla.utils.config import build_dataclass, positive_int
+from vla.utils.config import positive_int
 from vla.utils.io import OutputExistsError, atomic_path, check_output_target, claim_output_dir, inside
 from vla.utils.pylogger import get_logger
 
@@ -36,7 +36,8 @@ KIND = "evaluation"  # the output marker's kind of an evaluate.py folder
 def evaluation_key(cfg: DictConfig, remote: dict | None = None) -> str:
     """Same checkpoint (path and contents), strategies, tasks, episodes and seed -> same key: safe to
     resume, also from records carried to a fresh clone whose checkpoint was retrained to the same weights.
-    A remote policy is named by `remote` instead: its address and the policy its server announces."""
+    A remote policy is named by `remote` instead: its address and the policy its server announces. The env
+    node counts without its `kind` (`vla.envs.config.identity`): keys made before kinds existed still hold."""
     if remote is not None:
         policy: list = ["remote", json.loads(json.dumps(remote, sort_keys=True, default=str))]
     else:
@@ -45,7 +46,7 @@ def evaluation_key(cfg: DictConfig, remote: dict | None = None) -> str:
     desc = {
         "ckpt": policy,
         "strategies": OmegaConf.to_container(cfg.strategies, resolve=True),
-        "env": OmegaConf.to_container(cfg.env, resolve=True),
+        "env": identity(OmegaConf.to_container(cfg.env, resolve=True)),
         "tasks": OmegaConf.to_container(cfg.tasks, resolve=True) if cfg.get("tasks") else None,
         "perturbation": perturbation_of(cfg),
         "episodes": cfg.num_episodes,
@@ -191,12 +192,12 @@ def _evaluate(cfg: DictConfig, remote: RemoteSampler | None, start: float) -> di
             cfg.weak_checkpoint = None
     else:
         policy = load_any(cfg.ckpt_path).to(cfg.get("device", "cpu"))  # a .ckpt or a pretrained directory
-    base = build_dataclass(EnvConfig, build(cfg.env, "env"), "env")
+    base = env_config(cfg.env, "env")
     if cfg.get("horizon") is not None:  # 0 is an error, never "unset"
         base = dataclasses.replace(base, horizon=positive_int(cfg.horizon, "horizon"))
     caps = horizons_of(cfg)
     env_cfgs = [
-        dataclasses.replace(base, task=t, horizon=caps.get(t, base.horizon))
+        dataclasses.replace(for_task(base, t), horizon=caps.get(t, base.horizon))
         for t in (cfg.get("tasks") or [base.task])
     ]
     strategies = {name: build(node, f"strategies.{name}") for name, node in cfg.strategies.items()}

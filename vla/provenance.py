@@ -99,6 +99,7 @@ def _collect_config(node, task: str, num_demos: int, out_path: str | None):
     from omegaconf import OmegaConf
 
     from vla.data.collect import CollectConfig
+    from vla.envs.config import env_config, for_task
     from vla.utils.config import build_dataclass
 
     names = [f.name for f in dataclasses.fields(CollectConfig) if f.name in node]
@@ -106,7 +107,7 @@ def _collect_config(node, task: str, num_demos: int, out_path: str | None):
         k: OmegaConf.to_container(node[k], resolve=True) if OmegaConf.is_config(node[k]) else node[k]
         for k in names
     }
-    plain["env"] = {**plain.get("env", {}), "task": task}
+    plain["env"] = for_task(env_config(plain.get("env"), "env"), task).to_dict()
     plain |= {"num_demos": num_demos, **({"out_path": out_path} if out_path is not None else {})}
     return build_dataclass(CollectConfig, plain, "collect")
 

@@ -10,6 +10,7 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 from vla.checkpoint import read_checkpoint
+from vla.envs.config import identity
 from vla.utils.build import build
 from vla.utils.io import atomic_path
 from vla.utils.pylogger import get_logger
@@ -48,12 +49,17 @@ def resolve_ckpt_path(ckpt_path: str | None, cfg: DictConfig) -> str | None:
 
 
 def _run_identity(node: DictConfig) -> dict:
-    return {
+    """The run's seed, env, data and model; the env without its `kind`, which its task implies, so that a
+    run saved before env kinds existed matches the same config now."""
+    found = {
         k: OmegaConf.to_container(node[k], resolve=False)
         if isinstance(node.get(k), DictConfig)
         else node.get(k)
         for k in RUN_IDENTITY_KEYS
     }
+    if isinstance(found["env"], dict):
+        found["env"] = identity(found["env"])
+    return found
 
 
 def _matching_last_checkpoint(cfg: DictConfig) -> str:

@@ -1,5 +1,6 @@
 # robosuite Lift, low-dimensional observations (no cameras: no rendering cost).
 _target_: vla.envs.EnvConfig
+kind: robosuite          # vla.envs.config.RobosuiteConfig: env.task must be one of its tasks
 task: Lift
 robot: Panda
 controller: BASIC

@@ -10,7 +10,7 @@ from vla.data.experts import EXPERTS, ExpertNoise, make_expert
 from vla.data.experts.base import CLOSE, OPEN
 from vla.data.experts.geometry import nearest_yaw, top_down
 from vla.data.experts.phases import PhasedExpert
-from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+from vla.envs import EnvConfig, RobosuiteEnv
 
 TASKS = ["Stack", "PickPlaceCan", "Door", "NutAssemblyRound"]
 # Stack in make test; the other experts' episodes (10-15 s each) in the slow tier

@@ -20,9 +20,9 @@ from vla.data.experts.libero_goal_places import FreeSpot
 from vla.data.experts.libero_goal_push import Push
 from vla.data.experts.libero_goal_scene import opened_drawer_boxes, position
 from vla.data.experts.libero_goal_slope import LayOnSlope, axis_rotation, slope_frame
+from vla.envs import EnvConfig
 from vla.envs.libero import LiberoEnv, task_goal
 from vla.envs.libero_tasks import LIBERO_TASKS, WAIT_STEPS, suite_tasks
-from vla.envs.robosuite_env import EnvConfig
 
 pytestmark = RunIf(libero=True)
 

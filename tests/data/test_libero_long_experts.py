@@ -16,10 +16,10 @@ from vla.data.experts.libero_long_geometry import HAND_POINTS, Solids, hand_fron
 from vla.data.experts.libero_long_microwave import IntoMicrowave, SwingDoor
 from vla.data.experts.libero_long_pick import PickPlace
 from vla.data.experts.libero_long_scene import category
+from vla.envs import EnvConfig
 from vla.envs.libero import LiberoEnv
 from vla.envs.libero_bddl import Predicate
 from vla.envs.libero_tasks import WAIT_STEPS, suite_tasks
-from vla.envs.robosuite_env import EnvConfig
 
 pytestmark = RunIf(libero=True)
 

@@ -13,7 +13,7 @@ def test_vla_lift_passes_gymnasiums_env_checker_and_resets_like_our_env() -> Non
     from gymnasium.utils.env_checker import check_env
 
     import vla  # noqa: F401  (registers vla/<Task>-v0)
-    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+    from vla.envs import EnvConfig, RobosuiteEnv
 
     env = gymnasium.make("vla/Lift-v0")
     check_env(env.unwrapped, skip_render_check=True)

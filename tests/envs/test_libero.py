@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from tests.helpers import RunIf
+from vla.envs import EnvConfig
 from vla.envs.libero import LiberoEnv, matches_official, official_states, read_init_states
 from vla.envs.libero_tasks import LIBERO_TASKS, SUITE_CAPS, WAIT_STEPS, official_seed
-from vla.envs.robosuite_env import EnvConfig
 
 pytestmark = RunIf(libero=True)
 
@@ -113,7 +113,7 @@ def test_each_import_time_patch_is_needed(patch: str, task: str, tmp_path: Path)
         setup.setup_libero({patch}=False)
         setup.setup_libero = lambda *args, **kwargs: None  # the env's own call must not patch it back
         from vla.envs.libero import LiberoEnv
-        from vla.envs.robosuite_env import EnvConfig
+        from vla.envs import EnvConfig
         LiberoEnv(EnvConfig(task={task!r})).reset(-1)
         print("BUILT")
         """

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.helpers import RunIf
+from vla.envs import EnvConfig
 from vla.envs.determinism import (
     Row,
     Start,
@@ -21,7 +22,6 @@ from vla.envs.determinism import (
 )
 from vla.envs.libero_tasks import LIBERO_TASKS, is_libero
 from vla.envs.make import make_env
-from vla.envs.robosuite_env import EnvConfig
 from vla.envs.tasks import TASKS
 
 ROBOSUITE_TASKS = [name for name in TASKS if not is_libero(name)]

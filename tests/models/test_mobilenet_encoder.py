@@ -57,7 +57,7 @@ def test_missing_or_tampered_weights_name_the_install_step(tmp_path, monkeypatch
 
 @needs_weights
 def test_features_of_two_scenes_are_further_apart_than_pixel_noise() -> None:
-    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+    from vla.envs import EnvConfig, RobosuiteEnv
 
     env = RobosuiteEnv(EnvConfig(task="Lift", cameras=["agentview"], image_size=96))
     scenes = []

@@ -19,12 +19,12 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 
-from vla.envs import EnvConfig
+from vla.envs.config import EnvConfig, env_config, for_task
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics, merge_shards
 from vla.eval.records import write_description
 from vla.inference.base import RolloutStrategy
 from vla.report.artifacts import write_evaluation_artifacts
-from vla.utils.config import build_dataclass, positive_int
+from vla.utils.config import positive_int
 
 
 class RolloutEvalCallback(L.Callback):
@@ -51,13 +51,13 @@ class RolloutEvalCallback(L.Callback):
         output_dir: str | None = None,
     ) -> None:
         super().__init__()
-        base = build_dataclass(EnvConfig, env, "callbacks.rollout_eval.env")
+        base = env_config(env, "callbacks.rollout_eval.env")
         if horizon is not None:  # a rollout cap of its own, without touching the env used for demos
             base = dataclasses.replace(base, horizon=horizon)
         if video_episodes:  # film the first episodes of each strategy (renders only those frames)
             base = dataclasses.replace(base, video_camera=video_camera)
         self.video_episodes = video_episodes
-        self.env_cfgs = [dataclasses.replace(base, task=t) for t in (tasks or [base.task])]
+        self.env_cfgs = [for_task(base, t, "callbacks.rollout_eval.tasks") for t in (tasks or [base.task])]
         if not strategies:
             raise ValueError("callbacks.rollout_eval.strategies is empty: select at least one strategy=...")
         for what, name in (("reference", reference), ("checkpoint_strategy", checkpoint_strategy)):

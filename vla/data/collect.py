@@ -35,8 +35,8 @@ from vla.data.hdf5 import (
     write_dataset,
     write_episode_file,
 )
-from vla.envs import EnvConfig, RobosuiteEnv
-from vla.envs.libero_tasks import is_libero
+from vla.envs.base import Env
+from vla.envs.config import EnvConfig, env_config
 from vla.envs.make import make_env
 from vla.envs.robosuite_env import env_args
 from vla.utils.cli import ReportedInterrupt
@@ -62,7 +62,7 @@ class CollectConfig:
     mix_versions: bool = False  # resume from shards of another code version or config (each one named)
 
     def __post_init__(self) -> None:
-        self.env = build_dataclass(EnvConfig, self.env, "collect.env")
+        self.env = env_config(self.env, "collect.env")
         self.noise = build_dataclass(ExpertNoise, self.noise, "collect.noise")
         if self.num_demos < 1:
             raise ValueError(f"CollectConfig.num_demos must be >= 1, got {self.num_demos}")
@@ -101,15 +101,12 @@ def expert_version(task: str) -> str:
 
 
 def env_version(env: EnvConfig) -> str:
-    """The env's code: its class's modules within vla.envs and the simulators' installed versions."""
-    if is_libero(env.task):
-        from vla.envs.libero import LiberoEnv
-
-        cls, simulators = LiberoEnv, ("robosuite", "mujoco", "libero")
-    else:
-        cls, simulators = RobosuiteEnv, ("robosuite", "mujoco")
-    classes = [c for c in cls.__mro__ if c.__module__.startswith("vla.")]
-    return source_version([*module_closure(classes, "vla.envs"), *classes], simulators)
+    """The env's code: its class's modules within vla.envs, its kind's config and task facts (the modules
+    of their classes, not all they import: the config module makes every kind), and the installed versions
+    of the kind's simulators."""
+    classes = [c for c in env.env_class().__mro__ if c.__module__.startswith("vla.")]
+    facts = [type(env), type(env.facts)]
+    return source_version([*module_closure(classes, "vla.envs"), *classes, *facts], env.simulators)
 
 
 def collection_version(env: EnvConfig) -> str:
@@ -138,7 +135,7 @@ def _init_pool_worker(cfg: CollectConfig, identity: dict[str, str]) -> None:
 
 
 def run_expert_episode(
-    env: RobosuiteEnv,
+    env: Env,
     task: str,
     seed: int,
     noise: ExpertNoise | None = None,

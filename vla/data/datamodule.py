@@ -13,6 +13,7 @@ from torch.utils.data import DataLoader
 from vla.data.chunks import ChunkDataset
 from vla.data.collect import CollectConfig, collect_demos
 from vla.data.hdf5 import Episode, count_demos, read_dataset
+from vla.envs.config import for_task
 from vla.types import DataSpec
 from vla.utils.config import build_dataclass
 from vla.utils.pylogger import get_logger
@@ -110,7 +111,7 @@ class DemoDataModule(L.LightningDataModule):
                 )
             collect = dataclasses.replace(cfg.collect, num_demos=cfg.num_demos, out_path=path)
             if task is not None:
-                collect = dataclasses.replace(collect, env=dataclasses.replace(collect.env, task=task))
+                collect = dataclasses.replace(collect, env=for_task(collect.env, task, "data.tasks"))
             result = collect_demos(collect)
             log.info(
                 f"collected {result.num_demos} demos ({result.num_failed} failed attempts, "

@@ -1,4 +1,5 @@
-"""robosuite environments: one wrapped env, task facts, rendering set-up.
+"""Env kinds (robosuite, LIBERO) behind one interface: their configs registered by name, the envs, task
+facts, rendering set-up.
 
 The exports load on first use (PEP 562): `import vla` configures GL through `vla.envs.rendering`, and
 that must not import robosuite, so reading records or writing a report stays free of the simulator."""
@@ -9,17 +10,30 @@ import importlib
 from typing import TYPE_CHECKING
 
 _EXPORTS = {
-    "EnvConfig": "vla.envs.robosuite_env",
+    "EnvConfig": "vla.envs.config",
+    "LiberoConfig": "vla.envs.config",
+    "RobosuiteConfig": "vla.envs.config",
+    "env_config": "vla.envs.config",
     "RobosuiteEnv": "vla.envs.robosuite_env",
     "TASKS": "vla.envs.tasks",
     "TaskSpec": "vla.envs.tasks",
     "get_task": "vla.envs.tasks",
 }
 
-__all__ = ["TASKS", "EnvConfig", "RobosuiteEnv", "TaskSpec", "get_task"]
+__all__ = [
+    "TASKS",
+    "EnvConfig",
+    "LiberoConfig",
+    "RobosuiteConfig",
+    "RobosuiteEnv",
+    "TaskSpec",
+    "env_config",
+    "get_task",
+]
 
 if TYPE_CHECKING:
-    from vla.envs.robosuite_env import EnvConfig, RobosuiteEnv
+    from vla.envs.config import EnvConfig, LiberoConfig, RobosuiteConfig, env_config
+    from vla.envs.robosuite_env import RobosuiteEnv
     from vla.envs.tasks import TASKS, TaskSpec, get_task
 
 

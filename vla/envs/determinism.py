@@ -130,12 +130,11 @@ def official_starts(task: str, count: int, reverse: bool = False) -> dict[int, S
     """Official init states 0..count-1 of a LIBERO task in one fresh env, each reset right after the one
     before: the order a worker meets them in (`vla.eval.rollout` hands a worker the next seed of the
     list when its episode ends), keyed by the episode seed; `reverse` resets them count-1..0 instead."""
-    from vla.envs.libero import LiberoEnv
+    from vla.envs.config import LiberoConfig
     from vla.envs.libero_tasks import official_seed
-    from vla.envs.robosuite_env import EnvConfig
 
     seeds = [official_seed(i) for i in range(count)]
-    env = LiberoEnv(EnvConfig(task=task))
+    env = LiberoConfig(task=task).make()
     try:
         return starts_in_order(env, list(reversed(seeds)) if reverse else seeds)
     finally:

@@ -20,9 +20,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from vla.envs.config import env_config
 from vla.envs.gym_ids import register_all
 from vla.envs.make import make_env
-from vla.envs.robosuite_env import EnvConfig
 
 STATE_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state")
 OBS_FORMATS = ("vla", "lerobot")  # our keys, or LeRobot's gym keys (`agent_pos`, `pixels`)
@@ -49,14 +49,16 @@ class VLAEnv(gymnasium.Env):
             raise ValueError(f"obs_format must be one of {OBS_FORMATS}, got {obs_format!r}")
         self.obs_format = obs_format
         self.render_mode = render_mode
-        cfg = EnvConfig(
-            task=task,
-            cameras=list(cameras),
-            image_size=image_size,
-            horizon=horizon,
-            video_camera=render_camera if render_mode else None,
-            video_size=render_size,
-        )
+        cfg = env_config(
+            {
+                "task": task,
+                "cameras": list(cameras),
+                "image_size": image_size,
+                "horizon": horizon,
+                "video_camera": render_camera if render_mode else None,
+                "video_size": render_size,
+            }
+        )  # the kind that has `task`: a gymnasium id names its task alone
         self.env = make_env(cfg)
         self.state_keys, self.cameras = tuple(state_keys), tuple(f"{c}_image" for c in cameras)
         first = self.env.reset(0)

@@ -37,11 +37,7 @@ from vla.envs.libero_bddl import Instance, Predicate, read_bddl
 from vla.envs.libero_scene import SceneLayout, check_articulation, scene_layout
 from vla.envs.libero_tasks import DUMMY_ACTION, LIBERO_TASKS, WAIT_STEPS, official_index, suite_tasks
 from vla.envs.rendering import check_offscreen_gl, configure_gl
-from vla.envs.robosuite_env import EnvConfig
-from vla.envs.tasks import get_task
 from vla.utils.seeding import derive_seed
-
-CAMERAS = ("agentview", "robot0_eye_in_hand")  # observation keys <camera>_image
 
 
 def quat2axisangle(quat: np.ndarray) -> np.ndarray:
@@ -109,13 +105,12 @@ def task_goal(name: str) -> tuple[Predicate, ...]:
 class LiberoEnv:
     """A LIBERO task behind RobosuiteEnv's interface (reset(seed), step, success, frames, state)."""
 
-    def __init__(self, cfg: EnvConfig) -> None:
-        if cfg.task not in LIBERO_TASKS:
-            raise ValueError(f"{cfg.task!r} is not a LIBERO task; expected one of {sorted(LIBERO_TASKS)}")
-        unknown = sorted(set(cfg.cameras) - set(CAMERAS))
-        if unknown:
-            raise ValueError(f"EnvConfig.cameras {unknown}: a LIBERO env renders {sorted(CAMERAS)}")
-        self.cfg, self.spec, self.task = cfg, get_task(cfg.task), LIBERO_TASKS[cfg.task]
+    def __init__(self, cfg) -> None:
+        """`cfg`: a LiberoConfig (`vla.envs.config`), which checked the task and cameras and looked up the
+        task's facts (`task`: suite, index, instruction, cap)."""
+        if cfg.kind != "libero":
+            raise ValueError(f"a LiberoEnv takes a config of kind 'libero', got {cfg.kind!r} ({cfg.task})")
+        self.cfg, self.task = cfg, cfg.facts
         if cfg.cameras or cfg.video_camera:
             configure_gl(cfg.gl_backend)
             check_offscreen_gl()

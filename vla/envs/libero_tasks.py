@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+CAMERAS = ("agentview", "robot0_eye_in_hand")  # what a LIBERO env renders: observation keys <camera>_image
 SUITE_CAPS = {"libero_spatial": 220, "libero_object": 280, "libero_goal": 300, "libero_10": 520}
 WAIT_STEPS = 10  # steps of the dummy action while objects settle, counted in the cap
 DUMMY_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)  # no motion, gripper open

@@ -1,60 +1,29 @@
-"""One robosuite 1.5 env behind a small, seeded interface shared by experts, data and rollouts."""
+"""One robosuite 1.5 env behind a small, seeded interface shared by experts, data and rollouts. Its config
+is the `robosuite` kind's (`vla.envs.config.RobosuiteConfig`), whose `make()` builds it."""
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from vla.envs.base import checked_action, make_gl_current, render_video_frame
 from vla.envs.perturb import PerturbationConfig, Perturber
 from vla.envs.rendering import check_offscreen_gl, configure_gl
-from vla.envs.tasks import get_task
 
 logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
-
-
-@dataclass
-class EnvConfig:
-    """What the policy sees and how the simulator renders. Camera images are [H, W, 3] uint8, top row up."""
-
-    task: str = "Lift"
-    robot: str = "Panda"
-    controller: str = "BASIC"
-    horizon: int | None = None  # rollout cap in control steps; None = the task's default
-    control_freq: int = 20
-    cameras: list[str] = field(default_factory=list)
-    image_size: int = 84
-    video_camera: str | None = None  # a camera to film rollouts from (rendered only when asked)
-    video_size: int = 128
-    use_object_obs: bool = True
-    gl_backend: str | None = None
-    shadows: bool = False  # off: ~1.5x faster software rendering
-    reflections: bool = False
-    multisamples: int = 0
-
-    def __post_init__(self) -> None:
-        get_task(self.task)  # validates the name
-        self.cameras = list(self.cameras)
-        if self.horizon is not None and self.horizon < 1:
-            raise ValueError(f"EnvConfig.horizon must be >= 1 or null, got {self.horizon}")
-        if self.image_size < 8:
-            raise ValueError(f"EnvConfig.image_size must be >= 8, got {self.image_size}")
-        if self.control_freq < 1:
-            raise ValueError(f"EnvConfig.control_freq must be >= 1, got {self.control_freq}")
-
-    @property
-    def max_steps(self) -> int:
-        return self.horizon or get_task(self.task).horizon
 
 
 class RobosuiteEnv:
     """Deterministic resets from a seed; success from `_check_success()`; images in opencv order."""
 
-    def __init__(self, cfg: EnvConfig) -> None:
-        self.cfg = cfg
-        self.spec = get_task(cfg.task)
+    def __init__(self, cfg) -> None:
+        """`cfg`: a RobosuiteConfig; the task's facts (`spec`) are the ones it looked up."""
+        if cfg.kind != "robosuite":
+            raise ValueError(
+                f"a RobosuiteEnv takes a config of kind 'robosuite', got {cfg.kind!r} ({cfg.task})"
+            )
+        self.cfg, self.spec = cfg, cfg.facts
         if cfg.cameras or cfg.video_camera:
             configure_gl(cfg.gl_backend)
             check_offscreen_gl()
@@ -145,7 +114,7 @@ class RobosuiteEnv:
         self.env.close()
 
 
-def robosuite_kwargs(cfg: EnvConfig) -> dict:
+def robosuite_kwargs(cfg) -> dict:
     """The keyword arguments of `robosuite.make` for this config (controller config included)."""
     from robosuite.controllers import load_composite_controller_config
 
@@ -167,7 +136,7 @@ def robosuite_kwargs(cfg: EnvConfig) -> dict:
     }
 
 
-def env_args(cfg: EnvConfig) -> dict:
+def env_args(cfg) -> dict:
     """robomimic's `env_args` record, so a demo file says how to rebuild its env."""
     import robosuite
 

@@ -1,4 +1,6 @@
-"""Per-task facts that the env, the experts and the evaluation share."""
+"""Per-task facts that the env, the experts and the evaluation share: the robosuite tasks' own, and every
+task by name (LIBERO's from `vla.envs.libero_tasks`). An env reads its task's facts from its config
+(`vla.envs.config`), which looks them up once."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ class TaskSpec:
     object_key: str | None  # pose key of the task object, when there is a free one
 
 
-TASKS: dict[str, TaskSpec] = {
+ROBOSUITE_TASKS: dict[str, TaskSpec] = {
     spec.name: spec
     for spec in (
         TaskSpec("Lift", "lift the red cube", 200, "cube_pos"),
@@ -24,6 +26,7 @@ TASKS: dict[str, TaskSpec] = {
         TaskSpec("PickPlaceBread", "pick up the bread and place it in its bin", 500, "Bread_pos"),
     )
 }
+TASKS: dict[str, TaskSpec] = dict(ROBOSUITE_TASKS)
 
 
 def _libero_specs() -> dict[str, TaskSpec]:

@@ -4,7 +4,9 @@ Workers are spawned, never forked (forking after GL or CUDA init breaks both). A
 crashes or does not answer within `timeout_s` ends its current episode with `info["error"]`
 (done=True) and is restarted; the other envs go on. That is an infrastructure fault, not a policy
 failure: `vla.eval.rollout.RolloutRunner` re-runs such an episode from its seed on the fresh worker.
-A worker that fails to start is started again, up to `start_retries` times.
+A worker that fails to start is started again, up to `start_retries` times. A worker is sent its
+config as a plain dict (`EnvConfig.to_dict()`) and builds the env its kind makes. Every vector exposes
+the task's `instruction`, as its envs state it.
 """
 
 from __future__ import annotations
@@ -17,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from vla.envs.config import EnvConfig, env_config
 from vla.envs.make import make_env
-from vla.envs.robosuite_env import EnvConfig
 
 StepResult = tuple[dict[str, np.ndarray], float, bool, dict[str, Any]]
 
@@ -29,12 +31,16 @@ class InProcessEnvs:
     def __init__(self, cfg: EnvConfig, num_envs: int) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.cfg = cfg
-        self.envs = [make_env(cfg) for _ in range(num_envs)]
+        self.cfg = env_config(cfg)
+        self.envs = [make_env(self.cfg) for _ in range(num_envs)]
 
     @property
     def num_envs(self) -> int:
         return len(self.envs)
+
+    @property
+    def instruction(self) -> str:
+        return self.envs[0].instruction
 
     def reset(self, index: int, seed: int) -> dict[str, np.ndarray]:
         return self.envs[index].reset(seed)
@@ -50,10 +56,10 @@ class InProcessEnvs:
             env.close()
 
 
-def _worker(cfg: EnvConfig, conn) -> None:
+def _worker(cfg: dict, conn) -> None:
     try:
         env = make_env(cfg)
-        conn.send(("ready", None))
+        conn.send(("ready", env.instruction))
     except Exception:  # report why the env could not be made
         conn.send(("error", traceback.format_exc()))
         return
@@ -93,7 +99,8 @@ class SubprocEnvs:
     ) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.cfg, self.timeout_s, self.start_timeout_s = cfg, timeout_s, start_timeout_s
+        self.cfg, self.timeout_s, self.start_timeout_s = env_config(cfg), timeout_s, start_timeout_s
+        self.instruction: str | None = None  # the task's, as each worker states it when ready
         self.start_retries = start_retries
         self.ctx = mp.get_context("spawn")
         self.procs: list = [None] * num_envs
@@ -115,7 +122,7 @@ class SubprocEnvs:
 
     def _launch(self, i: int) -> None:
         parent, child = self.ctx.Pipe()
-        proc = self.ctx.Process(target=_worker, args=(self.cfg, child), daemon=True)
+        proc = self.ctx.Process(target=_worker, args=(self.cfg.to_dict(), child), daemon=True)
         proc.start()
         child.close()
         self.procs[i], self.conns[i] = proc, parent
@@ -129,6 +136,7 @@ class SubprocEnvs:
                 self._launch(i)
             status, payload = self._recv(i, self.start_timeout_s)
             if status == "ready":
+                self.instruction = payload
                 return
         raise WorkerError(
             f"env worker {i} failed to start {self.start_retries + 1} times; last error:\n{payload}"

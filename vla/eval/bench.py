@@ -42,7 +42,7 @@ def bench_policy(model: str = "flow_mlp", overrides: Sequence[str] = (), ckpt: s
     from hydra import compose, initialize_config_dir
 
     from vla.checkpoint import load_policy
-    from vla.envs import EnvConfig
+    from vla.envs import env_config
     from vla.envs.make import make_env
     from vla.policy import PolicyConfig
     from vla.types import DataSpec
@@ -50,8 +50,7 @@ def bench_policy(model: str = "flow_mlp", overrides: Sequence[str] = (), ckpt: s
 
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("train", overrides=[f"model={model}", *overrides])
-    env_cfg = build_dataclass(EnvConfig, to_plain(cfg.env), "env")
-    env = make_env(env_cfg)
+    env = make_env(env_config(cfg.env, "env"))
     obs = {k: v[None] for k, v in env.reset(0).items()}
     obs["instruction"] = [env.instruction]
     env.close()

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from vla.envs import EnvConfig, get_task
+from vla.envs import EnvConfig
 from vla.envs.initial_states import episode_seeds  # noqa: F401 (re-exported)
 from vla.envs.vector import make_envs
 from vla.inference.base import RolloutStrategy
@@ -40,8 +40,8 @@ class RolloutRunner:
         policy noise, on a fresh worker before it is recorded as an error."""
         self.env_cfg, self.torch_threads, self.env_retries = env_cfg, torch_threads, env_retries
         self.reruns = 0  # episodes re-run after an env worker died
-        self.instruction = get_task(env_cfg.task).instruction
         self.envs = make_envs(env_cfg, num_envs, subprocess=subprocess, timeout_s=timeout_s)
+        self.instruction = self.envs.instruction  # as the env states it, in this process or a worker
         if perturbation is not None:
             for i in range(self.envs.num_envs):
                 self.envs.call(i, "set_perturbation", perturbation)

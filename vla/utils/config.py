@@ -23,9 +23,13 @@ def to_plain(value: Any) -> Any:
 
 
 def build_dataclass(cls: type[T], value: Any, where: str) -> T:
-    """`cls(**value)` for a mapping (an instance passes through); unknown keys name `where`."""
+    """`cls(**value)` for a mapping (an instance passes through); unknown keys name `where`. A class that
+    defines its own `from_config(value, where)` (a registry's base, `vla.envs.config.EnvConfig`, whose
+    value names the subclass) is built by it."""
     if isinstance(value, cls):
         return value
+    if "from_config" in vars(cls):
+        return cls.from_config(value, where)
     value = to_plain(value)
     if value is None:
         return cls()
