@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vla.envs import sim_reuse
 from vla.envs.base import checked_action, make_gl_current, render_video_frame
 from vla.envs.libero_bddl import Instance, Predicate, read_bddl
 from vla.envs.libero_scene import SceneLayout, check_articulation, scene_layout
@@ -119,6 +120,7 @@ class LiberoEnv:
             raise ValueError(f"{cfg.task}: the suite says {language!r}, our table {self.task.instruction!r}")
         from libero.libero.envs.env_wrapper import ControlEnv
 
+        sim_reuse.install()  # every reset rebuilds the simulator: from one compiled model, not the XML
         logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
         rendering = bool(cfg.cameras or cfg.video_camera)
         self.control = ControlEnv(
