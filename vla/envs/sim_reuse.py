@@ -5,10 +5,12 @@ MJCF, compiles it with `mujoco.MjModel.from_xml_string` (0.5-0.6 s for a LIBERO 
 the old simulator with a full `gc.collect()` (0.15-0.3 s in a process that holds torch). The XML of one
 task's scene is the same from reset to reset: objects are placed afterwards, through joint positions, so a
 LIBERO task's 50 official starts all compile the same model. `install()` makes robosuite take a copy of
-the model compiled the first time from the same XML (an `mj_copyModel`, well under a millisecond), so
-whatever an episode changes in its model stays in its copy; and it skips the full collection when the old
-simulator has no render context, whose GL resources are the reason robosuite collects. Episodes are
-bit-identical with and without it (`tests/envs/test_sim_reuse.py`).
+the model compiled the first time from the same XML, so whatever an episode changes in its model stays in
+its copy; and it skips the full collection when the old simulator has no render context, whose GL
+resources are the reason robosuite collects. Episodes are bit-identical with and without it
+(`tests/envs/test_sim_reuse.py`). A LIBERO scene's model is 269 MB (189 MB of it textures) and its copy
+takes 0.3 s, so a reset costs about 0.55 s instead of 1.05 s here (`scripts/bench_rollouts.py`), and a
+process holds at most `MAX_MODELS` such models more than before.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Iterator
 
-MAX_MODELS = 8  # distinct scenes kept per process (an env worker sees one task at a time)
+MAX_MODELS = 2  # distinct scenes kept per process: an evaluation moves from task to task
 
 _models: OrderedDict[str, object] = OrderedDict()
 _lock = threading.Lock()
