@@ -23,7 +23,7 @@ def main(cfg: DictConfig) -> None:
     import torch  # torch and the policy load here, not for --help
 
     from vla.deploy.server import PolicyServer, ServeConfig
-    from vla.pretrained import load_any
+    from vla.persist import load_any
     from vla.utils.build import build
     from vla.utils.config import build_dataclass
 

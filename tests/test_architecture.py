@@ -81,7 +81,15 @@ def closure(start: str) -> set[str]:
 
 @pytest.mark.parametrize("start", sorted(m for m in MODULES if m.startswith("vla.report")))
 def test_the_report_reaches_no_model_env_or_strategy_code(start: str) -> None:
-    forbidden = ("vla.models", "vla.policy", "vla.checkpoint", "vla.lit_module", "vla.inference", "vla.data")
+    forbidden = (
+        "vla.models",
+        "vla.policy",
+        "vla.persist",
+        "vla.checkpoint",
+        "vla.lit_module",
+        "vla.inference",
+        "vla.data",
+    )
     reached = sorted(m for m in closure(start) if m.startswith(forbidden) or m == "vla.envs.robosuite_env")
     assert not reached, f"{start} reaches {reached}"
     third_party = sorted(
@@ -103,7 +111,7 @@ def test_importing_the_report_loads_no_torch_or_simulator() -> None:
     "modules",
     [
         "vla.evaluate",
-        "vla.deploy.server, vla.deploy.session, vla.pretrained, vla.checkpoint, vla.utils.build",
+        "vla.deploy.server, vla.deploy.session, vla.persist, vla.pretrained, vla.checkpoint, vla.utils.build",
         "vla.report.benchmark, vla.report.compare",
     ],
 )
@@ -175,7 +183,9 @@ def test_no_module_over_about_400_lines() -> None:
 FLOORS = [
     ["vla.types", "vla.utils"],  # data types and helpers that know no robot
     ["vla.envs", "vla.models"],  # simulators and networks, each on its own
-    ["vla.policy", "vla.load_checks", "vla.checkpoint", "vla.pretrained", "vla.data"],
+    # the policy, saving and loading it (vla.persist; checkpoint, pretrained and load_checks are its old
+    # names, re-exported), the data
+    ["vla.policy", "vla.persist", "vla.load_checks", "vla.checkpoint", "vla.pretrained", "vla.data"],
     [
         "vla.inference",
         "vla.deploy",

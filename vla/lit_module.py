@@ -13,10 +13,10 @@ from pathlib import Path
 import lightning as L
 import torch
 
-from vla.checkpoint import CHECKPOINT_KEY, PROVENANCE_KEY, checkpoint_fingerprint
 from vla.data.hdf5 import cite_dataset
 from vla.inference.aac import calibrate_alpha
 from vla.models.encoders import build_encoder
+from vla.persist.checkpoint import write_entries
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.utils.config import build_dataclass
 from vla.utils.fingerprint import code_version, digest_json, portable_argv, portable_tree
@@ -190,12 +190,4 @@ class VLALitModule(L.LightningModule):
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        payload = {**self.policy.export_config(), "strategy_metadata": dict(self.policy.strategy_metadata)}
-        if self.policy.encoder is not None:  # to detect a changed local model folder at load time
-            payload["encoder_spec"] = self.policy.encoder.spec()
-        checkpoint[CHECKPOINT_KEY] = payload
-        if self.provenance is not None:  # the fingerprint of exactly what is being saved
-            checkpoint[PROVENANCE_KEY] = {
-                **self.provenance,
-                "fingerprint": checkpoint_fingerprint(checkpoint),
-            }
+        write_entries(checkpoint, self.policy, self.provenance)  # the payload save_pretrained writes too

@@ -41,7 +41,7 @@ def _fingerprints(paths: list[Path]) -> dict[str, str]:
     """The fingerprint of each existing input (a checkpoint's weights, a pretrained directory's files): a
     checkpoint trained again to the same weights (a deterministic retraining on a fresh machine) leaves
     its evaluations done; different weights rerun them."""
-    from vla.checkpoint import policy_fingerprint  # torch: only when a job has inputs
+    from vla.persist.checkpoint import policy_fingerprint  # torch: only when a job has inputs
 
     return {str(p): policy_fingerprint(p) for p in paths if p.exists()}
 
@@ -58,8 +58,8 @@ def _same_inputs(recorded: dict, root: Path | None) -> bool:
 def job_record(job: Job, seconds: float) -> dict:
     """A finished job's file: its command and inputs with paths under the root and the checkout relative
     (never this machine's absolute paths), each input's fingerprint and what that input cites of its own
-    making (`vla.checkpoint.cite_checkpoint`: datasets, commit, training command)."""
-    from vla.checkpoint import cite_checkpoint  # torch: only when a job has inputs
+    making (`vla.persist.checkpoint.cite_checkpoint`: datasets, commit, training command)."""
+    from vla.persist.checkpoint import cite_checkpoint  # torch: only when a job has inputs
 
     cited = {portable_path(p, job.root): cite_checkpoint(p) for p in job.inputs if p.exists()}
     return {

@@ -9,8 +9,8 @@ from pathlib import Path
 import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
-from vla.checkpoint import read_checkpoint
 from vla.envs.config import identity
+from vla.persist.checkpoint import read_checkpoint
 from vla.utils.build import build
 from vla.utils.io import atomic_path
 from vla.utils.pylogger import get_logger
@@ -36,7 +36,8 @@ RUN_IDENTITY_KEYS = ("seed", "env", "data", "model")  # what fixes a run's weigh
 def resolve_ckpt_path(ckpt_path: str | None, cfg: DictConfig) -> str | None:
     """`last`: the newest `last.ckpt` of this task's earlier runs whose config matches this one (seed, env,
     data, model), so `ckpt_path=last` never resumes another experiment. The checkpoint is read once as
-    data (`vla.checkpoint.read_checkpoint`): a file that holds code is refused before Lightning sees it."""
+    data (`vla.persist.checkpoint.read_checkpoint`): a file that holds code is refused before Lightning
+    sees it."""
     if ckpt_path is None:
         return None
     if ckpt_path == "last":

@@ -37,13 +37,13 @@ def replan_ms(policy: FlowPolicy, obs: Mapping, samples: Sequence[int], repeats:
 
 def bench_policy(model: str = "flow_mlp", overrides: Sequence[str] = (), ckpt: str | None = None):
     """(policy, one observation of the default env as a batch of one, what it is) for the benchmark
-    scripts: a checkpoint, or configs/model/<model>.yaml with random weights (timing depends on the
-    architecture, not the weights)."""
+    scripts: a checkpoint (a .ckpt, a pretrained dir or a hub id: `load_any`), or configs/model/<model>.yaml
+    with random weights (timing depends on the architecture, not the weights)."""
     from hydra import compose, initialize_config_dir
 
-    from vla.checkpoint import load_policy
     from vla.envs import env_config
     from vla.envs.make import make_env
+    from vla.persist.load import load_any
     from vla.policy import PolicyConfig
     from vla.types import DataSpec
     from vla.utils.config import build_dataclass, to_plain
@@ -55,7 +55,7 @@ def bench_policy(model: str = "flow_mlp", overrides: Sequence[str] = (), ckpt: s
     obs["instruction"] = [env.instruction]
     env.close()
     if ckpt:
-        return load_policy(ckpt), obs, f"checkpoint {ckpt}"
+        return load_any(ckpt), obs, f"checkpoint {ckpt}"
     policy_cfg = build_dataclass(PolicyConfig, to_plain(cfg.model.policy), "model.policy")
     spec = DataSpec({k: int(obs[k].shape[-1]) for k in policy_cfg.state_keys}, 7)
     policy = FlowPolicy(policy_cfg, spec)

@@ -132,10 +132,10 @@ def run_probe(
     {states, rows: [{checkpoint, flow_steps, phase, states, <term>: {mean, slope, change}, ...}]}."""
     from tqdm.auto import tqdm
 
-    from vla.checkpoint import load_policy
     from vla.data.hdf5 import read_dataset
+    from vla.persist.load import load_any
 
-    policies = {label: load_policy(path) for label, path in checkpoints.items()}
+    policies = {label: load_any(path) for label, path in checkpoints.items()}
     first = next(iter(policies.values()))
     keys = list(first.state_dims)
     episodes = read_dataset(dataset, obs_keys=keys)

@@ -7,7 +7,6 @@ from __future__ import annotations
 import time
 import warnings
 from collections import deque
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -108,10 +107,10 @@ class BidirectionalDecoding(ChunkQueueStrategy):
 
     def start(self, num_envs: int) -> None:
         super().start(num_envs)
-        if self.weak_policy is None and self.weak_checkpoint and Path(self.weak_checkpoint).exists():
-            from vla.checkpoint import load_policy  # the early checkpoint appears during training
+        from vla.persist.load import can_load, load_any  # models load only where a strategy starts
 
-            self.weak_policy = load_policy(self.weak_checkpoint)
+        if self.weak_policy is None and can_load(self.weak_checkpoint):  # a .ckpt appears early in training
+            self.weak_policy = load_any(self.weak_checkpoint)  # or a pretrained dir, or a hub id
         if self.weak_policy is None:
             where = f"{self.weak_checkpoint} does not exist (yet)" if self.weak_checkpoint else "none is set"
             warnings.warn(
