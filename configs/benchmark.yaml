@@ -44,7 +44,7 @@ conditions:                       # vla.envs.perturb.PerturbationConfig fields; 
     displace_distance: [0.03, 0.06]
     displace_window: [10, 40]
     displace_only_if_free: false
-horizons:                         # rollout caps (20 Hz steps), ~1.6-2.5x the experts' mean episode length
+caps:                             # rollout caps (20 Hz steps), ~1.6-2.5x the experts' mean episode length
   Lift: 100
   Stack: 160
   PickPlaceCan: 240

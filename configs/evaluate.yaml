@@ -1,5 +1,6 @@
 # Evaluate a saved checkpoint: the same paired rollouts and artifacts as during training.
 defaults:
+  - rollout@_here_: default   # num_episodes, tasks, num_envs, seed, max_steps, caps, ... (configs/rollout/)
   - _self_
   - paths: default
   - env: lift_lowdim
@@ -15,19 +16,7 @@ allow_remote_code: false   # true lets a model folder's own Python run (transfor
 name: default            # evaluations of the same name share a directory and resume there
 output_dir: ${paths.log_dir}/evaluate/${name}
 overwrite: false         # true: replace another run's results (metrics file, task folders) in output_dir
-tasks: null              # a list of task names; null = env.task
-num_episodes: 20
-num_envs: 4
-subprocess: false        # true: one spawned worker process per env
-torch_threads: 1
 device: cpu              # where the policy runs (cuda on a GPU machine); the envs always run on the CPU
-progress: true           # a progress bar per (task, strategy)
-horizon: null            # rollout cap; null = the task's
-horizons: null           # per-task caps, e.g. {Lift: 120, Stack: 250}; override `horizon` for those tasks
-seed: 0                  # initial states: the same seeds as the training callback with seed 0
-noise_seed: 0            # the policy's sampling noise; 0 = derived from the episode seed as in training
-reference: null          # paired comparisons against this strategy; null = the first
-perturbation: null       # vla.envs.perturb.PerturbationConfig fields, e.g. {displace_prob: 1.0}
 strategies: {}
 weak_checkpoint: ${dirname:${ckpt_path}}/weak.ckpt   # BID's weak policy, next to the checkpoint (none for a remote policy)
 metrics_file: metrics.json   # the scalar metrics, in output_dir (the benchmark names one per task)

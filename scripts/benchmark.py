@@ -32,15 +32,13 @@ def main(cfg: DictConfig) -> None:
         record = grid_record(dataclasses.replace(bench, registration=None))
         chosen = pilot_choices(bench.root, record)
         print(yaml.safe_dump({"choices": {k: chosen[k] for k in CHOSEN}}, sort_keys=False), end="")
-        censored = censored_pilots(bench.root, record["parts"], bench.horizons)
+        censored = censored_pilots(bench.root, record["parts"], bench.caps)
         if bench.fixed_caps:  # the tasks' own caps: what the pilot says of them, nothing to refit
             print(f"# fixed caps (the tasks' own); pilot successes in their last 10%: {json.dumps(censored)}")
             censored = []
         else:
             caps = pilot_caps(bench.root, record["parts"])
-            print(
-                f"# caps the pilot's successes allow (horizons; vla.protocol.suggest_caps): {json.dumps(caps)}"
-            )
+            print(f"# caps the pilot's successes allow (caps; vla.protocol.suggest_caps): {json.dumps(caps)}")
         if censored:  # register=true refuses these: the pilot's own cap may have cut longer successes off
             print(
                 f"# pilot successes in the last 10% of their cap, rerun with a higher cap: {json.dumps(censored)}"
@@ -54,7 +52,7 @@ def main(cfg: DictConfig) -> None:
             )
         record = grid_record(dataclasses.replace(bench, registration=None))
         # raises on caps that misfit or were censored in the pilot, choices not the pilot's, shared states
-        path, distinct = register(bench.root, record, bench.horizons, bench.registration)
+        path, distinct = register(bench.root, record, bench.caps, bench.registration)
         print(f"seed sets disjoint (distinct initial states per set): {json.dumps(distinct)}")
         print(f"registered the design in {path}: commit it before the main run")
         return

@@ -120,7 +120,7 @@ def test_typed_config_fields_name_the_key(lift_demos: Path, tmp_path: Path) -> N
         ("num_episodes=2.5", r"num_episodes must be a whole number >= 1, got 2.5"),
         ("num_episodes=0", r"num_episodes must be a whole number >= 1, got 0"),
         ("num_envs=-1", r"num_envs must be a whole number >= 1, got -1"),
-        ("horizon=0", r"horizon must be a whole number >= 1, got 0"),
+        ("max_steps=0", r"max_steps must be a whole number >= 1, got 0"),
     ],
 )
 def test_zero_and_fractional_counts_fail_before_rollouts(

@@ -19,6 +19,7 @@ from vla.envs.libero_tasks import OFFICIAL_STATES_SEED
 from vla.eval.records import write_description, write_episodes_csv, write_records_csv
 from vla.eval.rollout import policy_noise_seed
 from vla.eval.stats import cluster_bootstrap_ci, holm_bonferroni, mcnemar_exact
+from vla.evaluate import rollout_of
 from vla.report.analysis import Analysis, wall_seconds
 from vla.report.benchmark import write_report
 from vla.report.sources import load_benchmark, load_run
@@ -63,10 +64,15 @@ def test_every_grid_plans_jobs_that_compose(grid: str, tmp_path: Path) -> None:
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         for job in evals[:: max(1, len(evals) // 4)]:  # and evaluations are valid evaluate.py calls
             ev = compose("evaluate", overrides=overrides_of(job))
-            assert ev.strategies and set(ev.horizons) == set(ev.tasks)
+            rollout = rollout_of(ev)  # the job's argv composes into one RolloutConfig
+            assert ev.strategies and set(rollout.caps) == set(rollout.tasks)
             part = bench.parts[next(n for n in bench.parts if job.name.startswith(f"{n}_"))]
-            expected = eval_seed(int(job.name.split("seed")[-1][0]), ev.noise_seed, part.seed_set)
-            assert ev.seed == (OFFICIAL_STATES_SEED if part.initial_states == "official" else expected)
+            expected = eval_seed(int(job.name.split("seed")[-1][0]), rollout.noise_seed, part.seed_set)
+            assert rollout.seed == (OFFICIAL_STATES_SEED if part.initial_states == "official" else expected)
+            condition = next(c for c in bench.conditions if f"_{c}_seed" in job.name)
+            assert rollout.perturbation == (bench.conditions[condition] or None)
+            assert (rollout.num_episodes, rollout.num_envs) == (part.episodes, bench.num_envs)
+            assert (rollout.torch_threads, rollout.progress) == (1, False)
 
 
 def test_the_inference_benchmark_renders_what_the_policy_sees() -> None:

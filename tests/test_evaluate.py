@@ -33,7 +33,7 @@ def run(checkpoint: Path, out: Path, *extra: str) -> dict:
         [
             f"ckpt_path={checkpoint}",
             "num_episodes=3",
-            "horizon=12",
+            "max_steps=12",
             "strategy=[fixed,fixed_short,aac]",
             "strategies.aac.num_samples=4",
             *extra,

@@ -32,7 +32,7 @@ def test_the_pixel_recipe_trains_and_rolls_out(tmp_path: Path) -> None:
             "callbacks.rollout_eval.num_episodes=2",
             "callbacks.rollout_eval.num_envs=2",
             "callbacks.rollout_eval.every_n_epochs=1",
-            "callbacks.rollout_eval.horizon=40",
+            "callbacks.rollout_eval.max_steps=40",
             "callbacks.rollout_eval.video_episodes=0",
             "callbacks.rollout_eval.progress=false",
             "logger=[csv]",

@@ -11,6 +11,7 @@ from vla.data.collect import CollectConfig
 from vla.data.datamodule import DemoDataModule
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator
+from vla.eval.rollout_config import RolloutConfig
 from vla.inference.strategies import FixedChunk
 from vla.lit_module import VLALitModule
 
@@ -48,7 +49,7 @@ def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
     }
     assert instructions == {"lift the red cube", "stack the red cube on the green cube"}
     evaluator = StrategyEvaluator(
-        [EnvConfig(task=t, horizon=5) for t in widths], {"fixed": FixedChunk(4)}, num_episodes=1
+        [EnvConfig(task=t, horizon=5) for t in widths], {"fixed": FixedChunk(4)}, RolloutConfig(1)
     )
     try:
         ev = evaluator.run(module.policy.eval(), progress=False)

@@ -23,6 +23,7 @@ from tests.helpers import tiny_flow_policy
 from vla.envs import EnvConfig
 from vla.eval import evaluation
 from vla.eval.evaluation import StrategyEvaluator
+from vla.eval.rollout_config import RolloutConfig
 from vla.inference.strategies import FixedChunk
 from vla.pretrained import save_pretrained
 from vla.types import EpisodeResult, ReplanRecord
@@ -74,7 +75,9 @@ def fake_runner(monkeypatch: pytest.MonkeyPatch) -> type[FakeRunner]:
 
 def evaluator(num_episodes: int = 2, num_envs: int = 1) -> StrategyEvaluator:
     strategies = {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}
-    return StrategyEvaluator([EnvConfig(task="Lift")], strategies, num_episodes, num_envs=num_envs)
+    return StrategyEvaluator(
+        [EnvConfig(task="Lift")], strategies, RolloutConfig(num_episodes, num_envs=num_envs)
+    )
 
 
 # --- row 10: never more envs than episodes, never more than a stated maximum ------------------------------

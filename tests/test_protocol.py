@@ -39,7 +39,7 @@ def grid(root: Path, **changes) -> BenchmarkConfig:
         experiment="robosuite_benchmark",
         parts={"main": GridPart(**part)},
         conditions={"nominal": None},
-        horizons={"Lift": 100, "Door": 200},
+        caps={"Lift": 100, "Door": 200},
         primary=[{"name": "P1", "comparison": "aac - fixed_h16"}],
         choices={"best_fixed_h": {"Lift": "fixed_h4", "Door": "fixed_h16"}},
     )
@@ -74,7 +74,7 @@ def test_the_registration_catches_a_changed_grid(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "run" / "grid.json").read_text())["deviations"] == []
 
     part = dataclasses.replace(registered.parts["main"], episodes=60, tasks=["Lift"])
-    changed = dataclasses.replace(same, parts={"main": part}, horizons={"Lift": 120, "Door": 200})
+    changed = dataclasses.replace(same, parts={"main": part}, caps={"Lift": 120, "Door": 200})
     found = grid_record(changed)["deviations"]
     assert any(d.startswith("parts.main.episodes: registered 80, ran 60") for d in found)
     assert any(d.startswith("parts.main.tasks:") for d in found)

@@ -113,7 +113,7 @@ def tiny_run(demos: Path) -> list[str]:
         "callbacks.rollout_eval.every_n_epochs=1",
         "callbacks.rollout_eval.num_episodes=1",
         "callbacks.rollout_eval.num_envs=1",
-        "callbacks.rollout_eval.horizon=8",
+        "callbacks.rollout_eval.max_steps=8",
         "callbacks.rollout_eval.video_episodes=0",
         "callbacks.rollout_eval.progress=false",
         "callbacks.progress=null",

@@ -6,6 +6,7 @@ import torch
 
 from vla.envs import EnvConfig
 from vla.eval.rollout import RolloutRunner, episode_seeds
+from vla.eval.rollout_config import RolloutConfig
 from vla.eval.stats import summarize, wilson_interval
 from vla.inference.strategies import FixedChunk
 from vla.policy import ChunkSamples
@@ -102,7 +103,7 @@ def test_sharded_evaluation_merges_to_the_whole() -> None:
     from vla.eval.evaluation import StrategyEvaluator, merge_shards
 
     cfg = EnvConfig(task="Lift", horizon=8)
-    evaluator = StrategyEvaluator([cfg], {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}, num_episodes=5)
+    evaluator = StrategyEvaluator([cfg], {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}, RolloutConfig(5))
     whole = evaluator.run(StepCounterPolicy(), progress=False)["Lift"]
     shards = [evaluator.run(StepCounterPolicy(), progress=False, shard=(r, 2)) for r in range(2)]
     evaluator.close()
@@ -156,7 +157,7 @@ def test_a_resumed_evaluation_logs_each_block_it_runs_with_the_time_left(tmp_pat
 
     cfg = EnvConfig(task="Lift", horizon=8)
     strategies = {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}
-    evaluator = StrategyEvaluator([cfg], strategies, num_episodes=2)
+    evaluator = StrategyEvaluator([cfg], strategies, RolloutConfig(2))
     evaluator.run(StepCounterPolicy(), resume_dir=tmp_path, progress=False)  # no block_log: silent
     assert "block" not in capsys.readouterr().out
     (tmp_path / "Lift__b.json").unlink()  # as if killed during block b

@@ -53,7 +53,7 @@ def test_every_strategy_inside_fit(tmp_path: Path, lift_demos: Path) -> None:
             "trainer.max_epochs=1",
             "+trainer.limit_train_batches=1",
             "callbacks.rollout_eval.num_episodes=1",
-            "callbacks.rollout_eval.horizon=20",
+            "callbacks.rollout_eval.max_steps=20",
             "callbacks.rollout_eval.video_episodes=1",
             "callbacks.rollout_eval.progress=false",
             "strategies.bid.num_samples=4",

@@ -15,6 +15,7 @@ from vla.envs import EnvConfig
 from vla.envs.vector import SubprocEnvs
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
 from vla.eval.rollout import RolloutRunner, episode_seeds
+from vla.eval.rollout_config import RolloutConfig
 from vla.inference.strategies import FixedChunk
 from vla.report.tables import success_table_markdown
 
@@ -91,7 +92,7 @@ def test_a_worker_killed_at_start_up_is_started_again(uninterrupted, monkeypatch
 
     monkeypatch.setattr(rollout, "make_envs", make_envs)
     evaluator = StrategyEvaluator(
-        [ENV], {"fixed_h4": FixedChunk(h=4)}, num_episodes=len(SEEDS), num_envs=2, subprocess=True
+        [ENV], {"fixed_h4": FixedChunk(h=4)}, RolloutConfig(len(SEEDS), num_envs=2, subprocess=True)
     )
     try:
         ev = evaluator.run(ScriptedLiftPolicy(), progress=False)["Lift"]
@@ -106,9 +107,7 @@ def test_an_episode_that_keeps_failing_is_left_out_then_retried(uninterrupted, t
     evaluator = StrategyEvaluator(
         [ENV],
         {"fixed_h4": FixedChunk(h=4), "fixed": FixedChunk(h=8)},
-        len(SEEDS),
-        num_envs=2,
-        subprocess=True,
+        RolloutConfig(len(SEEDS), num_envs=2, subprocess=True),
     )
     resume = tmp_path / "partial"
     try:

@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 from vla.envs.libero_tasks import OFFICIAL_STATES_SEED
-from vla.grid import BenchmarkConfig, GridPart, benchmark_config  # noqa: F401 (re-exported)
+from vla.grid import BenchmarkConfig, GridPart, as_recorded, benchmark_config  # noqa: F401 (re-exported)
 from vla.protocol import block_seed
 from vla.registration import deviations, read_registration
 from vla.scheduler import Job, make_executor, run_jobs
@@ -137,9 +137,9 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
                 "torch_threads=1",
                 "progress=false",
             ]
-            caps = {t: h for t, h in {**cfg.horizons, **(part.horizons or {})}.items() if t in tasks}
+            caps = {t: h for t, h in {**cfg.caps, **(part.caps or {})}.items() if t in tasks}
             if caps:
-                argv.append(f"horizons={_hydra_value(caps)}")
+                argv.append(f"caps={_hydra_value(caps)}")
             for name, values in chosen_params(cfg, part.strategies).items():
                 argv += [f"strategies.{name}.{k}={_hydra_value(v)}" for k, v in values.items()]
             argv += cfg.eval_overrides
@@ -225,7 +225,7 @@ def describe_grid(cfg: BenchmarkConfig) -> dict:
 def grid_record(cfg: BenchmarkConfig) -> dict:
     """The grid as run (what grid.json holds), with `describe_grid` and, when a registration is named, the
     deviations from it."""
-    record = {**dataclasses.asdict(cfg), **describe_grid(cfg)}
+    record = {**as_recorded(dataclasses.asdict(cfg)), **describe_grid(cfg)}  # grid.json's names
     record["root"] = portable_path(cfg.root)  # relative to the checkout: the same on every clone
     if cfg.registration:
         path = Path(cfg.registration)

@@ -3,7 +3,6 @@ vla.deploy.remote), any strategies, tasks and episode counts."""
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
@@ -16,15 +15,15 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from vla.checkpoint import policy_fingerprint
 from vla.deploy.remote import RemoteSampler, check_url
-from vla.envs.config import env_config, for_task, identity
-from vla.eval.evaluation import StrategyEvaluator, check_num_envs, flatten_metrics
+from vla.envs.config import env_config, identity
+from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
 from vla.eval.records import DESCRIPTION, write_description
+from vla.eval.rollout_config import RolloutConfig, pick
 from vla.inference.sampler import SamplerInfo
 from vla.pretrained import load_any
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.utils.build import build  # also registers the config resolvers
-from vla.utils.config import positive_int
 from vla.utils.io import OutputExistsError, atomic_path, check_output_target, claim_output_dir, inside
 from vla.utils.pylogger import get_logger
 
@@ -33,11 +32,19 @@ log = get_logger(__name__)
 KIND = "evaluation"  # the output marker's kind of an evaluate.py folder
 
 
+def rollout_of(cfg: DictConfig) -> RolloutConfig:
+    """The RolloutConfig whose fields evaluate.yaml holds (configs/rollout/default.yaml composed at its top
+    level); `horizon` as the cap and `horizons` are refused with their new names."""
+    return pick(cfg, "evaluate")
+
+
 def evaluation_key(cfg: DictConfig, remote: dict | None = None) -> str:
-    """Same checkpoint (path and contents), strategies, tasks, episodes and seed -> same key: safe to
-    resume, also from records carried to a fresh clone whose checkpoint was retrained to the same weights.
-    A remote policy is named by `remote` instead: its address and the policy its server announces. The env
-    node counts without its `kind` (`vla.envs.config.identity`): keys made before kinds existed still hold."""
+    """Same checkpoint (path and contents), strategies, env and the rollout's outcome fields (tasks,
+    episodes, seeds, caps, perturbation: `RolloutConfig.outcome`) -> same key: safe to resume, also from
+    records carried to a fresh clone whose checkpoint was retrained to the same weights. A remote policy is
+    named by `remote` instead: its address and the policy its server announces. The env node counts without
+    its `kind` (`vla.envs.config.identity`), the caps under the names they had before RolloutConfig: keys
+    made before kinds and before RolloutConfig still hold."""
     if remote is not None:
         policy: list = ["remote", json.loads(json.dumps(remote, sort_keys=True, default=str))]
     else:
@@ -47,31 +54,9 @@ def evaluation_key(cfg: DictConfig, remote: dict | None = None) -> str:
         "ckpt": policy,
         "strategies": OmegaConf.to_container(cfg.strategies, resolve=True),
         "env": identity(OmegaConf.to_container(cfg.env, resolve=True)),
-        "tasks": OmegaConf.to_container(cfg.tasks, resolve=True) if cfg.get("tasks") else None,
-        "perturbation": perturbation_of(cfg),
-        "episodes": cfg.num_episodes,
-        "seed": cfg.seed,
-        "horizon": cfg.get("horizon"),
-        "horizons": horizons_of(cfg),
-        "noise_seed": cfg.get("noise_seed", 0),
+        **rollout_of(cfg).outcome(),
     }
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:12]
-
-
-def horizons_of(cfg: DictConfig) -> dict[str, int]:
-    """Per-task rollout caps ({task: steps}); they override `horizon` for the tasks they name."""
-    horizons = OmegaConf.to_container(cfg.horizons, resolve=True) if cfg.get("horizons") else {}
-    tasks = list(cfg.get("tasks") or [cfg.env.task])
-    for task, cap in horizons.items():
-        if task not in tasks:
-            raise ValueError(f"horizons.{task}: not among the evaluated tasks {tasks}")
-        if not isinstance(cap, int) or cap < 1:
-            raise ValueError(f"horizons.{task} must be a positive number of control steps, got {cap!r}")
-    return horizons
-
-
-def perturbation_of(cfg: DictConfig) -> dict | None:
-    return OmegaConf.to_container(cfg.perturbation, resolve=True) if cfg.get("perturbation") else None
 
 
 def is_legacy_evaluation(path: Path) -> bool:
@@ -171,18 +156,20 @@ def warn_deterministic(policy, strategies: dict) -> list[str]:
 
 def evaluate(cfg: DictConfig) -> dict[str, float]:
     check_policy_source(cfg)
-    positive_int(cfg.get("num_episodes"), "num_episodes")  # before anything slow starts
-    check_num_envs(cfg.get("num_envs"))
+    rollout = rollout_of(cfg)  # every rollout field checked before anything slow starts
+    env_cfgs = rollout.env_configs(env_config(cfg.env, "env"))
     start = time.time()
     remote = connect_remote(cfg) if cfg.get("remote") else None
     try:
-        return _evaluate(cfg, remote, start)
+        return _evaluate(cfg, rollout, env_cfgs, remote, start)
     finally:
         if remote is not None:
             remote.close()
 
 
-def _evaluate(cfg: DictConfig, remote: RemoteSampler | None, start: float) -> dict[str, float]:
+def _evaluate(
+    cfg: DictConfig, rollout: RolloutConfig, env_cfgs: list, remote: RemoteSampler | None, start: float
+) -> dict[str, float]:
     key = evaluation_key(cfg, None if remote is None else remote.identity())
     out_dir, metrics_path = claim_evaluation_dir(cfg, key)
     if remote is not None:
@@ -192,34 +179,15 @@ def _evaluate(cfg: DictConfig, remote: RemoteSampler | None, start: float) -> di
             cfg.weak_checkpoint = None
     else:
         policy = load_any(cfg.ckpt_path).to(cfg.get("device", "cpu"))  # a .ckpt or a pretrained directory
-    base = env_config(cfg.env, "env")
-    if cfg.get("horizon") is not None:  # 0 is an error, never "unset"
-        base = dataclasses.replace(base, horizon=positive_int(cfg.horizon, "horizon"))
-    caps = horizons_of(cfg)
-    env_cfgs = [
-        dataclasses.replace(for_task(base, t), horizon=caps.get(t, base.horizon))
-        for t in (cfg.get("tasks") or [base.task])
-    ]
     strategies = {name: build(node, f"strategies.{name}") for name, node in cfg.strategies.items()}
     warn_deterministic(policy, strategies)
-    evaluator = StrategyEvaluator(
-        env_cfgs,
-        strategies,
-        cfg.num_episodes,
-        seed=cfg.seed,
-        num_envs=cfg.num_envs,
-        subprocess=cfg.subprocess,
-        torch_threads=cfg.torch_threads,
-        reference=cfg.get("reference"),
-        perturbation=perturbation_of(cfg),
-        noise_seed=cfg.get("noise_seed", 0),
-    )
+    evaluator = StrategyEvaluator(env_cfgs, strategies, rollout)
     resume_dir = out_dir / "partial" / key
     if resume_dir.exists():
         log.info(f"resuming the evaluation saved in {resume_dir}")
     try:
         evaluation = evaluator.run(
-            policy, resume_dir=resume_dir, progress=cfg.get("progress", True), block_log=True, run_key=key
+            policy, resume_dir=resume_dir, video_dir=out_dir / "videos", block_log=True, run_key=key
         )
     finally:
         evaluator.close()
@@ -233,7 +201,7 @@ def _evaluate(cfg: DictConfig, remote: RemoteSampler | None, start: float) -> di
                 ev.summary,
                 evaluator.reference,
                 ev.comparisons,
-                title=f"{task}: {cfg.num_episodes} paired episodes per strategy",
+                title=f"{task}: {rollout.num_episodes} paired episodes per strategy",
             )
         )
     write_description(out_dir, policy.horizon, describe, evaluator.reference)

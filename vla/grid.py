@@ -10,6 +10,43 @@ from pathlib import Path
 
 from vla.protocol import block_seed
 
+# grid.json keeps the names its keys were recorded with: the report, the registrations and the protocol's
+# checks read them as written, so the caps are `horizons` there. A grid config says `caps`; the old name
+# is refused there, and mapped when a record is read back (`from_record`).
+RECORDED_NAMES = {"caps": "horizons"}
+
+
+def _renamed(grid: dict, names: dict[str, str]) -> dict:
+    """`grid` and its parts with the keys in `names` renamed, every key in its place."""
+    out = {names.get(k, k): v for k, v in grid.items()}
+    if isinstance(out.get("parts"), dict):
+        out["parts"] = {
+            n: {names.get(k, k): v for k, v in p.items()} if isinstance(p, dict) else p
+            for n, p in out["parts"].items()
+        }
+    return out
+
+
+def as_recorded(grid: dict) -> dict:
+    """A grid's fields (`dataclasses.asdict(BenchmarkConfig)`) under the names grid.json records."""
+    return _renamed(grid, RECORDED_NAMES)
+
+
+def from_record(grid: dict) -> dict:
+    """A recorded grid.json's keys under the names BenchmarkConfig takes now."""
+    return _renamed(grid, {v: k for k, v in RECORDED_NAMES.items()})
+
+
+def refuse_recorded_names(cfg) -> None:
+    """`horizons` in a grid config (the grid's or a part's) is refused naming `caps`."""
+    if cfg.get("horizons") is not None:
+        raise ValueError("benchmark: 'horizons' is now 'caps' (per-task rollout caps)")
+    for name, part in (cfg.get("parts") or {}).items():
+        if part is not None and "horizons" in part:
+            raise ValueError(
+                f"benchmark: 'parts.{name}.horizons' is now 'parts.{name}.caps' (its rollout caps)"
+            )
+
 
 @dataclass
 class GridPart:
@@ -25,9 +62,9 @@ class GridPart:
     # a checkpoint file name (e.g. epoch_019.ckpt) this part evaluates instead of the chosen one: the pilot's
     # checkpoint sweep, one part per checkpoint, read by vla.protocol.pilot_choices
     checkpoint: str | None = None
-    # per-task rollout caps of this part, over the grid's `horizons` (the pilot runs with generous caps;
+    # per-task rollout caps of this part, over the grid's `caps` (the pilot runs with generous caps;
     # the main run's are then set from the pilot's successes, vla.protocol.check_caps)
-    horizons: dict[str, int] | None = None
+    caps: dict[str, int] | None = None
     # sampled: initial states from the part's seed set; official: a LIBERO task's official init states
     # (0..episodes-1, the same for every block: the paper's main protocol)
     initial_states: str = "sampled"
@@ -61,7 +98,7 @@ class BenchmarkConfig:
     experiment: str  # configs/experiment/<name>.yaml: the policy
     parts: dict[str, GridPart]  # name -> a slice of the grid; evaluated under <root>/<name>/
     conditions: dict[str, dict | None]  # name -> vla.envs.perturb.PerturbationConfig fields (None: nominal)
-    horizons: dict[str, int] = field(default_factory=dict)  # per-task rollout caps
+    caps: dict[str, int] = field(default_factory=dict)  # per-task rollout caps
     train_overrides: list[str] = field(default_factory=list)
     eval_overrides: list[str] = field(default_factory=list)
     jobs: int = 2  # subprocesses at once (an evaluation on one torch thread, a training on torch's default)
@@ -268,7 +305,8 @@ def benchmark_config(cfg) -> BenchmarkConfig:
 
     from vla.utils.config import build_dataclass
 
-    keys = ("root", "experiment", "parts", "conditions", "horizons", "train_overrides", "eval_overrides")
+    refuse_recorded_names(cfg)
+    keys = ("root", "experiment", "parts", "conditions", "caps", "train_overrides", "eval_overrides")
     keys += ("reference_grid",)
     optional = ("primary", "choices", "registration", "launcher", "slurm", "policies", "meta_dir")
     optional += ("policy_tasks", "checkpoint_band", "fixed_caps", "published", "unit_of_inference")

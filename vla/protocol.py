@@ -102,7 +102,7 @@ def check_uncensored(
             "so caps fitted to them fit a censored maximum):\n  "
             + "\n  ".join(
                 f"{c['task']}: longest pilot success {c['longest_success']} steps of a cap of {c['cap']} in "
-                f"{c['block']}: raise parts.{c['part']}.horizons.{c['task']} and rerun that pilot block"
+                f"{c['block']}: raise parts.{c['part']}.caps.{c['task']} and rerun that pilot block"
                 for c in found
             )
             + "\nbefore registering"

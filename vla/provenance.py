@@ -17,7 +17,7 @@ from pathlib import Path
 
 from vla.benchmark import _hydra_value, _training_jobs
 from vla.eval.benchmark_records import job_files
-from vla.grid import BenchmarkConfig
+from vla.grid import BenchmarkConfig, from_record
 from vla.utils.fingerprint import NO_FINGERPRINT, REPO, portable_argv, portable_path, resolve_portable
 
 COLLECT_SCRIPT, TRAIN_SCRIPT = "scripts/collect_demos.py", "scripts/train.py"
@@ -73,7 +73,7 @@ def records_dir(folder: str | Path) -> Path:
 def grid_config(grid: dict, root: Path) -> BenchmarkConfig:
     """The grid a grid.json records, rooted at `root` (the rebuild's, not the recorded machine's)."""
     names = {f.name for f in dataclasses.fields(BenchmarkConfig)}
-    values = {k: v for k, v in grid.items() if k in names}
+    values = {k: v for k, v in from_record(grid).items() if k in names}  # `horizons` was recorded: caps
     if "checkpoint_band" in values:
         values["checkpoint_band"] = tuple(values["checkpoint_band"])
     return BenchmarkConfig(**{**values, "root": str(root), "meta_dir": None})

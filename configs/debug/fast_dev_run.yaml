@@ -10,6 +10,6 @@ callbacks:
   rollout_eval:
     num_episodes: 1
     num_envs: 1
-    horizon: 20
+    max_steps: 20
     video_episodes: 0
     progress: false

@@ -28,7 +28,7 @@ policies:
 policy_tasks:
   libero_spatial: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
   libero_object: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
-horizons:
+caps:
   libero_spatial-0: 220
   libero_spatial-1: 220
   libero_spatial-2: 220

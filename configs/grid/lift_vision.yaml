@@ -16,7 +16,7 @@ experiment: lift_vision
 reference_grid: null          # its own design: nothing to compare the grid table with
 train_overrides: [callbacks.rollout_eval=null]   # the grid evaluates last.ckpt, paired; no training rollouts
 eval_overrides: [env=robosuite_vision]
-horizons:
+caps:
   Lift: 120                   # the low-dim paper_regime cap: 2x the pilots' median success and more
 parts:
   main:

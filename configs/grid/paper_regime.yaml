@@ -27,7 +27,7 @@ pilot_caps: &pilot_caps   # the pilot's: far above the first pilot's successes (
   Stack: 600
   PickPlaceCan: 700
   NutAssemblyRound: 700
-horizons:                 # the main run's: max(2 x median, 1.2 x longest) of the pilot's successes (choose=true)
+caps:                     # the main run's: max(2 x median, 1.2 x longest) of the pilot's successes (choose=true)
   Lift: 120
   Door: 260
   Stack: 720               # the pilot's Stack successes reach 600 (its cap): a long tail of late stacks
@@ -46,7 +46,7 @@ pilot_sweep: &sweep       # the checkpoint sweep: base success at h = 16, one pa
   noise_seeds: [0]
   episodes: 20
   seed_set: pilot
-  horizons: *pilot_caps
+  caps: *pilot_caps
 parts:
   pilot_e09: {<<: *sweep, tasks: [Lift], checkpoint: epoch_009.ckpt}
   pilot_e19: {<<: *sweep, tasks: [Lift, Door, Stack], checkpoint: epoch_019.ckpt}
@@ -65,7 +65,7 @@ parts:
     noise_seeds: [0]
     episodes: 20
     seed_set: pilot
-    horizons: *pilot_caps
+    caps: *pilot_caps
   main:                   # aac_pilot: the secondary arm with alpha / execute chosen on the pilot
     strategies: [fixed_main, ensemble, ema, bid, aac, aac_pilot]
     tasks: [Lift, Door, Stack, PickPlaceCan]

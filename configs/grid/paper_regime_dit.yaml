@@ -18,7 +18,7 @@ policies:
   Lift: [model=groot_small]
 pilot_caps: &pilot_caps
   Lift: 200
-horizons:
+caps:
   Lift: 120                 # paper_regime's Lift cap; check_caps holds it against this grid's own pilot
 pilot_sweep: &sweep
   strategies: [fixed_h16]
@@ -28,7 +28,7 @@ pilot_sweep: &sweep
   noise_seeds: [0]
   episodes: 20
   seed_set: pilot
-  horizons: *pilot_caps
+  caps: *pilot_caps
 parts:
   pilot_e09: {<<: *sweep, checkpoint: epoch_009.ckpt}
   pilot_e19: {<<: *sweep, checkpoint: epoch_019.ckpt}
@@ -43,7 +43,7 @@ parts:
     noise_seeds: [0]
     episodes: 20
     seed_set: pilot
-    horizons: *pilot_caps
+    caps: *pilot_caps
   main:                     # 4 x 40 = 160 pairs: the paper_regime cell's size
     strategies: [fixed_main, ensemble, aac]
     tasks: [Lift]

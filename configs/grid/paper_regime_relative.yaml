@@ -18,7 +18,7 @@ defaults:
   - _self_
 grid_name: paper_regime_relative
 root: ${paths.log_dir}/benchmark/paper_regime
-horizons:                 # paper_regime's caps, Lift raised to what the relative pilot's successes need (choose=true)
+caps:                     # paper_regime's caps, Lift raised to what the relative pilot's successes need (choose=true)
   Lift: 140
   Door: 260
   Stack: 720
@@ -39,7 +39,7 @@ parts:
     noise_seeds: [0]
     episodes: 20
     seed_set: pilot
-    horizons: {Lift: 200, Door: 400, Stack: 600, PickPlaceCan: 700}
+    caps: {Lift: 200, Door: 400, Stack: 600, PickPlaceCan: 700}
   confirm_relative:       # 5 x 40 = 200 fresh pairs per task, 800 pooled (the issue's >= 800)
     strategies: [relative_pilot, aac, fixed_main, ensemble]
     tasks: [Lift, Door, Stack, PickPlaceCan]

@@ -233,7 +233,7 @@ REMOTE = {"url": "ws://127.0.0.1:8000", "policy": {"name": "pinned", "horizon": 
             [
                 "strategy=[fixed_h16,aac_pilot]",
                 "tasks=[libero_spatial-0,libero_spatial-1]",
-                "horizons={libero_spatial-0:220,libero_spatial-1:220}",
+                "caps={libero_spatial-0:220,libero_spatial-1:220}",
                 "seed=-1",
                 "num_episodes=50",
             ],

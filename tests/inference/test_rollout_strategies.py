@@ -12,6 +12,7 @@ from tests.conftest import fit_briefly
 from vla.data.datamodule import DemoDataModule
 from vla.envs import EnvConfig
 from vla.eval.evaluation import StrategyEvaluator
+from vla.eval.rollout_config import RolloutConfig
 from vla.inference.strategies import (
     AdaptiveChunking,
     BidirectionalDecoding,
@@ -42,7 +43,7 @@ def test_every_strategy_with_two_workers(lift_demos: Path, tmp_path: Path) -> No
         "rtc": InpaintingRTC(h=8, delay=2),
     }
     evaluator = StrategyEvaluator(
-        [EnvConfig(task="Lift", horizon=40)], strategies, num_episodes=2, num_envs=2, subprocess=True
+        [EnvConfig(task="Lift", horizon=40)], strategies, RolloutConfig(2, num_envs=2, subprocess=True)
     )
     try:
         ev = evaluator.run(module.policy.eval(), progress=False)["Lift"]

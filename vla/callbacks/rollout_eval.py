@@ -12,85 +12,68 @@ checkpoint (`best_success.ckpt`).
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 
 import lightning as L
 import numpy as np
 
-from vla.envs.config import EnvConfig, env_config, for_task
+from vla.envs.config import EnvConfig, env_config
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics, merge_shards
 from vla.eval.records import write_description
+from vla.eval.rollout_config import RolloutConfig, rollout_config
 from vla.inference.base import RolloutStrategy
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.utils.config import positive_int
 
 
 class RolloutEvalCallback(L.Callback):
+    """`rollout` (a RolloutConfig, or its fields as keywords: configs/callbacks/rollout_eval.yaml composes
+    configs/rollout/default.yaml into its node) every `every_n_epochs`; the rest says when and what to keep."""
+
+    WHERE = "callbacks.rollout_eval"
+
     def __init__(
         self,
         env: EnvConfig | Mapping,
         strategies: Mapping[str, RolloutStrategy],
-        tasks: Sequence[str] | None = None,
-        num_episodes: int = 10,
         every_n_epochs: int = 1,
-        num_envs: int = 1,
-        subprocess: bool = False,
-        torch_threads: int | None = 1,
-        horizon: int | None = None,
-        seed: int = 0,
-        reference: str | None = None,
         checkpoint_strategy: str | None = None,
-        perturbation: Mapping | None = None,
-        video_episodes: int = 0,
-        video_camera: str = "agentview",
         on_last_epoch: bool = True,
         artifacts: bool = True,
-        progress: bool = True,
         output_dir: str | None = None,
+        rollout: RolloutConfig | None = None,
+        **fields,
     ) -> None:
         super().__init__()
-        base = env_config(env, "callbacks.rollout_eval.env")
-        if horizon is not None:  # a rollout cap of its own, without touching the env used for demos
-            base = dataclasses.replace(base, horizon=horizon)
-        if video_episodes:  # film the first episodes of each strategy (renders only those frames)
-            base = dataclasses.replace(base, video_camera=video_camera)
-        self.video_episodes = video_episodes
-        self.env_cfgs = [for_task(base, t, "callbacks.rollout_eval.tasks") for t in (tasks or [base.task])]
+        if rollout is not None and fields:
+            raise ValueError(f"{self.WHERE}: a RolloutConfig or its fields {sorted(fields)}, not both")
+        self.rollout = rollout_config(fields, self.WHERE) if rollout is None else rollout
+        base = env_config(env, f"{self.WHERE}.env")
+        self.env_cfgs = self.rollout.env_configs(base, f"{self.WHERE}.")
         if not strategies:
-            raise ValueError("callbacks.rollout_eval.strategies is empty: select at least one strategy=...")
-        for what, name in (("reference", reference), ("checkpoint_strategy", checkpoint_strategy)):
+            raise ValueError(f"{self.WHERE}.strategies is empty: select at least one strategy=...")
+        for what, name in (
+            ("reference", self.rollout.reference),
+            ("checkpoint_strategy", checkpoint_strategy),
+        ):
             if name is not None and name not in strategies:
                 raise ValueError(
-                    f"callbacks.rollout_eval.{what}={name!r} is not among the strategies {list(strategies)}"
+                    f"{self.WHERE}.{what}={name!r} is not among the strategies {list(strategies)}"
                 )
-        for key, value in (("num_episodes", num_episodes), ("every_n_epochs", every_n_epochs)):
-            positive_int(value, f"callbacks.rollout_eval.{key}")
+        positive_int(every_n_epochs, f"{self.WHERE}.every_n_epochs")
         self.strategies = dict(strategies)
-        self.num_episodes, self.every_n_epochs, self.num_envs = num_episodes, every_n_epochs, num_envs
-        self.subprocess, self.torch_threads, self.seed = subprocess, torch_threads, seed
-        self.reference = reference or next(iter(self.strategies))
+        self.every_n_epochs = every_n_epochs
+        self.reference = self.rollout.reference or next(iter(self.strategies))
         self.checkpoint_strategy = checkpoint_strategy or self.reference
-        self.on_last_epoch, self.artifacts, self.progress, self.output_dir = (
-            on_last_epoch,
-            artifacts,
-            progress,
-            output_dir,
-        )
-        self.evaluator = StrategyEvaluator(
-            self.env_cfgs,
-            self.strategies,
-            num_episodes,
-            seed=seed,
-            num_envs=num_envs,
-            subprocess=subprocess,
-            torch_threads=torch_threads,
-            reference=self.reference,
-            perturbation=perturbation,
-        )
+        self.on_last_epoch, self.artifacts, self.output_dir = on_last_epoch, artifacts, output_dir
+        self.evaluator = StrategyEvaluator(self.env_cfgs, self.strategies, self.rollout)
         self.best_success = -1.0
         self.history: list[dict] = []  # per evaluation: epoch, per-task summaries and comparisons
+
+    @property
+    def num_episodes(self) -> int:
+        return self.rollout.num_episodes
 
     @property
     def env_cfg(self) -> EnvConfig:
@@ -114,7 +97,7 @@ class RolloutEvalCallback(L.Callback):
             / "rollouts"
             / f"epoch_{trainer.current_epoch:03d}"
         )
-        videos = {"video_episodes": self.video_episodes, "video_dir": epoch_dir / "videos"}
+        videos = {"video_dir": epoch_dir / "videos"}
         if trainer.world_size > 1:  # DDP: each rank runs its shard of the episodes, then all gather
             import torch.distributed as dist
 
@@ -125,7 +108,7 @@ class RolloutEvalCallback(L.Callback):
             dist.all_gather_object(shards, shard)
             evaluation = merge_shards(shards, self.reference)
         else:
-            evaluation = self.evaluator.run(policy, progress=self.progress, **videos)
+            evaluation = self.evaluator.run(policy, **videos)
         for task, ev in evaluation.items():
             for name, value in flatten_metrics(ev).items():
                 pl_module.log(name, value, sync_dist=False)

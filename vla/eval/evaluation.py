@@ -15,27 +15,14 @@ from typing import NamedTuple
 import numpy as np
 
 from vla.envs import EnvConfig
-from vla.envs.libero_tasks import OFFICIAL_STATES_SEED
 from vla.eval.rollout import RolloutRunner, episode_seeds
+from vla.eval.rollout_config import MAX_NUM_ENVS, RolloutConfig, check_num_envs  # noqa: F401 (re-exported)
 from vla.eval.stats import task_evaluation
 from vla.inference.base import RolloutStrategy
 from vla.types import EpisodeResult, ReplanRecord, TaskEvaluation
-from vla.utils.config import positive_int
 from vla.utils.io import atomic_path
 
-MAX_NUM_ENVS = 64  # envs stepped together: each is a simulator in memory (50 LIBERO envs took 21 GB)
 PART_FORMAT = "vla.partial/1"
-
-
-def check_num_envs(num_envs: int, key: str = "num_envs") -> int:
-    """A whole number of envs in [1, MAX_NUM_ENVS], or a ValueError naming `key`, before any env exists."""
-    positive_int(num_envs, key)
-    if num_envs > MAX_NUM_ENVS:
-        raise ValueError(
-            f"{key}={num_envs} is more envs than one evaluation steps: at most {MAX_NUM_ENVS} "
-            "(vla.eval.evaluation.MAX_NUM_ENVS), each one a simulator in memory"
-        )
-    return num_envs
 
 
 def env_workers(num_envs: int, episodes: int) -> int:
@@ -44,45 +31,30 @@ def env_workers(num_envs: int, episodes: int) -> int:
 
 
 class StrategyEvaluator:
+    """The strategies on the tasks of `env_cfgs` (`RolloutConfig.env_configs`), rolled out as `rollout` says."""
+
     def __init__(
         self,
         env_cfgs: Sequence[EnvConfig],
         strategies: Mapping[str, RolloutStrategy],
-        num_episodes: int,
-        *,
-        seed: int = 0,
-        num_envs: int = 1,
-        subprocess: bool = False,
-        torch_threads: int | None = 1,
-        reference: str | None = None,
-        perturbation=None,
-        noise_seed: int = 0,
+        rollout: RolloutConfig | None = None,
     ) -> None:
-        self.noise_seed = noise_seed  # the policy's sampling noise (vla.eval.rollout.policy_noise_seed)
-        self.perturbation = (
-            perturbation  # vla.envs.perturb.PerturbationConfig (or its fields), None = nominal
-        )
+        self.rollout = RolloutConfig() if rollout is None else rollout
+        if not isinstance(self.rollout, RolloutConfig):
+            raise ValueError(f"rollout is {type(self.rollout).__name__}, expected a RolloutConfig")
         if not strategies:
             raise ValueError("no strategies to evaluate: select at least one strategy=...")
-        positive_int(num_episodes, "num_episodes")
-        check_num_envs(num_envs)
-        if seed != OFFICIAL_STATES_SEED:  # -1: LIBERO's official init states (vla.utils.seeding)
-            positive_int(seed, "seed", minimum=0)
-        positive_int(noise_seed, "noise_seed", minimum=0)
-        if torch_threads is not None:
-            positive_int(torch_threads, "torch_threads")
         for name, strategy in strategies.items():
             if not isinstance(strategy, RolloutStrategy):
                 raise ValueError(
                     f"strategies.{name} is {type(strategy).__name__}, expected a RolloutStrategy"
                 )
             strategy.name = name
-        self.reference = reference or next(iter(strategies))
+        self.reference = self.rollout.reference or next(iter(strategies))
         if self.reference not in strategies:
             raise ValueError(f"reference={self.reference!r} is not among the strategies {list(strategies)}")
         self.env_cfgs, self.strategies = list(env_cfgs), dict(strategies)
-        self.num_episodes, self.seed = num_episodes, seed
-        self.num_envs, self.subprocess, self.torch_threads = num_envs, subprocess, torch_threads
+        self.num_episodes, self.seed = self.rollout.num_episodes, self.rollout.seed
         self._runners: dict[str, RolloutRunner] = {}
 
     def runner(self, cfg: EnvConfig, episodes: int | None = None) -> RolloutRunner:
@@ -91,10 +63,8 @@ class StrategyEvaluator:
         if cfg.task not in self._runners:
             self._runners[cfg.task] = RolloutRunner(
                 cfg,
-                env_workers(self.num_envs, self.num_episodes if episodes is None else episodes),
-                subprocess=self.subprocess,
-                torch_threads=self.torch_threads,
-                perturbation=self.perturbation,
+                env_workers(self.rollout.num_envs, self.num_episodes if episodes is None else episodes),
+                rollout=self.rollout,
             )
         return self._runners[cfg.task]
 
@@ -102,20 +72,25 @@ class StrategyEvaluator:
         self,
         policy,
         resume_dir: str | Path | None = None,
-        progress: bool = True,
+        progress: bool | None = None,
         shard: tuple[int, int] = (0, 1),
-        video_episodes: int = 0,
         video_dir: str | Path | None = None,
         block_log: bool = False,
         run_key: str | None = None,
     ) -> dict[str, TaskEvaluation]:
-        """{task: TaskEvaluation} for every task; `block_log` prints a line per finished block.
+        """{task: TaskEvaluation} for every task; `block_log` prints a line per finished block. The first
+        `rollout.video_episodes` of each strategy are filmed into `video_dir/<task>/`; `progress` (default
+        `rollout.progress`) shows a bar per block.
 
         `shard=(rank, world_size)` runs episodes rank, rank + world_size, ... only (DDP); gather the
         shards' results and records with `merge_shards`. `run_key` names the run whose parts `resume_dir`
         holds (scripts/evaluate.py's evaluation key): each saved part carries it in its digest, and a part
         of another run, or one edited since, is refused rather than resumed."""
         rank, world = shard
+        video_episodes = self.rollout.video_episodes
+        if video_episodes and video_dir is None:
+            raise ValueError(f"video_episodes={video_episodes}: filming needs a video_dir to write into")
+        progress = self.rollout.progress if progress is None else progress
         out = {}
         blocks = len(self.env_cfgs) * len(self.strategies)
         per_block = len(range(self.num_episodes)[rank::world])
@@ -141,7 +116,7 @@ class StrategyEvaluator:
                         progress=progress,
                         video_episodes=video_episodes if rank == 0 and todo is seeds else 0,
                         video_dir=None if video_dir is None else Path(video_dir) / cfg.task,
-                        noise_seed=self.noise_seed,
+                        noise_seed=self.rollout.noise_seed,
                     )
                     for r in new:  # the runner numbers its episodes from 0: restore global indices
                         r.episode = all_seeds.index(r.seed)

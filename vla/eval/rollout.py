@@ -16,6 +16,7 @@ from tqdm.auto import tqdm
 from vla.envs import EnvConfig
 from vla.envs.initial_states import episode_seeds  # noqa: F401 (re-exported)
 from vla.envs.vector import make_envs
+from vla.eval.rollout_config import RolloutConfig, rollout_config
 from vla.inference.base import RolloutStrategy
 from vla.inference.sampler import ChunkSampler
 from vla.types import EpisodeResult, ReplanRecord
@@ -27,24 +28,25 @@ class RolloutRunner:
     as they free up, so the result of an episode depends only on its seed."""
 
     def __init__(
-        self,
-        env_cfg: EnvConfig,
-        num_envs: int = 1,
-        subprocess: bool = False,
-        timeout_s: float = 120.0,
-        torch_threads: int | None = 1,
-        perturbation=None,
-        env_retries: int = 2,
+        self, env_cfg: EnvConfig, num_envs: int = 1, rollout: RolloutConfig | None = None, **fields
     ) -> None:
-        """`env_retries`: how often an episode whose env worker died is re-run, from the same seed and
-        policy noise, on a fresh worker before it is recorded as an error."""
-        self.env_cfg, self.torch_threads, self.env_retries = env_cfg, torch_threads, env_retries
+        """`num_envs` envs of `env_cfg`, run as `rollout` says (or a RolloutConfig of `fields`: subprocess,
+        timeout_s, torch_threads, perturbation, env_retries, the re-runs, from the same seed and policy
+        noise on a fresh worker, of an episode whose env worker died before it is recorded as an error)."""
+        if rollout is not None and fields:
+            raise ValueError(f"RolloutRunner takes a RolloutConfig or its fields {sorted(fields)}, not both")
+        rollout = rollout_config(fields, "RolloutRunner") if rollout is None else rollout
+        self.env_cfg, self.torch_threads, self.env_retries = (
+            env_cfg,
+            rollout.torch_threads,
+            rollout.env_retries,
+        )
         self.reruns = 0  # episodes re-run after an env worker died
-        self.envs = make_envs(env_cfg, num_envs, subprocess=subprocess, timeout_s=timeout_s)
+        self.envs = make_envs(env_cfg, num_envs, subprocess=rollout.subprocess, timeout_s=rollout.timeout_s)
         self.instruction = self.envs.instruction  # as the env states it, in this process or a worker
-        if perturbation is not None:
+        if rollout.perturbation is not None:
             for i in range(self.envs.num_envs):
-                self.envs.call(i, "set_perturbation", perturbation)
+                self.envs.call(i, "set_perturbation", rollout.perturbation)
 
     def run(
         self,

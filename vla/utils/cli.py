@@ -50,6 +50,33 @@ def check_group_choices(overrides: Sequence[str], config_dir: Path = CONFIG_DIR)
             raise SystemExit(f"unknown {group} {unknown}: choose from {', '.join(valid)} (configs/{group}/)")
 
 
+# Keys a script's command line no longer takes, and what each one is now: the rollout cap is max_steps /
+# caps, `horizon` the chunk length only (vla.eval.rollout_config refuses them in configs too).
+CAP = "the rollout cap; horizon is the chunk length"
+RENAMED_KEYS = {
+    "evaluate": {"horizon": ("max_steps", CAP), "horizons": ("caps", "per-task rollout caps")},
+    "train": {"callbacks.rollout_eval.horizon": ("callbacks.rollout_eval.max_steps", CAP)},
+    "benchmark": {
+        "horizons": ("caps", "per-task rollout caps"),
+        "parts.*.horizons": ("parts.*.caps", "its caps"),
+    },
+}
+
+
+def check_renamed_keys(overrides: Sequence[str], script: str) -> None:
+    """`horizons=...` on evaluate's command line fails here naming the key it is now, where Hydra would
+    only say that the key is not in the config."""
+    renamed = RENAMED_KEYS.get(script, {})
+    for arg in overrides:
+        key = arg.partition("=")[0].lstrip("+~")
+        head, _, last = key.rpartition(".")
+        pattern = key if key in renamed else f"{head.rpartition('.')[0]}.*.{last}" if "." in head else key
+        if pattern in renamed:
+            new, meaning = renamed[pattern]
+            new = new.replace("*", head.rpartition(".")[2]) if "*" in new else new
+            raise SystemExit(f"{script}: {key!r} is now {new!r} ({meaning})")
+
+
 def hydra_output_dir() -> Path | None:
     """The directory of the run or sweep Hydra started (vla.utils.hydra_run.RunDirectory remembers it:
     Hydra forgets it when the job ends); None where none started (`--help`, a bad override)."""
@@ -76,6 +103,7 @@ def run_cli(
     the run time and output directory logged on success, error and Ctrl-C alike. (Hydra reports a job's
     exception itself and exits 1, which ends here as a failure.)"""
     check_group_choices(sys.argv[1:], config_dir)
+    check_renamed_keys(sys.argv[1:], Path(sys.argv[0]).stem)
     start, outcome = clock(), "failed"
     try:
         main()
