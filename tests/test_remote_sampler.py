@@ -274,7 +274,7 @@ def test_evaluate_runs_strategies_on_a_remote_policy(serve, tmp_path: Path) -> N
     from vla.evaluate import evaluate
 
     server = serve(lift_policy())
-    common = [f"remote={url(server)}", "num_episodes=2", "num_envs=1", "horizon=10", "progress=false"]
+    common = [f"remote={url(server)}", "num_episodes=2", "num_envs=1", "max_steps=10", "progress=false"]
     strategies = ["strategy=[fixed,aac]", "strategies.fixed.h=4", "strategies.aac.num_samples=3"]
     metrics = evaluate(compose_eval([*common, *strategies], tmp_path / "eval"))
     for name in ("fixed", "aac"):
