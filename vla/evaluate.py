@@ -13,14 +13,14 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from vla.checkpoint import policy_fingerprint
 from vla.deploy.remote import RemoteSampler, check_url
 from vla.envs.config import env_config, identity
 from vla.eval.evaluation import StrategyEvaluator, flatten_metrics
 from vla.eval.records import DESCRIPTION, write_description
 from vla.eval.rollout_config import RolloutConfig, pick
 from vla.inference.sampler import SamplerInfo
-from vla.pretrained import load_any
+from vla.persist.checkpoint import policy_fingerprint
+from vla.persist.load import load_any
 from vla.report.artifacts import write_evaluation_artifacts
 from vla.report.tables import success_table_markdown
 from vla.utils.build import build  # also registers the config resolvers

@@ -200,7 +200,7 @@ def expected(records: Path, root: Path, steps: list[Step]) -> list[Expected]:
 def _fingerprint_of(kind: str, path: Path) -> tuple[str | None, str | None]:
     """(fingerprint, content hash) of a rebuilt file; a checkpoint has no separate content hash."""
     if kind == "checkpoint":
-        from vla.checkpoint import policy_fingerprint
+        from vla.persist.checkpoint import policy_fingerprint
 
         return policy_fingerprint(path), None
     from vla.data.hdf5 import read_provenance

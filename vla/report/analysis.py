@@ -3,7 +3,7 @@ their intervals, paired comparisons, the best fixed h, and the family of tests t
 over. What a strategy is (fixed and its h, AAC, an ablation variant) comes from the run's descriptions,
 never from its name. Nothing here writes or formats.
 
-Intervals never rest on two seed blocks (`vla.report.blocks`); suite averages take the bootstrap over tasks."""
+Intervals never rest on two seed blocks (`vla.report.intervals`); suite averages take the bootstrap over tasks."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ from vla.eval.stats import (
     minimum_detectable_difference,
 )
 from vla.eval.task_stats import task_bootstrap_ci
-from vla.report.blocks import interval_kind
 from vla.report.figures import fixed_chunk_sizes
+from vla.report.intervals import interval_kind
 from vla.report.sources import Episode, Run
 from vla.types import ReplanRecord
 

@@ -9,22 +9,12 @@ from collections import defaultdict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # the report's Analysis asks `interval_kind`; these helpers read an Analysis
+from vla.report.intervals import MIN_SEED_BLOCKS, interval_kind
+
+if TYPE_CHECKING:  # these helpers read an Analysis (which takes `interval_kind` from vla.report.intervals)
     from vla.report.analysis import Analysis
 
-MIN_SEED_BLOCKS = 3  # an interval over seed blocks needs more than two
-
-
-def interval_kind(block_counts: Sequence[int], over_tasks: bool = False) -> str:
-    """How the interval of an average over tasks with `block_counts` seed blocks each is drawn: `blocks`
-    (over seed blocks) where every task has more than two (`MIN_SEED_BLOCKS`); with two, `tasks` (over
-    tasks, stratified by suite) where there are several, else `episodes` (one task's episodes within each
-    block). One block is resampled as the seed-block bootstrap does: its episodes, tasks held fixed.
-    `over_tasks`: over tasks wherever there are several."""
-    few = 1 < min(block_counts) < MIN_SEED_BLOCKS
-    if len(block_counts) > 1 and (over_tasks or few):
-        return "tasks"
-    return "episodes" if few else "blocks"
+__all__ = ["MIN_SEED_BLOCKS", "average_interval_kind", "block_values", "blocks_share_states", "interval_kind"]
 
 
 def average_interval_kind(a: Analysis, condition: str, tasks: Sequence[str], over_tasks: bool = False) -> str:
