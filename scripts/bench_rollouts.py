@@ -1,11 +1,13 @@
 """Where a LIBERO episode's time goes, and episodes per core-hour: env resets, steps, replans, the rest.
 
     python scripts/bench_rollouts.py [--task libero_goal-3] [--episodes 6] [--h 16] [--compare-sim-reuse]
+                                     [--ckpt PATH]
 
 One env in this process, one torch thread (one job per core), a random-weights policy of the suite's
 recipe (configs/experiment/<suite>.yaml: MiniLM instruction tokens, low-dim state, the MLP flow head),
-fixed chunks of h, on the task's first official initial states. A random policy runs every episode to the
-cap, so the table gives seconds per reset and per step as well as per episode. With --compare-sim-reuse
+fixed chunks of h, on the task's first official initial states; or a trained policy with --ckpt. A random
+policy runs every episode to the cap, so the table gives seconds per reset and per step as well as per
+episode. With --compare-sim-reuse
 the same block runs first with robosuite's own resets, then through vla.envs.sim_reuse, and the episodes
 are checked to end the same (success and length; tests/envs/test_sim_reuse.py checks every state). The last line is JSON.
 """
@@ -26,6 +28,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=6)
     parser.add_argument("--h", type=int, default=16, help="fixed chunk size")
     parser.add_argument("--compare-sim-reuse", action="store_true")
+    parser.add_argument(
+        "--ckpt", default=None, help="a trained policy (.ckpt, pretrained dir or hub id) instead"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
 
@@ -36,7 +41,9 @@ def main() -> None:
     from vla.inference.strategies import FixedChunk
 
     suite = args.task.rsplit("-", 1)[0]
-    policy, _, what = bench_policy("flow_mlp", [f"experiment={suite}", f"env.task={args.task}"])
+    policy, _, what = bench_policy(
+        "flow_mlp", [f"experiment={suite}", f"env.task={args.task}"], ckpt=args.ckpt
+    )
     env_cfg = policy_env_config(suite, args.task)
     seeds = [official_seed(i) for i in range(args.episodes)]
     runs = {}
