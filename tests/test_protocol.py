@@ -19,7 +19,7 @@ from vla.protocol import (
     choose_on_pilot,
     select_checkpoints,
 )
-from vla.registration import read_registration, write_registration
+from vla.registration import deviations, read_registration, write_registration
 from vla.report.sources import Block, Episode
 from vla.types import EpisodeResult
 
@@ -83,6 +83,16 @@ def test_the_registration_catches_a_changed_grid(tmp_path: Path) -> None:
         save_grid(changed)
     save_grid(changed, allow_deviations=True)  # run anyway: every deviation goes to grid.json and the report
     assert json.loads((tmp_path / "run" / "grid.json").read_text())["deviations"] == found
+
+
+def test_a_part_registered_before_initial_states_existed_ran_sampled_ones() -> None:
+    """Registrations written before parts named their initial states (the committed robosuite one) ran
+    sampled states: a run of the same grid today, which writes initial_states: sampled, does not deviate."""
+    part = {"tasks": ["Lift"], "episodes": 80}
+    registered = {"parts": {"main": part}}
+    assert deviations(registered, {"parts": {"main": {**part, "initial_states": "sampled"}}}) == []
+    found = deviations(registered, {"parts": {"main": {**part, "initial_states": "official"}}})
+    assert found == ['parts.main.initial_states: registered "sampled", ran "official"']
 
 
 def test_a_report_without_registration_keeps_the_runs_registration(tmp_path: Path) -> None:

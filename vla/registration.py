@@ -39,9 +39,15 @@ REGISTERED = (
 
 def design(grid: Mapping) -> dict:
     """What a registration fixes, from a grid.json-shaped mapping (the rest is bookkeeping). A design that
-    names no unit of inference registered its tests over pairs (`unit_of_inference` came later)."""
+    names no unit of inference registered its tests over pairs (`unit_of_inference` came later), and a part
+    that names no initial states ran sampled ones (`initial_states` came later too)."""
     fixed = {k: grid.get(k) for k in REGISTERED}
     fixed["unit_of_inference"] = unit_of_inference(grid)
+    if isinstance(fixed.get("parts"), Mapping):
+        fixed["parts"] = {
+            name: {"initial_states": "sampled", **part} if isinstance(part, Mapping) else part
+            for name, part in fixed["parts"].items()
+        }
     return json.loads(json.dumps(fixed, sort_keys=True))
 
 
