@@ -285,7 +285,8 @@ def evaluate_remote(url: str, work: Path, args, h: int) -> dict:
         }
         for name in STRATEGIES
     }
-    traffic = re.search(r"^remote \S+: (\{.*\})$", done.stdout, re.MULTILINE)
+    # evaluate logs its traffic (vla.utils.pylogger, on stderr): "[time][vla.evaluate][INFO] - remote ws://...: {...}"
+    traffic = re.search(r"(?:^|\] - )remote \S+: (\{.*\})$", f"{done.stdout}\n{done.stderr}", re.MULTILINE)
     return {
         "strategies": rows,
         "fixed_episodes": fixed,
