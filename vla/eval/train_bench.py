@@ -10,6 +10,7 @@ backend, `torch.compile`. `scripts/bench_train.py --shape libero_goal` prints th
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -170,7 +171,7 @@ def run_variant(variant: Variant, head: dict, shape: BatchShape, steps: int, war
     """One row of the table, on a fresh policy (so no variant inherits another's compiled graphs)."""
     torch.set_num_threads(variant.threads)
     torch.manual_seed(0)
-    shape = BatchShape(**{**shape.__dict__, "batch": variant.batch})
+    shape = dataclasses.replace(shape, batch=variant.batch)
     policy = bench_policy(head, shape)
     batch = synthetic_batch(shape)
     rows = contextlib.nullcontext() if variant.distinct_rows else without_distinct_rows()
