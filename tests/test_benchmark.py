@@ -520,3 +520,18 @@ def test_the_records_beside_a_report_put_back_resume_the_grid(tmp_path: Path) ->
     shutil.copytree(tmp_path / "report" / "records", root)
     ckpt.write_bytes(b"weights")  # retrained to the same bytes
     assert is_done(job)
+
+
+def test_libero4_checks_each_instruction_against_a_wrong_one_on_the_same_states() -> None:
+    bench = compose_benchmark(["grid=libero4"])
+    assert bench.conditions["wrong_instruction"] == {"instruction_shift": 1}
+    assert sorted(bench.policy_tasks) == ["libero_10", "libero_goal", "libero_object", "libero_spatial"]
+    assert {bench.caps[f"{suite}-0"] for suite in bench.policy_tasks} == {220, 280, 300, 520}
+    evals = [j for j in plan(bench, only=["instruction_goal"]) if not j.name.startswith("train_")]
+    seeds = {}
+    for job in evals:
+        args = dict(a.split("=", 1) for a in job.argv[2:])
+        condition = "wrong" if "wrong_instruction" in job.name else "nominal"
+        seeds.setdefault(job.name.split("_seed")[1][0], {})[condition] = args["seed"]
+        assert ("instruction_shift" in args.get("perturbation", "")) == (condition == "wrong")
+    assert len(evals) == 4 and all(s["nominal"] == s["wrong"] for s in seeds.values())

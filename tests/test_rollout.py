@@ -174,3 +174,53 @@ def test_a_resumed_evaluation_logs_each_block_it_runs_with_the_time_left(tmp_pat
     assert clock.ran("t / b", 2, 12.0).endswith("; 2 left, about 10 min at this run's pace")  # a retry
     assert clock.ran("t / c", 50, 7188.0).endswith("; 1 left, about 1.0 h at this run's pace")
     assert BlockClock(2, 5).ran("t / a", 5, 3.0).endswith("; 1 left, about 3 s at this run's pace")
+
+
+class InstructionRecorder(StepCounterPolicy):
+    """Remembers the instructions and states it was asked to act on."""
+
+    def __init__(self) -> None:
+        self.instructions: list[str] = []
+        self.states: list[np.ndarray] = []
+
+    def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None):
+        self.instructions += list(obs["instruction"])
+        self.states.append(np.asarray(obs["object-state"]).copy())
+        arrays = {k: v for k, v in obs.items() if k != "instruction"}
+        return super().sample_chunks(arrays, num_samples, seeds=seeds, noise=noise)
+
+
+def test_a_wrong_instruction_changes_the_words_the_policy_reads_and_nothing_else() -> None:
+    from vla.envs.libero_tasks import LIBERO_TASKS
+
+    runs = {}
+    for shift in (0, 1, 11):
+        runner = RolloutRunner(
+            EnvConfig(task="libero_goal-9", horizon=12), num_envs=1, perturbation={"instruction_shift": shift}
+        )
+        policy = InstructionRecorder()
+        results, _ = runner.run(policy, FixedChunk(h=1, name="h1"), [3])
+        runner.close()
+        runs[shift] = (policy, results)
+    said = {shift: set(policy.instructions) for shift, (policy, _) in runs.items()}
+    assert said[0] == {LIBERO_TASKS["libero_goal-9"].instruction}
+    assert said[1] == said[11] == {LIBERO_TASKS["libero_goal-0"].instruction}  # cyclic within the suite
+    nominal, wrong = runs[0][0], runs[1][0]
+    assert len(nominal.states) == len(wrong.states) > 0
+    for a, b in zip(nominal.states, wrong.states, strict=True):  # the same scene, step by step
+        np.testing.assert_array_equal(a, b)
+    assert runs[0][1][0].length == runs[1][1][0].length
+
+
+def test_a_wrong_instruction_needs_a_suite_and_a_shift_of_at_least_zero() -> None:
+    from vla.envs.perturb import PerturbationConfig
+
+    with pytest.raises(ValueError, match="instruction_shift: 'Lift' is not a LIBERO task"):
+        RolloutRunner(EnvConfig(task="Lift", horizon=4), perturbation={"instruction_shift": 1})
+    for bad in (-1, True, 1.5):
+        with pytest.raises(ValueError, match="instruction_shift must be an integer >= 0"):
+            PerturbationConfig(instruction_shift=bad)
+    assert (
+        PerturbationConfig(instruction_shift=2).active
+        and not PerturbationConfig(instruction_shift=2).physical
+    )

@@ -37,6 +37,7 @@ from vla.envs.base import checked_action, make_gl_current, render_video_frame
 from vla.envs.libero_bddl import Instance, Predicate, read_bddl
 from vla.envs.libero_scene import SceneLayout, check_articulation, scene_layout
 from vla.envs.libero_tasks import DUMMY_ACTION, LIBERO_TASKS, WAIT_STEPS, official_index, suite_tasks
+from vla.envs.perturb import PerturbationConfig
 from vla.envs.rendering import check_offscreen_gl, configure_gl
 from vla.utils.seeding import derive_seed
 
@@ -157,8 +158,14 @@ class LiberoEnv:
         return self.task.instruction
 
     def set_perturbation(self, cfg) -> None:
-        if cfg is not None:
-            raise ValueError(f"{self.cfg.task}: perturbations are not implemented for LIBERO envs")
+        """Only the words may be perturbed here (`instruction_shift`, which the rollout runner applies)."""
+        from vla.utils.config import build_dataclass
+
+        if cfg is not None and build_dataclass(PerturbationConfig, cfg, "perturbation").physical:
+            raise ValueError(
+                f"{self.cfg.task}: only perturbation.instruction_shift is implemented for LIBERO envs, "
+                f"got {cfg}"
+            )
 
     def reset(self, seed: int, options: dict | None = None) -> dict[str, np.ndarray]:
         make_gl_current(self.env.sim)

@@ -121,3 +121,15 @@ def suite_tasks(suite: str) -> list[str]:
     if not names:
         raise ValueError(f"unknown LIBERO suite {suite!r}; expected one of {sorted(SUITE_CAPS)}")
     return names
+
+
+def shifted_instruction(task: str, shift: int) -> str:
+    """The instruction of the task `shift` places after `task` in its suite (cyclically): for `shift` not a
+    multiple of the suite's size, a wrong one, naming another goal in the same kind of scene."""
+    if task not in LIBERO_TASKS:
+        raise ValueError(
+            f"perturbation.instruction_shift: {task!r} is not a LIBERO task; only a suite of tasks has other "
+            "instructions to give"
+        )
+    names = suite_tasks(LIBERO_TASKS[task].suite)
+    return LIBERO_TASKS[names[(names.index(task) + shift) % len(names)]].instruction

@@ -1,5 +1,7 @@
 """Evaluation-time perturbations, paired across strategies: wider initial object ranges (LIBERO-Pro-style
-position shifts), one mid-episode displacement of the task object, Gaussian noise on low-dim observations.
+position shifts), one mid-episode displacement of the task object, Gaussian noise on low-dim observations,
+and a wrong instruction (`instruction_shift`: another task's of the same suite, which shows whether a policy
+reads its instruction at all; the rollout runner applies it, `vla.envs.libero_tasks.shifted_instruction`).
 
 Every random choice of an episode comes from its seed alone (`derive_seed(seed, "perturb")`), so each
 strategy evaluated on episode seed s meets the same perturbation. The draws are made in a fixed order
@@ -59,6 +61,9 @@ class PerturbationConfig:
     displace_window: tuple[int, int] = (10, 40)  # control steps (inclusive) in which it happens
     displace_only_if_free: bool = True  # skip it when the object touches the gripper (held or pushed)
     obs_noise_std: float = 0.0  # Gaussian noise on low-dim float observations (never on images)
+    instruction_shift: int = (
+        0  # >0: the instruction of the task this many places on in its suite (a wrong one)
+    )
 
     def __post_init__(self) -> None:
         self.init_range_scale = _number(self.init_range_scale, "init_range_scale")
@@ -94,10 +99,19 @@ class PerturbationConfig:
         self.obs_noise_std = _number(self.obs_noise_std, "obs_noise_std")
         if self.obs_noise_std < 0:
             raise ValueError(f"PerturbationConfig.obs_noise_std must be >= 0, got {self.obs_noise_std}")
+        shift = self.instruction_shift
+        if isinstance(shift, bool) or not isinstance(shift, int | np.integer) or shift < 0:
+            raise ValueError(f"PerturbationConfig.instruction_shift must be an integer >= 0, got {shift!r}")
+        self.instruction_shift = int(shift)
 
     @property
     def active(self) -> bool:
         """Whether this config perturbs anything at all."""
+        return self.physical or self.instruction_shift > 0
+
+    @property
+    def physical(self) -> bool:
+        """Whether it perturbs the scene or the observations (what the env applies), not only the words."""
         return self.init_range_scale != 1.0 or self.displace_prob > 0 or self.obs_noise_std > 0
 
 

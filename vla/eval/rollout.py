@@ -15,11 +15,14 @@ from tqdm.auto import tqdm
 
 from vla.envs import EnvConfig
 from vla.envs.initial_states import episode_seeds  # noqa: F401 (re-exported)
+from vla.envs.libero_tasks import shifted_instruction
+from vla.envs.perturb import PerturbationConfig
 from vla.envs.vector import make_envs
 from vla.eval.rollout_config import RolloutConfig, rollout_config
 from vla.inference.base import RolloutStrategy
 from vla.inference.sampler import ChunkSampler
 from vla.types import EpisodeResult, ReplanRecord
+from vla.utils.config import build_dataclass
 from vla.utils.seeding import policy_noise_seed
 
 
@@ -42,9 +45,14 @@ class RolloutRunner:
             rollout.env_retries,
         )
         self.reruns = 0  # episodes re-run after an env worker died
+        perturbation = rollout.perturbation and build_dataclass(
+            PerturbationConfig, rollout.perturbation, "perturbation"
+        )
+        shift = perturbation.instruction_shift if perturbation else 0  # the words only: not the env's
+        wrong = shifted_instruction(env_cfg.task, shift) if shift else None
         self.envs = make_envs(env_cfg, num_envs, subprocess=rollout.subprocess, timeout_s=rollout.timeout_s)
-        self.instruction = self.envs.instruction  # as the env states it, in this process or a worker
-        if rollout.perturbation is not None:
+        self.instruction = wrong or self.envs.instruction  # as the env states it, in this process or a worker
+        if perturbation and perturbation.physical:
             for i in range(self.envs.num_envs):
                 self.envs.call(i, "set_perturbation", rollout.perturbation)
 
