@@ -84,7 +84,7 @@ parts:
     tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
     conditions: [nominal, wrong_instruction]
     train_seeds: [0, 1]
-    noise_seeds: [0]
+    noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
     checkpoint: epoch_059.ckpt
@@ -93,7 +93,7 @@ parts:
     tasks: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
     conditions: [nominal, wrong_instruction]
     train_seeds: [0, 1]
-    noise_seeds: [0]
+    noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
     checkpoint: epoch_059.ckpt
@@ -102,7 +102,7 @@ parts:
     tasks: [libero_goal-0, libero_goal-1, libero_goal-2, libero_goal-3, libero_goal-4, libero_goal-5, libero_goal-6, libero_goal-7, libero_goal-8, libero_goal-9]
     conditions: [nominal, wrong_instruction]
     train_seeds: [0, 1]
-    noise_seeds: [0]
+    noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
     checkpoint: epoch_059.ckpt
@@ -111,7 +111,46 @@ parts:
     tasks: [libero_10-0, libero_10-1, libero_10-2, libero_10-3, libero_10-4, libero_10-5, libero_10-6, libero_10-7, libero_10-8, libero_10-9]
     conditions: [nominal, wrong_instruction]
     train_seeds: [0, 1]
-    noise_seeds: [0]
+    noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
     checkpoint: epoch_059.ckpt
+  pilot_e39: &sweep       # the checkpoint sweep: success at h = 16 on 5 sampled states per task and seed
+    strategies: [fixed_h16]
+    tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9, libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9, libero_goal-0, libero_goal-1, libero_goal-2, libero_goal-3, libero_goal-4, libero_goal-5, libero_goal-6, libero_goal-7, libero_goal-8, libero_goal-9, libero_10-0, libero_10-1, libero_10-2, libero_10-3, libero_10-4, libero_10-5, libero_10-6, libero_10-7, libero_10-8, libero_10-9]
+    conditions: [nominal]
+    train_seeds: [0, 1]
+    noise_seeds: [0]
+    episodes: 5
+    seed_set: pilot
+    checkpoint: epoch_039.ckpt
+  pilot_e59: {<<: *sweep, checkpoint: epoch_059.ckpt}
+  pilot:                  # at the chosen checkpoints: the paper's fixed h to choose from, AAC and its tuned-arm candidates
+    strategies: [fixed_sweep, aac, aac_tune]
+    tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9, libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9, libero_goal-0, libero_goal-1, libero_goal-2, libero_goal-3, libero_goal-4, libero_goal-5, libero_goal-6, libero_goal-7, libero_goal-8, libero_goal-9, libero_10-0, libero_10-1, libero_10-2, libero_10-3, libero_10-4, libero_10-5, libero_10-6, libero_10-7, libero_10-8, libero_10-9]
+    conditions: [nominal]
+    train_seeds: [0, 1]
+    noise_seeds: [0]
+    episodes: 5
+    seed_set: pilot
+# The main parts (h16, each suite's best fixed h from the pilot, ensembling, AAC's tuned arm on the 50 official
+# states of every task under each training seed) are added once the pilot has chosen, before registering.
+unit_of_inference: task   # the mean over the 40 tasks of each task's paired difference (#39 item 5)
+primary:
+  - {name: P1, comparison: aac_pilot - fixed_h16}
+  - {name: P2, comparison: aac_pilot - best_fixed_pilot}
+  - {name: P3, comparison: aac_pilot - ensemble}
+published:                # the paper's Table 1, LIBERO columns (the report sets them beside ours)
+  source: "AAC paper (../shared/paper/adaptive-action-chunking.tex), Table 1, LIBERO columns"
+  note: >-
+    Theirs: GR00T N1.5 (Eagle-2 VLM, cameras) fine-tuned on LIBERO's 50 human demonstrations per task, all
+    four suites jointly, 50 rollouts per task, one policy. Ours: MiniLM instruction tokens plus the state of
+    every object of the suite's scenes (nothing in it names the task) into an MLP flow head, one policy per
+    suite trained on 50 scripted demonstrations per task, 2 training seeds, the same 50 official initial
+    states per task.
+  rates:
+    libero_spatial: {fixed_h2: 93.6, fixed_h4: 94.0, fixed_h8: 92.0, fixed_h12: 93.0, fixed_h16: 93.6, aac: 94.4}
+    libero_10: {fixed_h2: 81.8, fixed_h4: 85.8, fixed_h8: 93.4, fixed_h12: 91.0, fixed_h16: 88.8, aac: 92.8}
+    libero_object: {fixed_h2: 93.6, fixed_h4: 95.4, fixed_h8: 97.8, fixed_h12: 97.6, fixed_h16: 97.2, aac: 98.6}
+    libero_goal: {fixed_h2: 91.6, fixed_h4: 95.2, fixed_h8: 95.4, fixed_h12: 95.2, fixed_h16: 96.8, aac: 94.2}
+  average: {fixed_h16: 94.1, fixed_h8 (best fixed): 94.7, aac: 95.0}   # over Spatial, Long, Object, Goal
