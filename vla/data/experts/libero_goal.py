@@ -60,12 +60,15 @@ def is_drawer(env, place: str) -> bool:
     return place in env.object_sites_dict and bool(env.object_sites_dict[place].joints)
 
 
-def drawer_skill(env, rng, noise, region: str, opening: bool) -> MoveDrawer:
-    """Pull the drawer past its `Open` threshold, or push it past its `Close` one."""
+def drawer_skill(env, rng, noise, region: str, opening: bool, upright: bool = True) -> MoveDrawer:
+    """Pull the drawer past its `Open` threshold, or push it past its `Close` one; `upright=False` leaves the
+    hand tilted at the end, for a next skill that turns it while it moves (a pick's transit)."""
     ranges = articulation(env, owner(region, env.fixtures_dict))
     if opening:
-        return MoveDrawer(rng, noise, region, open_to=-max(ranges["default_open_ranges"]) + OPEN_MARGIN)
-    return MoveDrawer(rng, noise, region, open_to=-min(ranges["default_close_ranges"]) - 0.004)
+        to = -max(ranges["default_open_ranges"]) + OPEN_MARGIN
+    else:
+        to = -min(ranges["default_close_ranges"]) - 0.004
+    return MoveDrawer(rng, noise, region, open_to=to, upright=upright)
 
 
 def pushable(env, target: str, place: str) -> bool:
@@ -103,11 +106,14 @@ def skills_for(env, predicate: Predicate, rng: np.random.Generator, noise) -> li
         target, place = args
         skills: list[Skill] = []
         if is_drawer(env, place) and not holds(env, Predicate("open", (place,))):
-            drawer = drawer_skill(env, rng, noise, place, opening=True)
+            drawer = drawer_skill(env, rng, noise, place, opening=True, upright=False)  # a pick follows
             opened = opened_drawer_boxes(env, place, drawer.open_to)
             if overhangs(env, target, opened) or not can_grasp(env, target, opened):
                 # the opened drawer would hang over it: slide it aside first, barely lifted
-                skills.append(PickPlace(rng, noise, target, FreeSpot(opened), clearance=SET_ASIDE_LIFT))
+                # set down near the drawer: the hand goes there next, then carries the object into it
+                drawer_xy = np.mean(np.concatenate(opened), axis=0)[:2]
+                aside = FreeSpot(opened, towards=drawer_xy)
+                skills.append(PickPlace(rng, noise, target, aside, clearance=SET_ASIDE_LIFT))
             skills.append(drawer)
         if pushable(env, target, place):  # its reference point slides to within a centimetre
             skills.append(Push(rng, noise, target, place_for(env, place, margin=0.012)))

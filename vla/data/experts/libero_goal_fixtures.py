@@ -16,7 +16,8 @@ from vla.data.experts.libero_goal_skill import PRE_CLOSE, Skill
 class MoveDrawer(Skill):
     """turn (to a point before the handle, the grip tilted towards it) -> reach (fingers round the
     handle) -> close -> slide (until the drawer is `open_to` out) -> release -> back (away from the
-    handle) -> upright (up, fingers pointing down again).
+    handle) -> upright (up, fingers pointing down again; skipped with `upright=False`, where the next skill
+    turns the wrist on its own way over, as a pick's transit does).
 
     The fingers close across the handle in the vertical plane of the pull, pointing at the drawer and
     down by the steepest of `tilts` whose hand clears the cabinet (the handle above the middle drawer's
@@ -31,9 +32,9 @@ class MoveDrawer(Skill):
     tilts = (45.0, 30.0, 15.0, 0.0)  # degrees below level the fingers may point, steepest first
     slide_timeout = 70
 
-    def __init__(self, rng, noise, region: str, open_to: float) -> None:
+    def __init__(self, rng, noise, region: str, open_to: float, upright: bool = True) -> None:
         super().__init__(rng, noise)
-        self.region, self.open_to = region, open_to
+        self.region, self.open_to, self.upright = region, open_to, upright
 
     def draw(self, env, obs: dict) -> None:
         joints = env.object_sites_dict[self.region].joints
@@ -120,6 +121,8 @@ class MoveDrawer(Skill):
             return self.hold(eef, OPEN, rot, self.release_steps, then="back")
         if self.phase == "back":
             backed = grip + self.back_off * pull
+            if within(eef, backed, 0.02) and not self.upright:  # clear of the handle: the next skill turns
+                return self.finish(eef, rot)
             return self.go(eef, backed, OPEN, rot, until=within(eef, backed, 0.02), then="upright")
         # up, turning the fingers down again (the least turn) before the next skill: its wrist turn is planned
         # from a grip pointing down (`wrist_safe_yaw`)

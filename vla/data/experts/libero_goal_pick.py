@@ -56,6 +56,8 @@ class PickPlace(Skill):
     clearance = (0.02, 0.05)  # m the object's bottom clears everything on the way by
     top_grasp = 0.022  # tall object: the grip site this far below its top (the hand clears the top)
     slip_tolerance = 0.04  # m the grip may move on the object before it counts as slipped
+    rim_pre_close = 0.04  # m from a rim grasp where the fingers start closing: each has 3.4 cm to go to a
+    # bowl's thin wall, so they may start a few steps sooner than round a thick item (`PRE_CLOSE`)
 
     def __init__(
         self,
@@ -86,6 +88,7 @@ class PickPlace(Skill):
         height = float(high[2] - low[2])
         self.place.draw(env, self.rng, self.footprint, self.target)
         grasps = self.rim_grasps(env, centre, high) if float(min(width)) > GRIPPER_OPENING else None
+        self.pre_close = PRE_CLOSE if grasps is None else self.rim_pre_close
         if grasps is None:
             grasps = self.top_grasps(env, centre, high, height > 2.0 * float(max(width)), height)
         self.grasp_offset, self.yaw = self.clear_grasp(env, centre, low, grasps)
@@ -167,7 +170,7 @@ class PickPlace(Skill):
             grasp = obj + self.grasp_offset
             descending = self.phase == "descend"
             action = self.grasp_step(env, obs, eef, grasp, grasp, rot)
-            if descending and within(eef, grasp, PRE_CLOSE):
+            if descending and within(eef, grasp, self.pre_close):
                 action[6] = CLOSE  # the fingers start closing on the last centimetres, as a person's do
             return action
         if self.phase in ("release", "retreat"):

@@ -90,11 +90,13 @@ class FreeSpot(Place):
     """A spot on the table near where the moved object stands, out of the way of `avoid` (boxes that will
     be there later, such as an opened drawer): the nearest one where its footprint meets nothing, lies
     2 cm clear of `avoid`'s, and the hand, grasping it from the robot's side there, clears `avoid`. Named
-    after what it stands on."""
+    after what it stands on. With `towards` (an xy the hand works at next, such as the drawer's), of all
+    such spots within 20 cm the one with the shortest way from the object there and on to `towards`."""
 
-    def __init__(self, avoid, name: str = "main_table") -> None:
+    def __init__(self, avoid, name: str = "main_table", towards: np.ndarray | None = None) -> None:
         super().__init__(name)
-        self.avoid = avoid
+        self.avoid, self.towards = avoid, towards
+        self.angles = 24 if towards is None else 72  # the ways round tried at each distance
 
     def draw(self, env, rng: np.random.Generator, footprint: float, moved: str) -> None:
         start = position(env, moved)
@@ -102,8 +104,9 @@ class FreeSpot(Place):
         boxes = scene_boxes(env, exclude=(moved,))
         base = np.asarray(env.robots[0].base_pos)
         grip = np.array([0.0, 0.0, high[2] - start[2] - 0.02])
+        best, shortest = start[:2], np.inf  # nowhere better: leave it be
         for radius in np.arange(0.05, 0.2, 0.01):
-            angles = rng.uniform(0.0, 2 * np.pi) + np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+            angles = rng.uniform(0.0, 2 * np.pi) + np.linspace(0.0, 2 * np.pi, self.angles, endpoint=False)
             for angle in angles:
                 spot = start[:2] + radius * np.array([np.cos(angle), np.sin(angle)])
                 if not 0.3 < np.linalg.norm(spot - base[:2]) < 0.75:
@@ -118,10 +121,15 @@ class FreeSpot(Place):
                 )
                 eef = rim + np.append(np.zeros(2), start[2]) + grip
                 lifts = (np.array([0.0, 0.0, h]) for h in (0.0, 0.06))
-                if not any(hand_hits(self.avoid, eef + up, top_down(towards)) for up in lifts):
+                if any(hand_hits(self.avoid, eef + up, top_down(towards)) for up in lifts):
+                    continue
+                if self.towards is None:  # the nearest
                     self.spot = spot
                     return
-        self.spot = start[:2]  # nowhere better: leave it be
+                way = radius + float(np.linalg.norm(np.asarray(self.towards)[:2] - spot))
+                if way < shortest:
+                    best, shortest = spot, way
+        self.spot = best
 
     def point(self, env) -> np.ndarray:
         return self.spot
