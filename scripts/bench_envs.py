@@ -52,7 +52,7 @@ def main() -> None:
         (f"{args.cameras} @ {args.image_size}px", args.cameras.split(",")),
     ):
         cfg = env_config(
-            {"task": args.task, "cameras": cameras, "image_size": args.image_size, "horizon": 10_000}
+            {"task": args.task, "cameras": cameras, "image_size": args.image_size, "max_steps": 10_000}
         )
         for workers in (1, 2):
             sps = steps_per_second(cfg, workers, subprocess=workers > 1, steps=args.steps)

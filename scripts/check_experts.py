@@ -35,7 +35,7 @@ def check_task(task: str, episodes: int, seed: int, first: int = 0) -> dict:
         "episodes": episodes,
         "mean_len": round(float(np.mean(lengths)), 1),
         "max_len": int(max(lengths)),
-        "horizon": env.cfg.max_steps,
+        "cap": env.cfg.cap,  # the rollout cap in force (env.max_steps, else the task's)
         "failed_seeds": failed,
     }
 
@@ -54,7 +54,7 @@ def main() -> None:
         r = report[task] = check_task(task, args.episodes, args.seed, args.first)
         print(
             f"{task:18s} {r['success']:3d}/{r['episodes']:<3d} mean_len {r['mean_len']:6.1f} "
-            f"max_len {r['max_len']:4d} (cap {r['horizon']}) failed seeds {r['failed_seeds']} "
+            f"max_len {r['max_len']:4d} (cap {r['cap']}) failed seeds {r['failed_seeds']} "
             f"[{time.perf_counter() - start:.0f} s]",
             flush=True,
         )

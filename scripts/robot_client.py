@@ -31,21 +31,24 @@ def main() -> None:
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=8000)
     parser.add_argument("--api-key", default=None)
-    parser.add_argument("--horizon", type=int, default=None, help="rollout cap (default: the task's)")
+    parser.add_argument("--max-steps", type=int, default=None, help="rollout cap (default: the task's)")
+    parser.add_argument("--horizon", type=int, default=None, help=argparse.SUPPRESS)  # renamed: refused
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    if args.horizon is not None:
+        parser.error("--horizon is now --max-steps (the rollout cap; horizon is the chunk length)")
 
     from openpi_client.websocket_client_policy import WebsocketClientPolicy
 
     client = WebsocketClientPolicy(host=args.host, port=args.port, api_key=args.api_key)
     meta = client.get_server_metadata()
-    env = make_env(env_config({"task": args.task, "horizon": args.horizon}))  # the task's kind
+    env = make_env(env_config({"task": args.task, "max_steps": args.max_steps}))  # the task's kind
     runner = AsyncRunner(
         client.infer, list(meta["state_keys"]), args.hz, action_bounds=bounds_from_metadata(meta)
     )
     logs = []
     for seed in episode_seeds(args.task, args.episodes, args.seed):
-        log = runner.run_episode(env, seed, env.cfg.max_steps)
+        log = runner.run_episode(env, seed, env.cfg.cap)
         logs.append(log)
         print(
             f"seed {seed}: {'success' if log.success else 'failure'} in {log.steps} steps, "

@@ -49,7 +49,7 @@ def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
     }
     assert instructions == {"lift the red cube", "stack the red cube on the green cube"}
     evaluator = StrategyEvaluator(
-        [EnvConfig(task=t, horizon=5) for t in widths], {"fixed": FixedChunk(4)}, RolloutConfig(1)
+        [EnvConfig(task=t, max_steps=5) for t in widths], {"fixed": FixedChunk(4)}, RolloutConfig(1)
     )
     try:
         ev = evaluator.run(module.policy.eval(), progress=False)

@@ -467,7 +467,7 @@ def test_rollouts_run_a_sampler_that_has_no_train_or_eval_mode() -> None:
 
     remote = RemoteSampler("ws://fake:1", connect=lambda *a: Connection())
     assert not hasattr(remote, "training")
-    runner = RolloutRunner(EnvConfig(task="Lift", horizon=8))
+    runner = RolloutRunner(EnvConfig(task="Lift", max_steps=8))
     try:
         results, records = runner.run(remote, FixedChunk(h=4), [0])
     finally:

@@ -50,7 +50,7 @@ def test_fixed_chunk_replans_every_h_steps() -> None:
 
 
 def test_rollouts_are_paired_and_reproducible() -> None:
-    runner = RolloutRunner(EnvConfig(task="Lift", horizon=12), num_envs=2)
+    runner = RolloutRunner(EnvConfig(task="Lift", max_steps=12), num_envs=2)
     seeds = episode_seeds("Lift", 3)
     assert seeds == episode_seeds("Lift", 3) and len(set(seeds)) == 3
     res_a, records = runner.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
@@ -77,10 +77,10 @@ def test_subprocess_workers_match_in_process_and_survive_a_crash() -> None:
     from vla.envs.vector import SubprocEnvs
 
     seeds = episode_seeds("Lift", 3)
-    local = RolloutRunner(EnvConfig(task="Lift", horizon=10), num_envs=1)
+    local = RolloutRunner(EnvConfig(task="Lift", max_steps=10), num_envs=1)
     expected, _ = local.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
     local.close()
-    workers = RolloutRunner(EnvConfig(task="Lift", horizon=10), num_envs=2, subprocess=True)
+    workers = RolloutRunner(EnvConfig(task="Lift", max_steps=10), num_envs=2, subprocess=True)
     try:
         got, _ = workers.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
         assert [(r.seed, r.length, r.success) for r in got] == [
@@ -102,7 +102,7 @@ def test_sharded_evaluation_merges_to_the_whole() -> None:
     """DDP shards (rank, world) cover the episodes once each and merge to the unsharded evaluation."""
     from vla.eval.evaluation import StrategyEvaluator, merge_shards
 
-    cfg = EnvConfig(task="Lift", horizon=8)
+    cfg = EnvConfig(task="Lift", max_steps=8)
     evaluator = StrategyEvaluator([cfg], {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}, RolloutConfig(5))
     whole = evaluator.run(StepCounterPolicy(), progress=False)["Lift"]
     shards = [evaluator.run(StepCounterPolicy(), progress=False, shard=(r, 2)) for r in range(2)]
@@ -120,7 +120,7 @@ def test_perturbations_reach_rollouts_identically_for_every_strategy() -> None:
     import json
 
     cfg = {"displace_prob": 1.0, "displace_window": [2, 3], "displace_only_if_free": False}
-    runner = RolloutRunner(EnvConfig(task="Lift", horizon=6), num_envs=2, perturbation=cfg)
+    runner = RolloutRunner(EnvConfig(task="Lift", max_steps=6), num_envs=2, perturbation=cfg)
     seeds = episode_seeds("Lift", 2)
     a, _ = runner.run(StepCounterPolicy(), FixedChunk(h=4, name="a"), seeds)
     b, _ = runner.run(StepCounterPolicy(), FixedChunk(h=2, name="b"), seeds)
@@ -134,7 +134,7 @@ def test_perturbations_reach_rollouts_identically_for_every_strategy() -> None:
 def test_rollout_videos_are_written(tmp_path) -> None:
     import imageio.v3 as iio
 
-    runner = RolloutRunner(EnvConfig(task="Lift", horizon=5, video_camera="agentview", video_size=32))
+    runner = RolloutRunner(EnvConfig(task="Lift", max_steps=5, video_camera="agentview", video_size=32))
     runner.run(
         StepCounterPolicy(),
         FixedChunk(h=4, name="a"),
@@ -147,7 +147,7 @@ def test_rollout_videos_are_written(tmp_path) -> None:
     frames = iio.imread(tmp_path / "a_ep000.mp4")
     assert frames.shape == (6, 32, 32, 3)  # the reset frame and one per step
     with pytest.raises(ValueError, match="video_camera"):
-        RolloutRunner(EnvConfig(task="Lift", horizon=5)).run(
+        RolloutRunner(EnvConfig(task="Lift", max_steps=5)).run(
             StepCounterPolicy(), FixedChunk(h=4), [1], video_episodes=1, video_dir=tmp_path
         )
 
@@ -155,7 +155,7 @@ def test_rollout_videos_are_written(tmp_path) -> None:
 def test_a_resumed_evaluation_logs_each_block_it_runs_with_the_time_left(tmp_path, capsys) -> None:
     from vla.eval.evaluation import BlockClock, StrategyEvaluator
 
-    cfg = EnvConfig(task="Lift", horizon=8)
+    cfg = EnvConfig(task="Lift", max_steps=8)
     strategies = {"a": FixedChunk(h=4), "b": FixedChunk(h=2)}
     evaluator = StrategyEvaluator([cfg], strategies, RolloutConfig(2))
     evaluator.run(StepCounterPolicy(), resume_dir=tmp_path, progress=False)  # no block_log: silent
@@ -196,7 +196,9 @@ def test_a_wrong_instruction_changes_the_words_the_policy_reads_and_nothing_else
     runs = {}
     for shift in (0, 1, 11):
         runner = RolloutRunner(
-            EnvConfig(task="libero_goal-9", horizon=12), num_envs=1, perturbation={"instruction_shift": shift}
+            EnvConfig(task="libero_goal-9", max_steps=12),
+            num_envs=1,
+            perturbation={"instruction_shift": shift},
         )
         policy = InstructionRecorder()
         results, _ = runner.run(policy, FixedChunk(h=1, name="h1"), [3])
@@ -216,7 +218,7 @@ def test_a_wrong_instruction_needs_a_suite_and_a_shift_of_at_least_zero() -> Non
     from vla.envs.perturb import PerturbationConfig
 
     with pytest.raises(ValueError, match="instruction_shift: 'Lift' is not a LIBERO task"):
-        RolloutRunner(EnvConfig(task="Lift", horizon=4), perturbation={"instruction_shift": 1})
+        RolloutRunner(EnvConfig(task="Lift", max_steps=4), perturbation={"instruction_shift": 1})
     for bad in (-1, True, 1.5):
         with pytest.raises(ValueError, match="instruction_shift must be an integer >= 0"):
             PerturbationConfig(instruction_shift=bad)

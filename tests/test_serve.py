@@ -306,7 +306,7 @@ def test_five_seeded_lift_episodes_through_openpi_client_equal_the_in_process_ru
             return super().sample_chunks(obs, num_samples, **kw)
 
     seeds = episode_seeds("Lift", 5)
-    cfg = EnvConfig(task="Lift", horizon=60)
+    cfg = EnvConfig(task="Lift", max_steps=60)
     runner = RolloutRunner(cfg, num_envs=1)
     try:
         expected, _ = runner.run(Float32Scripted(), FixedChunk(h=4), seeds)
@@ -366,7 +366,7 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
     )
     policy.fit_normalizers(torch.randn(50, 3), torch.rand(50, 7) * 0.2 - 0.1)
     untrained(policy).eval()  # its random chunks stay inside the bounds the server holds replies to
-    cfg, steps = EnvConfig(task="Lift", horizon=40, cameras=["agentview"], image_size=32), 12
+    cfg, steps = EnvConfig(task="Lift", max_steps=40, cameras=["agentview"], image_size=32), 12
 
     class Recording:
         def __init__(self) -> None:

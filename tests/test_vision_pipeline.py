@@ -84,7 +84,7 @@ def test_vision_checkpoint_rolls_out(camera_demos: Path, tmp_path: Path) -> None
     module.trainer.save_checkpoint(ckpt)
     assert not any(k.startswith("policy.encoder.") for k in read_checkpoint(ckpt)["state_dict"])
     policy = load_policy(ckpt)
-    runner = RolloutRunner(EnvConfig(task="Lift", cameras=["agentview"], image_size=32, horizon=6))
+    runner = RolloutRunner(EnvConfig(task="Lift", cameras=["agentview"], image_size=32, max_steps=6))
     results, records = runner.run(policy, FixedChunk(h=4), episode_seeds("Lift", 1))
     runner.close()
     assert results[0].length == 6 and [r.step for r in records] == [0, 4]
@@ -128,7 +128,7 @@ def test_the_pretrained_mobilenet_pipeline_runs_end_to_end(camera_demos: Path, t
     ckpt = tmp_path / "m.ckpt"
     module.trainer.save_checkpoint(ckpt)
     policy = load_policy(ckpt)
-    runner = RolloutRunner(EnvConfig(task="Lift", cameras=["agentview"], image_size=32, horizon=5))
+    runner = RolloutRunner(EnvConfig(task="Lift", cameras=["agentview"], image_size=32, max_steps=5))
     results, _ = runner.run(policy, FixedChunk(h=4), episode_seeds("Lift", 1))
     runner.close()
     assert results[0].length == 5

@@ -19,7 +19,7 @@ from vla.eval.rollout_config import RolloutConfig
 from vla.inference.strategies import FixedChunk
 from vla.report.tables import success_table_markdown
 
-ENV = EnvConfig(task="Lift", horizon=60)
+ENV = EnvConfig(task="Lift", max_steps=60)
 SEEDS = episode_seeds("Lift", 6)
 
 

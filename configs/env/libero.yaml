@@ -6,7 +6,7 @@ kind: libero             # vla.envs.config.LiberoConfig: env.task must be one of
 task: libero_spatial-0   # <suite>-<index>: libero_spatial, libero_object, libero_goal, libero_10; 0..9
 robot: Panda
 controller: BASIC        # unused: LIBERO builds its own OSC_POSE controller
-horizon: null            # the suite's cap
+max_steps: null          # the rollout cap; null = the suite's
 cameras: []              # agentview and robot0_eye_in_hand for pixel policies
 image_size: 128
 use_object_obs: true

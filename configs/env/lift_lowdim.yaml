@@ -4,7 +4,7 @@ kind: robosuite          # vla.envs.config.RobosuiteConfig: env.task must be one
 task: Lift
 robot: Panda
 controller: BASIC
-horizon: null            # the task's cap (Lift: 200 steps at 20 Hz)
+max_steps: null          # the rollout cap; null = the task's (Lift: 200 steps at 20 Hz)
 cameras: []
 image_size: 84
 use_object_obs: true

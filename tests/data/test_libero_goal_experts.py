@@ -180,6 +180,6 @@ def test_the_scripted_expert_reaches_the_goal_within_the_cap(task: str) -> None:
 
     env = LiberoEnv(EnvConfig(task=task))
     success, episode = run_expert_episode(env, task, seed=0)
-    assert success and len(episode) < env.cfg.max_steps - WAIT_STEPS
+    assert success and len(episode) < env.cfg.cap - WAIT_STEPS
     assert episode.attrs["instruction"] == LIBERO_TASKS[task].instruction
     env.close()

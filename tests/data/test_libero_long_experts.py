@@ -132,7 +132,7 @@ def test_the_hardest_task_is_solved_from_a_sampled_placement_within_the_cap() ->
     lengths = {}
     for seed in range(4):
         success, episode = run_expert_episode(env, "libero_10-9", seed=seed)
-        if success and len(episode) < env.cfg.max_steps - WAIT_STEPS:
+        if success and len(episode) < env.cfg.cap - WAIT_STEPS:
             lengths[seed] = len(episode)
     env.close()
     assert len(lengths) >= 3, f"solved within the cap: {lengths} of seeds 0-3"

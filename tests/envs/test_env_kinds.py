@@ -22,7 +22,7 @@ from omegaconf import OmegaConf, open_dict
 from tests.conftest import CONFIG_DIR, compose_train
 from tests.helpers import RunIf
 from vla.envs import EnvConfig, LiberoConfig, RobosuiteConfig, TaskSpec, env_config
-from vla.envs.config import KINDS, for_task, register_kind
+from vla.envs.config import KINDS, for_task, from_record, recorded, register_kind
 from vla.envs.make import make_env
 from vla.envs.vector import InProcessEnvs
 from vla.utils.build import build
@@ -31,7 +31,7 @@ from vla.utils.config import build_dataclass
 ROOT = Path(__file__).resolve().parents[2]
 
 # What `dataclasses.asdict(EnvConfig(...))` wrote before kinds existed (CollectConfig.manifest, a
-# checkpoint's training.data.collect.env): no `kind`.
+# checkpoint's training.data.collect.env): no `kind`, and the cap as `horizon` (now `max_steps`).
 OLD_LIBERO = {
     "task": "libero_spatial-0",
     "robot": "Panda",
@@ -114,11 +114,11 @@ def test_a_libero_config_refuses_what_a_libero_env_would_ignore() -> None:
 
 
 def test_configs_written_before_kinds_load_as_their_tasks_kind() -> None:
-    old = env_config(OLD_LIBERO, "collect.env")
-    assert type(old) is LiberoConfig and dataclasses.asdict(old) == OLD_LIBERO
-    saved = OmegaConf.create({"_target_": "vla.envs.EnvConfig", "task": "Stack", "horizon": 50})  # a run's
-    rebuilt = build(saved, "env")
-    assert type(rebuilt) is RobosuiteConfig and rebuilt.max_steps == 50
+    old = env_config(from_record(OLD_LIBERO), "collect.env")
+    assert type(old) is LiberoConfig and recorded(dataclasses.asdict(old)) == OLD_LIBERO
+    saved = {"_target_": "vla.envs.EnvConfig", "task": "Stack", "horizon": 50}  # a run's
+    rebuilt = build(OmegaConf.create(from_record(saved)), "env")
+    assert type(rebuilt) is RobosuiteConfig and rebuilt.max_steps == rebuilt.cap == 50
     for cfg in (old, RobosuiteConfig(task="Door", cameras=["agentview"])):
         plain = cfg.to_dict()  # what a worker is sent
         assert plain == {"kind": cfg.kind, **dataclasses.asdict(cfg)}
@@ -130,15 +130,15 @@ def test_a_tasks_list_may_name_another_kinds_tasks() -> None:
     base = env_config(compose_config("evaluate", []).env, "env")
     assert type(base) is RobosuiteConfig
     spatial = for_task(base, "libero_spatial-1")
-    assert type(spatial) is LiberoConfig and spatial.max_steps == 220
+    assert type(spatial) is LiberoConfig and spatial.cap == 220 and spatial.max_steps is None
     assert dataclasses.asdict(spatial) == {**dataclasses.asdict(base), "task": "libero_spatial-1"}
     assert for_task(base, "Stack") == dataclasses.replace(base, task="Stack")
 
 
 def test_the_env_takes_its_tasks_facts_and_instruction_from_its_config() -> None:
     cfg = RobosuiteConfig(task="Lift")
-    cfg.facts = dataclasses.replace(cfg.facts, instruction="lift it, says the config", horizon=3)
-    assert cfg.max_steps == 3
+    cfg.facts = dataclasses.replace(cfg.facts, instruction="lift it, says the config", max_steps=3)
+    assert cfg.cap == 3
     envs = InProcessEnvs(cfg, 1)
     try:
         env = envs.envs[0]
@@ -185,8 +185,8 @@ class ToyConfig(EnvConfig):
         return ToyEnv
 
     @property
-    def cap(self) -> int:
-        return self.facts.horizon
+    def task_cap(self) -> int:
+        return self.facts.max_steps
 
 
 @pytest.fixture
@@ -198,7 +198,7 @@ def toy_kind():
 
 def test_make_env_and_the_vector_build_whatever_kind_is_registered(toy_kind) -> None:
     env = make_env({"kind": "toy", "task": "toy-0"})
-    assert type(env) is ToyEnv and type(env.cfg) is ToyConfig and env.cfg.max_steps == 5
+    assert type(env) is ToyEnv and type(env.cfg) is ToyConfig and env.cfg.cap == 5
     assert InProcessEnvs({"kind": "toy"}, 2).instruction == "push the toy"
 
 

@@ -42,9 +42,9 @@ def test_the_spec_carries_the_cap_and_lerobot_keys_are_an_option() -> None:
     import vla  # noqa: F401
     from vla.envs.tasks import TASKS
 
-    assert gymnasium.spec("vla/Lift-v0").max_episode_steps == TASKS["Lift"].horizon
+    assert gymnasium.spec("vla/Lift-v0").max_episode_steps == TASKS["Lift"].max_steps
     env = gymnasium.make("vla/Lift-v0", obs_format="lerobot", cameras=("agentview",), image_size=32)
-    assert env.get_wrapper_attr("_max_episode_steps") == TASKS["Lift"].horizon
+    assert env.get_wrapper_attr("_max_episode_steps") == TASKS["Lift"].max_steps
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=5)
     assert set(obs) == {"agent_pos", "pixels"} and obs["pixels"]["agentview"].shape == (32, 32, 3)

@@ -56,7 +56,7 @@ def test_official_state_zero_after_the_wait_steps_is_not_a_success(task: str) ->
     np.testing.assert_allclose(env.get_state(), state, atol=1e-9)
     np.testing.assert_allclose(again["object-state"], obs["object-state"], atol=1e-9)
     suite = LIBERO_TASKS[task].suite
-    assert env.cfg.max_steps == SUITE_CAPS[suite]
+    assert env.cfg.cap == SUITE_CAPS[suite]
     steps = 0
     done = False
     while not done:
@@ -175,7 +175,7 @@ def test_the_scripted_expert_puts_the_object_in_place(task: str) -> None:
 
     env = LiberoEnv(EnvConfig(task=task))
     success, episode = run_expert_episode(env, task, seed=0)
-    assert success and len(episode) < env.cfg.max_steps - WAIT_STEPS
+    assert success and len(episode) < env.cfg.cap - WAIT_STEPS
     assert episode.attrs["instruction"] == LIBERO_TASKS[task].instruction
     env.close()
 

@@ -79,12 +79,13 @@ def test_evaluate_s_keys_are_named_at_the_top_level() -> None:
 
 def test_caps_set_each_task_s_cap_over_max_steps() -> None:
     rollout = RolloutConfig(tasks=["Lift", "Stack"], max_steps=50, caps={"Stack": 90})
-    assert [(c.task, c.horizon) for c in rollout.env_configs(EnvConfig(task="Lift"))] == [
+    assert [(c.task, c.max_steps) for c in rollout.env_configs(EnvConfig(task="Lift"))] == [
         ("Lift", 50),
         ("Stack", 90),
     ]
-    assert [c.horizon for c in RolloutConfig(caps={"Lift": 7}).env_configs(EnvConfig(task="Lift"))] == [7]
-    assert RolloutConfig().env_configs(EnvConfig(task="Lift", horizon=33))[0].horizon == 33  # the env's own
+    assert [c.max_steps for c in RolloutConfig(caps={"Lift": 7}).env_configs(EnvConfig(task="Lift"))] == [7]
+    own = EnvConfig(task="Lift", max_steps=33)  # the env's own cap
+    assert RolloutConfig().env_configs(own)[0].max_steps == 33
     assert RolloutConfig(video_episodes=1).env_configs(EnvConfig(task="Lift"))[0].video_camera == "agentview"
     assert RolloutConfig().env_configs(EnvConfig(task="Lift"))[0].video_camera is None
 
@@ -162,7 +163,7 @@ def test_the_callback_and_evaluate_build_the_same_rollout_from_the_same_values(t
     assert callback.rollout == rollout
     assert rollout.caps == {"Stack": 90} and rollout.timeout_s == 30.0 and rollout.env_retries == 1
     assert callback.env_cfgs == rollout.env_configs(EnvConfig.from_config(evaluate.env))
-    assert [(c.task, c.horizon) for c in callback.env_cfgs] == [("Lift", 60), ("Stack", 90)]
+    assert [(c.task, c.max_steps) for c in callback.env_cfgs] == [("Lift", 60), ("Stack", 90)]
     assert callback.evaluator.rollout is callback.rollout
     # and the defaults differ only where the callback says so: its seed is the training seed, and it films
     plain = compose_train(["seed=5"], tmp_path).callbacks.rollout_eval

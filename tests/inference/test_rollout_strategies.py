@@ -43,7 +43,7 @@ def test_every_strategy_with_two_workers(lift_demos: Path, tmp_path: Path) -> No
         "rtc": InpaintingRTC(h=8, delay=2),
     }
     evaluator = StrategyEvaluator(
-        [EnvConfig(task="Lift", horizon=40)], strategies, RolloutConfig(2, num_envs=2, subprocess=True)
+        [EnvConfig(task="Lift", max_steps=40)], strategies, RolloutConfig(2, num_envs=2, subprocess=True)
     )
     try:
         ev = evaluator.run(module.policy.eval(), progress=False)["Lift"]

@@ -36,7 +36,7 @@ from vla.data.hdf5 import (
     write_episode_file,
 )
 from vla.envs.base import Env
-from vla.envs.config import EnvConfig, env_config
+from vla.envs.config import EnvConfig, env_config, recorded
 from vla.envs.make import make_env
 from vla.envs.robosuite_env import env_args
 from vla.utils.cli import ReportedInterrupt
@@ -70,13 +70,13 @@ class CollectConfig:
             raise ValueError(f"CollectConfig.workers must be >= 1, got {self.workers}")
 
     def manifest(self) -> dict:
-        """What must match for existing shards to be reused (the path wobble only when it is on, so shards
-        collected before it existed still match)."""
+        """What must match for existing shards to be reused (the path wobble only when it is on, and the
+        env's cap under its old name, `horizon`, so shards collected before either still match)."""
         noise = asdict(self.noise)
         if not noise["path_std"]:
             for key in ("path_std", "path_tau", "contact_distance"):
                 noise.pop(key)
-        return {"env": asdict(self.env), "seed": self.seed, "noise": noise}
+        return {"env": recorded(asdict(self.env)), "seed": self.seed, "noise": noise}
 
 
 @dataclass

@@ -12,6 +12,12 @@ processes as plain dicts (`to_dict()`: the kind and the fields). Evaluation keys
 an env node without its kind (`identity`), which its task implies: a key made before kinds existed is the
 key of the same evaluation now.
 
+The rollout cap is `max_steps` (None: the task's own, `task_cap`; `cap` is the one in force); `horizon` is
+the chunk length only. The cap was `horizon` before: records and hashes keep that name (`recorded`: a
+collection's manifest, evaluation keys, run identities), so a manifest or key made then is the same now;
+a saved node that says `horizon` reads as `max_steps` (`from_record`), and user input that says it is
+refused naming `max_steps`.
+
 Plain data: importing this loads no simulator; a kind's env module loads in its `make()`."""
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from vla.envs.tasks import ROBOSUITE_TASKS
 from vla.utils.config import build_dataclass, to_plain
 
 KINDS: dict[str, type[EnvConfig]] = {}
+RECORDED_NAMES = {"max_steps": "horizon"}  # a field's name in records and hashes, where it had another
+RENAMED = {"horizon": ("max_steps", "the rollout cap; horizon is the chunk length")}
 
 
 def register_kind(name: str):
@@ -68,7 +76,7 @@ class EnvConfig(metaclass=_ByKind):
     task: str = "Lift"
     robot: str = "Panda"
     controller: str = "BASIC"
-    horizon: int | None = None  # rollout cap in control steps; None = the task's default
+    max_steps: int | None = None  # rollout cap in control steps; None = the task's own (`task_cap`)
     control_freq: int = 20
     cameras: list[str] = field(default_factory=list)
     image_size: int = 84
@@ -83,8 +91,8 @@ class EnvConfig(metaclass=_ByKind):
     def __post_init__(self) -> None:
         self.facts = self.task_facts(self.task)  # the env reads its task's facts from here, not the table
         self.cameras = list(self.cameras)
-        if self.horizon is not None and self.horizon < 1:
-            raise ValueError(f"EnvConfig.horizon must be >= 1 or null, got {self.horizon}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise ValueError(f"EnvConfig.max_steps must be >= 1 or null, got {self.max_steps}")
         if self.image_size < 8:
             raise ValueError(f"EnvConfig.image_size must be >= 8, got {self.image_size}")
         if self.control_freq < 1:
@@ -113,13 +121,14 @@ class EnvConfig(metaclass=_ByKind):
         raise NotImplementedError
 
     @property
-    def cap(self) -> int:
+    def task_cap(self) -> int:
         """The task's own rollout cap in control steps."""
         raise NotImplementedError
 
     @property
-    def max_steps(self) -> int:
-        return self.horizon or self.cap
+    def cap(self) -> int:
+        """The rollout cap in force, in control steps: `max_steps`, else the task's own."""
+        return self.max_steps or self.task_cap
 
     @property
     def instruction(self) -> str:
@@ -151,8 +160,8 @@ class RobosuiteConfig(EnvConfig):
         return RobosuiteEnv
 
     @property
-    def cap(self) -> int:
-        return self.facts.horizon
+    def task_cap(self) -> int:
+        return self.facts.max_steps
 
 
 # What a LIBERO env does not read: it builds its own Panda with LIBERO's OSC_POSE controller, always
@@ -194,7 +203,7 @@ class LiberoConfig(EnvConfig):
         return LiberoEnv
 
     @property
-    def cap(self) -> int:
+    def task_cap(self) -> int:
         return self.facts.cap
 
 
@@ -234,6 +243,9 @@ def env_config(value: Any = None, where: str = "env") -> EnvConfig:
             f"got {type(value).__name__}"
         )
     fields = {k: v for k, v in value.items() if k not in ("_target_", "kind")}
+    for old, (new, meaning) in RENAMED.items():
+        if old in fields:
+            raise ValueError(f"config '{where}.{old}' is now '{where}.{new}' ({meaning})")
     kind = value.get("kind")
     if kind is None:
         kind = kind_of(fields.get("task", EnvConfig.task), where)
@@ -254,7 +266,20 @@ def for_task(cfg: EnvConfig, task: str, where: str = "tasks") -> EnvConfig:
     return env_config({**dataclasses.asdict(cfg), "task": task}, where)
 
 
+def recorded(fields: Mapping) -> dict:
+    """An env node's fields under the names records and hashes give them (`max_steps` as `horizon`)."""
+    return {RECORDED_NAMES.get(k, k): v for k, v in fields.items()}
+
+
+def from_record(node: Mapping) -> dict:
+    """A saved env node (a run's config, a collection's manifest, written before `max_steps`) under the
+    names its fields have now: `horizon` was the cap."""
+    back = {old: new for new, old in RECORDED_NAMES.items()}
+    return {back.get(k, k): v for k, v in node.items()}
+
+
 def identity(node: Mapping) -> dict:
     """An env node as evaluation keys and run identities hash it: without its `kind`, which its task
-    implies, so that the key of an evaluation made before kinds existed is its key now."""
-    return {k: v for k, v in node.items() if k != "kind"}
+    implies, and the cap under its old name (`recorded`), so that the key of an evaluation made before
+    kinds existed, or before `max_steps`, is its key now; a node saved then hashes as it did."""
+    return recorded({k: v for k, v in node.items() if k != "kind"})

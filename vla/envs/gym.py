@@ -7,9 +7,10 @@ benchmark's episodes start from; without a seed one is drawn from the env's own 
 `options={"episode_seed": s}` takes any of our episode seeds, also the negative ones that start a LIBERO
 task from its official init states (`vla.envs.libero.official_seed`). On a LIBERO task,
 `options={"sim_state": s}` starts from a simulator state that `get_state()` returned.
-`terminated` is task success, `truncated` the rollout cap, which the registered spec also carries as
-`max_episode_steps` (`lerobot-eval` reads it). `obs_format="lerobot"` gives LeRobot's gym observation
-keys: `agent_pos` (the state keys concatenated) and `pixels` ({camera: image}).
+`terminated` is task success, `truncated` the rollout cap (`max_steps=`; the task's own by default), which
+the registered spec also carries as `max_episode_steps` (`lerobot-eval` reads it). `obs_format="lerobot"`
+gives LeRobot's gym observation keys: `agent_pos` (the state keys concatenated) and `pixels` ({camera:
+image}).
 """
 
 from __future__ import annotations
@@ -37,12 +38,19 @@ class VLAEnv(gymnasium.Env):
         state_keys: tuple[str, ...] = STATE_KEYS,
         cameras: tuple[str, ...] = (),
         image_size: int = 84,
-        horizon: int | None = None,
+        max_steps: int | None = None,
         render_mode: str | None = None,
         render_camera: str = "agentview",
         render_size: int = 128,
         obs_format: str = "vla",
+        **renamed: Any,
     ) -> None:
+        if "horizon" in renamed:
+            raise TypeError(
+                "VLAEnv: horizon= is now max_steps= (the rollout cap; horizon is the chunk length)"
+            )
+        if renamed:
+            raise TypeError(f"VLAEnv got unexpected keyword argument(s) {sorted(renamed)}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if obs_format not in OBS_FORMATS:
@@ -54,7 +62,7 @@ class VLAEnv(gymnasium.Env):
                 "task": task,
                 "cameras": list(cameras),
                 "image_size": image_size,
-                "horizon": horizon,
+                "max_steps": max_steps,
                 "video_camera": render_camera if render_mode else None,
                 "video_size": render_size,
             }

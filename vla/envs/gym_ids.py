@@ -19,7 +19,7 @@ def register_all() -> list[str]:
                 env_id,
                 entry_point="vla.envs.gym:VLAEnv",
                 kwargs={"task": task},
-                max_episode_steps=spec.horizon,
+                max_episode_steps=spec.max_steps,
             )
         ids.append(env_id)
     return ids

@@ -132,7 +132,7 @@ class LiberoEnv:
             camera_heights=cfg.image_size,
             camera_widths=cfg.image_size,
             control_freq=cfg.control_freq,
-            horizon=cfg.max_steps + WAIT_STEPS + 1,
+            horizon=cfg.cap + WAIT_STEPS + 1,  # LIBERO's own cap, past ours
             ignore_done=True,  # capped here
         )
         self.env = self.control.env  # the robosuite env underneath, which the experts read poses from
@@ -239,7 +239,7 @@ class LiberoEnv:
         obs, reward, done, _ = self.control.step(checked_action(action, self.action_dim))
         self.steps += 1
         success = bool(done)
-        truncated = self.steps >= self.cfg.max_steps
+        truncated = self.steps >= self.cfg.cap
         return (
             self._obs(obs),
             float(reward),

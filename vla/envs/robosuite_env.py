@@ -80,13 +80,13 @@ class RobosuiteEnv:
         return self.perturber.noisy(self.observe(self.env.reset()))
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
-        """Returns (obs, reward, done, info); done when the task succeeds or the horizon is reached."""
+        """Returns (obs, reward, done, info); done when the task succeeds or the cap is reached."""
         action = checked_action(action, self.action_dim)
         make_gl_current(self.env.sim)
         obs, reward, _, _ = self.env.step(action)
         self.steps += 1
         success = self.is_success()
-        truncated = self.steps >= self.cfg.max_steps
+        truncated = self.steps >= self.cfg.cap
         info = {"success": success, "truncated": truncated}
         obs = self.observe(obs)
         if self.perturber is not None:
@@ -129,7 +129,7 @@ def robosuite_kwargs(cfg) -> dict:
         "camera_heights": cfg.image_size,
         "camera_widths": cfg.image_size,
         "control_freq": cfg.control_freq,
-        "horizon": cfg.max_steps + 1,
+        "horizon": cfg.cap + 1,  # robosuite's own cap, past ours
         "ignore_done": True,  # episodes are capped by the wrapper
         "hard_reset": False,  # reset in ~2 ms instead of ~190 ms
         "reward_shaping": False,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 class TaskSpec:
     name: str
     instruction: str
-    horizon: int  # rollout cap in control steps (20 Hz)
+    max_steps: int  # the task's rollout cap in control steps (20 Hz)
     object_key: str | None  # pose key of the task object, when there is a free one
 
 

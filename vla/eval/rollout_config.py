@@ -141,7 +141,7 @@ class RolloutConfig:
         video camera set when episodes are filmed; `where` prefixes the keys errors name."""
         base = env
         if self.max_steps is not None:  # a cap of its own, without touching the env used for demos
-            base = dataclasses.replace(base, horizon=self.max_steps)
+            base = dataclasses.replace(base, max_steps=self.max_steps)
         if self.video_episodes:  # film the first episodes of each strategy (renders only those frames)
             base = dataclasses.replace(base, video_camera=self.video_camera)
         tasks = self.tasks or [base.task]
@@ -150,7 +150,7 @@ class RolloutConfig:
             if task not in tasks:
                 raise ValueError(f"{where}caps.{task}: not among the evaluated tasks {tasks}")
         return [
-            dataclasses.replace(for_task(base, t, f"{where}tasks"), horizon=caps.get(t, base.horizon))
+            dataclasses.replace(for_task(base, t, f"{where}tasks"), max_steps=caps.get(t, base.max_steps))
             for t in tasks
         ]
 

@@ -51,8 +51,13 @@ def check_group_choices(overrides: Sequence[str], config_dir: Path = CONFIG_DIR)
 
 
 # Keys a script's command line no longer takes, and what each one is now: the rollout cap is max_steps /
-# caps, `horizon` the chunk length only (vla.eval.rollout_config refuses them in configs too).
+# caps, `horizon` the chunk length only (vla.eval.rollout_config and vla.envs.config refuse them in configs
+# too). EVERY_SCRIPT's hold for each script.
 CAP = "the rollout cap; horizon is the chunk length"
+EVERY_SCRIPT = {
+    "env.horizon": ("env.max_steps", CAP),
+    "data.collect.env.horizon": ("data.collect.env.max_steps", CAP),
+}
 RENAMED_KEYS = {
     "evaluate": {"horizon": ("max_steps", CAP), "horizons": ("caps", "per-task rollout caps")},
     "train": {"callbacks.rollout_eval.horizon": ("callbacks.rollout_eval.max_steps", CAP)},
@@ -66,7 +71,7 @@ RENAMED_KEYS = {
 def check_renamed_keys(overrides: Sequence[str], script: str) -> None:
     """`horizons=...` on evaluate's command line fails here naming the key it is now, where Hydra would
     only say that the key is not in the config."""
-    renamed = RENAMED_KEYS.get(script, {})
+    renamed = {**EVERY_SCRIPT, **RENAMED_KEYS.get(script, {})}
     for arg in overrides:
         key = arg.partition("=")[0].lstrip("+~")
         head, _, last = key.rpartition(".")
