@@ -535,3 +535,11 @@ def test_libero4_checks_each_instruction_against_a_wrong_one_on_the_same_states(
         seeds.setdefault(job.name.split("_seed")[1][0], {})[condition] = args["seed"]
         assert ("instruction_shift" in args.get("perturbation", "")) == (condition == "wrong")
     assert len(evals) == 4 and all(s["nominal"] == s["wrong"] for s in seeds.values())
+
+
+def test_only_trains_the_seeds_and_policies_its_parts_evaluate() -> None:
+    bench = compose_benchmark(["grid=libero4", "parts.instruction_goal.train_seeds=[0]"])
+    trains = [j.name for j in plan(bench, only=["instruction_goal"]) if j.name.startswith("train_")]
+    assert trains == ["train_libero_goal_seed0"]  # not seed 1, which only the parts not run now evaluate
+    every = [j.name for j in plan(bench) if j.name.startswith("train_")]
+    assert len(every) == 8 and "train_libero_10_seed1" in every

@@ -46,17 +46,22 @@ def checkpoint_dir(root: Path, train_seed: int, policy: str | None = None) -> Pa
     return root / "train" / (f"{policy}/seed{train_seed}" if policy else f"seed{train_seed}")
 
 
-def _training_jobs(cfg: BenchmarkConfig, python: str, tasks: set[str] | None = None) -> list[Job]:
-    """One training per seed (a shared policy) or per (policy, seed) (`policies`; only those serving a task
-    in `tasks`, when given: a policy no selected part evaluates is not trained)."""
+def _training_jobs(
+    cfg: BenchmarkConfig, python: str, needed: set[tuple[str, int]] | None = None
+) -> list[Job]:
+    """One training per seed (a shared policy) or per (policy, seed) (`policies`); only those that serve a
+    (task, training seed) in `needed`, when given: a policy or a seed no selected part evaluates is not
+    trained."""
     root, jobs = Path(cfg.root), []
-    wanted = None if tasks is None else {cfg.policy_of(t) for t in tasks}
-    policies = {p: x for p, x in cfg.policies.items() if wanted is None or p in wanted}
-    for policy, extra in policies.items() if cfg.policies else [(None, [])]:
+    wanted = None if needed is None else {(cfg.policy_of(t), s) for t, s in needed}
+    policies = cfg.policies.items() if cfg.policies else [(None, [])]
+    for policy, extra in policies:
         experiment = cfg.experiment_of(policy)
         extra = [a for a in extra if not a.startswith("experiment=")]
         single_task = policy is not None and policy not in cfg.policy_tasks
         for seed in cfg.train_seeds:
+            if wanted is not None and (policy, seed) not in wanted:
+                continue
             out = checkpoint_dir(root, seed, policy)
             argv = [python, str(ROOT / "scripts/train.py"), f"experiment={experiment}", f"seed={seed}"]
             argv += [f"hydra.run.dir={out}", *([f"env.task={policy}"] if single_task else [])]
@@ -111,8 +116,14 @@ def plan(cfg: BenchmarkConfig, python: str = sys.executable, only: list[str] | N
     unknown = sorted(set(only or []) - set(cfg.parts))
     if unknown:
         raise ValueError(f"benchmark only={unknown}: not among the grid's parts {list(cfg.parts)}")
-    selected = {t for kind, part in cfg.parts.items() if not only or kind in only for t in part.tasks}
-    jobs = _training_jobs(cfg, python, selected) if cfg.policy_source == "train" else []
+    needed = {
+        (t, s)
+        for kind, part in cfg.parts.items()
+        if not only or kind in only
+        for t in part.tasks
+        for s in part.train_seeds
+    }
+    jobs = _training_jobs(cfg, python, needed) if cfg.policy_source == "train" else []
     for kind, part in cfg.parts.items():
         if only and kind not in only:
             continue
