@@ -42,8 +42,10 @@ def test_right_and_wrong_instructions_are_paired_state_by_state_per_suite() -> N
     assert goal.task_p == 0.5  # two task means, both positive: 2 of the 4 sign patterns are as extreme
     assert goal.pair_p == pytest.approx(0.375)  # McNemar 4 against 1
     assert (long_.pairs, long_.right, long_.wrong, long_.task_p) == (1, 1, 0, None)
+    assert {k: (r.pairs, r.right, r.wrong) for k, r in goal.seeds.items()} == {0: (6, 5, 2), 1: (1, 1, 1)}
     table = instruction_markdown(list(rows.values()))
-    assert "| libero_goal | 7 | 86% [" in table and "| libero_goal-0 | 4 | 3/4 | 2/4 |" in table
+    assert "| libero_goal | 7 | 86% [" in table and "| 0: 5/6, 2/6; 1: 1/1, 1/1 |" in table
+    assert "| libero_goal-0 | 4 | 3/4 | 2/4 |" in table
 
 
 def test_the_check_needs_both_conditions_and_one_strategy() -> None:

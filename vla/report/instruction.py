@@ -32,6 +32,7 @@ class InstructionRow:
     only_right: int  # pairs that succeed with the right instruction only
     only_wrong: int
     tasks: dict[str, InstructionRow] = field(default_factory=dict)
+    seeds: dict[int, InstructionRow] = field(default_factory=dict)  # per training seed
     task_p: float | None = None  # the sign-flip over the task means of (right - wrong)
 
     @property
@@ -84,8 +85,10 @@ def instruction_check(
             f"instruction_check: no episode of {strategy!r} ran under both {right!r} and {wrong!r}"
         )
     by_task: dict[str, list[tuple[bool, bool]]] = defaultdict(list)
-    for (_, _, _, task, _), v in sorted(pairs.items()):
+    by_seed: dict[tuple[str, int], list[tuple[bool, bool]]] = defaultdict(list)
+    for (_, train_seed, _, task, _), v in sorted(pairs.items()):
         by_task[task].append((v[right], v[wrong]))
+        by_seed[(suite_of(task), train_seed)].append((v[right], v[wrong]))
     rows: dict[str, InstructionRow] = {}
     for task, outcomes in by_task.items():
         suite = rows.setdefault(suite_of(task), InstructionRow(suite_of(task), 0, 0, 0, 0, 0))
@@ -93,6 +96,8 @@ def instruction_check(
         suite.tasks[task] = row
         for name in ("pairs", "right", "wrong", "only_right", "only_wrong"):
             setattr(suite, name, getattr(suite, name) + getattr(row, name))
+    for (suite, train_seed), outcomes in sorted(by_seed.items()):
+        rows[suite].seeds[train_seed] = _row(f"{suite} seed {train_seed}", outcomes)
     for suite in rows.values():
         if len(suite.tasks) > 1:
             suite.task_p = sign_flip_test([t.difference_pp for t in suite.tasks.values()])[0]
@@ -119,14 +124,15 @@ def instruction_markdown(rows: Sequence[InstructionRow], per_task: bool = True) 
     """The suite table (and, with `per_task`, each task's rates) as markdown."""
     lines = [
         "| suite | pairs | right instruction | wrong instruction | right - wrong, pp | p (tasks, sign-flip) "
-        "| p (pairs, McNemar) |",
-        "|---|---|---|---|---|---|---|",
+        "| p (pairs, McNemar) | by training seed (right / wrong) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for s in rows:
         task_p = "" if s.task_p is None else f"{s.task_p:.3g}"
+        by_seed = "; ".join(f"{k}: {r.right}/{r.pairs}, {r.wrong}/{r.pairs}" for k, r in s.seeds.items())
         lines.append(
             f"| {s.name} | {s.pairs} | {_rate(s.right, s.pairs)} | {_rate(s.wrong, s.pairs)} "
-            f"| {s.difference_pp:+.1f} | {task_p} | {s.pair_p:.3g} |"
+            f"| {s.difference_pp:+.1f} | {task_p} | {s.pair_p:.3g} | {by_seed} |"
         )
     if per_task:
         lines += ["", "| task | pairs | right | wrong |", "|---|---|---|---|"]
