@@ -61,9 +61,7 @@ class PerturbationConfig:
     displace_window: tuple[int, int] = (10, 40)  # control steps (inclusive) in which it happens
     displace_only_if_free: bool = True  # skip it when the object touches the gripper (held or pushed)
     obs_noise_std: float = 0.0  # Gaussian noise on low-dim float observations (never on images)
-    instruction_shift: int = (
-        0  # >0: the instruction of the task this many places on in its suite (a wrong one)
-    )
+    instruction_shift: int = 0  # >0: the instruction of the task this many places on in its suite
 
     def __post_init__(self) -> None:
         self.init_range_scale = _number(self.init_range_scale, "init_range_scale")
