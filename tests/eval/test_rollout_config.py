@@ -170,3 +170,14 @@ def test_the_callback_and_evaluate_build_the_same_rollout_from_the_same_values(t
     defaults = rollout_config({k: v for k, v in plain.items() if k in VALUES or k == "video_camera"}, "cb")
     assert defaults == RolloutConfig(seed=5, video_episodes=2)
     assert pick(compose_eval([]), "evaluate") == RolloutConfig()
+
+
+def test_a_perturbation_given_as_a_config_keeps_the_fields_it_had_before_the_instruction_shift() -> None:
+    from vla.envs.perturb import PerturbationConfig
+
+    before = {"init_range_scale", "displace_prob", "displace_distance", "displace_window"}
+    before |= {"displace_only_if_free", "obs_noise_std"}  # the fields when evaluation keys were made
+    nominal = RolloutConfig(perturbation=PerturbationConfig(displace_prob=0.5)).outcome()["perturbation"]
+    assert set(nominal) == before and nominal["displace_prob"] == 0.5
+    wrong = RolloutConfig(perturbation=PerturbationConfig(instruction_shift=1)).outcome()["perturbation"]
+    assert wrong["instruction_shift"] == 1

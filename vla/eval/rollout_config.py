@@ -128,8 +128,9 @@ class RolloutConfig:
         from vla.envs.perturb import PerturbationConfig
         from vla.utils.config import build_dataclass
 
-        if isinstance(self.perturbation, PerturbationConfig):
-            return dataclasses.asdict(self.perturbation)
+        if isinstance(self.perturbation, PerturbationConfig):  # a field added since keys unset: as before
+            fields = dataclasses.asdict(self.perturbation)
+            return {k: v for k, v in fields.items() if k != "instruction_shift" or v}
         try:  # its fields and values, checked here
             build_dataclass(PerturbationConfig, self.perturbation, key)
         except ValueError as err:
