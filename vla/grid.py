@@ -8,7 +8,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vla.protocol import block_seed
+from vla.protocol import INITIAL_STATES, block_seed
 
 # grid.json keeps the names its keys were recorded with: the report, the registrations and the protocol's
 # checks read them as written, so the caps are `horizons` there. A grid config says `caps`; the old name
@@ -67,10 +67,10 @@ class GridPart:
     caps: dict[str, int] | None = None
     # sampled: initial states from the part's seed set; official: a LIBERO task's official init states
     # (0..episodes-1, the same for every block: the paper's main protocol)
-    initial_states: str = "sampled"
+    initial_states: str = INITIAL_STATES[0]
 
     def __post_init__(self) -> None:
-        if self.initial_states not in ("sampled", "official"):
+        if self.initial_states not in INITIAL_STATES:
             raise ValueError(
                 f"benchmark grid: initial_states must be sampled or official, got {self.initial_states!r}"
             )

@@ -28,6 +28,7 @@ BASE_SUCCESS_BAND = (0.5, 0.9)  # where a paired difference carries information
 
 
 # Seed sets ------------------------------------------------------------------------------------------------
+INITIAL_STATES = ("sampled", "official")  # a grid part's starts: LIBERO's sampler (the default) or its files
 HELD_OUT_SEED_SETS = ("main", "confirm")  # the seed sets registered tests run on; the pilot's never
 
 

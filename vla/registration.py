@@ -11,6 +11,7 @@ from pathlib import Path
 
 from vla.protocol import (
     HELD_OUT_SEED_SETS,
+    INITIAL_STATES,
     check_choices,
     check_disjoint,
     check_pilot_caps,
@@ -45,7 +46,7 @@ def design(grid: Mapping) -> dict:
     fixed["unit_of_inference"] = unit_of_inference(grid)
     if isinstance(fixed.get("parts"), Mapping):
         fixed["parts"] = {
-            name: {"initial_states": "sampled", **part} if isinstance(part, Mapping) else part
+            name: {"initial_states": INITIAL_STATES[0], **part} if isinstance(part, Mapping) else part
             for name, part in fixed["parts"].items()
         }
     return json.loads(json.dumps(fixed, sort_keys=True))
