@@ -5,6 +5,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import torch
 
 from vla.data.hdf5 import Episode, read_dataset, read_env_args, write_dataset
 
@@ -144,3 +145,29 @@ def test_chunks_pad_with_the_last_action_and_mask_it() -> None:
     )
     with pytest.raises(ValueError, match="horizon"):
         ChunkDataset([ep], ["robot0_eef_pos"], horizon=0)
+
+
+def test_a_batch_gathered_at_once_is_the_rows_collated_one_by_one() -> None:
+    from torch.utils.data import DataLoader, default_collate
+
+    from vla.data.chunks import ChunkDataset, collate_batch
+    from vla.data.feature_cache import EpisodeFeatures
+
+    rng = np.random.default_rng(3)
+    episodes = [make_episode(n, s) for s, n in enumerate((4, 2, 5))]
+    features = [  # token counts that differ between episodes, so rows are padded
+        EpisodeFeatures(rng.normal(size=(len(e), k, 6)).astype(np.float16), rng.random((len(e), k)) > 0.3)
+        for e, k in zip(episodes, (3, 5, 2), strict=True)
+    ]
+    ds = ChunkDataset(
+        episodes, ["robot0_eef_pos"], 3, ["a", "b", "c"], ["agentview_image"], features=features
+    )
+    rows = [7, 0, 5, 5, 10, 4]
+    whole, one_by_one = ds.__getitems__(rows), default_collate([ds[i] for i in rows])
+    assert whole["obs"]["instruction"] == one_by_one["obs"]["instruction"] == ["c", "a", "b", "b", "c", "b"]
+    for key in ("robot0_eef_pos", "agentview_image", "vl_tokens", "vl_mask"):
+        assert torch.equal(whole["obs"][key], one_by_one["obs"][key]), key
+    for key in ("actions", "action_mask"):
+        assert torch.equal(whole[key], one_by_one[key]), key
+    loader = DataLoader(ds, batch_size=4, collate_fn=collate_batch)
+    assert [b["obs"]["vl_tokens"].shape[0] for b in loader] == [4, 4, 3]

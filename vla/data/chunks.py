@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, default_collate
 
 from vla.data.hdf5 import Episode
 
@@ -67,3 +67,38 @@ class ChunkDataset(Dataset):
             obs["vl_tokens"] = torch.nn.functional.pad(tokens, (0, 0, 0, pad))
             obs["vl_mask"] = torch.nn.functional.pad(mask, (0, pad))
         return {"obs": obs, "actions": self.actions[i], "action_mask": self.masks[i]}
+
+    def __getitems__(self, indices: Sequence[int]) -> dict:
+        """A whole batch, as `default_collate([self[i] for i in indices])` gives it, gathered with one index
+        per array instead of one dict per row (torch's DataLoader calls this when a dataset has it; pair it
+        with `collate_batch`). Augmented frames still go row by row, each its own draw."""
+        if self.augment is not None and self.images:
+            return default_collate([self[i] for i in indices])
+        rows = np.asarray(indices, dtype=np.int64)
+        idx = torch.from_numpy(rows)
+        obs = {k: v[idx] for k, v in self.obs.items()}
+        obs.update({k: v[idx] for k, v in self.images.items()})
+        episodes = self.frame_episode[rows]
+        if self.instructions is not None:
+            obs["instruction"] = [self.instructions[e] for e in episodes]
+        if self.features is not None:
+            obs["vl_tokens"], obs["vl_mask"] = self._tokens(episodes, self.frame_step[rows])
+        return {"obs": obs, "actions": self.actions[idx], "action_mask": self.masks[idx]}
+
+    def _tokens(self, episodes: np.ndarray, steps: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """The cached tokens of these (episode, step) rows, zero-padded to the longest episode's count."""
+        channels = self.features[int(episodes[0])].tokens.shape[-1]
+        tokens = np.zeros((len(episodes), self.max_tokens, channels), dtype=np.float32)
+        mask = np.zeros((len(episodes), self.max_tokens), dtype=bool)
+        for ep in np.unique(episodes):
+            where = np.flatnonzero(episodes == ep)
+            feats = self.features[int(ep)]
+            count = feats.tokens.shape[1]
+            tokens[where, :count] = feats.tokens[steps[where]]
+            mask[where, :count] = feats.mask[steps[where]]
+        return torch.from_numpy(tokens), torch.from_numpy(mask)
+
+
+def collate_batch(data):
+    """The DataLoader's collate for a ChunkDataset: its batches come whole from `__getitems__`."""
+    return data if isinstance(data, dict) else default_collate(data)

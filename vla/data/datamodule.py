@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from vla.data.chunks import ChunkDataset
+from vla.data.chunks import ChunkDataset, collate_batch
 from vla.data.collect import CollectConfig, collect_demos
 from vla.data.hdf5 import Episode, count_demos, read_dataset
 from vla.envs.config import for_task
@@ -210,13 +210,22 @@ class DemoDataModule(L.LightningDataModule):
     def train_dataloader(self) -> DataLoader:
         sampler = EpochSeededSampler(len(self.train_set), self.cfg.seed)
         return DataLoader(
-            self.train_set, batch_size=self.cfg.batch_size, sampler=sampler, num_workers=self.cfg.num_workers
+            self.train_set,
+            batch_size=self.cfg.batch_size,
+            sampler=sampler,
+            num_workers=self.cfg.num_workers,
+            collate_fn=collate_batch,
         )
 
     def val_dataloader(self) -> DataLoader:
         if self.val_set is None:
             return []
-        return DataLoader(self.val_set, batch_size=self.cfg.batch_size, num_workers=self.cfg.num_workers)
+        return DataLoader(
+            self.val_set,
+            batch_size=self.cfg.batch_size,
+            num_workers=self.cfg.num_workers,
+            collate_fn=collate_batch,
+        )
 
 
 class EpochSeededSampler(torch.utils.data.Sampler):
