@@ -60,12 +60,8 @@ class ChunkDataset(Dataset):
         if self.instructions is not None:
             obs["instruction"] = self.instructions[ep]
         if self.features is not None:  # cached frozen tokens, padded to one length across episodes
-            feats, t = self.features[ep], int(self.frame_step[i])
-            tokens = torch.from_numpy(np.asarray(feats.tokens[t], dtype=np.float32))
-            mask = torch.from_numpy(np.asarray(feats.mask[t], dtype=bool))
-            pad = self.max_tokens - tokens.shape[0]
-            obs["vl_tokens"] = torch.nn.functional.pad(tokens, (0, 0, 0, pad))
-            obs["vl_mask"] = torch.nn.functional.pad(mask, (0, pad))
+            tokens, mask = self._tokens(np.array([ep]), self.frame_step[[i]])
+            obs["vl_tokens"], obs["vl_mask"] = tokens[0], mask[0]
         return {"obs": obs, "actions": self.actions[i], "action_mask": self.masks[i]}
 
     def __getitems__(self, indices: Sequence[int]) -> dict:

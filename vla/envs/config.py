@@ -30,11 +30,11 @@ from typing import Any, ClassVar
 from vla.envs.base import Env
 from vla.envs.libero_tasks import CAMERAS, LIBERO_TASKS
 from vla.envs.tasks import ROBOSUITE_TASKS
-from vla.utils.config import build_dataclass, to_plain
+from vla.utils.config import CAP_MEANING, build_dataclass, refuse_renamed, to_plain
 
 KINDS: dict[str, type[EnvConfig]] = {}
 RECORDED_NAMES = {"max_steps": "horizon"}  # a field's name in records and hashes, where it had another
-RENAMED = {"horizon": ("max_steps", "the rollout cap; horizon is the chunk length")}
+RENAMED = {"horizon": ("max_steps", CAP_MEANING)}
 
 
 def register_kind(name: str):
@@ -243,9 +243,7 @@ def env_config(value: Any = None, where: str = "env") -> EnvConfig:
             f"got {type(value).__name__}"
         )
     fields = {k: v for k, v in value.items() if k not in ("_target_", "kind")}
-    for old, (new, meaning) in RENAMED.items():
-        if old in fields:
-            raise ValueError(f"config '{where}.{old}' is now '{where}.{new}' ({meaning})")
+    refuse_renamed(fields, RENAMED, where)
     kind = value.get("kind")
     if kind is None:
         kind = kind_of(fields.get("task", EnvConfig.task), where)

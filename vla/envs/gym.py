@@ -24,6 +24,7 @@ from gymnasium import spaces
 from vla.envs.config import env_config
 from vla.envs.gym_ids import register_all
 from vla.envs.make import make_env
+from vla.utils.config import CAP_MEANING
 
 STATE_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state")
 OBS_FORMATS = ("vla", "lerobot")  # our keys, or LeRobot's gym keys (`agent_pos`, `pixels`)
@@ -46,9 +47,7 @@ class VLAEnv(gymnasium.Env):
         **renamed: Any,
     ) -> None:
         if "horizon" in renamed:
-            raise TypeError(
-                "VLAEnv: horizon= is now max_steps= (the rollout cap; horizon is the chunk length)"
-            )
+            raise TypeError(f"VLAEnv: horizon= is now max_steps= ({CAP_MEANING})")
         if renamed:
             raise TypeError(f"VLAEnv got unexpected keyword argument(s) {sorted(renamed)}")
         if render_mode not in (None, "rgb_array"):

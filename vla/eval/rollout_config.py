@@ -6,23 +6,23 @@ error names its key.
 
 The rollout cap is `max_steps` (every task) and `caps` (per task, over `max_steps`); `horizon` is the
 chunk length only. A config that still says `horizon` for the cap, or `horizons`, is refused with the new
-name (`refuse_renamed`)."""
+name (`vla.utils.config.refuse_renamed`)."""
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import InitVar, dataclass
 from typing import Any
 
 from vla.envs.config import EnvConfig, for_task
 from vla.envs.libero_tasks import OFFICIAL_STATES_SEED
-from vla.utils.config import positive_int, to_plain
+from vla.utils.config import CAP_MEANING, positive_int, refuse_renamed, to_plain
 
 MAX_NUM_ENVS = 64  # envs stepped together: each is a simulator in memory (50 LIBERO envs took 21 GB)
 # keys that were renamed: what each one is now, and what it means
 RENAMED = {
-    "horizon": ("max_steps", "the rollout cap; horizon is the chunk length"),
+    "horizon": ("max_steps", CAP_MEANING),
     "horizons": ("caps", "per-task rollout caps"),
 }
 
@@ -36,14 +36,6 @@ def check_num_envs(num_envs: Any, key: str = "num_envs") -> int:
             "(vla.eval.rollout_config.MAX_NUM_ENVS), each one a simulator in memory"
         )
     return num_envs
-
-
-def refuse_renamed(keys: Sequence[str], where: str) -> None:
-    """A renamed key (`horizon` as the cap, `horizons`) is refused with the name it has now."""
-    for key in keys:
-        if key in RENAMED:
-            new, meaning = RENAMED[key]
-            raise ValueError(f"{where}: {_join(where, key)!r} is now {_join(where, new)!r} ({meaning})")
 
 
 def _join(where: str, key: str) -> str:
@@ -183,7 +175,7 @@ def rollout_config(value: Any = None, where: str = "rollout") -> RolloutConfig:
         raise ValueError(
             f"config '{where}' must be a mapping of RolloutConfig fields, got {type(value).__name__}"
         )
-    refuse_renamed(list(value), where)
+    refuse_renamed(list(value), RENAMED, where, _join)
     unknown = sorted(set(value) - set(FIELDS) - {"_target_"})
     if unknown:
         raise ValueError(
@@ -194,5 +186,5 @@ def rollout_config(value: Any = None, where: str = "rollout") -> RolloutConfig:
 
 def pick(node: Mapping, where: str) -> RolloutConfig:
     """The RolloutConfig of a config that holds its fields among others (evaluate's, the callback's)."""
-    refuse_renamed([k for k in node if k in RENAMED], where)
+    refuse_renamed(list(node), RENAMED, where, _join)
     return rollout_config({k: to_plain(node[k]) for k in FIELDS if k in node}, where)

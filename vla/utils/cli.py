@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from vla.utils.config import CAP_MEANING
 from vla.utils.pylogger import get_logger
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
@@ -53,14 +54,13 @@ def check_group_choices(overrides: Sequence[str], config_dir: Path = CONFIG_DIR)
 # Keys a script's command line no longer takes, and what each one is now: the rollout cap is max_steps /
 # caps, `horizon` the chunk length only (vla.eval.rollout_config and vla.envs.config refuse them in configs
 # too). EVERY_SCRIPT's hold for each script.
-CAP = "the rollout cap; horizon is the chunk length"
 EVERY_SCRIPT = {
-    "env.horizon": ("env.max_steps", CAP),
-    "data.collect.env.horizon": ("data.collect.env.max_steps", CAP),
+    "env.horizon": ("env.max_steps", CAP_MEANING),
+    "data.collect.env.horizon": ("data.collect.env.max_steps", CAP_MEANING),
 }
 RENAMED_KEYS = {
-    "evaluate": {"horizon": ("max_steps", CAP), "horizons": ("caps", "per-task rollout caps")},
-    "train": {"callbacks.rollout_eval.horizon": ("callbacks.rollout_eval.max_steps", CAP)},
+    "evaluate": {"horizon": ("max_steps", CAP_MEANING), "horizons": ("caps", "per-task rollout caps")},
+    "train": {"callbacks.rollout_eval.horizon": ("callbacks.rollout_eval.max_steps", CAP_MEANING)},
     "benchmark": {
         "horizons": ("caps", "per-task rollout caps"),
         "parts.*.horizons": ("parts.*.caps", "its caps"),

@@ -5,10 +5,25 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any, TypeVar
 
 T = TypeVar("T")
+CAP_MEANING = "the rollout cap; horizon is the chunk length"  # what `horizon` meant where it is max_steps now
+
+
+def refuse_renamed(
+    keys: Iterable[str],
+    renamed: Mapping[str, tuple[str, str]],
+    where: str,
+    join: Callable[[str, str], str] = lambda where, key: f"{where}.{key}",
+) -> None:
+    """A key that was renamed (`renamed`: old -> (new, what it means)) is refused with the name it has now,
+    both as `join(where, ...)` spells them."""
+    for key in keys:
+        if key in renamed:
+            new, meaning = renamed[key]
+            raise ValueError(f"{where}: {join(where, key)!r} is now {join(where, new)!r} ({meaning})")
 
 
 def to_plain(value: Any) -> Any:
