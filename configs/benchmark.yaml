@@ -13,7 +13,7 @@ task_name: benchmark
 experiment: robosuite_benchmark   # configs/experiment/<name>.yaml: the policy trained once per seed
 root: ${paths.log_dir}/benchmark/${grid_name}
 grid_name: ???                    # set by the grid
-jobs: 2                           # train/evaluate subprocesses at once (an evaluation on one torch thread, a training on torch's default)
+jobs: 2                           # train/evaluate subprocesses at once (an evaluation on one torch thread, a training on cores / jobs)
 num_envs: 4                       # envs batched in one evaluation process
 train_overrides: []               # extra scripts/train.py overrides, e.g. [trainer.max_epochs=10]
 eval_overrides: []                # extra scripts/evaluate.py overrides

@@ -498,6 +498,31 @@ def test_a_retrained_checkpoint_reruns_its_evaluations(tmp_path: Path) -> None:
     assert not is_done(job)
 
 
+def test_trainings_share_the_cores_and_evaluations_keep_their_own_threads(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two trainings on every core each ran 3 steps/s each here (20 alone): a training job gets its share."""
+    from vla.scheduler import THREAD_VARIABLES, Job, run_job, threads_per_job
+
+    for name in THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    assert [threads_per_job(n) for n in (1, 2, 3, 4, 8)] == [4, 2, 1, 1, 1]
+
+    def seen(name: str, threads: int | None) -> dict:
+        out = tmp_path / f"{name}.json"
+        code = f"import json, os; json.dump({{v: os.environ.get(v) for v in {THREAD_VARIABLES!r}}}, open({str(out)!r}, 'w'))"
+        done = out if not name.startswith("train_") else tmp_path / f"{name}_done.json"
+        run_job(Job(name, [sys.executable, "-c", code], done), tmp_path / "logs", threads)
+        return json.loads(out.read_text())
+
+    assert set(seen("train_a", 2).values()) == {"2"}
+    assert set(seen("eval_a", 2).values()) == {None}  # an evaluation names its own (torch_threads=1)
+    assert set(seen("train_b", None).values()) == {None}  # SLURM, or run_job called alone: torch's default
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")  # the user's choice stands
+    assert seen("train_c", 2) == {"OMP_NUM_THREADS": "3", "MKL_NUM_THREADS": None}
+
+
 def test_the_records_beside_a_report_put_back_resume_the_grid(tmp_path: Path) -> None:
     import shutil
 

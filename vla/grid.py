@@ -101,7 +101,7 @@ class BenchmarkConfig:
     caps: dict[str, int] = field(default_factory=dict)  # per-task rollout caps
     train_overrides: list[str] = field(default_factory=list)
     eval_overrides: list[str] = field(default_factory=list)
-    jobs: int = 2  # subprocesses at once (an evaluation on one torch thread, a training on torch's default)
+    jobs: int = 2  # subprocesses at once (an evaluation on one torch thread, a training on cores / jobs)
     num_envs: int = 4  # envs batched in one evaluation process
     ablation_groups: list[str] = field(default_factory=lambda: ["aac_ablation"])  # tabled apart in the report
     # the registered primary tests, {name, comparison, test}, and the values chosen on pilot states

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shlex
 import subprocess
 import time
@@ -90,8 +91,29 @@ def _resume_training(job: Job) -> list[str]:
     return [*job.argv, f"ckpt_path={last}"] if last.exists() else job.argv
 
 
-def run_job(job: Job, log_dir: Path) -> float:
-    """Run one job to completion (its log in `log_dir/<name>.log`); seconds taken. Raises on failure."""
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def threads_per_job(max_running: int) -> int:
+    """The cores of this machine shared out among the jobs that run at once. Two trainings on torch's
+    default (every core each) ran 3 steps/s each here, against 20 alone and 13 on one thread beside
+    another: the threads of one spin while the other's hold the cores."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return max(1, cores // max(1, max_running))
+
+
+def job_environment(job: Job, threads: int | None) -> dict[str, str] | None:
+    """A training's environment with `threads` torch threads (evaluations name theirs, torch_threads=1),
+    unless the user set them: None keeps the inherited one. The weights do not depend on it (a libero_goal
+    training gave one fingerprint on 1 and 2 threads), so a job's identity leaves it out."""
+    if threads is None or not job.name.startswith("train_") or any(v in os.environ for v in THREAD_VARIABLES):
+        return None
+    return {**os.environ, **{v: str(threads) for v in THREAD_VARIABLES}}
+
+
+def run_job(job: Job, log_dir: Path, threads: int | None = None) -> float:
+    """Run one job to completion (its log in `log_dir/<name>.log`); seconds taken. Raises on failure.
+    `threads`: a training's torch threads (`threads_per_job`), None for torch's default."""
     argv = _resume_training(job) if job.name.startswith("train_") else job.argv
     log_dir.mkdir(parents=True, exist_ok=True)
     log = log_dir / f"{job.name}.log"
@@ -99,7 +121,8 @@ def run_job(job: Job, log_dir: Path) -> float:
     with open(log, "a") as f:
         f.write(f"$ {shlex.join(argv)}\n")
         f.flush()
-        rc = subprocess.call(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT)
+        env = job_environment(job, threads)
+        rc = subprocess.call(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env)
     seconds = time.time() - start
     if rc != 0:
         raise RuntimeError(f"benchmark job {job.name} failed (exit {rc}); see {log}")
@@ -146,13 +169,15 @@ def save_timing(root: Path, job: str, seconds: float) -> None:
 
 def run_jobs(jobs: list[Job], root: Path, max_running: int, pool) -> dict[str, float]:
     """Every job not yet done, at most `max_running` at once, each after those it depends on; one failed
-    job stops only those that depend on it. {job: seconds} of those run; raises at the end on failures."""
+    job stops only those that depend on it. {job: seconds} of those run; raises at the end on failures.
+    On this machine (a thread pool) each training gets its share of the cores (`threads_per_job`)."""
     log_dir = root / "logs"
     todo = [j for j in jobs if not is_done(j)]
     done = {j.name for j in jobs if is_done(j)}
     log.info(f"benchmark: {len(jobs)} jobs, {len(done)} already done, {len(todo)} to run; logs in {log_dir}")
     timings: dict[str, float] = {}
     failed: dict[str, str] = {}
+    threads = threads_per_job(max_running) if isinstance(pool, ThreadPoolExecutor) else None
     bar = tqdm(total=len(todo), desc="benchmark jobs")
     with contextlib.ExitStack() as stack:
         if isinstance(pool, ThreadPoolExecutor):
@@ -171,7 +196,7 @@ def run_jobs(jobs: list[Job], root: Path, max_running: int, pool) -> dict[str, f
                     done.add(j.name)
                     bar.update(1)
                     continue
-                running[pool.submit(run_job, j, log_dir)] = j
+                running[pool.submit(run_job, j, log_dir, threads)] = j
             if not running:
                 if any(all(a in done for a in j.after) for j in todo):
                     continue  # some were skipped as done meanwhile: launch the next ones
