@@ -80,7 +80,7 @@ def main() -> None:
     env = EnvConfig(task="Lift", cameras=cameras, image_size=args.image_size)
     collect_demos(CollectConfig(env=env, num_demos=args.demos, out_path=str(dataset)))
     head = yaml.safe_load((ROOT / "configs/model/groot_small.yaml").read_text())["policy"]["head"]
-    keys = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]
+    keys = ["eef_pos", "eef_quat", "gripper_qpos"]
     rates, build_s = {}, None
     with tempfile.TemporaryDirectory() as cache_dir:
         for mode in ("cached", "on_the_fly"):

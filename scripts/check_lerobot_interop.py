@@ -114,14 +114,18 @@ def synthetic_episodes(n: int = 3):
 
 def train_one_step(episodes) -> float:
     """One optimizer step of the MLP flow head on the imported episodes: the data is usable as training data."""
+    from dataclasses import replace
+
     import torch
 
+    from vla.envs.features import canonical_name
     from vla.models.mlp_head import MLPHeadConfig
     from vla.policy import FlowPolicy, PolicyConfig
     from vla.types import DataSpec
 
     torch.manual_seed(0)
-    keys = [k for k in episodes[0].obs if not k.endswith("_image")]
+    episodes = [replace(e, obs={canonical_name(k): v for k, v in e.obs.items()}) for e in episodes]
+    keys = [k for k in episodes[0].obs if not k.endswith("_image")]  # the policy reads canonical features
     dims = {k: int(episodes[0].obs[k].shape[1]) for k in keys}
     horizon = 4
     policy = FlowPolicy(
@@ -300,6 +304,7 @@ def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict, dict]:
     executed action and replan seed recorded; the file, the outcomes and the wire's times."""
     from vla.deploy.remote import RemoteSampler
     from vla.envs import RobosuiteConfig
+    from vla.envs.features import raw_key
     from vla.eval.rollout import RolloutRunner, episode_seeds
     from vla.inference.strategies import FixedChunk
 
@@ -338,7 +343,8 @@ def record_fixed(url: str, work: Path, h: int) -> tuple[Path, dict, dict]:
         episode=np.array([e for e, *_ in log]),
         seed=np.array([s for _, s, *_ in log], np.int64),
         action=np.stack([a for *_, a in log]).astype(np.float32),
-        **{f"obs/{k}": np.stack([row[k] for _, _, row, _ in log]) for k in keys},
+        # under the keys the LeRobot side knows (our export's, the simulator's raw keys)
+        **{f"obs/{raw_key(k)}": np.stack([row[k] for _, _, row, _ in log]) for k in keys},
     )
     return path, {r.seed: (r.success, r.length) for r in results}, traffic
 

@@ -15,6 +15,7 @@ from vla.data.datamodule import episode_instruction
 from vla.data.hdf5 import DatasetError, read_dataset, read_env_args, read_provenance, write_dataset
 from vla.data.lerobot_export import export_lerobot
 from vla.data.lerobot_import import import_lerobot
+from vla.envs.features import recorded_names
 from vla.policy import PolicyConfig
 from vla.utils.io import OutputExistsError
 
@@ -50,7 +51,8 @@ def run(args: argparse.Namespace) -> None:
     if args.command == "export":
         episodes = read_dataset(args.hdf5)
         task = episode_instruction(args.hdf5, episodes[0])
-        keys = args.state_keys or list(PolicyConfig().state_keys)
+        # the file's raw keys (a dataset keeps robomimic's names); the policy's default features by default
+        keys = args.state_keys or recorded_names(PolicyConfig().state_keys)
         missing = [k for k in keys if k not in episodes[0].obs]
         if missing:
             raise DatasetError(

@@ -52,7 +52,7 @@ def tiny_checkpoint(lift_demos: Path, tmp_path_factory) -> Path:
     from vla.data.datamodule import DemoDataModule
     from vla.lit_module import VLALitModule
 
-    keys = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+    keys = ["eef_pos", "eef_quat", "gripper_qpos", "object_state"]
     root = tmp_path_factory.mktemp("ckpt")
     dm = DemoDataModule(dataset_path=str(lift_demos), obs_keys=keys, horizon=16, num_demos=4, batch_size=64)
     module = VLALitModule(policy={"state_keys": keys, "head": {"hidden_dim": 32}})

@@ -34,7 +34,7 @@ class ScriptedLiftPolicy:
         return np.full(7, -1.0, np.float32), np.full(7, 1.0, np.float32)
 
     def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None, deadline=None):
-        eef, cube, grip = (np.asarray(obs[k]) for k in ("robot0_eef_pos", "cube_pos", "robot0_gripper_qpos"))
+        eef, cube, grip = (np.asarray(obs[k]) for k in ("eef_pos", "cube_pos", "gripper_qpos"))
         out = np.zeros((len(eef), num_samples, self.horizon, 7))
         for b in range(len(eef)):
             offset = cube[b] - eef[b]

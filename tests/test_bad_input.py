@@ -26,7 +26,7 @@ from vla.train import build
 from vla.utils.cli import check_group_choices
 
 ROOT = Path(__file__).resolve().parents[1]
-KEYS = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
+KEYS = ["eef_pos", "gripper_qpos", "object_state"]
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ from tests.conftest import CONFIG_DIR
 from vla.eval.records import read_episodes_csv
 from vla.evaluate import evaluate
 
-KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+KEYS = ["eef_pos", "eef_quat", "gripper_qpos", "object_state"]
 
 
 @pytest.fixture(scope="module")

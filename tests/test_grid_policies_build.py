@@ -17,10 +17,10 @@ from vla.utils.config import build_dataclass, to_plain
 
 pytestmark = RunIf(libero=True)
 PROPRIOCEPTION = {
-    "robot0_eef_pos": 3,
-    "robot0_eef_axisangle": 3,
-    "robot0_eef_quat": 4,
-    "robot0_gripper_qpos": 2,
+    "eef_pos": 3,
+    "eef_axisangle": 3,
+    "eef_quat": 4,
+    "gripper_qpos": 2,
 }
 
 
@@ -41,7 +41,7 @@ def test_each_libero_grid_policy_builds_at_its_suites_state_width(overrides: lis
     cfg = compose_train(list(overrides), tmp_path)
     policy_cfg = build_dataclass(PolicyConfig, to_plain(cfg.model.policy), "model.policy")
     suite = cfg.env.task.rsplit("-", 1)[0]
-    dims = {**PROPRIOCEPTION, "object-state": suite_layout(suite).dim}
+    dims = {**PROPRIOCEPTION, "object_state": suite_layout(suite).dim}
     spec = DataSpec({k: dims[k] for k in policy_cfg.state_keys}, 7)
     encoder = CachedTokensOnly(384) if policy_cfg.encoder is not None else None
     FlowPolicy(policy_cfg, spec, encoder=encoder)

@@ -117,14 +117,14 @@ def test_reads_a_file_laid_out_as_robomimic_documents(tmp_path: Path) -> None:
     assert read_env_args(path)["env_name"] == "Lift"
     dm = DemoDataModule(
         dataset_path=str(path),
-        obs_keys=["robot0_eef_pos", "object"],
+        obs_keys=["eef_pos", "object"],
         horizon=4,
         num_demos=3,
         val_fraction=0.34,
         batch_size=4,
     )
     dm.setup()
-    assert dm.spec.state_dims == {"robot0_eef_pos": 3, "object": 10} and dm.spec.action_dim == 7
+    assert dm.spec.state_dims == {"eef_pos": 3, "object": 10} and dm.spec.action_dim == 7
     assert len(dm.train_set) + len(dm.val_set) == 15
     assert next(iter(dm.train_dataloader()))["obs"]["instruction"][0] == "lift the red cube"
 

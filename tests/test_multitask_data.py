@@ -15,7 +15,7 @@ from vla.eval.rollout_config import RolloutConfig
 from vla.inference.strategies import FixedChunk
 from vla.lit_module import VLALitModule
 
-KEYS = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
+KEYS = ["eef_pos", "gripper_qpos", "object_state"]
 
 
 @pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test
@@ -43,7 +43,7 @@ def test_two_tasks_train_and_roll_out(tmp_path: Path) -> None:
     fit_briefly(module, dm, tmp_path, 3)
     assert dm.cache_hit is False and dm.train_set[0]["obs"]["vl_tokens"].shape == (8, 384)
     widths = {"Lift": 10, "Stack": 23}  # robosuite's object-state sizes
-    assert dm.spec.state_dims["object-state"] == max(widths.values())
+    assert dm.spec.state_dims["object_state"] == max(widths.values())
     instructions = {
         item["obs"]["instruction"] for item in (dm.train_set[i] for i in range(len(dm.train_set)))
     }

@@ -63,7 +63,7 @@ def test_bad_observations_name_the_key() -> None:
 
 
 def test_loss_falls_on_real_demos_and_checkpoint_round_trips(lift_demos: Path, tmp_path: Path) -> None:
-    keys = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
+    keys = ["eef_pos", "gripper_qpos", "object_state"]
     dm = DemoDataModule(
         dataset_path=str(lift_demos), obs_keys=keys, horizon=8, num_demos=4, batch_size=32, val_fraction=0.25
     )

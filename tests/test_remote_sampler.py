@@ -225,7 +225,7 @@ def test_a_strategy_server_is_not_a_sampler() -> None:
         server.stop()
 
 
-LIFT_DIMS = {"robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2, "object-state": 10}
+LIFT_DIMS = {"eef_pos": 3, "eef_quat": 4, "gripper_qpos": 2, "object_state": 10}
 
 
 def lift_policy():

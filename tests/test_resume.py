@@ -22,7 +22,7 @@ from vla.eval.records import read_records_csv
 from vla.lit_module import VLALitModule
 from vla.train import resolve_ckpt_path
 
-KEYS = ["robot0_eef_pos", "robot0_gripper_qpos", "object-state"]
+KEYS = ["eef_pos", "gripper_qpos", "object_state"]
 
 
 def make(dataset: Path, ema: float | None = None) -> tuple[VLALitModule, DemoDataModule]:

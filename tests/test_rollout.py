@@ -185,7 +185,7 @@ class InstructionRecorder(StepCounterPolicy):
 
     def sample_chunks(self, obs, num_samples=1, *, seeds=None, noise=None):
         self.instructions += list(obs["instruction"])
-        self.states.append(np.asarray(obs["object-state"]).copy())
+        self.states.append(np.asarray(obs["object_state"]).copy())
         arrays = {k: v for k, v in obs.items() if k != "instruction"}
         return super().sample_chunks(arrays, num_samples, seeds=seeds, noise=noise)
 

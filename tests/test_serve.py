@@ -299,7 +299,7 @@ def test_five_seeded_lift_episodes_through_openpi_client_equal_the_in_process_ru
     from vla.eval.rollout import RolloutRunner
 
     class Float32Scripted(ScriptedLiftPolicy):  # sees what a served policy sees: float32 observations
-        state_dims: ClassVar[dict] = {"robot0_eef_pos": 3, "cube_pos": 3, "robot0_gripper_qpos": 2}
+        state_dims: ClassVar[dict] = {"eef_pos": 3, "cube_pos": 3, "gripper_qpos": 2}
 
         def sample_chunks(self, obs, num_samples=1, **kw):
             obs = {k: np.asarray(obs[k], dtype=np.float32) for k in self.state_dims}
@@ -360,9 +360,9 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
     encoder = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32}
     policy = FlowPolicy(
         PolicyConfig(
-            state_keys=["robot0_eef_pos"], horizon=8, head={"kind": "mlp", "hidden_dim": 32}, encoder=encoder
+            state_keys=["eef_pos"], horizon=8, head={"kind": "mlp", "hidden_dim": 32}, encoder=encoder
         ),
-        DataSpec({"robot0_eef_pos": 3}, 7),
+        DataSpec({"eef_pos": 3}, 7),
     )
     policy.fit_normalizers(torch.randn(50, 3), torch.rand(50, 7) * 0.2 - 0.1)
     untrained(policy).eval()  # its random chunks stay inside the bounds the server holds replies to
@@ -386,6 +386,7 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
         obs, actions = env.reset(seed), []
         for t in range(steps):
             batch = {k: np.asarray(obs[k])[None] for k in ("robot0_eef_pos", "agentview_image")}
+            batch["eef_pos"] = batch.pop("robot0_eef_pos")  # the canonical name the policy reads
             action = strategy.act(policy, {**batch, "instruction": [env.instruction]}, [0], [t])[0]
             actions.append(np.asarray(action, np.float64))
             obs, *_ = env.step(action)
@@ -396,11 +397,11 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
     try:
         remote = client(s)
         assert remote.get_server_metadata()["inputs"]["agentview_image"]["dtype"] == "uint8"
-        for seed in (3, 4):
+        for seed, state_key in ((3, "eef_pos"), (4, "robot0_eef_pos")):  # the raw key, as clients sent it
             robot = Recording()
             runner = AsyncRunner(
                 remote.infer,
-                ["robot0_eef_pos"],
+                [state_key],
                 0,
                 camera_keys=["agentview_image"],
                 prompt=robot.env.instruction,

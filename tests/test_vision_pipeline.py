@@ -18,7 +18,7 @@ from vla.inference.strategies import FixedChunk
 from vla.lit_module import VLALitModule
 from vla.models.encoders import build_encoder
 
-KEYS = ["robot0_eef_pos", "robot0_gripper_qpos"]
+KEYS = ["eef_pos", "gripper_qpos"]
 HEAD = {
     "kind": "groot",
     "hidden_dim": 32,

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from vla.envs.features import refuse_raw
 from vla.models.encoders.base import EncoderConfig
 from vla.models.flow_matching import euler_integrate, interpolate, sample_flow_time
 from vla.models.heads import HeadConfig, build_head, head_config
@@ -27,10 +28,11 @@ from vla.utils.limits import MAX_EMBODIMENTS, MAX_HORIZON, MAX_INFERENCE_STEPS, 
 
 @dataclass
 class PolicyConfig:
-    """What the policy observes and predicts. Dimensions of the inputs come from the data."""
+    """What the policy observes and predicts. Dimensions of the inputs come from the data. `state_keys`
+    name the env kinds' canonical features (vla.envs.features), never the simulator's raw keys."""
 
     state_keys: list[str] = field(
-        default_factory=lambda: ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+        default_factory=lambda: ["eef_pos", "eef_quat", "gripper_qpos", "object_state"]
     )
     horizon: int = 16
     num_inference_steps: int = 4
@@ -47,6 +49,7 @@ class PolicyConfig:
         self.state_keys = list(self.state_keys)
         if not self.state_keys:
             raise ValueError("PolicyConfig.state_keys must name at least one observation key")
+        refuse_raw(self.state_keys, "model.policy.state_keys")
         check_count("PolicyConfig", "horizon", self.horizon, MAX_HORIZON)
         check_count("PolicyConfig", "num_inference_steps", self.num_inference_steps, MAX_INFERENCE_STEPS)
         check_count("PolicyConfig", "embodiment_id", self.embodiment_id, MAX_EMBODIMENTS - 1, minimum=0)

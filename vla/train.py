@@ -10,6 +10,7 @@ import lightning as L
 from omegaconf import DictConfig, OmegaConf
 
 from vla.envs.config import identity
+from vla.envs.features import recorded_config
 from vla.persist.checkpoint import read_checkpoint
 from vla.utils.build import build
 from vla.utils.io import atomic_path
@@ -50,8 +51,9 @@ def resolve_ckpt_path(ckpt_path: str | None, cfg: DictConfig) -> str | None:
 
 
 def _run_identity(node: DictConfig) -> dict:
-    """The run's seed, env, data and model; the env without its `kind`, which its task implies, so that a
-    run saved before env kinds existed matches the same config now."""
+    """The run's seed, env, data and model; the env without its `kind`, which its task implies, and the
+    features under their raw keys, so that a run saved before env kinds or their features existed matches
+    the same config now."""
     found = {
         k: OmegaConf.to_container(node[k], resolve=False)
         if isinstance(node.get(k), DictConfig)
@@ -60,7 +62,7 @@ def _run_identity(node: DictConfig) -> dict:
     }
     if isinstance(found["env"], dict):
         found["env"] = identity(found["env"])
-    return found
+    return recorded_config(found)  # features under the raw keys runs were saved with before features
 
 
 def _matching_last_checkpoint(cfg: DictConfig) -> str:

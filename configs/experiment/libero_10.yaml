@@ -18,7 +18,7 @@ data:
   batch_size: 256
 model:
   policy:
-    state_keys: [robot0_eef_pos, robot0_eef_axisangle, robot0_gripper_qpos, object-state]
+    state_keys: [eef_pos, eef_axisangle, gripper_qpos, object_state]
     encoder:              # the instruction through the frozen, pretrained all-MiniLM-L6-v2
       kind: text
       max_text_tokens: 24

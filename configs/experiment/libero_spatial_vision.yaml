@@ -16,10 +16,10 @@ env:
   image_size: 128
 data:
   dataset_path: ${paths.data_dir}/demos/{task}_cameras${env.image_size}.hdf5   # the rollout env's cameras
-  obs_keys: [robot0_eef_pos, robot0_eef_axisangle, robot0_gripper_qpos]
+  obs_keys: [eef_pos, eef_axisangle, gripper_qpos]
 model:
   policy:
-    state_keys: [robot0_eef_pos, robot0_eef_axisangle, robot0_gripper_qpos]
+    state_keys: [eef_pos, eef_axisangle, gripper_qpos]
     encoder:
       image_size: 128
       max_text_tokens: 24

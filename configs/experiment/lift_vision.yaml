@@ -15,11 +15,11 @@ defaults:
 task_name: lift_vision
 data:
   dataset_path: ${paths.data_dir}/demos/${env.task}_cameras${env.image_size}.hdf5   # the rollout env's cameras
-  obs_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+  obs_keys: [eef_pos, eef_quat, gripper_qpos]
   num_demos: 100
 model:
   policy:
-    state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+    state_keys: [eef_pos, eef_quat, gripper_qpos]
     head:
       vl_position_embedding: true   # which camera and which cell a MobileNet token came from
 trainer:

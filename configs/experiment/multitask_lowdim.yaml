@@ -11,7 +11,7 @@ data:
   num_demos: 50
 model:
   policy:
-    state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos, object-state]
+    state_keys: [eef_pos, eef_quat, gripper_qpos, object_state]
     encoder:              # the instruction through the frozen, pretrained all-MiniLM-L6-v2
       kind: text
       max_text_tokens: 16

@@ -9,10 +9,10 @@ defaults:
 task_name: robosuite_benchmark_vision
 data:
   dataset_path: ${paths.data_dir}/demos/{task}_cameras84.hdf5
-  obs_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+  obs_keys: [eef_pos, eef_quat, gripper_qpos]
 model:
   policy:
-    state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos]
+    state_keys: [eef_pos, eef_quat, gripper_qpos]
 trainer:
   accelerator: gpu
   precision: bf16-mixed

@@ -1,7 +1,7 @@
 # The GR00T N1.5 action head at CPU size: DiT with adaLN, alternating cross/self attention.
 _target_: vla.lit_module.VLALitModule
 policy:
-  state_keys: [robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos, object-state]
+  state_keys: [eef_pos, eef_quat, gripper_qpos, object_state]
   horizon: 16
   num_inference_steps: 4
   norm_mode: min_max

@@ -102,7 +102,7 @@ def test_the_data_module_trains_from_a_lerobot_folder(tmp_path: Path) -> None:
     root = export_lerobot(
         episodes(3, camera=False), tmp_path / "ds", task="lift", env_args={"env_name": "Lift"}
     )
-    keys = ["robot0_eef_pos", "object-state"]
+    keys = ["eef_pos", "object_state"]
     dm = DemoDataModule(
         dataset_path=str(root),
         obs_keys=keys,
@@ -114,7 +114,7 @@ def test_the_data_module_trains_from_a_lerobot_folder(tmp_path: Path) -> None:
     )
     dm.prepare_data()
     dm.setup()
-    assert dm.spec.state_dims == {"robot0_eef_pos": 3, "object-state": 5}
+    assert dm.spec.state_dims == {"eef_pos": 3, "object_state": 5}
     assert len(list((tmp_path / ".vla_cache").glob("ds-*.hdf5"))) == 1  # converted once
     module = VLALitModule(policy={"state_keys": keys, "horizon": 4, "head": {"hidden_dim": 16}})
     fit_briefly(module, dm, tmp_path, 1)

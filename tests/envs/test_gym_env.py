@@ -19,6 +19,8 @@ def test_vla_lift_passes_gymnasiums_env_checker_and_resets_like_our_env() -> Non
     check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=123)
     ours = RobosuiteEnv(EnvConfig(task="Lift")).reset(123)
+    assert sorted(obs) == ["eef_pos", "eef_quat", "gripper_qpos", "object_state"]  # canonical features
+    ours = EnvConfig(task="Lift").observe(ours)
     for key, value in obs.items():
         np.testing.assert_allclose(value, np.asarray(ours[key], np.float32), err_msg=key)
     assert info["seed"] == 123 and "lift" in info["instruction"].lower()

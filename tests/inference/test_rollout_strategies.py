@@ -23,7 +23,7 @@ from vla.inference.strategies import (
 )
 from vla.lit_module import VLALitModule
 
-KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+KEYS = ["eef_pos", "eef_quat", "gripper_qpos", "object_state"]
 
 
 @pytest.mark.slow  # an integration run (make test-slow / test-all); its contract has a fast test in make test

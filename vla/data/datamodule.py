@@ -12,8 +12,9 @@ from torch.utils.data import DataLoader
 
 from vla.data.chunks import ChunkDataset, collate_batch
 from vla.data.collect import CollectConfig, collect_demos
-from vla.data.hdf5 import Episode, count_demos, read_dataset
+from vla.data.hdf5 import Episode, count_demos, read_dataset, read_features
 from vla.envs.config import for_task
+from vla.envs.features import refuse_raw
 from vla.types import DataSpec
 from vla.utils.config import build_dataclass
 from vla.utils.pylogger import get_logger
@@ -24,7 +25,8 @@ log = get_logger(__name__)
 @dataclass
 class DataConfig:
     dataset_path: str = "data/demos/Lift.hdf5"
-    obs_keys: list[str] = field(default_factory=list)  # low-dim keys the policy reads
+    # low-dim features the policy reads, canonical (vla.envs.features); the file's raw keys are read for them
+    obs_keys: list[str] = field(default_factory=list)
     horizon: int = 16
     num_demos: int = 50  # demos used; collected first when the file has fewer and `collect` is set
     val_fraction: float = 0.1  # split by episode
@@ -43,6 +45,7 @@ class DataConfig:
         if self.collect is not None:
             self.collect = build_dataclass(CollectConfig, self.collect, "data.collect")
         self.obs_keys = list(self.obs_keys)
+        refuse_raw(self.obs_keys, "data.obs_keys")
         if self.tasks is not None:
             self.tasks = list(self.tasks)
             if not self.tasks or "{task}" not in self.dataset_path:
@@ -123,10 +126,8 @@ class DemoDataModule(L.LightningDataModule):
             return
         cfg = self.cfg
         episodes, sources = [], []
-        for _, path in self.dataset_paths:
-            found = read_dataset(
-                path, cfg.obs_keys or None, limit=cfg.num_demos, action_limit=cfg.action_limit
-            )
+        for _, path in self.dataset_paths:  # the files' raw keys, read under canonical feature names
+            found = read_features(path, cfg.obs_keys or None, cfg.num_demos, cfg.action_limit)
             if len(found) < cfg.num_demos:
                 raise ValueError(f"{path} holds {len(found)} demos, data.num_demos={cfg.num_demos}")
             episodes += found

@@ -12,6 +12,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from vla.envs.features import canonical_name, raw_key
 from vla.utils.fingerprint import array_digest, combine, dataset_fingerprint
 from vla.utils.io import OutputExistsError, atomic_path
 
@@ -315,6 +316,22 @@ def read_dataset(
             check_episode(episode, f"{path}:data/{name}", action_limit)
             episodes.append(episode)
         return episodes
+
+
+def read_features(
+    path: str | Path,
+    features: Sequence[str] | None = None,
+    limit: int | None = None,
+    action_limit: float | None = None,
+) -> list[Episode]:
+    """`read_dataset` for a policy: the file's raw keys (`robot0_eef_pos`) read for the canonical features
+    it names (`eef_pos`, vla.envs.features) and the episodes' observations under canonical names; None
+    reads every key. Files are never rewritten: they keep robomimic's keys."""
+    raw = None if features is None else [raw_key(k) for k in features]
+    episodes = read_dataset(path, raw, limit, action_limit)
+    for ep in episodes:
+        ep.obs = {canonical_name(k): v for k, v in ep.obs.items()}
+    return episodes
 
 
 def count_demos(path: str | Path) -> int:

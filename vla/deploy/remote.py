@@ -26,6 +26,7 @@ import torch
 
 from vla.deploy.runner import UnsafeReply, bounds_from_metadata
 from vla.deploy.wire import WireError, packb, unpackb
+from vla.envs.features import canonical_name
 from vla.inference.sampler import ChunkSamples
 
 SCHEMES = ("ws://", "wss://")
@@ -134,7 +135,7 @@ class RemoteSampler:
         sampler = meta.get("sampler")
         try:
             self._horizon, self._action_dim = int(meta["horizon"]), int(meta["action_dim"])
-            self.state_dims = {str(k): int(d) for k, d in meta["state_keys"].items()}
+            announced = {str(k): int(d) for k, d in meta["state_keys"].items()}
             self.inputs = dict(meta["inputs"])
             limits = {k: int(sampler[k]) for k in ("max_rows", "max_chunks", "max_request_bytes")}
         except (KeyError, TypeError, ValueError, AttributeError) as err:
@@ -142,6 +143,10 @@ class RemoteSampler:
                 f"{where}: its metadata lacks or mangles {err} (horizon, action_dim, "
                 "state_keys, inputs, sampler.max_rows/max_chunks/max_request_bytes)"
             ) from None
+        # read under canonical names (what a rollout gives), sent under the names the server announced (a
+        # server started before features, or serve_lerobot's, announces the simulator's raw keys)
+        self.state_dims = {canonical_name(k): d for k, d in announced.items()}
+        self._wire = dict(zip(self.state_dims, announced, strict=True))
         if min(self._horizon, self._action_dim, *limits.values()) < 1:
             raise ValueError(f"{where}: announces horizon, action_dim or request limits below 1: {meta}")
         self.max_rows, self.max_chunks, self.max_request_bytes = (
@@ -205,7 +210,7 @@ class RemoteSampler:
 
     def _request(self, obs: Mapping) -> dict:
         """The rows as the server reads them: float32 states, uint8 cameras, the instruction as `prompt`."""
-        request = {k: np.asarray(obs[k], dtype=np.float32) for k in self.state_dims}
+        request = {self._wire[k]: np.asarray(obs[k], dtype=np.float32) for k in self.state_dims}
         for key in self.cameras:
             if key not in obs:
                 raise ValueError(

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vla.envs.features import canonical_obs
+
 
 @dataclass
 class ReplanLog:
@@ -133,6 +135,7 @@ class AsyncRunner:
         self.launch = launch or (lambda call: self._pool.submit(call))
 
     def _request(self, obs: dict, extra: dict) -> dict:
+        obs = {**obs, **canonical_obs(obs)}  # the env's raw keys, and the canonical names servers announce
         request = {k: np.asarray(obs[k], dtype=np.float32) for k in self.state_keys}
         request.update({k: np.asarray(obs[k], dtype=np.uint8) for k in self.camera_keys})  # [H, W, 3]
         if self.prompt is not None:

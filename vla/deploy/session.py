@@ -35,6 +35,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from vla.envs.features import canonical_name
 from vla.inference.base import ChunkQueueStrategy, RolloutStrategy
 from vla.inference.sampler import ChunkSampler, SamplerInfo
 from vla.utils.limits import MAX_PROMPT_CHARS, MAX_SAMPLES
@@ -59,6 +60,20 @@ def needs_prompt(policy: ChunkSampler) -> bool:
     """Whether the policy reads the instruction: a frozen VL encoder, or a sampler that declares it."""
     declared = getattr(policy, "observation_keys", None) or []
     return getattr(policy, "encoder", None) is not None or "instruction" in declared
+
+
+def aliased(request: Mapping, expected: Mapping[str, int]) -> dict:
+    """A request whose state keys are the simulator's raw keys (`robot0_eef_pos`, as clients sent them
+    before env kinds declared features) under the canonical names the policy reads (`eef_pos`); a key sent
+    under both names is refused."""
+    out: dict = {}
+    for key, value in request.items():
+        name = canonical_name(key) if isinstance(key, str) and key not in expected else key
+        name = name if name in expected else key
+        if name in out:
+            raise RequestError(f"observation {name!r} sent twice: as {name!r} and as its raw key {key!r}")
+        out[name] = value
+    return out
 
 
 def _image(value, key: str) -> np.ndarray:
@@ -116,6 +131,7 @@ class Session:
         if not isinstance(request, Mapping):
             raise RequestError(f"a request must be a map of observation keys, got {type(request).__name__}")
         expected = self.policy.state_dims
+        request = aliased(request, expected)
         cameras = camera_keys(self.policy)
         self._check_keys(request, [*expected, *cameras], CONTROLS)
         obs: dict = {key: _image(request[key], key) for key in cameras}
@@ -149,6 +165,7 @@ class Session:
         if not isinstance(request, Mapping):
             raise RequestError(f"a request must be a map of observation keys, got {type(request).__name__}")
         expected = self.policy.state_dims
+        request = aliased(request, expected)
         cameras = camera_keys(self.policy)
         self._check_keys(request, [*expected, *cameras, "num_samples", "seeds"], SAMPLE_CONTROLS)
         seeds = _seeds(request["seeds"], self.max_rows)

@@ -1,7 +1,8 @@
 """Env kinds, registered by name as `vla.models.heads.HEADS` registers heads (lerobot:
 `@EnvConfig.register_subclass("libero")`): one config class per kind, `robosuite` and `libero`. A kind
-knows its tasks, looks its task's facts up once (`facts`: the instruction, the cap, ...) and builds its
-env (`make()`), so `make_env` and the vector workers never name a simulator.
+knows its tasks, looks its task's facts up once (`facts`: the instruction, the cap, ...), declares its
+features (`features()`: the canonical observation names policies read and the raw keys they come from,
+vla.envs.features) and builds its env (`make()`), so `make_env` and the vector workers never name a simulator.
 
 `env_config` is the one way from a Hydra node, a dict or `EnvConfig(...)` to a kind's class. The files in
 configs/env/ declare their kind (`kind: libero`); a config whose task is not one of its kind's is refused.
@@ -28,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from vla.envs.base import Env
+from vla.envs.features import Feature, features, observe
 from vla.envs.libero_tasks import CAMERAS, LIBERO_TASKS
 from vla.envs.tasks import ROBOSUITE_TASKS
 from vla.utils.config import CAP_MEANING, build_dataclass, refuse_renamed, to_plain
@@ -133,6 +135,16 @@ class EnvConfig(metaclass=_ByKind):
     @property
     def instruction(self) -> str:
         return self.facts.instruction
+
+    @classmethod
+    def features(cls) -> dict[str, Feature]:
+        """What a policy may read of this kind's envs: {canonical name: Feature} (vla.envs.features)."""
+        return features(cls.kind)
+
+    @classmethod
+    def observe(cls, obs: Mapping[str, Any]) -> dict[str, Any]:
+        """An env's raw observation under this kind's canonical feature names."""
+        return observe(obs, cls.kind)
 
     def make(self) -> Env:
         return self.env_class()(self)

@@ -1,7 +1,8 @@
 """The robosuite tasks as gymnasium envs: `gymnasium.make("vla/Lift-v0")` once `vla` is imported (it
 registers every task), or `gymnasium.make("vla.envs.gym:vla/Lift-v0")` from anywhere.
 
-Observations are a Dict of float32 state arrays (and uint8 camera images when `cameras` are given), actions
+Observations are a Dict of float32 state arrays under the kind's canonical feature names (`eef_pos`,
+`object_state`: vla.envs.features; `state_keys`) and uint8 camera images when `cameras` are given, actions
 the 7-D OSC delta in [-1, 1]. `reset(seed=s)` is `RobosuiteEnv.reset(s)`: the same initial state the
 benchmark's episodes start from; without a seed one is drawn from the env's own generator.
 `options={"episode_seed": s}` takes any of our episode seeds, also the negative ones that start a LIBERO
@@ -22,11 +23,12 @@ import numpy as np
 from gymnasium import spaces
 
 from vla.envs.config import env_config
+from vla.envs.features import refuse_raw
 from vla.envs.gym_ids import register_all
 from vla.envs.make import make_env
 from vla.utils.config import CAP_MEANING
 
-STATE_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state")
+STATE_KEYS = ("eef_pos", "eef_quat", "gripper_qpos", "object_state")  # canonical (vla.envs.features)
 OBS_FORMATS = ("vla", "lerobot")  # our keys, or LeRobot's gym keys (`agent_pos`, `pixels`)
 
 
@@ -66,9 +68,10 @@ class VLAEnv(gymnasium.Env):
                 "video_size": render_size,
             }
         )  # the kind that has `task`: a gymnasium id names its task alone
-        self.env = make_env(cfg)
+        refuse_raw(state_keys, "VLAEnv.state_keys")
+        self.env, self.kind = make_env(cfg), type(cfg)
         self.state_keys, self.cameras = tuple(state_keys), tuple(f"{c}_image" for c in cameras)
-        first = self.env.reset(0)
+        first = self.kind.observe(self.env.reset(0))
         missing = [k for k in (*self.state_keys, *self.cameras) if k not in first]
         if missing:
             raise ValueError(f"vla/{task}: the env has no observation {missing} (it has {sorted(first)})")
@@ -91,6 +94,7 @@ class VLAEnv(gymnasium.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.env.action_dim,), dtype=np.float32)
 
     def _observe(self, raw: dict) -> dict:
+        raw = self.kind.observe(raw)  # the kind's canonical feature names
         out = {k: np.asarray(raw[k], dtype=np.float32) for k in self.state_keys}
         cameras = {k: np.asarray(raw[k], dtype=np.uint8) for k in self.cameras}
         if self.obs_format == "lerobot":

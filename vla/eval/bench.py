@@ -50,8 +50,9 @@ def bench_policy(model: str = "flow_mlp", overrides: Sequence[str] = (), ckpt: s
 
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("train", overrides=[f"model={model}", *overrides])
-    env = make_env(env_config(cfg.env, "env"))
-    obs = {k: v[None] for k, v in env.reset(0).items()}
+    env_cfg = env_config(cfg.env, "env")
+    env = make_env(env_cfg)
+    obs = {k: v[None] for k, v in env_cfg.observe(env.reset(0)).items()}  # what a policy reads
     obs["instruction"] = [env.instruction]
     env.close()
     if ckpt:

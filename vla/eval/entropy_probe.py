@@ -132,13 +132,13 @@ def run_probe(
     {states, rows: [{checkpoint, flow_steps, phase, states, <term>: {mean, slope, change}, ...}]}."""
     from tqdm.auto import tqdm
 
-    from vla.data.hdf5 import read_dataset
+    from vla.data.hdf5 import read_features
     from vla.persist.load import load_any
 
     policies = {label: load_any(path) for label, path in checkpoints.items()}
     first = next(iter(policies.values()))
     keys = list(first.state_dims)
-    episodes = read_dataset(dataset, obs_keys=keys)
+    episodes = read_features(dataset, keys)
     states = probe_states(episodes, keys, first.horizon, num_states, seed)
     rows = []
     runs = [(label, k) for label in policies for k in flow_steps]

@@ -14,6 +14,7 @@ import torch
 from tqdm.auto import tqdm
 
 from vla.envs import EnvConfig
+from vla.envs.features import check_reads
 from vla.envs.initial_states import episode_seeds  # noqa: F401 (re-exported)
 from vla.envs.libero_tasks import shifted_instruction
 from vla.envs.perturb import PerturbationConfig
@@ -138,7 +139,7 @@ class Rollout:
     ) -> None:
         self.runner, self.envs, self.policy, self.strategy = runner, runner.envs, policy, strategy
         self.film, self.noise_seed, self.task = film, noise_seed, runner.env_cfg.task
-        self.pending = list(enumerate(seeds))
+        self.pending, self.checked = list(enumerate(seeds)), False
         self.slots: list[Slot | None] = [None] * self.envs.num_envs
         self.results: list[EpisodeResult] = []
         self.bar = tqdm(
@@ -171,9 +172,13 @@ class Rollout:
                 self.end(env, info)
 
     def batch(self, active: list[int]) -> dict:
-        """The active slots' observations stacked, with the task's instruction for each."""
+        """The active slots' observations stacked under the env kind's canonical feature names (what a
+        policy reads, vla.envs.features), with the task's instruction for each."""
         obs = [self.slots[env].obs for env in active]
-        batch: dict = {k: np.stack([o[k] for o in obs]) for k in obs[0]}
+        batch: dict = self.runner.env_cfg.observe({k: np.stack([o[k] for o in obs]) for k in obs[0]})
+        if not self.checked:  # a policy that reads what this kind does not give fails before its first step
+            check_reads(getattr(self.policy, "state_dims", None) or {}, batch, self.runner.env_cfg.kind)
+            self.checked = True
         batch["instruction"] = [self.runner.instruction] * len(active)
         return batch
 

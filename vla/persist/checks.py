@@ -7,7 +7,9 @@ the `meta` device (no memory), its parameter shapes are compared with the weight
 file's header, and only a payload that agrees is built for real. The strategy metadata must be a mapping,
 a frozen encoder rebuilt from the config that differs from the one the weights were trained with is
 warned about, and non-finite weights and normalizer statistics that would make every action NaN are
-refused at load, not at the first step. `restore` is the one path through all of it.
+refused at load, not at the first step. A payload saved before env kinds declared their features names
+the simulator's raw keys: they are read under their canonical names (`canonical_features`). `restore` is
+the one path through all of it.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from vla.envs.features import canonical_name
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.types import DataSpec
 from vla.utils.config import build_dataclass
@@ -59,11 +62,21 @@ def parse_policy_config(payload: Any, source: str, error: type[Exception]) -> tu
     unknown = sorted(set(spec) - {"state_dims", "action_dim"})
     if unknown:
         raise error(f"{source}: spec has unknown key(s) {unknown}; expected state_dims and action_dim")
+    fields, dims = canonical_features(payload["policy"], dims)
     try:
-        policy = build_dataclass(PolicyConfig, dict(payload["policy"]), "policy")  # types and unknown keys
-        return policy, DataSpec(dict(dims), spec["action_dim"])
+        policy = build_dataclass(PolicyConfig, fields, "policy")  # types and unknown keys
+        return policy, DataSpec(dims, spec["action_dim"])
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise error(f"{source}: 'policy' is not a valid policy config ({err})") from None
+
+
+def canonical_features(policy: Mapping, dims: Mapping[str, int]) -> tuple[dict, dict[str, int]]:
+    """A payload's policy fields and state dims under canonical feature names: a policy saved before
+    features existed names the simulator's raw keys (`robot0_eef_pos`), read now as `eef_pos`."""
+    fields = dict(policy)
+    if isinstance(fields.get("state_keys"), list | tuple):
+        fields["state_keys"] = [canonical_name(k) if isinstance(k, str) else k for k in fields["state_keys"]]
+    return fields, {canonical_name(k): v for k, v in dims.items()}
 
 
 def expected_shapes(cfg: PolicyConfig, spec: DataSpec, vl_dim: int | None) -> dict[str, tuple[int, ...]]:
