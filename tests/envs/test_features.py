@@ -96,6 +96,23 @@ def test_a_policy_saved_before_features_loads_under_canonical_names(tmp_path: Pa
         assert policy_fingerprint(source) == before[source]  # read, never rewritten: its evaluation key holds
 
 
+def test_a_checkpoint_saved_now_has_the_fingerprint_of_the_same_one_saved_before(tmp_path: Path) -> None:
+    """Its evaluation key stands on it: records carried to a fresh clone whose checkpoint was retrained to
+    the same weights resume there, also when the retraining wrote canonical names."""
+    from vla.persist.checkpoint import policy_fingerprint
+    from vla.persist.payload import policy_payload
+
+    policy = reference_policy()
+    _, old = write_old_files(policy, tmp_path)
+    new = tmp_path / "new.ckpt"
+    state = {f"policy.{k}": v for k, v in policy.state_dict().items()}
+    payload = policy_payload(policy)
+    payload["strategy_metadata"] = {"aac_alpha": 0.5}
+    assert payload["policy"]["state_keys"] == CANONICAL
+    torch.save({"state_dict": state, "vla": payload}, new)
+    assert policy_fingerprint(new) == policy_fingerprint(old)
+
+
 def test_each_kind_declares_its_features_and_an_observation_is_translated() -> None:
     from vla.envs import LiberoConfig, RobosuiteConfig
     from vla.envs.features import KIND_FEATURES, canonical_name, raw_key, recorded_names

@@ -20,7 +20,7 @@ from typing import Any
 import torch
 
 from vla.persist.checks import restore
-from vla.persist.payload import CHECKPOINT_KEY, PROVENANCE_KEY, policy_payload
+from vla.persist.payload import CHECKPOINT_KEY, PROVENANCE_KEY, policy_payload, recorded_payload
 from vla.policy import FlowPolicy
 from vla.utils.io import content_fingerprint
 
@@ -45,13 +45,14 @@ def policy_fingerprint(path: str | Path) -> str:
 
 def checkpoint_fingerprint(ckpt: dict[str, Any]) -> str:
     """`policy_fingerprint` of a checkpoint's contents (in memory, as Lightning is about to save them, or
-    as read): its state_dict's tensors by name, dtype and shape, and its vla entry."""
+    as read): its state_dict's tensors by name, dtype and shape, and its vla entry (its features under
+    their raw keys, `recorded_payload`: as entries were written before features)."""
     digest = hashlib.sha256()
     for key in sorted(ckpt["state_dict"]):
         tensor = ckpt["state_dict"][key].detach().cpu().contiguous()
         digest.update(f"{key}\0{tensor.dtype}\0{tuple(tensor.shape)}\0".encode())
         digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes())
-    digest.update(json.dumps(ckpt[CHECKPOINT_KEY], sort_keys=True, default=str).encode())
+    digest.update(json.dumps(recorded_payload(ckpt[CHECKPOINT_KEY]), sort_keys=True, default=str).encode())
     return digest.hexdigest()
 
 

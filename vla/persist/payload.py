@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from vla.envs.features import raw_key
 from vla.policy import FlowPolicy
 
 CHECKPOINT_KEY = "vla"  # a Lightning checkpoint's entry that holds the payload
@@ -34,3 +35,21 @@ def policy_payload(policy: FlowPolicy) -> dict[str, Any]:
     if policy.encoder is not None:
         payload["encoder_spec"] = policy.encoder.spec()
     return plain(payload)
+
+
+def recorded_payload(payload: Any) -> Any:
+    """`payload` with its features under their recorded names, the simulator's raw keys, as payloads were
+    written before env kinds declared features: what a checkpoint's fingerprint hashes, so that a policy
+    retrained now has the fingerprint (and evaluation key) of the same one trained before."""
+    if not isinstance(payload, dict):
+        return payload
+    out = dict(payload)
+    policy, spec = out.get("policy"), out.get("spec")
+    if isinstance(policy, dict) and isinstance(policy.get("state_keys"), list):
+        out["policy"] = {
+            **policy,
+            "state_keys": [raw_key(k) if isinstance(k, str) else k for k in policy["state_keys"]],
+        }
+    if isinstance(spec, dict) and isinstance(spec.get("state_dims"), dict):
+        out["spec"] = {**spec, "state_dims": {raw_key(k): v for k, v in spec["state_dims"].items()}}
+    return out
