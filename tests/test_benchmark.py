@@ -523,6 +523,36 @@ def test_trainings_share_the_cores_and_evaluations_keep_their_own_threads(
     assert seen("train_c", 2) == {"OMP_NUM_THREADS": "3", "MKL_NUM_THREADS": None}
 
 
+def test_a_training_folder_is_resumed_only_by_the_command_that_started_it(tmp_path: Path) -> None:
+    """A grid whose training settings changed (120 epochs instead of 60) must not go on from the old run's
+    last.ckpt, nor overwrite it: the folder is refused, named, until it is moved away."""
+    from vla.scheduler import Job, run_job
+
+    out = tmp_path / "train" / "seed0"
+    argv_file = tmp_path / "argv.txt"
+    code = (
+        "import sys, pathlib; p = pathlib.Path(sys.argv[2]); (p / 'checkpoints').mkdir(parents=True, exist_ok=True);"
+        f" (p / 'checkpoints' / 'last.ckpt').write_text('w'); open({str(argv_file)!r}, 'w').write(' '.join(sys.argv[1:]))"
+    )
+
+    def training(*extra: str) -> Job:
+        return Job("train_seed0", [sys.executable, "-c", code, "x", str(out), *extra], out / "done.json")
+
+    run_job(training("epochs=60"), tmp_path / "logs")
+    assert "ckpt_path" not in argv_file.read_text()
+    with pytest.raises(RuntimeError, match=r"holds a training started by another command.*epochs=60"):
+        run_job(training("epochs=120"), tmp_path / "logs")
+    assert (out / "checkpoints" / "last.ckpt").read_text() == "w"  # left as it was
+    (out / "done.json").unlink()  # the same command, interrupted: it resumes from its last.ckpt
+    (out / "done.job.json").unlink()
+    run_job(training("epochs=60"), tmp_path / "logs")
+    assert argv_file.read_text().endswith(f"ckpt_path={out / 'checkpoints' / 'last.ckpt'}")
+    (out / "done.json").unlink()
+    (out / "done.job.json").unlink()  # interrupted again, now under another command: refused too
+    with pytest.raises(RuntimeError, match="another command"):
+        run_job(training("epochs=120"), tmp_path / "logs")
+
+
 def test_the_records_beside_a_report_put_back_resume_the_grid(tmp_path: Path) -> None:
     import shutil
 

@@ -81,13 +81,39 @@ def is_done(job: Job) -> bool:
     if not recorded.exists():  # finished before job files were kept
         return True
     info = json.loads(recorded.read_text())
-    if portable_argv(info["argv"], job.root)[1:] != portable_argv(job.argv, job.root)[1:]:  # any interpreter
+    if not _same_command(info["argv"], job):
         return False
     return "inputs" not in info or _same_inputs(info["inputs"], job.root)
 
 
+def _started_file(job: Job) -> Path:
+    return job.done.parent / f"{job.done.stem}.started.json"
+
+
+def _same_command(recorded: list[str], job: Job) -> bool:
+    return portable_argv(recorded, job.root)[1:] == portable_argv(job.argv, job.root)[1:]  # any interpreter
+
+
 def _resume_training(job: Job) -> list[str]:
-    last = job.done.parent / "checkpoints" / "last.ckpt"
+    """A training's command, resuming from its `last.ckpt` when the run there was started by this same
+    command. A folder whose run another command started (a grid whose training settings changed) is
+    refused once it has left a checkpoint: resuming it would go on with another run's weights and schedule,
+    and training afresh would overwrite the checkpoints its evaluations read."""
+    out = job.done.parent
+    last = out / "checkpoints" / "last.ckpt"
+    for record in (_job_file(job), _started_file(job)):
+        if not record.exists() or not last.exists():
+            continue
+        before = json.loads(record.read_text())["argv"]
+        if not _same_command(before, job):
+            raise RuntimeError(
+                f"benchmark job {job.name}: {out} holds a training started by another command "
+                f"({shlex.join(before[1:])}), not this one ({shlex.join(portable_argv(job.argv, job.root)[1:])}):"
+                " move that folder away (its checkpoints and the evaluations that read them) to train here"
+            )
+        break  # the finished run's file speaks for the folder; a started one only when none finished
+    with atomic_path(_started_file(job)) as tmp:
+        tmp.write_text(json.dumps({"argv": portable_argv(job.argv, job.root)}))
     return [*job.argv, f"ckpt_path={last}"] if last.exists() else job.argv
 
 
