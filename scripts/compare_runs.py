@@ -37,6 +37,13 @@ def main() -> None:
         help="pair only the initial states both runs evaluated (default: a state only one run has is an error)",
     )
     parser.add_argument(
+        "--parts",
+        nargs="+",
+        default=None,
+        help="the grid parts to read in both runs, e.g. instruction_goal (default: those a report tables, "
+        "which leave out parts that name a checkpoint)",
+    )
+    parser.add_argument(
         "--out", type=Path, default=None, help="also write the table here (and a .json beside)"
     )
     args = parser.parse_args()
@@ -48,6 +55,7 @@ def main() -> None:
         tuple(args.labels),
         args.seed_set,
         args.shared_only,
+        args.parts,
     )
     table = comparison_markdown(rows)
     print(table)

@@ -2,9 +2,10 @@
 # The paper's whole LIBERO table (issue #39): all four suites, one language-conditioned policy per suite
 # (experiment=libero_<suite>: frozen MiniLM instruction tokens plus the state of every object of the suite's
 # scenes in one fixed layout, so nothing in the state names the task; the MLP flow head), 2 training seeds,
-# 50 scripted demonstrations per task. One policy per suite, as in the first LIBERO run: each suite's scenes
-# get a layout of their own, and a suite's training stays a 10-25 min job on one core here, where one policy
-# for 40 tasks would be one 1-2 h job per seed that must wait for all four collections.
+# 50 scripted demonstrations per task, 120 epochs (the budget below). One policy per suite, as in the first
+# LIBERO run: each suite's scenes get a layout of their own, and a suite's training stays a 25-65 min job on
+# one core here, where one policy for 40 tasks would be a 2-4 h job per seed that waits for all four
+# collections.
 # Caps are the authors' (220 / 280 / 300 / 520 steps, the 10 wait steps included), not fitted.
 # The order of work (../shared/docs/benchmark-protocol.md; each step resumable; no pilot part sees an
 # official state):
@@ -27,11 +28,16 @@ train_overrides: [callbacks.rollout_eval=null]   # the grid evaluates, not the t
 conditions:
   wrong_instruction:      # the next task's instruction in the same suite; the scene and its states unchanged
     instruction_shift: 1
+# The training budget, decided on pilot states before registering (#39 item 3; docs/libero/README.md, "The
+# training budget"): at 60 epochs 25 of the 40 tasks were under 50% at h = 16. On 10 pilot states per task
+# (noise seed 1, training seed 0), 120 epochs against 60: libero_goal 60% against 45% (+15 pp over 10
+# tasks), libero_spatial 57% against 44% (+13 pp; tasks inside 50-90% 4 -> 7); 25 demonstrations instead
+# of 50 lost 10 pp on libero_goal. So every suite trains 120 epochs on LIBERO's 50 demonstrations per task.
 policies:
-  libero_spatial: [experiment=libero_spatial]
-  libero_object: [experiment=libero_object]
-  libero_goal: [experiment=libero_goal]
-  libero_10: [experiment=libero_10]
+  libero_spatial: [experiment=libero_spatial, trainer.max_epochs=120]
+  libero_object: [experiment=libero_object, trainer.max_epochs=120]
+  libero_goal: [experiment=libero_goal, trainer.max_epochs=120]
+  libero_10: [experiment=libero_10, trainer.max_epochs=120]
 policy_tasks:
   libero_spatial: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9]
   libero_object: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
@@ -87,7 +93,7 @@ parts:
     noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
-    checkpoint: epoch_059.ckpt
+    checkpoint: epoch_119.ckpt
   instruction_object:   # the last checkpoint at h = 16, each task's instruction and the next task's
     strategies: [fixed_h16]
     tasks: [libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9]
@@ -96,7 +102,7 @@ parts:
     noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
-    checkpoint: epoch_059.ckpt
+    checkpoint: epoch_119.ckpt
   instruction_goal:   # the last checkpoint at h = 16, each task's instruction and the next task's
     strategies: [fixed_h16]
     tasks: [libero_goal-0, libero_goal-1, libero_goal-2, libero_goal-3, libero_goal-4, libero_goal-5, libero_goal-6, libero_goal-7, libero_goal-8, libero_goal-9]
@@ -105,7 +111,7 @@ parts:
     noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
-    checkpoint: epoch_059.ckpt
+    checkpoint: epoch_119.ckpt
   instruction_long:   # the last checkpoint at h = 16, each task's instruction and the next task's
     strategies: [fixed_h16]
     tasks: [libero_10-0, libero_10-1, libero_10-2, libero_10-3, libero_10-4, libero_10-5, libero_10-6, libero_10-7, libero_10-8, libero_10-9]
@@ -114,8 +120,8 @@ parts:
     noise_seeds: [1]      # pilot states of its own: the sweep's (noise seed 0) stay the sweep's
     episodes: 5
     seed_set: pilot
-    checkpoint: epoch_059.ckpt
-  pilot_e39: &sweep       # the checkpoint sweep: success at h = 16 on 5 sampled states per task and seed
+    checkpoint: epoch_119.ckpt
+  pilot_e79: &sweep       # the checkpoint sweep: success at h = 16 on 5 sampled states per task and seed
     strategies: [fixed_h16]
     tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9, libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9, libero_goal-0, libero_goal-1, libero_goal-2, libero_goal-3, libero_goal-4, libero_goal-5, libero_goal-6, libero_goal-7, libero_goal-8, libero_goal-9, libero_10-0, libero_10-1, libero_10-2, libero_10-3, libero_10-4, libero_10-5, libero_10-6, libero_10-7, libero_10-8, libero_10-9]
     conditions: [nominal]
@@ -123,8 +129,8 @@ parts:
     noise_seeds: [0]
     episodes: 5
     seed_set: pilot
-    checkpoint: epoch_039.ckpt
-  pilot_e59: {<<: *sweep, checkpoint: epoch_059.ckpt}
+    checkpoint: epoch_079.ckpt
+  pilot_e119: {<<: *sweep, checkpoint: epoch_119.ckpt}
   pilot:                  # at the chosen checkpoints: the paper's fixed h to choose from, AAC and its tuned-arm candidates
     strategies: [fixed_sweep, aac, aac_tune]
     tasks: [libero_spatial-0, libero_spatial-1, libero_spatial-2, libero_spatial-3, libero_spatial-4, libero_spatial-5, libero_spatial-6, libero_spatial-7, libero_spatial-8, libero_spatial-9, libero_object-0, libero_object-1, libero_object-2, libero_object-3, libero_object-4, libero_object-5, libero_object-6, libero_object-7, libero_object-8, libero_object-9, libero_goal-0, libero_goal-1, libero_goal-2, libero_goal-3, libero_goal-4, libero_goal-5, libero_goal-6, libero_goal-7, libero_goal-8, libero_goal-9, libero_10-0, libero_10-1, libero_10-2, libero_10-3, libero_10-4, libero_10-5, libero_10-6, libero_10-7, libero_10-8, libero_10-9]

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_benchmark import _write_block
+from tests.test_benchmark import KINDS, _write_block
+from vla.eval.records import write_description, write_episodes_csv
 from vla.eval.stats import mcnemar_exact
 from vla.report.compare import compare_runs, comparison_markdown
 
@@ -91,3 +92,52 @@ def test_runs_under_other_caps_are_refused(tmp_path: Path) -> None:
     grid = json.loads((b / "grid.json").read_text())
     (b / "grid.json").write_text(json.dumps({**grid, "horizons": {"Lift": 120}}))  # Door is not compared
     assert compare_runs(a, b, "fixed_h16")[0]["pairs"] == 10
+
+
+def test_parts_a_report_leaves_out_are_compared_when_named(tmp_path: Path) -> None:
+    """An instruction check or a checkpoint sweep names its checkpoint, so a report (and by default a
+    comparison) leaves it out; `parts` reads it, as the training-budget comparison of grid=libero4 did."""
+    a, b = two_runs(tmp_path)
+    for root, wins in ((a, [1, 1, 0, 0]), (b, [1, 1, 1, 1])):
+        _write_block(root, "check", "nominal", 0, 5, {"fixed_h16": [bool(w) for w in wins]})
+        parts = {
+            "main": {"seed_set": "main", "checkpoint": None},
+            "check": {"seed_set": "pilot", "checkpoint": "epoch_119.ckpt"},
+        }
+        (root / "grid.json").write_text(json.dumps({"parts": parts, "horizon": 16}))
+    assert [r["pairs"] for r in compare_runs(a, b, "fixed_h16")] == [10, 10]  # the main part only
+    check = compare_runs(a, b, "fixed_h16", parts=["check"])
+    assert check[0]["pairs"] == 4 and check[0]["difference"] == pytest.approx(-0.5)
+    with pytest.raises(ValueError, match=r"parts \['sweep'\] are not among its grid's"):
+        compare_runs(a, b, "fixed_h16", parts=["sweep"])
+
+
+def test_the_pooled_row_carries_the_inference_over_tasks(tmp_path: Path) -> None:
+    """Tasks are the protocol's unit: the 'all' row adds a sign-flip and a bootstrap over the tasks'
+    paired differences, beside the pooled McNemar on pairs."""
+    from vla.eval.task_stats import sign_flip_test
+    from vla.types import EpisodeResult
+
+    wins = {
+        "Lift": ([1, 1, 0, 0], [1, 1, 1, 1]),
+        "Door": ([0, 0, 0, 1], [1, 0, 1, 1]),
+        "Stack": ([1, 0, 0, 0], [1, 0, 0, 0]),
+    }
+    for side, root in enumerate((tmp_path / "a", tmp_path / "b")):
+        for task, outcomes in wins.items():
+            rows = [
+                EpisodeResult(task, "fixed_h16", i, 7 + i, bool(w), 50, 5, 5)
+                for i, w in enumerate(outcomes[side])
+            ]
+            write_episodes_csv(rows, root / "main" / "nominal" / "seed0" / "noise0" / task / "episodes.csv")
+        write_description(
+            root / "main" / "nominal" / "seed0" / "noise0", 16, {"fixed_h16": KINDS["fixed_h16"]}, "fixed_h16"
+        )
+    rows = compare_runs(tmp_path / "a", tmp_path / "b", "fixed_h16")
+    pooled = rows[-1]
+    assert pooled["task"] == "all" and pooled["tasks"] == 3
+    assert pooled["difference"] == pytest.approx(-1 / 3)  # (-0.5, -0.5, 0) over three tasks
+    assert pooled["p_tasks"] == pytest.approx(sign_flip_test([-0.5, -0.5, 0.0])[0])
+    assert pooled["task_low"] <= pooled["difference"] <= pooled["task_high"]
+    assert all("p_tasks" not in r for r in rows[:-1])
+    assert "Over tasks (nominal): -33.3 pp over 3 tasks" in comparison_markdown(rows)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from vla.eval.task_stats import sign_flip_test, task_bootstrap_ci
 from vla.report.analysis import Analysis
 from vla.report.sources import Episode, Run, load_run
 
@@ -47,16 +48,20 @@ def compare_runs(
     labels: tuple[str, str] = ("a", "b"),
     seed_set: str | None = None,
     shared_only: bool = False,
+    parts: list[str] | None = None,
 ) -> list[dict]:
     """One row per (condition, task) and one pooled row per condition (task = 'all', the task-averaged
     difference with a block bootstrap interval): {condition, task, a, b, pairs, a_only, b_only, rate_a,
-    rate_b, difference, low, high, p} (exact McNemar on the discordant pairs)."""
+    rate_b, difference, low, high, p} (exact McNemar on the discordant pairs). With two tasks or more the
+    'all' row adds the inference over tasks (the protocol's unit): `tasks`, `task_low` / `task_high` (a
+    bootstrap over the tasks' differences) and `p_tasks` (a sign-flip over them). `parts`: the grid parts to
+    read in both runs (default: those a report tables, which leave out checkpoint sweeps)."""
     root_a, root_b = Path(root_a), Path(root_b)
     strategy_b = strategy_b or strategy
     names = (f"{labels[0]}:{strategy}", f"{labels[1]}:{strategy_b}")
     if names[0] == names[1]:
         raise ValueError(f"labels must differ to tell the runs apart, got {labels}")
-    run_a, run_b = load_run(root_a, seed_set), load_run(root_b, seed_set)
+    run_a, run_b = load_run(root_a, seed_set, parts=parts), load_run(root_b, seed_set, parts=parts)
     a_rows = _episodes_of(run_a, strategy, names[0], root_a)
     b_rows = _episodes_of(run_b, strategy_b, names[1], root_b)
     tasks, conditions = {e.result.task for e in a_rows}, {e.block.condition for e in a_rows}
@@ -81,6 +86,7 @@ def compare_runs(
     out = []
     for condition in merged.conditions():
         tasks = merged.tasks(condition)
+        per_task: list[float] = []
         for task in [*tasks, "all"]:
             pooled = tasks if task == "all" else [task]
             stats = merged.pairs(condition, *names, tasks=pooled)
@@ -90,6 +96,17 @@ def compare_runs(
                 side: _success_rate(merged, condition, pooled, n)
                 for side, n in zip(("rate_a", "rate_b"), names, strict=True)
             }
+            over_tasks = {}
+            if task != "all":
+                per_task.append(stats["difference"])
+            elif len(per_task) >= 2:
+                low, high = task_bootstrap_ci(per_task)
+                over_tasks = {
+                    "tasks": len(per_task),
+                    "task_low": low,
+                    "task_high": high,
+                    "p_tasks": sign_flip_test(per_task)[0],
+                }
             out.append(
                 {
                     "condition": condition,
@@ -104,6 +121,7 @@ def compare_runs(
                     "low": stats["low"],
                     "high": stats["high"],
                     "p": stats["p"],
+                    **over_tasks,
                     **dropped,
                 }
             )
@@ -131,5 +149,14 @@ def comparison_markdown(rows: list[dict]) -> str:
             f"| {r['condition']} | {r['task']} | {r['pairs']} | {100 * r['rate_a']:.1f}% | "
             f"{100 * r['rate_b']:.1f}% | {r['a_only']} | {r['b_only']} | {100 * r['difference']:+.1f} "
             f"[{100 * r['low']:+.1f}, {100 * r['high']:+.1f}] | {r['p']:.3g} |"
+        )
+    over = [r for r in rows if "p_tasks" in r]
+    if over:
+        lines.append("")
+    for r in over:
+        lines.append(
+            f"Over tasks ({r['condition']}): {100 * r['difference']:+.1f} pp over {r['tasks']} tasks, "
+            f"bootstrap over tasks [{100 * r['task_low']:+.1f}, {100 * r['task_high']:+.1f}], "
+            f"sign-flip p = {r['p_tasks']:.3g}."
         )
     return "\n".join(lines) + "\n"

@@ -77,9 +77,15 @@ def report_parts(root: str | Path, parts: dict, seed_set: str | None = None) -> 
     return main if started else list(own)
 
 
-def load_run(root: str | Path, seed_set: str | None = None, meta_dir: str | Path | None = None) -> Run:
+def load_run(
+    root: str | Path,
+    seed_set: str | None = None,
+    meta_dir: str | Path | None = None,
+    parts: list[str] | None = None,
+) -> Run:
     """A benchmark root (or the copy of its records beside a report), or a single evaluation; of a grid
-    with seed sets, the parts `report_parts` names. `meta_dir`: where the grid's grid.json and
+    with seed sets, the parts `report_parts` names, or those in `parts` (a checkpoint sweep's or an
+    instruction check's too, which a report leaves out). `meta_dir`: where the grid's grid.json and
     invocations.json are, when not in the root (a grid sharing another grid's root)."""
     root = Path(root)
     if not is_benchmark_root(root):
@@ -87,7 +93,12 @@ def load_run(root: str | Path, seed_set: str | None = None, meta_dir: str | Path
     meta = Path(meta_dir) if meta_dir is not None else _meta_of(root)
     grid = json.loads((meta / "grid.json").read_text()) if (meta / "grid.json").exists() else None
     seed_set = seed_set or (grid or {}).get("report_seed_set")  # a report's copy keeps the set it tabled
-    parts = report_parts(root, grid["parts"], seed_set) if grid else None
+    if parts is not None:
+        unknown = sorted(set(parts) - set((grid or {}).get("parts") or parts))
+        if unknown:
+            raise ValueError(f"{root}: parts {unknown} are not among its grid's {sorted(grid['parts'])}")
+    elif grid:
+        parts = report_parts(root, grid["parts"], seed_set)
     episodes, records = load_benchmark(root, parts)
     log = meta / "invocations.json"
     invocations = read_invocations(log)
