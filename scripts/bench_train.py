@@ -69,13 +69,14 @@ def main() -> None:
     from vla.data.collect import CollectConfig, collect_demos
     from vla.data.datamodule import DemoDataModule
     from vla.envs import EnvConfig
+    from vla.envs.features import camera_of
     from vla.lit_module import VLALitModule
 
     encoder = yaml.safe_load((ROOT / "configs/model/encoder" / f"{args.encoder}.yaml").read_text())
     encoder.pop("_target_")
     if args.encoder_size is not None:
         encoder["image_size"] = args.encoder_size
-    cameras = [k.removesuffix("_image") for k in encoder["camera_keys"]]
+    cameras = [camera_of(k) for k in encoder["camera_keys"]]  # image.wrist -> robot0_eye_in_hand
     dataset = ROOT / "data" / "demos" / f"Lift_{'_'.join(cameras)}_{args.image_size}.hdf5"
     env = EnvConfig(task="Lift", cameras=cameras, image_size=args.image_size)
     collect_demos(CollectConfig(env=env, num_demos=args.demos, out_path=str(dataset)))

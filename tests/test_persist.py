@@ -126,7 +126,7 @@ def _with_encoder():
 
     head = {"kind": "groot", "hidden_dim": 32, "num_layers": 1, "num_heads": 4, "output_dim": 32}
     head |= {"encoder_hidden_dim": 32, "vl_adapter_heads": 4, "num_future_tokens": 2}
-    encoder = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32, "tiny_layers": 1}
+    encoder = {"kind": "tiny", "camera_keys": ["image.agentview"], "image_size": 32, "tiny_layers": 1}
     cfg = build_dataclass(
         PolicyConfig, {"state_keys": ["a"], "horizon": 8, "head": head, "encoder": encoder}, "p"
     )

@@ -31,7 +31,7 @@ class EvilConfig(PretrainedConfig):
 
 def _hostile_config(folder: Path, ask: bool) -> dict:
     config = json.loads((folder / "config.json").read_text())
-    encoder = {"kind": "hf", "model": str(folder), "camera_keys": ["agentview_image"]}
+    encoder = {"kind": "hf", "model": str(folder), "camera_keys": ["image.agentview"]}
     if ask:
         encoder["trust_remote_code"] = True
     config["policy"]["encoder"] = encoder

@@ -357,7 +357,7 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
     from vla.types import DataSpec
 
     torch.manual_seed(0)
-    encoder = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32}
+    encoder = {"kind": "tiny", "camera_keys": ["image.agentview"], "image_size": 32}
     policy = FlowPolicy(
         PolicyConfig(
             state_keys=["eef_pos"], horizon=8, head={"kind": "mlp", "hidden_dim": 32}, encoder=encoder
@@ -386,7 +386,8 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
         obs, actions = env.reset(seed), []
         for t in range(steps):
             batch = {k: np.asarray(obs[k])[None] for k in ("robot0_eef_pos", "agentview_image")}
-            batch["eef_pos"] = batch.pop("robot0_eef_pos")  # the canonical name the policy reads
+            batch["eef_pos"] = batch.pop("robot0_eef_pos")  # the canonical names the policy reads
+            batch["image.agentview"] = batch.pop("agentview_image")
             action = strategy.act(policy, {**batch, "instruction": [env.instruction]}, [0], [t])[0]
             actions.append(np.asarray(action, np.float64))
             obs, *_ = env.step(action)
@@ -396,14 +397,18 @@ def test_a_pixel_and_language_policy_drives_lift_through_openpi_client_as_in_pro
     s = PolicyServer(policy, ServeConfig(port=0), lambda: FixedChunk(h=4)).start_in_thread()
     try:
         remote = client(s)
-        assert remote.get_server_metadata()["inputs"]["agentview_image"]["dtype"] == "uint8"
-        for seed, state_key in ((3, "eef_pos"), (4, "robot0_eef_pos")):  # the raw key, as clients sent it
+        assert remote.get_server_metadata()["inputs"]["image.agentview"]["dtype"] == "uint8"
+        # the names the metadata announces, and the raw keys, as clients sent them
+        for seed, state_key, camera in (
+            (3, "eef_pos", "image.agentview"),
+            (4, "robot0_eef_pos", "agentview_image"),
+        ):
             robot = Recording()
             runner = AsyncRunner(
                 remote.infer,
                 [state_key],
                 0,
-                camera_keys=["agentview_image"],
+                camera_keys=[camera],
                 prompt=robot.env.instruction,
             )
             runner.run_episode(robot, seed, steps)

@@ -79,7 +79,7 @@ def vision_policy():
     from vla.types import DataSpec
 
     torch.manual_seed(0)
-    encoder = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32}
+    encoder = {"kind": "tiny", "camera_keys": ["image.agentview"], "image_size": 32}
     head = {"kind": "mlp", "hidden_dim": 32}
     policy = FlowPolicy(
         PolicyConfig(state_keys=["a"], horizon=8, head=head, encoder=encoder), DataSpec({"a": 3}, 7)
@@ -102,16 +102,16 @@ def test_a_pixel_and_language_policy_is_served_as_it_runs_in_process() -> None:
         }
     )
     ours = policy.sample_chunks(
-        {"a": state[None], "agentview_image": image[None], "instruction": ["lift the red cube"]},
+        {"a": state[None], "image.agentview": image[None], "instruction": ["lift the red cube"]},
         1,
         seeds=[5 * 1_000_003],
     )
     np.testing.assert_array_equal(reply["actions"], ours.raw[0, 0].numpy())
-    with pytest.raises(RequestError, match=r"missing \['agentview_image'\]"):
+    with pytest.raises(RequestError, match=r"missing \['image.agentview'\]"):
         Session(policy, "chunk").handle({"a": state, "prompt": "lift"})
     with pytest.raises(RequestError, match="send the instruction as `prompt`"):
         Session(policy, "chunk").handle({"a": state, "agentview_image": image})
-    with pytest.raises(RequestError, match=r"image 'agentview_image': expected a uint8 array"):
+    with pytest.raises(RequestError, match=r"image 'image.agentview': expected a uint8 array"):
         Session(policy, "chunk").handle(
             {"a": state, "agentview_image": image.astype(np.float32), "prompt": "x"}
         )
@@ -123,6 +123,6 @@ def test_the_metadata_lists_every_input_with_shape_and_dtype() -> None:
     server = PolicyServer(vision_policy(), ServeConfig(port=0, mode="chunk"), None)
     assert server.metadata["inputs"] == {
         "a": {"shape": [3], "dtype": "float32"},
-        "agentview_image": {"shape": ["H", "W", 3], "dtype": "uint8"},
+        "image.agentview": {"shape": ["H", "W", 3], "dtype": "uint8"},
         "prompt": {"shape": [], "dtype": "str"},
     }

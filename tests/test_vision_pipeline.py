@@ -29,7 +29,7 @@ HEAD = {
     "vl_adapter_heads": 4,
     "num_future_tokens": 2,
 }
-ENCODER = {"kind": "tiny", "camera_keys": ["agentview_image"], "image_size": 32}
+ENCODER = {"kind": "tiny", "camera_keys": ["image.agentview"], "image_size": 32}
 
 
 @pytest.fixture(scope="module")
@@ -62,14 +62,14 @@ def test_cached_and_on_the_fly_training(camera_demos: Path, tmp_path: Path) -> N
     _, dm = fit(camera_demos, tmp_path, cache)
     assert dm.cache_hit is False
     batch = next(iter(dm.train_dataloader()))
-    assert batch["obs"]["vl_tokens"].dim() == 3 and "agentview_image" not in batch["obs"]
+    assert batch["obs"]["vl_tokens"].dim() == 3 and "image.agentview" not in batch["obs"]
     _, dm2 = fit(camera_demos, tmp_path, cache)
     assert dm2.cache_hit is True
     # on the fly: frames and instructions reach the encoder inside the training step
     module3, dm3 = fit(camera_demos, tmp_path, None)
     batch3 = next(iter(dm3.train_dataloader()))
     assert (
-        batch3["obs"]["agentview_image"].dtype == torch.uint8
+        batch3["obs"]["image.agentview"].dtype == torch.uint8
         and batch3["obs"]["instruction"][0] == "lift the red cube"
     )
     fresh = dict(build_encoder(ENCODER).named_parameters())  # seeded: the weights before any training
@@ -109,9 +109,9 @@ def test_augmentation_on_the_fly_only(camera_demos: Path) -> None:
     )
     dm.setup()
     dm.attach_encoder(build_encoder(ENCODER))
-    raw = dm.train_set.images["agentview_image"][0]
-    assert not torch.equal(dm.train_set[0]["obs"]["agentview_image"], raw)  # training frames are augmented
-    assert torch.equal(dm.val_set[0]["obs"]["agentview_image"], dm.val_set.images["agentview_image"][0])
+    raw = dm.train_set.images["image.agentview"][0]
+    assert not torch.equal(dm.train_set[0]["obs"]["image.agentview"], raw)  # training frames are augmented
+    assert torch.equal(dm.val_set[0]["obs"]["image.agentview"], dm.val_set.images["image.agentview"][0])
 
 
 @RunIf(mobilenet_weights=True)
@@ -119,7 +119,7 @@ def test_the_pretrained_mobilenet_pipeline_runs_end_to_end(camera_demos: Path, t
     """Pixels -> the pretrained ImageNet MobileNetV2 (cached) -> DiT head -> checkpoint -> rollout."""
     encoder = {
         "kind": "mobilenet",
-        "camera_keys": ["agentview_image"],
+        "camera_keys": ["image.agentview"],
         "image_size": 32,
         "max_text_tokens": 8,
     }

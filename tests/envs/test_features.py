@@ -126,7 +126,7 @@ def test_each_kind_declares_its_features_and_an_observation_is_translated() -> N
         "eef_pos": 1,
         "object_state": 2,
         "cube_pos": 3,
-        "agentview_image": 4,
+        "image.agentview": 4,
     }
     assert (
         canonical_name("robot0_gripper_qpos") == "gripper_qpos"

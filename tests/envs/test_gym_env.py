@@ -54,7 +54,7 @@ def test_the_spec_carries_the_cap_and_lerobot_keys_are_an_option() -> None:
     from vla.envs.gym import STATE_KEYS
 
     np.testing.assert_array_equal(obs["agent_pos"], np.concatenate([plain[k] for k in STATE_KEYS]))
-    np.testing.assert_array_equal(obs["pixels"]["agentview"], plain["agentview_image"])
+    np.testing.assert_array_equal(obs["pixels"]["agentview"], plain["image.agentview"])  # a feature
     with pytest.raises(ValueError, match="obs_format must be one of"):
         gymnasium.make("vla/Lift-v0", obs_format="aloha")
     env.close()

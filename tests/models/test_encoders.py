@@ -18,7 +18,8 @@ from tests.conftest import CONFIG_DIR, F32_TOL
 from vla.models.encoders import EncoderConfig, EncoderOutput, build_encoder
 from vla.models.encoders.preprocess import ImageTransform
 
-CAMS = ["agentview_image", "robot0_eye_in_hand_image"]
+CAMS = ["image.agentview", "image.wrist"]  # canonical features; raw below
+RAW_CAMS = ["agentview_image", "robot0_eye_in_hand_image"]
 WORDS = [
     "pick",
     "up",
@@ -194,7 +195,7 @@ def test_tiny_shapes_mask_spec_and_warning(caplog) -> None:
     assert out.mask[0, 32:].all() and out.mask[1, 32:].tolist() == [True, True] + [False] * 6
     spec = encoder.spec()
     assert json.loads(json.dumps(spec)) == spec
-    assert spec["kind"] == "tiny" and spec["camera_keys"] == CAMS and spec["image_size"] == [32, 32]
+    assert spec["kind"] == "tiny" and spec["camera_keys"] == RAW_CAMS and spec["image_size"] == [32, 32]
     assert encoder.out_dim == 32 and encoder.camera_keys == CAMS
 
 
@@ -225,13 +226,13 @@ def test_tiny_select_layer_and_dtype() -> None:
 def test_missing_camera_and_bad_shapes_name_the_key() -> None:
     encoder = build_encoder({})
     imgs = images()
-    with pytest.raises(ValueError, match="robot0_eye_in_hand_image") as err:
-        encoder({"agentview_image": imgs["agentview_image"]}, ["a", "b"])
+    with pytest.raises(ValueError, match=r"image\.wrist") as err:
+        encoder({"image.agentview": imgs["image.agentview"]}, ["a", "b"])
     assert "(2, 40, 48, 3)" in str(err.value)
-    with pytest.raises(ValueError, match=r"agentview_image.*\(2, 3, 40, 48\)"):
-        encoder({**imgs, "agentview_image": imgs["agentview_image"].permute(0, 3, 1, 2)}, ["a", "b"])
-    with pytest.raises(ValueError, match=r"agentview_image.*float32"):
-        encoder({**imgs, "agentview_image": imgs["agentview_image"].float()}, ["a", "b"])
+    with pytest.raises(ValueError, match=r"image.agentview.*\(2, 3, 40, 48\)"):
+        encoder({**imgs, "image.agentview": imgs["image.agentview"].permute(0, 3, 1, 2)}, ["a", "b"])
+    with pytest.raises(ValueError, match=r"image.agentview.*float32"):
+        encoder({**imgs, "image.agentview": imgs["image.agentview"].float()}, ["a", "b"])
     with pytest.raises(ValueError, match="3 instructions"):
         encoder(imgs, ["a", "b", "c"])
 
@@ -424,7 +425,7 @@ def test_hf_encoders_train_the_head(fixture: str, request, tmp_path: Path) -> No
         "vl_adapter_heads": 4,
         "num_future_tokens": 2,
     }
-    encoder = {"kind": "hf", "model": str(model_dir), "camera_keys": ["agentview_image"]}
+    encoder = {"kind": "hf", "model": str(model_dir), "camera_keys": ["image.agentview"]}
     torch.manual_seed(0)
     policy = FlowPolicy(
         PolicyConfig(state_keys=["s"], horizon=4, head=head, encoder=encoder), DataSpec({"s": 3}, 7)

@@ -61,9 +61,12 @@ def test_build_then_hit_identical_and_matches_the_encoder(tmp_path: Path) -> Non
     assert [ep.mask.shape for ep in first] == [(n, tokens_per_frame) for n in LENGTHS]
     assert first[0].tokens.dtype == np.float32 and first[0].mask.dtype == np.bool_
     assert first.source_ids.tolist() == [0] * 4 + [1] * 4 + [2] * 8
-    # the cached features are exactly what the encoder gives on the frames
-    ep = episodes()[1]
-    direct = enc({k: torch.from_numpy(ep.obs[k]) for k in CAMS}, ["lift the cube"] * len(ep))
+    # the cached features are exactly what the encoder gives on the frames: the file's raw keys
+    # (agentview_image) read for the features it names (image.agentview)
+    ep, names = episodes()[1], ["image.agentview", "image.wrist"]
+    assert enc.camera_keys == names
+    frames = {name: torch.from_numpy(ep.obs[k]) for name, k in zip(names, CAMS, strict=True)}
+    direct = enc(frames, ["lift the cube"] * len(ep))
     np.testing.assert_allclose(first[1].tokens, direct.tokens.numpy(), **F32_TOL)  # other batch size
     np.testing.assert_array_equal(first[1].mask, direct.mask.numpy())
 
@@ -137,6 +140,6 @@ def test_failed_build_leaves_nothing_and_bad_inputs_are_named(tmp_path: Path) ->
         cache.get_or_build(enc, data, "lift", batch_size=2)
     assert list(cache_dir.iterdir()) == []  # no temp dir, no half-written entry
     with pytest.raises(ValueError, match="wrist_image"):
-        cache.get_or_build(encoder(camera_keys=["agentview_image", "wrist_image"]), data, "lift")
+        cache.get_or_build(encoder(camera_keys=["image.agentview", "wrist_image"]), data, "lift")
     with pytest.raises(FileNotFoundError):
         cache.get_or_build(encoder(), tmp_path / "missing.hdf5", "lift")

@@ -15,7 +15,7 @@ from vla.utils.io import sha256_of
 CFG = {
     "kind": "mobilenet",
     "image_size": 96,
-    "camera_keys": ["agentview_image"],
+    "camera_keys": ["image.agentview"],
     "max_text_tokens": 8,
     "timm_kwargs": {"feature_layer": 17},
 }
@@ -69,7 +69,7 @@ def test_features_of_two_scenes_are_further_apart_than_pixel_noise() -> None:
     env.close()
     noisy = np.clip(scenes[0].astype(int) + np.random.default_rng(0).integers(-3, 4, scenes[0].shape), 0, 255)
     images = torch.as_tensor(np.stack([scenes[0], scenes[1], noisy.astype(np.uint8)]))
-    tokens = build_encoder(CFG)({"agentview_image": images}, ["lift"] * 3).tokens
+    tokens = build_encoder(CFG)({"image.agentview": images}, ["lift"] * 3).tokens
     vision = tokens[:, :10].flatten(1)
     other, noise = (vision[0] - vision[1]).norm(), (vision[0] - vision[2]).norm()
     assert other > 2 * noise, (other, noise)  # measured here: 15.0 against 5.4
@@ -85,7 +85,7 @@ def test_the_tower_stays_frozen_through_training_steps() -> None:
     opt = torch.optim.SGD(head.parameters(), lr=0.1)
     for _ in range(3):
         out = encoder(
-            {"agentview_image": torch.randint(0, 255, (2, 84, 84, 3), dtype=torch.uint8)}, ["lift"] * 2
+            {"image.agentview": torch.randint(0, 255, (2, 84, 84, 3), dtype=torch.uint8)}, ["lift"] * 2
         )
         loss = head(out.tokens).pow(2).mean()
         opt.zero_grad()

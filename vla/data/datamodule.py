@@ -12,7 +12,7 @@ from torch.utils.data import DataLoader
 
 from vla.data.chunks import ChunkDataset, collate_batch
 from vla.data.collect import CollectConfig, collect_demos
-from vla.data.hdf5 import Episode, count_demos, read_dataset, read_features
+from vla.data.hdf5 import Episode, count_demos, read_features
 from vla.envs.config import for_task
 from vla.envs.features import refuse_raw
 from vla.types import DataSpec
@@ -163,11 +163,11 @@ class DemoDataModule(L.LightningDataModule):
                     hits.append(cache.last_hit)
                 self.cache_hit = all(hits)
             else:
-                image_keys = list(self.encoder.camera_keys)
+                image_keys = list(self.encoder.camera_keys)  # canonical; the file's raw keys are read
                 images = [
                     img
                     for _, path in self.dataset_paths
-                    for img in read_dataset(path, image_keys, limit=cfg.num_demos)
+                    for img in read_features(path, image_keys, limit=cfg.num_demos)
                 ]
                 for ep, img in zip(episodes, images, strict=True):
                     ep.obs.update(img.obs)

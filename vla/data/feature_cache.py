@@ -15,6 +15,10 @@ Layout: `<cache_dir>/<kind>-<key[:24]>/{meta.json, 00000_tokens.npy, 00000_mask.
 built under a temporary sibling name and published with one `os.replace`, so a reader never sees a
 half-written entry; meta.json is written last inside it. Tokens are stored as float16 for a float16
 encoder and float32 otherwise (bfloat16 has no numpy dtype, and LLM activations can overflow float16).
+
+Files and in-memory episodes hold the simulator's camera keys (`agentview_image`), as collected: the cache
+reads them for the canonical features an encoder names (`image.agentview`, vla.envs.features), and the
+fingerprints, like `encoder.spec()`, name the raw keys, so entries made before cameras were features hold.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ import torch
 from tqdm.auto import tqdm
 
 from vla.data.hdf5 import Episode, demo_names, open_hdf5
+from vla.envs.features import raw_key
 from vla.models.encoders.base import FrozenEncoder
 from vla.utils.io import OutputExistsError
 
@@ -137,7 +142,8 @@ def episodes_fingerprint(episodes: Sequence[Episode], cameras: Sequence[str]) ->
 
 @contextlib.contextmanager
 def _hdf5_sources(path: Path, cameras: Sequence[str]) -> Iterator[list[tuple[int, FrameSource]]]:
-    """Per demo: (length, read(start, stop)); frames are read lazily, a batch at a time."""
+    """Per demo: (length, read(start, stop)); frames are read lazily, a batch at a time, from the file's raw
+    keys, under the encoder's names `cameras`."""
     with open_hdf5(path) as f:
         sources = []
         for name in demo_names(f):
@@ -145,14 +151,14 @@ def _hdf5_sources(path: Path, cameras: Sequence[str]) -> Iterator[list[tuple[int
             sources.append(
                 (
                     len(f["data"][name]["actions"]),
-                    lambda s, e, obs=obs: {k: obs[k][s:e] for k in cameras},
+                    lambda s, e, obs=obs: {k: obs[raw_key(k)][s:e] for k in cameras},
                 )
             )
         yield sources
 
 
 def _episode_sources(episodes: Sequence[Episode], cameras: Sequence[str]) -> list[tuple[int, FrameSource]]:
-    return [(len(ep), lambda s, e, ep=ep: {k: ep.obs[k][s:e] for k in cameras}) for ep in episodes]
+    return [(len(ep), lambda s, e, ep=ep: {k: ep.obs[raw_key(k)][s:e] for k in cameras}) for ep in episodes]
 
 
 class FeatureCache:
@@ -184,7 +190,7 @@ class FeatureCache:
         episodes: Sequence[Episode] | None,
         instructions: str | Sequence[str],
     ) -> dict[str, Any]:
-        cameras = encoder.camera_keys
+        cameras = [raw_key(k) for k in encoder.camera_keys]  # what files and collections hold
         if dataset_path is not None:
             data = hdf5_fingerprint(dataset_path, cameras)
             if episodes is not None:

@@ -144,7 +144,8 @@ class RemoteSampler:
                 "state_keys, inputs, sampler.max_rows/max_chunks/max_request_bytes)"
             ) from None
         # read under canonical names (what a rollout gives), sent under the names the server announced (a
-        # server started before features, or serve_lerobot's, announces the simulator's raw keys)
+        # server started before features, or serve_lerobot's, announces the simulator's raw keys; its
+        # cameras too)
         self.state_dims = {canonical_name(k): d for k, d in announced.items()}
         self._wire = dict(zip(self.state_dims, announced, strict=True))
         if min(self._horizon, self._action_dim, *limits.values()) < 1:
@@ -160,7 +161,9 @@ class RemoteSampler:
         self.deterministic = bool(sampler.get("deterministic", False))
         self.normalized_output = bool(sampler.get("normalized_output", False))
         self.strategy_metadata = dict(sampler.get("strategy_metadata") or {})
-        self.cameras = [k for k, v in self.inputs.items() if v.get("dtype") == "uint8"]
+        announced_cameras = [k for k, v in self.inputs.items() if v.get("dtype") == "uint8"]
+        self.cameras = [canonical_name(k) for k in announced_cameras]  # agentview_image: image.agentview
+        self._wire.update(zip(self.cameras, announced_cameras, strict=True))
         self.prompt = "prompt" in self.inputs
         self.observation_keys = [*self.state_dims, *self.cameras, *(["instruction"] if self.prompt else [])]
 
@@ -216,7 +219,7 @@ class RemoteSampler:
                 raise ValueError(
                     f"observation lacks camera {key!r} that {self.url} reads (has {sorted(obs)})"
                 )
-            request[key] = np.asarray(obs[key], dtype=np.uint8)
+            request[self._wire[key]] = np.asarray(obs[key], dtype=np.uint8)
         if self.prompt:
             if "instruction" not in obs:
                 raise ValueError(f"{self.url} is language-conditioned: the observation lacks `instruction`")

@@ -31,7 +31,7 @@ server announces too.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 
 import numpy as np
 
@@ -62,10 +62,10 @@ def needs_prompt(policy: ChunkSampler) -> bool:
     return getattr(policy, "encoder", None) is not None or "instruction" in declared
 
 
-def aliased(request: Mapping, expected: Mapping[str, int]) -> dict:
-    """A request whose state keys are the simulator's raw keys (`robot0_eef_pos`, as clients sent them
-    before env kinds declared features) under the canonical names the policy reads (`eef_pos`); a key sent
-    under both names is refused."""
+def aliased(request: Mapping, expected: Collection[str]) -> dict:
+    """A request whose state and camera keys are the simulator's raw keys (`robot0_eef_pos`,
+    `agentview_image`, as clients sent them before env kinds declared features) under the canonical names
+    the policy reads (`eef_pos`, `image.agentview`); a key sent under both names is refused."""
     out: dict = {}
     for key, value in request.items():
         name = canonical_name(key) if isinstance(key, str) and key not in expected else key
@@ -131,8 +131,8 @@ class Session:
         if not isinstance(request, Mapping):
             raise RequestError(f"a request must be a map of observation keys, got {type(request).__name__}")
         expected = self.policy.state_dims
-        request = aliased(request, expected)
         cameras = camera_keys(self.policy)
+        request = aliased(request, {*expected, *cameras})
         self._check_keys(request, [*expected, *cameras], CONTROLS)
         obs: dict = {key: _image(request[key], key) for key in cameras}
         if needs_prompt(self.policy):  # language-conditioned: openpi's `prompt` is our instruction
@@ -165,8 +165,8 @@ class Session:
         if not isinstance(request, Mapping):
             raise RequestError(f"a request must be a map of observation keys, got {type(request).__name__}")
         expected = self.policy.state_dims
-        request = aliased(request, expected)
         cameras = camera_keys(self.policy)
+        request = aliased(request, {*expected, *cameras})
         self._check_keys(request, [*expected, *cameras, "num_samples", "seeds"], SAMPLE_CONTROLS)
         seeds = _seeds(request["seeds"], self.max_rows)
         rows = len(seeds)

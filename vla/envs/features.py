@@ -18,11 +18,16 @@ evaluation now.
     joint_pos       robot0_joint_pos        [7]          robosuite, libero
     joint_vel       robot0_joint_vel        [7]          robosuite, libero
     object_state    object-state            [task's]     robosuite (its task's objects), libero (the suite's)
+    image.agentview agentview_image         [H, W, 3]    robosuite, libero (type image: uint8, row 0 = top)
+    image.wrist     robot0_eye_in_hand_image [H, W, 3]   robosuite, libero (type image)
 
 Canonical names are lower-case words joined by `_`, the robot's index dropped (single-arm kinds). One raw
 key means one feature in every kind (checked here), so a name maps without knowing its kind. Cameras are
-not features yet: encoders read `<camera>_image` as the simulator names it. Keys a kind does not declare
-(a task's own `cube_pos`, which scripted controllers read) pass through `observe` unchanged.
+features of type "image", `image.<view>`: encoders read them (`camera_keys`); an env renders a camera only
+when its config names it (`cameras: [agentview]`, the simulator's camera names), so a kind declares both
+and gives what it renders. The feature cache and the encoder spec it hashes keep the raw keys. Keys a kind
+does not declare (a task's own `cube_pos`, which scripted controllers read) pass through `observe`
+unchanged.
 
 Plain data: no vla imports, no simulator."""
 
@@ -53,11 +58,22 @@ _ROBOT = (
     Feature("joint_vel", "robot0_joint_vel", 7),
 )
 OBJECT_STATE = Feature("object_state", "object-state")
+# the cameras both kinds render (vla.envs.libero_tasks.CAMERAS; robosuite's names), as `<camera>_image`
+CAMERAS = (
+    Feature("image.agentview", "agentview_image", type="image"),
+    Feature("image.wrist", "robot0_eye_in_hand_image", type="image"),
+)
 
 # each kind's features, by kind name (vla.envs.config's kinds read theirs from here)
 KIND_FEATURES: dict[str, tuple[Feature, ...]] = {
-    "robosuite": (*_ROBOT, OBJECT_STATE),
-    "libero": (*_ROBOT[:2], Feature("eef_axisangle", "robot0_eef_axisangle", 3), *_ROBOT[2:], OBJECT_STATE),
+    "robosuite": (*_ROBOT, OBJECT_STATE, *CAMERAS),
+    "libero": (
+        *_ROBOT[:2],
+        Feature("eef_axisangle", "robot0_eef_axisangle", 3),
+        *_ROBOT[2:],
+        OBJECT_STATE,
+        *CAMERAS,
+    ),
 }
 
 
@@ -94,6 +110,12 @@ def raw_key(name: str) -> str:
     return RAW.get(name, name)
 
 
+def camera_of(name: str) -> str:
+    """The simulator camera an image feature is rendered from (`image.wrist` -> `robot0_eye_in_hand`): what
+    an env config's `cameras` names."""
+    return raw_key(name).removesuffix("_image")
+
+
 def canonical_names(names: Iterable[str]) -> list[str]:
     return [canonical_name(k) for k in names]
 
@@ -103,7 +125,8 @@ def recorded_names(names: Iterable[str]) -> list[str]:
     return [raw_key(k) for k in names]
 
 
-FEATURE_FIELDS = ("state_keys", "obs_keys")  # config fields that list features (model.policy, data)
+# config fields that list features (model.policy, data, model.policy.encoder)
+FEATURE_FIELDS = ("state_keys", "obs_keys", "camera_keys")
 
 
 def recorded_config(node: Any) -> Any:

@@ -2,7 +2,8 @@
 registers every task), or `gymnasium.make("vla.envs.gym:vla/Lift-v0")` from anywhere.
 
 Observations are a Dict of float32 state arrays under the kind's canonical feature names (`eef_pos`,
-`object_state`: vla.envs.features; `state_keys`) and uint8 camera images when `cameras` are given, actions
+`object_state`: vla.envs.features; `state_keys`) and uint8 camera images when `cameras` (the simulator's
+camera names, `agentview`) are given, under their features (`image.agentview`, `image.wrist`), actions
 the 7-D OSC delta in [-1, 1]. `reset(seed=s)` is `RobosuiteEnv.reset(s)`: the same initial state the
 benchmark's episodes start from; without a seed one is drawn from the env's own generator.
 `options={"episode_seed": s}` takes any of our episode seeds, also the negative ones that start a LIBERO
@@ -11,7 +12,7 @@ task from its official init states (`vla.envs.libero.official_seed`). On a LIBER
 `terminated` is task success, `truncated` the rollout cap (`max_steps=`; the task's own by default), which
 the registered spec also carries as `max_episode_steps` (`lerobot-eval` reads it). `obs_format="lerobot"`
 gives LeRobot's gym observation keys: `agent_pos` (the state keys concatenated) and `pixels` ({camera:
-image}).
+image}, by the simulator's camera name, `agentview`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vla.envs.config import env_config
-from vla.envs.features import refuse_raw
+from vla.envs.features import canonical_name, refuse_raw
 from vla.envs.gym_ids import register_all
 from vla.envs.make import make_env
 from vla.utils.config import CAP_MEANING
@@ -70,7 +71,9 @@ class VLAEnv(gymnasium.Env):
         )  # the kind that has `task`: a gymnasium id names its task alone
         refuse_raw(state_keys, "VLAEnv.state_keys")
         self.env, self.kind = make_env(cfg), type(cfg)
-        self.state_keys, self.cameras = tuple(state_keys), tuple(f"{c}_image" for c in cameras)
+        self.state_keys = tuple(state_keys)
+        self._views = {canonical_name(f"{c}_image"): c for c in cameras}  # `image.agentview`: `agentview`
+        self.cameras = tuple(self._views)
         first = self.kind.observe(self.env.reset(0))
         missing = [k for k in (*self.state_keys, *self.cameras) if k not in first]
         if missing:
@@ -85,10 +88,7 @@ class VLAEnv(gymnasium.Env):
             boxes = {"agent_pos": spaces.Box(-np.inf, np.inf, shape=(width,), dtype=np.float32)}
             if self.cameras:
                 boxes["pixels"] = spaces.Dict(
-                    {
-                        c.removesuffix("_image"): spaces.Box(0, 255, np.shape(first[c]), np.uint8)
-                        for c in self.cameras
-                    }
+                    {self._views[c]: spaces.Box(0, 255, np.shape(first[c]), np.uint8) for c in self.cameras}
                 )
         self.observation_space = spaces.Dict(boxes)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.env.action_dim,), dtype=np.float32)
@@ -100,7 +100,7 @@ class VLAEnv(gymnasium.Env):
         if self.obs_format == "lerobot":
             lerobot: dict = {"agent_pos": np.concatenate([out[k].reshape(-1) for k in self.state_keys])}
             if cameras:
-                lerobot["pixels"] = {k.removesuffix("_image"): v for k, v in cameras.items()}
+                lerobot["pixels"] = {self._views[k]: v for k, v in cameras.items()}
             return lerobot
         return out | cameras
 

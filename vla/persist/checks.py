@@ -72,10 +72,15 @@ def parse_policy_config(payload: Any, source: str, error: type[Exception]) -> tu
 
 def canonical_features(policy: Mapping, dims: Mapping[str, int]) -> tuple[dict, dict[str, int]]:
     """A payload's policy fields and state dims under canonical feature names: a policy saved before
-    features existed names the simulator's raw keys (`robot0_eef_pos`), read now as `eef_pos`."""
+    features existed names the simulator's raw keys (`robot0_eef_pos`, an encoder's `agentview_image`), read
+    now as `eef_pos` and `image.agentview`."""
     fields = dict(policy)
     if isinstance(fields.get("state_keys"), list | tuple):
         fields["state_keys"] = [canonical_name(k) if isinstance(k, str) else k for k in fields["state_keys"]]
+    encoder = fields.get("encoder")
+    if isinstance(encoder, Mapping) and isinstance(encoder.get("camera_keys"), list | tuple):
+        cameras = [canonical_name(k) if isinstance(k, str) else k for k in encoder["camera_keys"]]
+        fields["encoder"] = {**encoder, "camera_keys": cameras}  # `agentview_image` -> `image.agentview`
     return fields, {canonical_name(k): v for k, v in dims.items()}
 
 

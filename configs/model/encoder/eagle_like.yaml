@@ -6,7 +6,7 @@ kind: hf
 hf_mode: vlm
 model: checkpoints/eagle_vlm  # placeholder: a local folder holding the Eagle config, code and weights
 trust_remote_code: true
-camera_keys: [agentview_image, robot0_eye_in_hand_image]
+camera_keys: [image.agentview, image.wrist]
 image_size: null
 select_layer: 12
 dtype: bfloat16

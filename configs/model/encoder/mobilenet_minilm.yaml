@@ -9,7 +9,7 @@ image_size: 96
 timm_kwargs:
   feature_layer: 17       # 14-16: 160 ch at stride 32 before the last blocks; 18: the 1280-d head conv
 text_model: null          # null = bundled all-MiniLM-L6-v2
-camera_keys: [agentview_image, robot0_eye_in_hand_image]
+camera_keys: [image.agentview, image.wrist]
 max_text_tokens: 16
 select_layer: null
 dtype: float32

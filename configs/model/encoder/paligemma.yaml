@@ -4,7 +4,7 @@ _target_: vla.models.encoders.EncoderConfig
 kind: hf
 hf_mode: vlm
 model: google/paligemma-3b-pt-224
-camera_keys: [agentview_image, robot0_eye_in_hand_image]
+camera_keys: [image.agentview, image.wrist]
 image_size: null          # fixed by the processor (and the number of image tokens)
 select_layer: 12
 dtype: bfloat16

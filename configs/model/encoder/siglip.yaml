@@ -4,7 +4,7 @@ _target_: vla.models.encoders.EncoderConfig
 kind: hf
 hf_mode: dual
 model: google/siglip-base-patch16-224
-camera_keys: [agentview_image, robot0_eye_in_hand_image]
+camera_keys: [image.agentview, image.wrist]
 image_size: null          # null = the processor's size (224)
 max_text_tokens: 64       # SigLIP's text tower was trained on 64 padded tokens
 select_layer: null

@@ -10,7 +10,7 @@ checkpoint_path: null
 image_size: 224
 timm_kwargs: {}
 text_model: null          # null = bundled all-MiniLM-L6-v2; or a local folder / hub id
-camera_keys: [agentview_image, robot0_eye_in_hand_image]
+camera_keys: [image.agentview, image.wrist]
 max_text_tokens: 32
 select_layer: null        # hidden state of the text encoder (0 = embeddings, 6 = last layer)
 dtype: float32

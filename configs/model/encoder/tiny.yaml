@@ -1,7 +1,7 @@
 # Random-weight tiny encoder (NOT pretrained): tests and CPU demos only.
 _target_: vla.models.encoders.EncoderConfig
 kind: tiny
-camera_keys: [agentview_image, robot0_eye_in_hand_image]
+camera_keys: [image.agentview, image.wrist]
 image_size: 32
 patch_size: 8
 tiny_dim: 32

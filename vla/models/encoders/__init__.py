@@ -2,7 +2,7 @@
 
     cfg = EncoderConfig(kind="tiny")                     # or hf / timm, see configs/model/encoder/
     encoder = build_encoder(cfg)
-    out = encoder({"agentview_image": uint8 [B, H, W, 3], ...}, ["lift the cube"] * B)
+    out = encoder({"image.agentview": uint8 [B, H, W, 3], ...}, ["lift the cube"] * B)
     out.tokens [B, T, C], out.mask [B, T] (True = valid), out.source_ids [T]
 
 transformers and timm are imported only when an encoder of that kind is built.

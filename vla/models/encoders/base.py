@@ -5,7 +5,10 @@ Conventions shared by every encoder (and by the feature cache built on them):
 - Input images are `dict[camera_key, uint8 Tensor [B, H, W, 3]]`, RGB, **row 0 = top of the image**
   (robosuite's "opencv" convention, which `vla.envs.robosuite_env` sets; PIL's too). No encoder ever
   flips; a dataset recorded with the OpenGL (bottom-up) convention must be flipped before it gets here.
-- Cameras are read in the configured order `EncoderConfig.camera_keys`; extra keys are ignored.
+- Cameras are read in the configured order `EncoderConfig.camera_keys`, canonical features
+  (`image.agentview`, vla.envs.features); extra keys are ignored. `spec()` names them by the simulator's
+  raw keys (`agentview_image`), as it did before cameras were features: feature-cache keys and saved
+  specs hold.
 - The output is `EncoderOutput(tokens [B, T, C], mask [B, T] bool (True = valid), source_ids [T])`.
   `source_ids[j]` says where token j comes from: `i < len(camera_keys)` = camera i's image tokens,
   `len(camera_keys)` = text / language-model tokens (a single VLM mixes image and text in one
@@ -26,6 +29,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from vla.envs.features import recorded_names, refuse_raw
 from vla.utils.config import to_plain
 from vla.utils.limits import MAX_IMAGE_SIZE, MAX_LAYERS, MAX_TOKENS, MAX_WIDTH, check_count
 
@@ -33,7 +37,7 @@ SPEC_VERSION = 1
 KINDS = ("hf", "timm", "tiny", "text", "mobilenet")
 DTYPES = {"float32": torch.float32, "float16": torch.float16, "bfloat16": torch.bfloat16}
 HF_MODES = ("auto", "dual", "vlm")
-DEFAULT_CAMERAS = ("agentview_image", "robot0_eye_in_hand_image")
+DEFAULT_CAMERAS = ("image.agentview", "image.wrist")  # canonical features (vla.envs.features)
 
 
 @dataclass
@@ -95,6 +99,7 @@ class EncoderConfig:
             )
         if len(set(self.camera_keys)) != len(self.camera_keys):
             raise ValueError(f"EncoderConfig.camera_keys has duplicates: {self.camera_keys}")
+        refuse_raw(self.camera_keys, "model.policy.encoder.camera_keys")
         if self.select_layer is not None and (
             isinstance(self.select_layer, bool) or not isinstance(self.select_layer, int)
         ):
@@ -224,7 +229,7 @@ class FrozenEncoder(nn.Module):
             "select_layer": self.cfg.select_layer,
             "image_size": list(size) if size is not None else None,
             "dtype": self.cfg.dtype,
-            "camera_keys": self.camera_keys,
+            "camera_keys": recorded_names(self.camera_keys),  # raw: the cache keys made before features
             "max_text_tokens": self.cfg.max_text_tokens,
             "out_dim": self.out_dim,
             **self._spec_extra(),
