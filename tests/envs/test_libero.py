@@ -158,11 +158,11 @@ def test_a_gymnasium_id_passes_the_env_checker() -> None:
         state = env.unwrapped.get_state()  # a start taken again, in the same scene (its fixtures)
         options = {"episode_seed": official_seed(3), "sim_state": state}
         again, twice = env.reset(options=options)[0], env.reset(options=options)[0]
-        np.testing.assert_array_equal(again["object-state"], twice["object-state"])
+        np.testing.assert_array_equal(again["object_state"], twice["object_state"])
         np.testing.assert_array_equal(env.unwrapped.get_state(), state)
         # after a step MuJoCo's body poses are those before the step's integration; after a set, those of
         # the state: the same state's observation differs by one step of motion at most
-        np.testing.assert_allclose(again["object-state"], first["object-state"], atol=1e-5)
+        np.testing.assert_allclose(again["object_state"], first["object_state"], atol=1e-5)
         env.close()
 
 
