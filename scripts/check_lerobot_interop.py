@@ -125,7 +125,7 @@ def train_one_step(episodes) -> float:
 
     torch.manual_seed(0)
     episodes = [replace(e, obs={canonical_name(k): v for k, v in e.obs.items()}) for e in episodes]
-    keys = [k for k in episodes[0].obs if not k.endswith("_image")]  # the policy reads canonical features
+    keys = [k for k in episodes[0].obs if not k.startswith("image.")]  # canonical state features (no cameras)
     dims = {k: int(episodes[0].obs[k].shape[1]) for k in keys}
     horizon = 4
     policy = FlowPolicy(
