@@ -86,6 +86,10 @@ def is_done(job: Job) -> bool:
     return "inputs" not in info or _same_inputs(info["inputs"], job.root)
 
 
+def _is_training(job: Job) -> bool:
+    return job.name.startswith("train_")
+
+
 def _started_file(job: Job) -> Path:
     return job.done.parent / f"{job.done.stem}.started.json"
 
@@ -101,17 +105,15 @@ def _resume_training(job: Job) -> list[str]:
     and training afresh would overwrite the checkpoints its evaluations read."""
     out = job.done.parent
     last = out / "checkpoints" / "last.ckpt"
-    for record in (_job_file(job), _started_file(job)):
-        if not record.exists() or not last.exists():
-            continue
-        before = json.loads(record.read_text())["argv"]
-        if not _same_command(before, job):
-            raise RuntimeError(
-                f"benchmark job {job.name}: {out} holds a training started by another command "
-                f"({shlex.join(before[1:])}), not this one ({shlex.join(portable_argv(job.argv, job.root)[1:])}):"
-                " move that folder away (its checkpoints and the evaluations that read them) to train here"
-            )
-        break  # the finished run's file speaks for the folder; a started one only when none finished
+    # the finished run's file speaks for the folder; the started one only when none finished
+    record = next((r for r in (_job_file(job), _started_file(job)) if r.exists()), None)
+    before = json.loads(record.read_text())["argv"] if record is not None and last.exists() else None
+    if before is not None and not _same_command(before, job):
+        raise RuntimeError(
+            f"benchmark job {job.name}: {out} holds a training started by another command "
+            f"({shlex.join(before[1:])}), not this one ({shlex.join(portable_argv(job.argv, job.root)[1:])}):"
+            " move that folder away (its checkpoints and the evaluations that read them) to train here"
+        )
     with atomic_path(_started_file(job)) as tmp:
         tmp.write_text(json.dumps({"argv": portable_argv(job.argv, job.root)}))
     return [*job.argv, f"ckpt_path={last}"] if last.exists() else job.argv
@@ -132,7 +134,7 @@ def job_environment(job: Job, threads: int | None) -> dict[str, str] | None:
     """A training's environment with `threads` torch threads (evaluations name theirs, torch_threads=1),
     unless the user set them: None keeps the inherited one. The weights do not depend on it (a libero_goal
     training gave one fingerprint on 1 and 2 threads), so a job's identity leaves it out."""
-    if threads is None or not job.name.startswith("train_") or any(v in os.environ for v in THREAD_VARIABLES):
+    if threads is None or not _is_training(job) or any(v in os.environ for v in THREAD_VARIABLES):
         return None
     return {**os.environ, **{v: str(threads) for v in THREAD_VARIABLES}}
 
@@ -140,7 +142,7 @@ def job_environment(job: Job, threads: int | None) -> dict[str, str] | None:
 def run_job(job: Job, log_dir: Path, threads: int | None = None) -> float:
     """Run one job to completion (its log in `log_dir/<name>.log`); seconds taken. Raises on failure.
     `threads`: a training's torch threads (`threads_per_job`), None for torch's default."""
-    argv = _resume_training(job) if job.name.startswith("train_") else job.argv
+    argv = _resume_training(job) if _is_training(job) else job.argv
     log_dir.mkdir(parents=True, exist_ok=True)
     log = log_dir / f"{job.name}.log"
     start = time.time()
@@ -152,7 +154,7 @@ def run_job(job: Job, log_dir: Path, threads: int | None = None) -> float:
     seconds = time.time() - start
     if rc != 0:
         raise RuntimeError(f"benchmark job {job.name} failed (exit {rc}); see {log}")
-    if job.name.startswith("train_"):
+    if _is_training(job):
         with atomic_path(job.done) as tmp:
             tmp.write_text(json.dumps({"seconds": seconds}))
     if not job.done.exists():

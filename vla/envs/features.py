@@ -33,7 +33,7 @@ Plain data: no vla imports, no simulator."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -129,19 +129,26 @@ def recorded_names(names: Iterable[str]) -> list[str]:
 FEATURE_FIELDS = ("state_keys", "obs_keys", "camera_keys")
 
 
-def recorded_config(node: Any) -> Any:
-    """A config node with every list of features (`FEATURE_FIELDS`, at any depth) under its recorded
-    names: what run identities hash, so a run saved before features matches the same config now."""
+def renamed_features(node: Any, name: Callable[[str], str]) -> Any:
+    """A config node (or a payload's policy fields) with every list of features (`FEATURE_FIELDS`, at any
+    depth) renamed by `name`: `raw_key` for what records and hashes hold, `canonical_name` for what a
+    payload saved before features is read as."""
     if isinstance(node, Mapping):
         return {
-            k: recorded_names(v)
+            k: [name(x) for x in v]
             if k in FEATURE_FIELDS and isinstance(v, list | tuple) and all(isinstance(x, str) for x in v)
-            else recorded_config(v)
+            else renamed_features(v, name)
             for k, v in node.items()
         }
     if isinstance(node, list | tuple):
-        return [recorded_config(v) for v in node]
+        return [renamed_features(v, name) for v in node]
     return node
+
+
+def recorded_config(node: Any) -> Any:
+    """A config node with its features under their recorded names: what run identities hash, so a run
+    saved before features matches the same config now."""
+    return renamed_features(node, raw_key)
 
 
 def observe(obs: Mapping[str, Any], kind: str) -> dict[str, Any]:

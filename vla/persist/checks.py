@@ -22,7 +22,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from vla.envs.features import canonical_name
+from vla.envs.features import canonical_name, renamed_features
 from vla.policy import FlowPolicy, PolicyConfig
 from vla.types import DataSpec
 from vla.utils.config import build_dataclass
@@ -74,13 +74,7 @@ def canonical_features(policy: Mapping, dims: Mapping[str, int]) -> tuple[dict, 
     """A payload's policy fields and state dims under canonical feature names: a policy saved before
     features existed names the simulator's raw keys (`robot0_eef_pos`, an encoder's `agentview_image`), read
     now as `eef_pos` and `image.agentview`."""
-    fields = dict(policy)
-    if isinstance(fields.get("state_keys"), list | tuple):
-        fields["state_keys"] = [canonical_name(k) if isinstance(k, str) else k for k in fields["state_keys"]]
-    encoder = fields.get("encoder")
-    if isinstance(encoder, Mapping) and isinstance(encoder.get("camera_keys"), list | tuple):
-        cameras = [canonical_name(k) if isinstance(k, str) else k for k in encoder["camera_keys"]]
-        fields["encoder"] = {**encoder, "camera_keys": cameras}  # `agentview_image` -> `image.agentview`
+    fields = renamed_features(policy, canonical_name)  # `agentview_image` -> `image.agentview`
     return fields, {canonical_name(k): v for k, v in dims.items()}
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from vla.envs.features import raw_key
+from vla.envs.features import raw_key, renamed_features
 from vla.policy import FlowPolicy
 
 CHECKPOINT_KEY = "vla"  # a Lightning checkpoint's entry that holds the payload
@@ -45,15 +45,8 @@ def recorded_payload(payload: Any) -> Any:
         return payload
     out = dict(payload)
     policy, spec = out.get("policy"), out.get("spec")
-    if isinstance(policy, dict) and isinstance(policy.get("state_keys"), list):
-        out["policy"] = policy = {
-            **policy,
-            "state_keys": [raw_key(k) if isinstance(k, str) else k for k in policy["state_keys"]],
-        }
-    encoder = policy.get("encoder") if isinstance(policy, dict) else None
-    if isinstance(encoder, dict) and isinstance(encoder.get("camera_keys"), list):
-        cameras = [raw_key(k) if isinstance(k, str) else k for k in encoder["camera_keys"]]
-        out["policy"] = {**policy, "encoder": {**encoder, "camera_keys": cameras}}
+    if isinstance(policy, dict):
+        out["policy"] = renamed_features(policy, raw_key)
     if isinstance(spec, dict) and isinstance(spec.get("state_dims"), dict):
         out["spec"] = {**spec, "state_dims": {raw_key(k): v for k, v in spec["state_dims"].items()}}
     return out

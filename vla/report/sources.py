@@ -93,11 +93,10 @@ def load_run(
     meta = Path(meta_dir) if meta_dir is not None else _meta_of(root)
     grid = json.loads((meta / "grid.json").read_text()) if (meta / "grid.json").exists() else None
     seed_set = seed_set or (grid or {}).get("report_seed_set")  # a report's copy keeps the set it tabled
-    if parts is not None:
-        unknown = sorted(set(parts) - set((grid or {}).get("parts") or parts))
-        if unknown:
-            raise ValueError(f"{root}: parts {unknown} are not among its grid's {sorted(grid['parts'])}")
-    elif grid:
+    if parts is not None and grid and set(parts) - set(grid["parts"]):
+        unknown = sorted(set(parts) - set(grid["parts"]))
+        raise ValueError(f"{root}: parts {unknown} are not among its grid's {sorted(grid['parts'])}")
+    if parts is None and grid:
         parts = report_parts(root, grid["parts"], seed_set)
     episodes, records = load_benchmark(root, parts)
     log = meta / "invocations.json"
